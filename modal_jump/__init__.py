@@ -1,0 +1,1 @@
+"""modal_jump: nonlinear eigenmodes and modal matching for series-elastic legged robots."""

@@ -1,0 +1,1 @@
+"""The papers' mathematics and the controllers: numpy, scipy, pinocchio.  Never rclpy."""

@@ -1,0 +1,1 @@
+"""pybullet stand-in for the planar quadruped / single-leg hopper."""
