@@ -1,0 +1,240 @@
+"""The per-leg jumping controller of 001 §V (state machine + foot placement + stance + push-off).
+
+``LegController.step(t, meas)`` composes, per time-stamped measurement:
+
+* contact estimate (``contact.py``: ``f = J_hip^{-T} tau``, foot height from kinematics);
+* state machine (``state_machine.py``, 001 Fig. 3);
+* the motor command of the phase:
+
+  - flight: the latest touchdown target ``q_TD`` (001 §V-B, ``theta_des = q_TD``);
+  - stance: eq. (22) turned into motor positions by Remark 3, ``theta0 = q(TD)``;
+  - push-off: eq. (23), held until takeoff;
+
+* motor limits (``limits.py``), always applied last.
+
+Bad input never produces a NaN command: a measurement that fails validation, or a model
+evaluation that fails (singular leg), yields the **safe command** (hold the previous command,
+or ``limits.safe_posture`` before the first one), rate-limited, with ``safe=True`` and the
+phase unchanged.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from .contact import ContactEstimator
+from .foot_placement import FootPlacementConfig, FootPlacementPlanner, TouchdownPlan
+from .limits import MotorLimits
+from .phases import EVENT_TAKEOFF, EVENT_TOUCHDOWN, EVENT_PUSH_OFF, Phase
+from .stance_law import StanceLaw, StanceLawConfig
+from .state_machine import PhaseStateMachine, StateMachineConfig
+
+__all__ = ['LegMeasurement', 'MotorCommand', 'ControlConfig', 'LegController']
+
+
+def _vec2(name, v):
+    a = np.asarray(v, dtype=float).reshape(-1)
+    if a.shape != (2,):
+        raise ValueError(f'{name}: must have 2 entries (got {a.shape[0]})')
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f'{name}: contains non-finite entries')
+    return a
+
+
+@dataclasses.dataclass(frozen=True)
+class LegMeasurement:
+    """One leg's time-stamped measurement (SI units, paper joint coordinates).
+
+    ``q``, ``dq`` link angles/rates relative to the trunk [rad, rad/s]; ``theta`` motor
+    positions [rad]; ``tau`` spring torques on the links [N m]; ``trunk_z`` hip height above
+    the ground [m]; ``trunk_velocity`` hip velocity (vx, vz) [m/s]; ``trunk_pitch`` [rad],
+    ``pitch_rate`` [rad/s].
+    """
+    t: float
+    q: np.ndarray
+    dq: np.ndarray
+    theta: np.ndarray
+    tau: np.ndarray
+    trunk_z: float
+    trunk_velocity: np.ndarray
+    trunk_pitch: float = 0.0
+    pitch_rate: float = 0.0
+
+    def validate(self) -> 'LegMeasurement':
+        """Checked copy with float arrays; ``ValueError`` naming the first bad field."""
+        t = float(self.t)
+        if not math.isfinite(t):
+            raise ValueError('t: must be finite')
+        fields = {k: _vec2(k, getattr(self, k)) for k in ('q', 'dq', 'theta', 'tau', 'trunk_velocity')}
+        for k in ('trunk_z', 'trunk_pitch', 'pitch_rate'):
+            v = float(getattr(self, k))
+            if not math.isfinite(v):
+                raise ValueError(f'{k}: must be finite')
+            fields[k] = v
+        return LegMeasurement(t=t, **fields)
+
+
+@dataclasses.dataclass(frozen=True)
+class MotorCommand:
+    """Output of one controller step.
+
+    ``theta_des`` (2,) [rad] finite and within the motor limits; ``phase``; ``events`` (tuple of
+    :class:`~modal_jump.core.control.phases.PhaseEvent`); ``diagnostics`` (dict of floats);
+    ``safe`` True if the safe command was issued.
+    """
+    theta_des: np.ndarray
+    phase: Phase
+    events: tuple
+    diagnostics: dict
+    safe: bool = False
+
+
+@dataclasses.dataclass(frozen=True)
+class ControlConfig:
+    """All controller settings (``config/hopper_control.yaml``, see ``load_control_config``)."""
+    stance: StanceLawConfig
+    state_machine: StateMachineConfig
+    foot_placement: FootPlacementConfig
+    limits: MotorLimits
+
+
+class LegController:
+    """Per-leg jumping controller (module notes).
+
+    Parameters
+    ----------
+    model
+        ``StanceModalModel`` of the *controller's* model leg (may differ from the plant).
+    config : ControlConfig
+    planner : FootPlacementPlanner or None
+        If given, it is called at each takeoff (analysis hopper).  If None, touchdown targets
+        arrive through :meth:`set_touchdown_target` (ROS split, issue 4).
+    spring
+        Spring law for Remark 3 (default: the model leg's, :class:`LegSpring`).
+    """
+
+    def __init__(self, model, config: ControlConfig, planner: FootPlacementPlanner | None = None,
+                 spring=None):
+        self.model = model
+        self.config = config
+        self.planner = planner
+        self.law = StanceLaw(model, config.stance, spring)
+        self.contact = ContactEstimator(model)
+        self.machine = PhaseStateMachine(config.state_machine)
+        self.limits = config.limits
+        self.target: TouchdownPlan | None = None
+        self.reset()
+
+    # -- state -------------------------------------------------------------------------------
+    def reset(self, phase: Phase = Phase.FLIGHT, hop_index: int = 0) -> None:
+        self.machine.reset(phase, hop_index)
+        self._theta_cmd = None     # last emitted command
+        self._t_cmd = None
+        self._theta0 = None        # q(TD), eq. (19)-(22)
+        self._theta_po = None      # eq. (23) command, held in push-off
+        self._stance_cmd = None    # last stance-law command (theta(PO))
+        self.n_safe = 0
+
+    @property
+    def phase(self) -> Phase:
+        return self.machine.phase
+
+    @property
+    def hop_index(self) -> int:
+        return self.machine.hop_index
+
+    def set_touchdown_target(self, plan: TouchdownPlan) -> None:
+        """Latest touchdown target (flight command ``theta_des = q_TD``).
+
+        Raises
+        ------
+        ValueError
+            Non-finite or mis-sized ``q_td`` (the previous target is kept).
+        """
+        _vec2('plan.q_td', plan.q_td)
+        self.target = plan
+
+    def current_mode(self, q, y_des: float | None = None):
+        """Mode at ``q`` (cheap; see :meth:`FootPlacementPlanner.current_mode`)."""
+        planner = self.planner or FootPlacementPlanner(self.model, self.config.foot_placement)
+        return planner.current_mode(q, y_des)
+
+    # -- one step ----------------------------------------------------------------------------
+    def _finish(self, t, theta, phase, events, diag, safe):
+        dt = None if self._t_cmd is None else t - self._t_cmd
+        out, bad = self.limits.apply(theta, self._theta_cmd, dt)
+        safe = safe or bad
+        self._theta_cmd = out
+        if math.isfinite(t):
+            self._t_cmd = t if self._t_cmd is None else max(t, self._t_cmd)
+        if safe:
+            self.n_safe += 1
+        diag['safe'] = float(safe)
+        return MotorCommand(theta_des=out, phase=phase, events=events, diagnostics=diag, safe=safe)
+
+    def _safe(self, t, reason):
+        t = float(t) if isinstance(t, (int, float)) and math.isfinite(t) else (self._t_cmd or 0.0)
+        hold = self._theta_cmd if self._theta_cmd is not None else self.limits.safe_posture
+        return self._finish(t, hold, self.phase, (), {'reason_code': 1.0, 'reason': reason}, True)
+
+    def step(self, t: float, meas: LegMeasurement) -> MotorCommand:
+        """One control step (module notes).  Never raises on bad measurements."""
+        try:
+            m = meas.validate()
+            t = float(t)
+            if not math.isfinite(t):
+                raise ValueError('t: must be finite')
+            if self._t_cmd is not None and t < self._t_cmd:
+                raise ValueError(f't: went backwards ({t} < {self._t_cmd})')
+            est = self.contact.estimate(m.q, m.tau, m.trunk_z, m.trunk_pitch)
+            terms = None
+            if self.phase != Phase.FLIGHT and self._theta0 is not None:
+                terms = self.law.evaluate(m.q, self._theta0)
+            tau_n = terms.tau_n if terms is not None else 0.0
+            events = self.machine.update(t, est.foot_height, est.normal_force, tau_n)
+        except (ValueError, ArithmeticError) as exc:
+            return self._safe(t, str(exc))
+        try:
+            theta = self._command(t, m, events, terms)
+        except (ValueError, ArithmeticError) as exc:
+            return self._safe(t, str(exc))
+        diag = {'tau_n': float(tau_n), 'normal_force': est.normal_force,
+                'foot_height': est.foot_height, 'hop_index': float(self.hop_index)}
+        if terms is not None:
+            diag['y'] = terms.y
+        return self._finish(t, theta, self.phase, events, diag, False)
+
+    def _command(self, t, m, events, terms):
+        for ev in events:
+            if ev.event == EVENT_TOUCHDOWN:
+                self._theta0 = m.q.copy()          # theta0 := q_j(TD)
+                self._theta_po = None
+                terms = None
+            elif ev.event == EVENT_PUSH_OFF:
+                base = self._stance_cmd if self._stance_cmd is not None else m.theta
+                self._theta_po = self.law.push_off_command(base, m.q)   # eq. (23)
+            elif ev.event == EVENT_TAKEOFF:
+                self._theta0 = None
+                self._theta_po = None
+                self._stance_cmd = None
+                if self.planner is not None:
+                    plan = self.planner.on_takeoff(t, m.trunk_velocity, self.hop_index,
+                                                   takeoff_height=m.trunk_z)
+                    self.set_touchdown_target(plan)
+        phase = self.phase
+        if phase == Phase.FLIGHT:
+            if self.target is None:
+                if self.planner is not None:
+                    self.set_touchdown_target(self.planner.initial_plan(t))
+                else:
+                    return self.limits.safe_posture
+            return self.target.q_td
+        if phase == Phase.PUSH_OFF:
+            return self._theta_po
+        if terms is None:
+            terms = self.law.evaluate(m.q, self._theta0)
+        theta = self.law.motor_positions(m.q, terms.tau_des)     # Remark 3
+        self._stance_cmd = theta
+        return theta

@@ -1,0 +1,262 @@
+"""Flight phase: foot placement by modal matching (001 §V-B).
+
+At each takeoff:
+
+1. ``alpha_v,TO = atan2(vx, vz)`` of the trunk velocity (ARCHITECTURE conventions);
+2. repetitive law ``beta(l+1) = beta(l) - k_alpha (alpha_v,TO - alpha_v,TO^des)`` (001 §V-B);
+3. ballistic prediction of the touchdown velocity angle ``alpha_v,TD = atan2(-vx, -vz_TD)``
+   with ``vz_TD = -sqrt(vz^2 + 2 g (z_TO - z_TD))`` (``z`` = hip height; without a takeoff
+   height the flight is taken symmetric, ``alpha_v,TD = -alpha_v,TO``);
+4. target mode angle ``y = alpha_v,TD + beta`` and the touchdown configuration ``q_TD`` from
+   :func:`modal_jump.core.matching.match_mode` (001 eq. 18) for ``w_des = (sin y, cos y)``.
+
+With a takeoff height, steps 3-4 are done twice: the touchdown hip height depends on
+``q_TD`` (``hip_position(q_TD)[1]``).
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from ..matching import MatchingError, match_mode
+from ..modal import mode_from_angle
+
+__all__ = ['FootPlacementConfig', 'TouchdownPlan', 'ModeInfo', 'FootPlacementPlanner',
+           'takeoff_angle', 'touchdown_angle']
+
+
+def takeoff_angle(velocity) -> float:
+    """Velocity angle at takeoff ``alpha_v,TO = atan2(vx, vz)`` [rad] (001 §V-B)."""
+    vx, vz = float(velocity[0]), float(velocity[1])
+    return math.atan2(vx, vz)
+
+
+def touchdown_angle(velocity, dz: float = 0.0, g: float = 9.81) -> float:
+    """Predicted ``alpha_v,TD`` [rad] after a ballistic flight (001 §V-B).
+
+    Parameters
+    ----------
+    velocity : (2,)
+        Takeoff velocity (vx, vz) [m/s] of the hip.
+    dz : float
+        [m] hip height at takeoff minus hip height at touchdown.
+    g : float
+        [m/s^2] gravity.
+
+    Returns
+    -------
+    float
+        ``atan2(-vx, -vz_TD)`` with ``vz_TD = -sqrt(vz^2 + 2 g dz)``; equals ``-alpha_v,TO``
+        for ``dz = 0`` and ``vz > 0``.
+    """
+    vx, vz = float(velocity[0]), float(velocity[1])
+    s = vz * vz + 2.0 * g * dz
+    vz_td = -math.sqrt(s) if s > 0.0 else 0.0
+    return math.atan2(-vx, -vz_td)
+
+
+@dataclasses.dataclass(frozen=True)
+class FootPlacementConfig:
+    """Parameters of the foot placement (001 §V-B)."""
+    q_nominal: tuple = (0.5, -0.5)   # [rad] configuration kept in the matching nullspace
+    k_alpha: float = 0.3             # [-] gain of the repetitive beta law
+    beta0: float = 0.0               # [rad] initial angle of attack
+    beta_max: float = 0.5            # [rad] |beta| clamp
+    takeoff_angle_des: float = 0.0   # [rad] alpha_v,TO^des
+    forward_speed_des: float | None = None  # [m/s] if set, alpha_des = atan2(V, vz_TO)
+    gravity: float = 9.81            # [m/s^2]
+    gamma: float = 1.0               # matching step factor
+    tol: float = 1e-9                # [rad] matching tolerance
+    max_iter: int = 50
+
+    def __post_init__(self):
+        q = np.asarray(self.q_nominal, dtype=float)
+        if q.shape != (2,) or not np.all(np.isfinite(q)):
+            raise ValueError('foot_placement.q_nominal: must be 2 finite angles [rad]')
+        for name in ('k_alpha', 'beta0', 'beta_max', 'takeoff_angle_des', 'gravity', 'gamma', 'tol'):
+            if not math.isfinite(getattr(self, name)):
+                raise ValueError(f'foot_placement.{name}: must be finite')
+        if self.k_alpha < 0 or self.beta_max <= 0 or abs(self.beta0) > self.beta_max:
+            raise ValueError('foot_placement.k_alpha >= 0, beta_max > 0, |beta0| <= beta_max required')
+        if abs(self.takeoff_angle_des) >= 0.5 * math.pi:
+            raise ValueError('foot_placement.takeoff_angle_des: must satisfy |.| < pi/2')
+        if self.forward_speed_des is not None and not math.isfinite(self.forward_speed_des):
+            raise ValueError('foot_placement.forward_speed_des: must be finite or null')
+
+
+@dataclasses.dataclass(frozen=True)
+class TouchdownPlan:
+    """Touchdown target of one flight (= ``modal_jump_msgs/TouchdownTarget``).
+
+    ``q_td`` [rad] touchdown configuration (commanded to the motors during flight),
+    ``alpha_td`` [rad] predicted touchdown velocity angle, ``alpha_to`` [rad] measured takeoff
+    velocity angle, ``beta`` [rad] angle of attack used, ``y`` [rad] target mode angle
+    ``alpha_td + beta``, ``iterations``, ``residual`` [rad] ``|y - y(q_td)|``, ``converged``.
+    """
+    hop_index: int
+    q_td: np.ndarray
+    alpha_td: float
+    alpha_to: float
+    beta: float
+    y: float
+    iterations: int
+    residual: float
+    converged: bool
+    t: float = 0.0
+
+
+@dataclasses.dataclass(frozen=True)
+class ModeInfo:
+    """Current stance mode (= ``modal_jump_msgs/ModeState``): ``lam`` [1/s^2], ``w`` (2,),
+    ``y`` [rad], ``y_des`` [rad], ``distance`` = ``|w - w_des|``."""
+    lam: float
+    w: np.ndarray
+    y: float
+    y_des: float
+    distance: float
+
+
+class FootPlacementPlanner:
+    """Touchdown configuration and angle of attack per hop (001 §V-B), see module notes.
+
+    Parameters
+    ----------
+    model
+        ``StanceModalModel`` of the controller's model leg.
+    config : FootPlacementConfig
+    """
+
+    def __init__(self, model, config: FootPlacementConfig | None = None):
+        self.model = model
+        self.config = config or FootPlacementConfig()
+        self.beta = float(self.config.beta0)
+        self._alpha_des = float(self.config.takeoff_angle_des)
+        self._speed_des = self.config.forward_speed_des
+        self._q_nom = np.asarray(self.config.q_nominal, dtype=float)
+        self.last_plan: TouchdownPlan | None = None
+
+    # -- set points --------------------------------------------------------------------------
+    def set_desired_takeoff_angle(self, alpha: float) -> None:
+        """alpha_v,TO^des [rad]; disables a forward-speed set point."""
+        alpha = float(alpha)
+        if not (math.isfinite(alpha) and abs(alpha) < 0.5 * math.pi):
+            raise ValueError(f'takeoff_angle_des: must be finite with |.| < pi/2 (got {alpha})')
+        self._alpha_des, self._speed_des = alpha, None
+
+    def set_desired_forward_speed(self, speed: float) -> None:
+        """Forward speed set point [m/s]: alpha_des = atan2(V, vz_TO) at each takeoff."""
+        speed = float(speed)
+        if not math.isfinite(speed):
+            raise ValueError('forward_speed_des: must be finite')
+        self._speed_des = speed
+
+    def desired_takeoff_angle(self, velocity=None) -> float:
+        if self._speed_des is not None and velocity is not None and velocity[1] > 0:
+            return math.atan2(self._speed_des, float(velocity[1]))
+        return self._alpha_des
+
+    # -- modes -------------------------------------------------------------------------------
+    def _mode_fn(self, y):
+        w_des = mode_from_angle(y)
+        model = self.model
+        return lambda q: model.mode(q, w_des)
+
+    def current_mode(self, q, y_des: float | None = None) -> ModeInfo:
+        """Mode at ``q`` nearest ``w_des = (sin y_des, cos y_des)`` (default: the latest plan's
+        target angle, else vertical).  One 2x2 eigenproblem and its derivative."""
+        if y_des is None:
+            y_des = self.last_plan.y if self.last_plan is not None else 0.0
+        w_des = mode_from_angle(y_des)
+        mj = self.model.mode(np.asarray(q, dtype=float), w_des)
+        w = np.asarray(mj.w, dtype=float)
+        return ModeInfo(lam=float(mj.lam), w=w, y=float(np.asarray(mj.y).reshape(-1)[0]),
+                        y_des=float(y_des), distance=float(np.linalg.norm(w - w_des)))
+
+    def match(self, y: float, q0=None):
+        """Touchdown configuration for the target mode angle ``y`` (001 eq. 18)."""
+        if q0 is None:
+            q0 = self._q_nom
+        c = self.config
+        return match_mode(self._mode_fn(y), q0, y, self._q_nom, gamma=c.gamma, tol=c.tol,
+                          max_iter=c.max_iter)
+
+    # -- the takeoff event -------------------------------------------------------------------
+    def on_takeoff(self, t: float, trunk_velocity, hop_index: int,
+                   takeoff_height: float | None = None, update_beta: bool = True) -> TouchdownPlan:
+        """Plan the next touchdown (module notes, steps 1-4).
+
+        Parameters
+        ----------
+        t : float
+            [s] stamp of the takeoff.
+        trunk_velocity : (2,)
+            Hip velocity (vx, vz) [m/s] at takeoff.
+        hop_index : int
+            Index of the hop the plan is for.
+        takeoff_height : float, optional
+            [m] hip height above the ground at takeoff (refines the ballistic prediction).
+        update_beta : bool
+            Apply the repetitive law (False for the very first flight after a drop).
+
+        Returns
+        -------
+        TouchdownPlan
+            Never NaN: if the velocity is non-finite or matching fails, the previous plan's
+            ``q_td`` (or ``q_nominal``) is returned with ``converged=False``.
+
+        Raises
+        ------
+        ValueError
+            Mis-sized velocity.
+        """
+        v = np.asarray(trunk_velocity, dtype=float).reshape(-1)
+        if v.shape != (2,):
+            raise ValueError(f'trunk_velocity: must have 2 entries (got {v.shape[0]})')
+        prev_q = self._q_nom if self.last_plan is None else self.last_plan.q_td
+        c = self.config
+        if not (np.all(np.isfinite(v)) and (takeoff_height is None or math.isfinite(takeoff_height))):
+            return self._fallback(t, hop_index, prev_q, 0.0, 0.0)
+        alpha_to = takeoff_angle(v)
+        if update_beta:
+            alpha_des = self.desired_takeoff_angle(v)
+            self.beta = float(np.clip(self.beta - c.k_alpha * (alpha_to - alpha_des),
+                                      -c.beta_max, c.beta_max))
+        dz = 0.0
+        res = None
+        try:
+            for _ in range(1 if takeoff_height is None else 2):
+                alpha_td = touchdown_angle(v, dz, c.gravity)
+                y = alpha_td + self.beta
+                res = self.match(y, prev_q if res is None else res.q)
+                if takeoff_height is not None:
+                    dz = takeoff_height - float(self.model.hip_position(res.q)[1])
+        except (MatchingError, ValueError):
+            return self._fallback(t, hop_index, prev_q, alpha_to, touchdown_angle(v, 0.0, c.gravity))
+        plan = TouchdownPlan(hop_index=int(hop_index), q_td=np.array(res.q, dtype=float),
+                             alpha_td=alpha_td, alpha_to=alpha_to, beta=self.beta, y=y,
+                             iterations=int(res.iterations), residual=float(res.residual),
+                             converged=bool(res.converged), t=float(t))
+        self.last_plan = plan
+        return plan
+
+    def initial_plan(self, t: float = 0.0, alpha_td: float = 0.0) -> TouchdownPlan:
+        """Plan for a drop (no takeoff yet): touchdown velocity angle ``alpha_td`` (vertical)."""
+        y = alpha_td + self.beta
+        res = self.match(y)
+        plan = TouchdownPlan(hop_index=0, q_td=np.array(res.q, dtype=float), alpha_td=alpha_td,
+                             alpha_to=0.0, beta=self.beta, y=y, iterations=int(res.iterations),
+                             residual=float(res.residual), converged=bool(res.converged),
+                             t=float(t))
+        self.last_plan = plan
+        return plan
+
+    def _fallback(self, t, hop_index, q, alpha_to, alpha_td):
+        # residual = inf marks "no solution"; q_td stays the previous (finite) target
+        alpha_td = float(alpha_td) if math.isfinite(alpha_td) else 0.0
+        return TouchdownPlan(hop_index=int(hop_index), q_td=np.array(q, dtype=float),
+                             alpha_td=alpha_td,
+                             alpha_to=float(alpha_to) if math.isfinite(alpha_to) else 0.0,
+                             beta=self.beta, y=alpha_td + self.beta,
+                             iterations=0, residual=math.inf, converged=False, t=float(t))

@@ -1,0 +1,169 @@
+"""Stance and push-off control laws (001 §V-C, eq. (19)-(22), Remark 3; §V-D, eq. (23)).
+
+Notation (two-segment leg, explicit contact constraint ``q_b = hip_position(q_j)``):
+
+* ``a = dy/dq`` (1x2) from the selected mode, ``Z = nullspace_row(a)`` (unit, ``a Z^T = 0``),
+  ``J_aug = [a; Z]`` (001 eq. 18).
+* Because ``Z`` is a unit row orthogonal to ``a``, ``J_aug^{-T} tau = [a tau / |a|^2; Z tau]``,
+  so the modal elastic force is ``tau_n = Z tau_j(theta0, q)`` (eq. 20) and eq. (22) reads
+  ``tau_des = a^T (-k_y (y - y_des)) + Z^T Z tau_j(theta0, q)``: the springs' component along
+  ``Z`` is kept, the component along ``a`` is replaced by the artificial potential
+  ``k_y/2 (y(q) - y_des)^2`` (eq. 21) — "only the mode-angle coordinate is altered".
+* ``Z`` is oriented so that ``Z (J_hip^{-1} w) > 0``: a positive ``tau_n`` pushes the hip up
+  along the mode (compressed leg).  Eq. (22) does not depend on this sign (``Z^T Z``); the
+  push-off threshold does.
+* Remark 3: ``theta_des = tau^{-1}(tau_des) + q`` — the spring law solved for the motor
+  position (closed form for linear springs, Newton for nonlinear ones).
+* Eq. (23): ``theta_des = theta(PO) + theta_hat d / |d|`` with ``d = (dq_b/dq_j)^{-1} w``; for
+  the explicit constraint ``q_b = hip_position(q)`` this is ``d = J_hip^{-1} w``, the joint
+  direction that moves the hip along ``w``.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from ..matching import nullspace_row
+from ..modal import mode_from_angle
+
+__all__ = ['StanceLawConfig', 'LegSpring', 'StanceLaw', 'StanceTerms']
+
+
+@dataclasses.dataclass(frozen=True)
+class StanceLawConfig:
+    """Gains of the stance and push-off laws."""
+    k_y: float = 0.5         # [N m/rad] stiffness of the mode-angle potential (eq. 21)
+    y_des: float = 0.0       # [rad] equilibrium of the mode angle (eq. 21)
+    theta_hat: float = 0.3   # [rad] push-off switching amplitude (eq. 23)
+
+    def __post_init__(self):
+        for name in ('k_y', 'y_des', 'theta_hat'):
+            if not math.isfinite(getattr(self, name)):
+                raise ValueError(f'stance.{name}: must be finite')
+        if self.k_y < 0:
+            raise ValueError(f'stance.k_y: must be >= 0 (got {self.k_y})')
+        if not self.theta_hat >= 0:
+            raise ValueError(f'stance.theta_hat: must be >= 0 (got {self.theta_hat})')
+        if abs(self.y_des) >= 0.5 * math.pi:
+            raise ValueError(f'stance.y_des: must satisfy |y_des| < pi/2 (got {self.y_des})')
+
+
+class LegSpring:
+    """Spring law of a leg model as the controller sees it (001 eq. 2, Remark 3).
+
+    ``spring_torque(theta, q) = -dU_e/dq`` from ``leg.elastic_force(q, theta)``; the inverse
+    ``theta_for_torque(tau, q)`` solves ``spring_torque(theta, q) = tau`` by Newton with the
+    Hessian ``leg.stiffness(q, theta)`` (``d tau / d theta = K`` because ``U_e`` depends on
+    ``q - theta``), which is exact in one step for linear springs.
+    """
+
+    def __init__(self, leg, tol: float = 1e-12, max_iter: int = 20):
+        self.leg = leg
+        self._linear = hasattr(leg, 'stiffness_matrix')
+        self._tol = tol
+        self._max_iter = max_iter
+
+    def spring_torque(self, theta, q) -> np.ndarray:
+        """Spring torque on the links [N m], ``tau = -dU_e/dq`` (001 eq. 2)."""
+        return -np.asarray(self.leg.elastic_force(q, theta), dtype=float)
+
+    def theta_for_torque(self, tau, q) -> np.ndarray:
+        """Motor positions [rad] that produce the spring torque ``tau`` at ``q`` (Remark 3)."""
+        q = np.asarray(q, dtype=float)
+        tau = np.asarray(tau, dtype=float)
+        if self._linear:
+            K = self.leg.stiffness_matrix
+            return q + np.linalg.solve(K, tau)
+        theta = q.copy()
+        for _ in range(self._max_iter):
+            r = self.spring_torque(theta, q) - tau
+            if float(np.max(np.abs(r))) < self._tol * max(1.0, float(np.max(np.abs(tau)))):
+                return theta
+            theta = theta - np.linalg.solve(np.asarray(self.leg.stiffness(q, theta)), r)
+        raise ValueError('theta_for_torque: spring law inversion did not converge')
+
+
+@dataclasses.dataclass(frozen=True)
+class StanceTerms:
+    """Quantities of one evaluation of the stance law at ``q`` (for diagnostics and tests)."""
+    y: float            # [rad] mode angle y(q)
+    a: np.ndarray       # (2,) dy/dq [rad/rad]
+    Z: np.ndarray       # (2,) oriented unit nullspace row
+    w: np.ndarray       # (2,) mode (hip coordinates)
+    lam: float          # [1/s^2]
+    tau_n: float        # [N m] eq. (20)
+    tau_des: np.ndarray  # (2,) [N m] eq. (22)
+
+
+class StanceLaw:
+    """001 eq. (20)-(23) for one leg.
+
+    Parameters
+    ----------
+    model
+        ``StanceModalModel`` of the controller's model leg (``mode``, ``hip_jacobian``).
+    spring
+        Object with ``spring_torque(theta, q)`` and ``theta_for_torque(tau, q)``
+        (:class:`LegSpring` by default, from ``model.leg``).
+    config : StanceLawConfig
+    """
+
+    def __init__(self, model, config: StanceLawConfig | None = None, spring=None):
+        self.model = model
+        self.config = config or StanceLawConfig()
+        self.spring = spring if spring is not None else LegSpring(model.leg)
+        self._w_sel = mode_from_angle(self.config.y_des)
+
+    def oriented_nullspace(self, q, mj=None):
+        """``(mode, Z)``: ``Z = nullspace_row(dy/dq)`` oriented so ``Z J_hip^{-1} w > 0``."""
+        if mj is None:
+            mj = self.model.mode(q, self._w_sel)
+        a = np.asarray(mj.dy_dq, dtype=float).reshape(-1)
+        Z = nullspace_row(a)
+        d = np.linalg.solve(self.model.hip_jacobian(q), mj.w)
+        if float(Z @ d) < 0.0:
+            Z = -Z
+        return mj, Z
+
+    def evaluate(self, q, theta0, y_des: float | None = None) -> StanceTerms:
+        """Eq. (20) and (22) at ``q`` with the touchdown motor positions ``theta0``.
+
+        ``tau_des = a^T (-k_y (y - y_des)) + Z^T Z tau_j(theta0, q)`` [N m].
+        """
+        q = np.asarray(q, dtype=float)
+        y_des = self.config.y_des if y_des is None else float(y_des)
+        mj, Z = self.oriented_nullspace(q)
+        a = np.asarray(mj.dy_dq, dtype=float).reshape(-1)
+        y = float(np.asarray(mj.y).reshape(-1)[0])
+        tau0 = self.spring.spring_torque(theta0, q)
+        tau_n = float(Z @ tau0)                                 # eq. (20)
+        tau_des = a * (-self.config.k_y * (y - y_des)) + Z * tau_n   # eq. (22)
+        return StanceTerms(y=y, a=a, Z=Z, w=np.asarray(mj.w, dtype=float), lam=float(mj.lam),
+                           tau_n=tau_n, tau_des=tau_des)
+
+    def torque(self, q, theta0, y_des: float | None = None) -> np.ndarray:
+        """Desired joint torque [N m] of 001 eq. (22)."""
+        return self.evaluate(q, theta0, y_des).tau_des
+
+    def modal_force(self, q, theta0) -> float:
+        """``tau_n = Z tau_j(theta0, q)`` [N m] of 001 eq. (20) (oriented ``Z``)."""
+        return self.evaluate(q, theta0).tau_n
+
+    def motor_positions(self, q, tau_des) -> np.ndarray:
+        """``theta_des = tau^{-1}(tau_des) + q`` [rad] (001 Remark 3)."""
+        return np.asarray(self.spring.theta_for_torque(tau_des, q), dtype=float)
+
+    def push_off_direction(self, q) -> np.ndarray:
+        """Unit joint direction ``J_hip^{-1} w / |J_hip^{-1} w|`` of 001 eq. (23)."""
+        mj = self.model.mode(q, self._w_sel)
+        d = np.linalg.solve(self.model.hip_jacobian(q), np.asarray(mj.w, dtype=float))
+        n = float(np.linalg.norm(d))
+        if not (math.isfinite(n) and n > 0.0):
+            raise ValueError('push_off_direction: degenerate mode direction')
+        return d / n
+
+    def push_off_command(self, theta_po, q) -> np.ndarray:
+        """``theta_des = theta(PO) + theta_hat J^{-1} w / |J^{-1} w|`` [rad] (001 eq. 23)."""
+        return np.asarray(theta_po, dtype=float) + self.config.theta_hat * self.push_off_direction(q)

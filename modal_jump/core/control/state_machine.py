@@ -1,0 +1,134 @@
+"""Jumping state machine flight -> stance -> push-off -> flight (001 §V-A, Fig. 3).
+
+A plain object fed time-stamped measurements; it never reads a clock.
+
+* touchdown (flight -> stance): the foot height reaches ``touchdown_height`` (the paper's
+  r_n^c = 0, with a margin for estimation error), or, if ``touchdown_force`` is finite, the
+  estimated normal force exceeds it;
+* push-off (stance -> push-off): the modal elastic force tau_n of 001 eq. (20) reaches
+  ``eps_tau_n``;
+* takeoff (stance / push-off -> flight): the estimated normal force falls to
+  ``takeoff_force`` (the paper's f_n^c = 0, with a margin), or the foot is higher than
+  ``takeoff_height``.
+
+Hysteresis: touchdown and takeoff thresholds differ (``touchdown_height < takeoff_height``,
+``takeoff_force < touchdown_force``); each condition has to hold for ``debounce`` consecutive
+samples; and a phase lasts at least ``min_flight_time`` / ``min_stance_time`` before the next
+contact transition.  A takeoff straight from stance (push-off threshold never reached) is
+allowed so that a weak hop does not dead-lock the machine.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+from .phases import (EVENT_PUSH_OFF, EVENT_TAKEOFF, EVENT_TOUCHDOWN, Phase, PhaseEvent)
+
+__all__ = ['StateMachineConfig', 'PhaseStateMachine']
+
+
+@dataclasses.dataclass(frozen=True)
+class StateMachineConfig:
+    """Thresholds of the state machine (units in brackets)."""
+    touchdown_height: float = 0.002   # [m] foot height that counts as contact
+    takeoff_height: float = 0.01      # [m] foot clearly off the ground
+    touchdown_force: float = math.inf  # [N] optional force-based touchdown (inf: off)
+    takeoff_force: float = 0.5        # [N] normal force that counts as zero
+    eps_tau_n: float = 0.1            # [N m] push-off threshold on tau_n (eq. 20)
+    min_stance_time: float = 0.02     # [s]
+    min_flight_time: float = 0.02     # [s]
+    debounce: int = 1                 # consecutive samples a condition must hold
+
+    def __post_init__(self):
+        for name in ('touchdown_height', 'takeoff_height', 'takeoff_force', 'eps_tau_n',
+                     'min_stance_time', 'min_flight_time'):
+            v = getattr(self, name)
+            if not math.isfinite(v):
+                raise ValueError(f'state_machine.{name}: must be finite (got {v})')
+        if not (self.touchdown_force > self.takeoff_force):
+            raise ValueError('state_machine.touchdown_force: must be > takeoff_force (hysteresis)')
+        if not self.takeoff_height > self.touchdown_height:
+            raise ValueError('state_machine.takeoff_height: must be > touchdown_height (hysteresis)')
+        if self.min_stance_time < 0 or self.min_flight_time < 0:
+            raise ValueError('state_machine.min_stance_time/min_flight_time: must be >= 0')
+        if int(self.debounce) != self.debounce or self.debounce < 1:
+            raise ValueError(f'state_machine.debounce: must be an integer >= 1 (got {self.debounce})')
+
+
+class PhaseStateMachine:
+    """001 Fig. 3 as a pure function of the measurement stream (see module notes)."""
+
+    def __init__(self, config: StateMachineConfig | None = None, phase: Phase = Phase.FLIGHT,
+                 hop_index: int = 0):
+        self.config = config or StateMachineConfig()
+        self.reset(phase, hop_index)
+
+    def reset(self, phase: Phase = Phase.FLIGHT, hop_index: int = 0, t: float | None = None):
+        self.phase = Phase(phase)
+        self.hop_index = int(hop_index)
+        self._t_enter = t            # None: the first update starts the phase clock
+        self._t_last = None
+        self._count = 0
+
+    @property
+    def time_in_phase_start(self):
+        return self._t_enter
+
+    def update(self, t: float, foot_height: float, normal_force: float,
+               modal_force: float = 0.0) -> tuple:
+        """Advance with one measurement; returns the transitions (0 or 1 :class:`PhaseEvent`).
+
+        Parameters
+        ----------
+        t : float
+            [s] stamp; must be finite and not earlier than the previous one.
+        foot_height : float
+            [m] estimated foot height above the ground.
+        normal_force : float
+            [N] estimated ground normal force.
+        modal_force : float
+            [N m] tau_n (001 eq. 20); only used in stance.
+
+        Raises
+        ------
+        ValueError
+            Non-finite input or a stamp going backwards (the caller issues the safe command).
+        """
+        t = float(t)
+        if not (math.isfinite(t) and math.isfinite(foot_height) and math.isfinite(normal_force)
+                and math.isfinite(modal_force)):
+            raise ValueError('state machine: non-finite measurement')
+        if self._t_last is not None and t < self._t_last:
+            raise ValueError(f'state machine: stamp went backwards ({t} < {self._t_last})')
+        self._t_last = t
+        if self._t_enter is None:
+            self._t_enter = t
+        c = self.config
+        dwell = t - self._t_enter
+        if self.phase == Phase.FLIGHT:
+            cond = dwell >= c.min_flight_time and (
+                foot_height <= c.touchdown_height or normal_force >= c.touchdown_force)
+            new, name = Phase.STANCE, EVENT_TOUCHDOWN
+        else:
+            takeoff = dwell >= c.min_stance_time and (
+                normal_force <= c.takeoff_force or foot_height >= c.takeoff_height)
+            if takeoff:
+                cond, new, name = True, Phase.FLIGHT, EVENT_TAKEOFF
+            elif self.phase == Phase.STANCE:
+                cond, new, name = modal_force >= c.eps_tau_n, Phase.PUSH_OFF, EVENT_PUSH_OFF
+            else:
+                cond = False
+        if not cond:
+            self._count = 0
+            return ()
+        self._count += 1
+        if self._count < c.debounce:
+            return ()
+        self._count = 0
+        prev = self.phase
+        if new == Phase.FLIGHT:
+            self.hop_index += 1
+        self.phase = new
+        self._t_enter = t
+        return (PhaseEvent(t=t, hop_index=self.hop_index, previous=prev, phase=new, event=name,
+                           modal_force=float(modal_force), normal_force=float(normal_force)),)

@@ -1,0 +1,498 @@
+"""Analytic stance models of the two legs of 000 §IV.
+
+Both legs are planar chains whose segments have *absolute* angles that are linear in the
+generalized coordinates ``q = (q1, q2)`` (thigh and pulley angle, from the downward vertical):
+
+* two-segment leg (000 §IV-A): thigh angle ``phi_a = q1``, shank angle ``phi_b = q2``;
+* pantograph leg (000 §IV-B): thigh and foot angle ``phi_a = q1`` (the foot stays parallel to the
+  thigh, ``q4 = -q3``), shank angle ``phi_b = psi = q1 + beta (q2 - q1)``.
+
+So ``phi = A q`` with a constant 2x2 matrix ``A``, and in stance (foot tip pinned at the origin,
+trunk a point mass ``m_t`` at the hip translating without rotation) every body point is
+``p = -(c_a e(phi_a) + c_b e(phi_b))`` with ``e(a) = (sin a, -cos a)``.  The kinetic energy is
+therefore that of a two-link chain in ``phi``::
+
+    T = 1/2 phi_dot^T [[Ma, Mab cos d], [Mab cos d, Mb]] phi_dot,     d = phi_b - phi_a,
+
+and ``M(q) = A^T M_phi(d) A``.  The constants ``Ma, Mb, Mab`` (and the gravity constants
+``Ga, Gb`` of ``U_g = g (Ga cos phi_a + Gb cos phi_b)``) are sums over the bodies of
+``m c_a^2``, ``m c_b^2``, ``m c_a c_b`` (plus segment inertias), ``m c_a``, ``m c_b``.
+The eigenvector conditions of the paper are conditions on these constants: constant
+eigenvectors need ``Ma = Mb`` (000 eq. 9 with ``m_l = 0``, eq. 20) and the modal gravity
+invariance needs ``Ga = Gb`` (000 eq. 24).  See ``docs/notes/models.md``.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ['TwoSegmentLeg', 'PantographLeg', 'segment_direction', 'segment_normal']
+
+
+def segment_direction(a):
+    """Unit vector ``e(a) = (sin a, -cos a)`` of a segment at angle ``a`` from the downward vertical."""
+    return np.array([np.sin(a), -np.cos(a)])
+
+
+def segment_normal(a):
+    """``de/da = (cos a, sin a)``; note ``d^2 e / da^2 = -e``."""
+    return np.array([np.cos(a), np.sin(a)])
+
+
+def _check_param(name: str, value, *, low: float | None = 0.0, strict: bool = True) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+        raise ValueError(f'{name}: must be a number (got {value!r})')
+    value = float(value)
+    if not math.isfinite(value):
+        raise ValueError(f'{name}: must be finite (got {value})')
+    if low is not None:
+        if strict and value <= low:
+            raise ValueError(f'{name}: must be > {low} (got {value})')
+        if not strict and value < low:
+            raise ValueError(f'{name}: must be >= {low} (got {value})')
+    return value
+
+
+def _vec(name: str, value, n: int = 2) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != (n,):
+        raise ValueError(f'{name}: expected shape ({n},), got {arr.shape}')
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f'{name}: must be finite (got {arr})')
+    return arr
+
+
+class _TwoAngleLeg:
+    """Shared stance mechanics of legs with absolute segment angles ``phi = A q`` (module doc).
+
+    Subclasses set, in ``__post_init__`` via :meth:`_set_constants`: ``_A`` (2x2), hip
+    coefficients ``_hip_c = (c_a, c_b)``, inertia constants ``_Ma, _Mb, _Mab``, gravity constants
+    ``_Ga, _Gb``; and implement ``elastic_potential``, ``elastic_force``, ``stiffness``.
+    """
+
+    n = 2  # degrees of freedom in stance
+
+    # ------------------------------------------------------------------ set-up
+    def _set_constants(self, A, hip_c, bodies, rot_inertia):
+        """``bodies``: list of ``(mass, c_a, c_b)``; ``rot_inertia``: ``(I_a, I_b)`` about the COMs."""
+        A = np.asarray(A, dtype=float)
+        Ma = sum(m * ca * ca for m, ca, _ in bodies) + rot_inertia[0]
+        Mb = sum(m * cb * cb for m, _, cb in bodies) + rot_inertia[1]
+        Mab = sum(m * ca * cb for m, ca, cb in bodies)
+        Ga = sum(m * ca for m, ca, _ in bodies)
+        Gb = sum(m * cb for m, _, cb in bodies)
+        d = A[1] - A[0]  # knee-angle row: d = phi_b - phi_a = d . q
+        consts = dict(_A=A, _d=d, _hip_c=np.asarray(hip_c, float), _Ma=Ma, _Mb=Mb, _Mab=Mab,
+                      _Ga=Ga, _Gb=Gb, _bodies=tuple(bodies))
+        for k, v in consts.items():
+            object.__setattr__(self, k, v)
+
+    @property
+    def inertia_constants(self) -> tuple[float, float, float]:
+        """``(Ma, Mb, Mab)`` [kg m^2] of ``M_phi`` (module doc).  ``Ma = Theta_1``, ``Mab = Theta_2``
+        in the eigenvalues of 000 §IV-B."""
+        return self._Ma, self._Mb, self._Mab
+
+    @property
+    def gravity_constants(self) -> tuple[float, float]:
+        """``(Ga, Gb)`` [kg m] of ``U_g = g (Ga cos phi_a + Gb cos phi_b)``."""
+        return self._Ga, self._Gb
+
+    @property
+    def angle_map(self) -> np.ndarray:
+        """Constant matrix ``A`` with absolute segment angles ``(phi_a, phi_b) = A q``."""
+        return self._A.copy()
+
+    def with_params(self, **changes):
+        """A copy with some parameters changed (validated again)."""
+        names = {f.name for f in dataclasses.fields(self) if f.init}
+        for k in changes:
+            if k not in names:
+                raise ValueError(f'{k}: unknown parameter of {type(self).__name__} '
+                                 f'(allowed: {", ".join(sorted(names))})')
+        return dataclasses.replace(self, **changes)
+
+    # ------------------------------------------------------------------ helpers
+    def _phi(self, q):
+        return self._A @ q
+
+    def _theta(self, theta):
+        return np.zeros(2) if theta is None else _vec('theta', theta)
+
+    # ------------------------------------------------------------------ inertia
+    def mass_matrix(self, q) -> np.ndarray:
+        """Joint-space inertia ``M(q) = A^T M_phi A`` [kg m^2] (000 eq. 9 for the two-segment leg).
+
+        Derived from the kinetic energy of trunk point mass, segment COMs at ``l_i/2`` and segment
+        rotational inertias.
+        """
+        q = _vec('q', q)
+        c = self._Mab * math.cos(self._d @ q)
+        Mphi = np.array([[self._Ma, c], [c, self._Mb]])
+        A = self._A
+        return A.T @ Mphi @ A
+
+    def mass_matrix_derivative(self, q) -> np.ndarray:
+        """``dM/dq`` as shape ``(n, n, n)``, ``[i] = dM/dq_i`` [kg m^2/rad]."""
+        q = _vec('q', q)
+        s = -self._Mab * math.sin(self._d @ q)
+        A = self._A
+        base = A.T @ np.array([[0.0, s], [s, 0.0]]) @ A
+        return self._d[:, None, None] * base[None, :, :]
+
+    def coriolis_force(self, q, dq) -> np.ndarray:
+        """Coriolis/centrifugal vector ``C(q, dq) dq`` [N m] (Christoffel symbols of ``M``).
+
+        In segment angles ``c_phi = Mab sin d (-phi_b_dot^2, phi_a_dot^2)``; ``phi = A q`` is linear, so
+        ``c = A^T c_phi``.
+        """
+        q = _vec('q', q)
+        dphi = self._A @ _vec('dq', dq)
+        s = self._Mab * math.sin(self._d @ q)
+        return self._A.T @ np.array([-s * dphi[1] ** 2, s * dphi[0] ** 2])
+
+    def kinetic_energy(self, q, dq) -> float:
+        """``T = 1/2 dq^T M(q) dq`` [J]."""
+        dq = _vec('dq', dq)
+        return 0.5 * float(dq @ self.mass_matrix(q) @ dq)
+
+    # ------------------------------------------------------------------ gravity
+    def gravity_potential(self, q) -> float:
+        """``U_g(q)`` [J], zero height at the foot: ``g (Ga cos phi_a + Gb cos phi_b)``."""
+        phi = self._phi(_vec('q', q))
+        return self.g * (self._Ga * math.cos(phi[0]) + self._Gb * math.cos(phi[1]))
+
+    def gravity_force(self, q) -> np.ndarray:
+        """``dU_g/dq`` [N m] (the gravity part of the bias in 000 eq. 1 / eq. 17)."""
+        phi = self._phi(_vec('q', q))
+        return -self.g * (self._A.T @ np.array([self._Ga * math.sin(phi[0]),
+                                                self._Gb * math.sin(phi[1])]))
+
+    def gravity_stiffness(self, q) -> np.ndarray:
+        """Hessian of ``U_g`` [N m/rad] (not part of ``K``; for linearizations that include gravity)."""
+        phi = self._phi(_vec('q', q))
+        A = self._A
+        return -self.g * (A.T @ np.diag([self._Ga * math.cos(phi[0]),
+                                         self._Gb * math.cos(phi[1])]) @ A)
+
+    def potential_energy(self, q, theta=None) -> float:
+        """``U_g(q) + U_e(q, theta)`` [J]."""
+        return self.gravity_potential(q) + self.elastic_potential(q, theta)
+
+    def total_energy(self, q, dq, theta=None) -> float:
+        """``T + U_g + U_e`` [J] (conserved by :meth:`forward_dynamics` for constant ``theta``)."""
+        return self.kinetic_energy(q, dq) + self.potential_energy(q, theta)
+
+    # ------------------------------------------------------------------ kinematics
+    def hip_position(self, q) -> np.ndarray:
+        """Hip (trunk point mass) relative to the pinned foot [m]: ``-(c_a e(phi_a) + c_b e(phi_b))``."""
+        phi = self._phi(_vec('q', q))
+        ca, cb = self._hip_c
+        return -(ca * segment_direction(phi[0]) + cb * segment_direction(phi[1]))
+
+    def hip_jacobian(self, q) -> np.ndarray:
+        """``d hip / dq``, shape ``(2, n)`` [m/rad]."""
+        phi = self._phi(_vec('q', q))
+        ca, cb = self._hip_c
+        Jphi = -np.column_stack([ca * segment_normal(phi[0]), cb * segment_normal(phi[1])])
+        return Jphi @ self._A
+
+    def hip_jacobian_derivative(self, q) -> np.ndarray:
+        """``d J_hip / dq``, shape ``(n, 2, n)``, ``[i] = dJ/dq_i`` [m/rad^2]."""
+        phi = self._phi(_vec('q', q))
+        ca, cb = self._hip_c
+        A = self._A
+        ea = ca * segment_direction(phi[0])
+        eb = cb * segment_direction(phi[1])
+        # d/dq_i of -c n(phi) A_col = c e(phi) A[., i]  (since dn/dphi = -e)
+        out = np.empty((2, 2, 2))
+        for i in range(2):
+            out[i] = np.column_stack([ea * A[0, i], eb * A[1, i]]) @ A
+        return out
+
+    def hip_velocity(self, q, dq) -> np.ndarray:
+        """Hip velocity [m/s] ``J_hip(q) dq``."""
+        return self.hip_jacobian(q) @ _vec('dq', dq)
+
+    def task_coordinates(self, q) -> np.ndarray:
+        """``x = (x1, x2)``: polar angle of the leg axis hip -> foot from the downward vertical [rad]
+        and leg length [m] (000 eq. 11; pantograph formula of 000 §IV-B, corrected in the notes).
+
+        Computed from the hip position, so it is valid for any segment lengths; with ``l2 = l1 + l3``
+        (pantograph) it equals ``((1 - beta/2) q1 + beta q2 / 2, (l1 + l3) sqrt(2 (1 + cos beta (q2 - q1))))``
+        as long as the knee is not over-stretched (``|phi_b - phi_a| < pi``).
+        """
+        h = self.hip_position(q)
+        return np.array([math.atan2(-h[0], h[1]), math.hypot(h[0], h[1])])
+
+    def task_jacobian(self, q) -> np.ndarray:
+        """``dx/dq``, shape ``(2, n)``.
+
+        Raises
+        ------
+        ValueError
+            At zero leg length (polar angle undefined).
+        """
+        x = self.task_coordinates(q)
+        if x[1] <= 1e-12:
+            raise ValueError('q: leg length is zero, polar angle undefined')
+        # hip = -r e(x1)  =>  d hip = -r n(x1) dx1 - e(x1) dr
+        P = np.vstack([-segment_normal(x[0]) / x[1], -segment_direction(x[0])])
+        return P @ self.hip_jacobian(q)
+
+    def joint_positions(self, q) -> np.ndarray:
+        """Hip, knee, (ankle,) foot positions relative to the foot [m], rows ``(k, 2)`` (for plotting)."""
+        raise NotImplementedError
+
+    def com_positions(self, q) -> np.ndarray:
+        """Centres of mass of trunk and segments relative to the foot [m], rows ``(k, 2)``."""
+        phi = self._phi(_vec('q', q))
+        ea, eb = segment_direction(phi[0]), segment_direction(phi[1])
+        return np.array([-(ca * ea + cb * eb) for _, ca, cb in self._bodies])
+
+    # ------------------------------------------------------------------ dynamics
+    def forward_dynamics(self, q, dq, theta=None, tau_ext=None) -> np.ndarray:
+        """Joint acceleration [rad/s^2] of ``M q_ddot + C q_dot + dU_g/dq + dU_e/dq = tau_ext`` (000 eq. 1).
+
+        Raises
+        ------
+        ValueError
+            Non-finite / mis-sized input or a singular inertia matrix (e.g. massless legs at a fully
+            stretched knee).
+        """
+        q = _vec('q', q)
+        dq = _vec('dq', dq)
+        rhs = -(self.coriolis_force(q, dq) + self.gravity_force(q) + self.elastic_force(q, theta))
+        if tau_ext is not None:
+            rhs = rhs + _vec('tau_ext', tau_ext)
+        M = self.mass_matrix(q)
+        det = M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0]
+        if not abs(det) > 1e-14 * max(1.0, M[0, 0] * M[1, 1]):
+            raise ValueError(f'q: singular inertia matrix at q = {q} (stretched knee with massless legs?)')
+        # 2x2 inverse by hand: faster than np.linalg.solve at this size
+        return np.array([M[1, 1] * rhs[0] - M[0, 1] * rhs[1],
+                         M[0, 0] * rhs[1] - M[1, 0] * rhs[0]]) / det
+
+
+@dataclass(frozen=True)
+class TwoSegmentLeg(_TwoAngleLeg):
+    """Two-segment leg with pulley, stance phase (000 §IV-A, eq. 9–11).
+
+    Parameters
+    ----------
+    m_t : float
+        Trunk mass at the hip [kg], > 0.
+    m_l : float
+        Mass of each segment, concentrated at the segment centre [kg], >= 0 (the matched design
+        has ``m_l = 0``).
+    l : float
+        Length of each segment [m], > 0.
+    k1, k2 : float
+        Linear spring stiffness of hip and pulley [N m/rad], > 0 (000 eq. 10).
+    g : float
+        Gravity [m/s^2], >= 0.
+
+    Notes
+    -----
+    Coordinates: thigh angle ``q1``, shank absolute angle ``q2`` (pulley), knee ``q3 = q2 - q1``.
+    ``hip = -l (e(q1) + e(q2))``.  Springs ``U_e = k1 (q1 - theta1)^2 / 2 + k2 (q2 - theta2)^2 / 2``.
+    """
+
+    m_t: float
+    m_l: float
+    l: float
+    k1: float
+    k2: float
+    g: float = 9.81
+
+    def __post_init__(self):
+        for name in ('m_t', 'l', 'k1', 'k2'):
+            object.__setattr__(self, name, _check_param(name, getattr(self, name)))
+        for name in ('m_l', 'g'):
+            object.__setattr__(self, name, _check_param(name, getattr(self, name), strict=False))
+        l = self.l
+        # bodies (mass, c_a, c_b) with position -(c_a e(q1) + c_b e(q2)) relative to the foot
+        bodies = [(self.m_t, l, l),            # trunk at the hip
+                  (self.m_l, 0.5 * l, l),      # thigh centre
+                  (self.m_l, 0.0, 0.5 * l)]    # shank centre
+        self._set_constants(np.eye(2), (l, l), bodies, (0.0, 0.0))
+
+    @property
+    def stiffness_matrix(self) -> np.ndarray:
+        """``K = diag(k1, k2)`` [N m/rad] (000 eq. 10)."""
+        return np.diag([self.k1, self.k2])
+
+    def elastic_potential(self, q, theta=None) -> float:
+        """``U_e = k1 (q1 - theta1)^2 / 2 + k2 (q2 - theta2)^2 / 2`` [J]."""
+        dx = _vec('q', q) - self._theta(theta)
+        return 0.5 * (self.k1 * dx[0] ** 2 + self.k2 * dx[1] ** 2)
+
+    def elastic_force(self, q, theta=None) -> np.ndarray:
+        """``dU_e/dq = K (q - theta)`` [N m]; the spring torque on the links is its negative (001 eq. 2)."""
+        dx = _vec('q', q) - self._theta(theta)
+        return np.array([self.k1 * dx[0], self.k2 * dx[1]])
+
+    def stiffness(self, q, theta=None) -> np.ndarray:
+        """Hessian of ``U_e``: ``K = diag(k1, k2)`` [N m/rad] (000 eq. 10), constant."""
+        _vec('q', q)
+        self._theta(theta)
+        return np.diag([self.k1, self.k2])
+
+    def joint_positions(self, q) -> np.ndarray:
+        """Rows: hip, knee, foot [m] relative to the foot."""
+        q = _vec('q', q)
+        e1, e2 = segment_direction(q[0]), segment_direction(q[1])
+        return np.array([-self.l * (e1 + e2), -self.l * e2, np.zeros(2)])
+
+    def eigenvalues_matched(self, q) -> np.ndarray:
+        """Closed-form eigenvalues for ``m_l = 0, k1 = k2`` [1/s^2], order of ``W`` in 000 eq. (12):
+        ``k1 / (m_t l^2 (1 -+ cos(q2 - q1)))`` (000 eq. 13 with ``m_t`` in place of the printed ``m_l``)."""
+        q = _vec('q', q)
+        c = math.cos(q[1] - q[0])
+        return self.k1 / (self.m_t * self.l ** 2 * np.array([1.0 - c, 1.0 + c]))
+
+
+@dataclass(frozen=True)
+class PantographLeg(_TwoAngleLeg):
+    """Three-segment pantograph leg, stance phase (000 §IV-B).
+
+    Parameters
+    ----------
+    m_t : float
+        Trunk mass at the hip [kg], > 0.
+    m1, m2, m3 : float
+        Masses of thigh, shank, foot [kg], >= 0, COMs at ``l_i / 2``.
+    l1, l2, l3 : float
+        Lengths of thigh, shank, foot [m], > 0.
+    I1c, I2c, I3c : float
+        Segment inertias about their COMs [kg m^2], >= 0.
+    k_lin : float
+        Linear spring coefficient [N m/rad], > 0.
+    alpha : float
+        Pulley spring scale, > 0: ``U_e = U(q1 - theta1) + alpha U(q2 - theta2)``.
+    beta : float
+        Hip/knee coupling ``q3 = beta (q2 - q1)`` (pulley radius ratio), > 0.
+    k_cub : float
+        Cubic spring coefficient [N m/rad^3], >= 0: ``U(x) = k_lin x^2 / 2 + k_cub x^4 / 4``.
+    g : float
+        Gravity [m/s^2], >= 0.
+
+    Notes
+    -----
+    Shank absolute angle ``psi = q1 + beta (q2 - q1)``; foot parallel to the thigh (``q4 = -q3``);
+    ``hip = -((l1 + l3) e(q1) + l2 e(psi))``.  With ``l2 = l1 + l3`` the polar angle of the leg
+    axis is ``x1 = (1 - beta/2) q1 + beta q2 / 2`` and the leg length
+    ``x2 = (l1 + l3) sqrt(2 (1 + cos(beta (q2 - q1))))``.
+    """
+
+    m_t: float
+    m1: float
+    m2: float
+    m3: float
+    l1: float
+    l2: float
+    l3: float
+    I1c: float
+    I2c: float
+    I3c: float
+    k_lin: float
+    alpha: float
+    beta: float
+    k_cub: float = 0.0
+    g: float = 9.81
+
+    def __post_init__(self):
+        for name in ('m_t', 'l1', 'l2', 'l3', 'k_lin', 'alpha', 'beta'):
+            object.__setattr__(self, name, _check_param(name, getattr(self, name)))
+        for name in ('m1', 'm2', 'm3', 'I1c', 'I2c', 'I3c', 'k_cub', 'g'):
+            object.__setattr__(self, name, _check_param(name, getattr(self, name), strict=False))
+        l1, l2, l3, b = self.l1, self.l2, self.l3, self.beta
+        A = np.array([[1.0, 0.0], [1.0 - b, b]])
+        bodies = [(self.m_t, l1 + l3, l2),          # trunk at the hip
+                  (self.m1, l3 + 0.5 * l1, l2),     # thigh centre
+                  (self.m2, l3, 0.5 * l2),          # shank centre
+                  (self.m3, 0.5 * l3, 0.0)]         # foot centre
+        # thigh and foot rotate with phi_a = q1, the shank with phi_b = psi
+        self._set_constants(A, (l1 + l3, l2), bodies, (self.I1c + self.I3c, self.I2c))
+
+    def shank_angle(self, q) -> float:
+        """Absolute shank angle ``psi = q1 + beta (q2 - q1)`` [rad]."""
+        q = _vec('q', q)
+        return q[0] + self.beta * (q[1] - q[0])
+
+    def relative_joint_angles(self, q) -> np.ndarray:
+        """``(hip, knee, ankle) = (q1, q3, q4) = (q1, beta (q2 - q1), -beta (q2 - q1))`` [rad]."""
+        q = _vec('q', q)
+        q3 = self.beta * (q[1] - q[0])
+        return np.array([q[0], q3, -q3])
+
+    def _spring(self, x):
+        return self.k_lin * x + self.k_cub * x ** 3
+
+    def elastic_potential(self, q, theta=None) -> float:
+        """``U_e = U(q1 - theta1) + alpha U(q2 - theta2)``, ``U(x) = k_lin x^2/2 + k_cub x^4/4`` [J]."""
+        x = _vec('q', q) - self._theta(theta)
+        u = 0.5 * self.k_lin * x ** 2 + 0.25 * self.k_cub * x ** 4
+        return float(u[0] + self.alpha * u[1])
+
+    def elastic_force(self, q, theta=None) -> np.ndarray:
+        """``dU_e/dq`` [N m]; the spring torque on the links is its negative (001 eq. 2)."""
+        x = _vec('q', q) - self._theta(theta)
+        f = self._spring(x)
+        return np.array([f[0], self.alpha * f[1]])
+
+    def stiffness(self, q, theta=None) -> np.ndarray:
+        """Hessian of ``U_e``: ``diag(U''(q1 - theta1), alpha U''(q2 - theta2))`` [N m/rad]."""
+        x = _vec('q', q) - self._theta(theta)
+        k = self.k_lin + 3.0 * self.k_cub * x ** 2
+        return np.diag([k[0], self.alpha * k[1]])
+
+    def joint_positions(self, q) -> np.ndarray:
+        """Rows: hip, knee, ankle, foot tip [m] relative to the foot tip."""
+        q = _vec('q', q)
+        ea, eb = segment_direction(q[0]), segment_direction(self.shank_angle(q))
+        ankle = -self.l3 * ea
+        knee = ankle - self.l2 * eb
+        hip = knee - self.l1 * ea
+        return np.array([hip, knee, ankle, np.zeros(2)])
+
+    def body_positions(self, q) -> dict:
+        """Named points for plotting: ``hip, knee, ankle, toe`` and COMs ``trunk, thigh, shank, foot`` [m]."""
+        J = self.joint_positions(q)
+        C = self.com_positions(q)
+        return dict(hip=J[0], knee=J[1], ankle=J[2], toe=J[3],
+                    trunk=C[0], thigh=C[1], shank=C[2], foot=C[3])
+
+    @staticmethod
+    def matched_inertia_sum(m1, m2, m3, l1, l3, I2c) -> float:
+        """``I1c + I3c`` of 000 eq. (20) [kg m^2] (constant eigenvectors; requires ``l2 = l1 + l3``)."""
+        return ((3 * m1 + m2) / 4 * l1 ** 2 + (2 * m1 + m2) / 2 * l1 * l3
+                - (3 * m2 + m3) / 4 * l3 ** 2 + I2c)
+
+    @staticmethod
+    def matched_alpha(beta) -> float:
+        """``alpha = beta / (2 - beta)`` of 000 eq. (21)."""
+        return beta / (2.0 - beta)
+
+    @staticmethod
+    def gravity_invariant_m3(m1, m2, l1, l3) -> float:
+        """``m3 = (m1 l1 + m2 (l1 - l3)) / l3`` of 000 eq. (24) [kg] (modal gravity invariance)."""
+        return (m1 * l1 + m2 * (l1 - l3)) / l3
+
+    def matched_eigenvectors(self) -> np.ndarray:
+        """Columns of 000 eq. (22) (not normalized): polar ``(1, 1)``, radial ``(beta/(beta-2), 1)``."""
+        b = self.beta
+        return np.array([[1.0, b / (b - 2.0)], [1.0, 1.0]])
+
+    def eigenvalues_matched(self, q) -> np.ndarray:
+        """Eigenvalues of 000 §IV-B (``k_cub = 0``, eq. 20–21 satisfied), in the column order of eq. (22)
+        [1/s^2]: ``k_lin / ((2 - beta)(Theta1 + Theta2 cos q3))``, ``k_lin / (beta (Theta1 - Theta2 cos q3))``
+        with ``Theta1 = Ma``, ``Theta2 = Mab`` (:attr:`inertia_constants`)."""
+        q = _vec('q', q)
+        c = math.cos(self.beta * (q[1] - q[0]))
+        b = self.beta
+        return np.array([self.k_lin / ((2 - b) * (self._Ma + self._Mab * c)),
+                         self.k_lin / (b * (self._Ma - self._Mab * c))])

@@ -1,0 +1,309 @@
+"""Constrained stance dynamics and the stance modes in hip coordinates (001 §III-C, §IV-A, App. I).
+
+Two layers:
+
+* :func:`constrained_inertia`, :func:`constrained_stiffness` — 001 App. I for a floating-base
+  model with contact constraints ``phi(q_b, d, q_j) = 0``.  They equal ``T^T M T`` and
+  ``T^T K_x T`` with ``T = d q / d(q_b, d) = [[I, 0], [-Phi_jb, -Phi_jd]]`` (checked in the
+  tests against a direct derivation).
+* :class:`StanceModalModel` — one leg with the point foot pinned at the origin and the trunk a
+  translating point mass at the hip: task coordinates ``x`` = hip ``(x, z)`` [m],
+  ``Mbar = J^-T M J^-1``, ``Kbar = J^-T K J^-1`` (``J`` = hip Jacobian), their closed-form
+  derivatives, and the selected mode with ``dy/dq`` — the ``mode_fn`` of
+  :func:`modal_jump.core.matching.match_mode`.
+
+Linearization (001 eq. 10): the motors are held (``theta`` const) and the mode describes small
+oscillations about the equilibrium ``q = theta``.  There the spring torque vanishes, so the
+term ``(d J^-1/dq)^T tau`` of the task-space Hessian is exactly zero and ``Kbar = J^-T K J^-1``
+is exact; gravity is not part of the stiffness (000 footnote 2, 001 eq. 10), and no
+Jacobian-derivative (centrifugal) term enters a linearization about rest.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .matching import ModeJacobian
+from .modal import _eig2, _eigen_derivatives2
+
+__all__ = ['constrained_inertia', 'constrained_stiffness', 'StanceModalModel']
+
+
+def _mat(name, A, shape=None):
+    A = np.asarray(A, dtype=float)
+    if A.ndim != 2 or (shape is not None and A.shape != shape):
+        raise ValueError(f'{name}: expected shape {shape} (got {A.shape})')
+    if not np.all(np.isfinite(A)):
+        raise ValueError(f'{name}: contains non-finite entries')
+    return A
+
+
+def constrained_inertia(M_bb, M_bj, M_jj, Phi_jb, Phi_jd=None) -> np.ndarray:
+    """Inertia of the constrained stance dynamics in ``x = (q_b, d)`` (001 App. I, eq. (9)).
+
+    ``Mbar_bb = M_bb - M_bj Phi_jb - Phi_jb^T M_bj^T + Phi_jb^T M_jj Phi_jb``,
+    ``Mbar_bd = -M_bj Phi_jd + Phi_jb^T M_jj Phi_jd``, ``Mbar_dd = Phi_jd^T M_jj Phi_jd``,
+    with ``Phi_jb = (dphi/dq_j)^-1 dphi/dq_b``, ``Phi_jd = (dphi/dq_j)^-1 dphi/dd``.
+
+    Parameters
+    ----------
+    M_bb : (n_b, n_b), M_bj : (n_b, n_j), M_jj : (n_j, n_j)
+        Blocks of the free-floating inertia matrix (001 eq. 1).
+    Phi_jb : (n_j, n_b)
+    Phi_jd : (n_j, n_j - n_b) or None
+        ``None`` when the stance is fully actuated (``n_b = n_j``, no coordinates ``d``).
+
+    Returns
+    -------
+    ndarray, shape (n_j, n_j) (or (n_b, n_b) without ``d``)
+    """
+    M_bb = _mat('M_bb', M_bb)
+    n_b = M_bb.shape[0]
+    M_jj = _mat('M_jj', M_jj)
+    n_j = M_jj.shape[0]
+    M_bj = _mat('M_bj', M_bj, (n_b, n_j))
+    P_b = _mat('Phi_jb', Phi_jb, (n_j, n_b))
+    A = M_bj @ P_b
+    bb = M_bb - A - A.T + P_b.T @ M_jj @ P_b
+    if Phi_jd is None:
+        return 0.5 * (bb + bb.T)
+    P_d = _mat('Phi_jd', Phi_jd)
+    if P_d.shape[0] != n_j:
+        raise ValueError(f'Phi_jd: expected {n_j} rows (got shape {P_d.shape})')
+    bd = -M_bj @ P_d + P_b.T @ M_jj @ P_d
+    dd = P_d.T @ M_jj @ P_d
+    out = np.block([[bb, bd], [bd.T, dd]])
+    return 0.5 * (out + out.T)
+
+
+def constrained_stiffness(K, Phi_jb, Phi_jd=None) -> np.ndarray:
+    """Stiffness of the constrained stance dynamics in ``x = (q_b, d)`` (001 App. I).
+
+    ``Kbar_bb = Phi_jb^T K Phi_jb``, ``Kbar_bd = Phi_jb^T K Phi_jd``, ``Kbar_dd = Phi_jd^T K Phi_jd``
+    (= ``T^T K T`` restricted to the joint block; exact at the spring equilibrium).
+
+    Parameters
+    ----------
+    K : (n_j, n_j)
+        Joint stiffness (Hessian of the elastic potential) [N m/rad].
+    Phi_jb, Phi_jd
+        As in :func:`constrained_inertia`.
+    """
+    K = _mat('K', K)
+    n_j = K.shape[0]
+    if K.shape != (n_j, n_j):
+        raise ValueError(f'K: must be square (got {K.shape})')
+    P = _mat('Phi_jb', Phi_jb)
+    if P.shape[0] != n_j:
+        raise ValueError(f'Phi_jb: expected {n_j} rows (got shape {P.shape})')
+    if Phi_jd is not None:
+        P_d = _mat('Phi_jd', Phi_jd)
+        if P_d.shape[0] != n_j:
+            raise ValueError(f'Phi_jd: expected {n_j} rows (got shape {P_d.shape})')
+        P = np.hstack([P, P_d])
+    out = P.T @ K @ P
+    return 0.5 * (out + out.T)
+
+
+#: |det J| / (|J|_F^2 / 2) below this is treated as a singular leg (straight or folded knee).
+SINGULAR_TOL = 1e-6
+
+
+class StanceModalModel:
+    """Stance modes of a leg on a translating trunk, foot pinned, in hip coordinates (x, z).
+
+    Parameters
+    ----------
+    leg
+        Any model with ``mass_matrix(q)``, ``mass_matrix_derivative(q)`` (n, n, n),
+        ``hip_position(q)``, ``hip_jacobian(q)`` (2, n), ``hip_jacobian_derivative(q)`` (n, 2, n)
+        and ``stiffness(q, theta)`` with n = 2 (e.g. ``legs.TwoSegmentLeg``, ``legs.PantographLeg``).
+
+    Notes
+    -----
+    The inertia and stiffness are 001 eq. (10) / App. I for the pinned foot: with
+    ``q_b`` = hip position and ``phi = q_b - hip_position(q_j)`` one has ``Phi_jb = -J^-1`` and
+    ``Mbar = J^-T M J^-1`` when ``M`` is the stance mass matrix of 000 eq. (9) (trunk included).
+    The stiffness is the joint Hessian at ``theta = q`` (motors holding the current
+    configuration, 001 §IV-A); since ``U_e`` depends on ``q - theta`` only, it is constant along
+    ``theta = q`` and ``dK/dq = 0`` there.
+    """
+
+    def __init__(self, leg):
+        for name in ('mass_matrix', 'mass_matrix_derivative', 'hip_position', 'hip_jacobian',
+                     'hip_jacobian_derivative', 'stiffness'):
+            if not callable(getattr(leg, name, None)):
+                raise TypeError(f'StanceModalModel: leg has no method {name}()')
+        self.leg = leg
+
+    # -- kinematics ---------------------------------------------------------------------------
+    def _q(self, q) -> np.ndarray:
+        q = np.asarray(q, dtype=float)
+        if q.shape != (2,):
+            raise ValueError(f'q: must have shape (2,) (got {q.shape})')
+        q0, q1 = q.tolist()
+        if not (math.isfinite(q0) and math.isfinite(q1)):
+            raise ValueError('q: contains non-finite entries')
+        return q
+
+    def hip_position(self, q) -> np.ndarray:
+        """Hip relative to the foot [m] (leg kinematics)."""
+        return np.asarray(self.leg.hip_position(self._q(q)), dtype=float)
+
+    def hip_jacobian(self, q) -> np.ndarray:
+        """``d hip / dq`` [m/rad], shape (2, 2)."""
+        return np.asarray(self.leg.hip_jacobian(self._q(q)), dtype=float)
+
+    def _jinv(self, q):
+        J = np.asarray(self.leg.hip_jacobian(q), dtype=float)
+        det = J[0, 0] * J[1, 1] - J[0, 1] * J[1, 0]
+        if not abs(det) > SINGULAR_TOL * 0.5 * float(np.sum(J * J)):
+            raise ValueError(f'singular leg configuration at q = {q.tolist()} '
+                             f'(hip Jacobian det = {det:.3g}; straight or folded knee)')
+        return np.array([[J[1, 1], -J[0, 1]], [-J[1, 0], J[0, 0]]]) / det
+
+    def _dA(self, q, A):
+        """``d(J^-1)/dq_i = -J^-1 (dJ/dq_i) J^-1``, shape (2, 2, 2)."""
+        dJ = np.asarray(self.leg.hip_jacobian_derivative(q), dtype=float)
+        return -A @ dJ @ A
+
+    def _joint_stiffness(self, q, theta):
+        return np.asarray(self.leg.stiffness(q, q if theta is None else theta), dtype=float)
+
+    # -- task-space matrices -------------------------------------------------------------------
+    def inertia(self, q) -> np.ndarray:
+        """``Mbar(q) = J^-T M J^-1`` [kg] (001 eq. 10, App. I with ``Phi_jb = -J^-1``)."""
+        q = self._q(q)
+        A = self._jinv(q)
+        Mb = A.T @ np.asarray(self.leg.mass_matrix(q), dtype=float) @ A
+        return 0.5 * (Mb + Mb.T)
+
+    def stiffness(self, q, theta=None) -> np.ndarray:
+        """``Kbar(q) = J^-T K J^-1`` [N/m] (001 eq. 10); ``theta=None`` means ``theta = q``.
+
+        For ``theta != q`` this is still ``J^-T K(q, theta) J^-1``, which omits the
+        ``(dJ^-1/dq)^T tau`` term of the true task-space Hessian (it is zero only at rest).
+        """
+        q = self._q(q)
+        A = self._jinv(q)
+        Kb = A.T @ self._joint_stiffness(q, theta) @ A
+        return 0.5 * (Kb + Kb.T)
+
+    def inertia_derivative(self, q) -> np.ndarray:
+        """``dMbar/dq_i``, shape (2, 2, 2) [kg/rad], ``[i]`` = w.r.t. ``q_i``."""
+        q = self._q(q)
+        A = self._jinv(q)
+        dA = self._dA(q, A)
+        M = np.asarray(self.leg.mass_matrix(q), dtype=float)
+        dM = np.asarray(self.leg.mass_matrix_derivative(q), dtype=float)
+        X = np.swapaxes(dA, 1, 2) @ M @ A
+        return X + np.swapaxes(X, 1, 2) + A.T @ dM @ A
+
+    def stiffness_derivative(self, q) -> np.ndarray:
+        """``dKbar/dq_i`` along ``theta = q``, shape (2, 2, 2) [N/(m rad)] (joint ``dK/dq = 0``)."""
+        q = self._q(q)
+        A = self._jinv(q)
+        dA = self._dA(q, A)
+        X = np.swapaxes(dA, 1, 2) @ self._joint_stiffness(q, None) @ A
+        return X + np.swapaxes(X, 1, 2)
+
+    # -- the mode -----------------------------------------------------------------------------
+    def mode(self, q, w_des=None) -> ModeJacobian:
+        """Selected stance mode at ``q`` and ``dy/dq`` (001 eq. 11-12, 15, App. II).
+
+        Parameters
+        ----------
+        q : array_like, shape (2,)
+            Leg configuration [rad]; motors assumed to hold ``theta = q``.
+        w_des : array_like, shape (2,), optional
+            Desired mode in hip coordinates; the nearest eigenvector is selected (001 §IV-B).
+            Default ``(0, 1)``: the most vertical mode (largest ``|w[1]|``), the bouncing mode
+            of a hopping leg whose axis is within 45 deg of the vertical.
+
+        Returns
+        -------
+        ModeJacobian
+            ``lam`` [1/s^2], ``w`` (unit, ``w[1] >= 0``), ``y = atan2(w0, w1)`` [rad],
+            ``dy_dq`` (1, 2) [rad/rad].
+
+        Raises
+        ------
+        ValueError
+            Non-finite / mis-sized input or a singular leg configuration.
+        """
+        q = self._q(q)
+        if w_des is None:
+            d0, d1 = 0.0, 1.0
+        else:
+            wd = np.asarray(w_des, dtype=float)
+            if wd.shape != (2,) or not np.all(np.isfinite(wd)) or not np.any(wd):
+                raise ValueError('w_des: must be a finite non-zero 2-vector')
+            d0, d1 = float(wd[0]), float(wd[1])
+        leg = self.leg
+        # Plain floats from here on: this runs inside the matching loop at controller rate,
+        # where numpy's per-call overhead on 2x2 arrays dominates.
+        (j00, j01), (j10, j11) = np.asarray(leg.hip_jacobian(q), dtype=float).tolist()
+        det = j00 * j11 - j01 * j10
+        if not abs(det) > SINGULAR_TOL * 0.5 * (j00 * j00 + j01 * j01 + j10 * j10 + j11 * j11):
+            raise ValueError(f'singular leg configuration at q = {q.tolist()} '
+                             f'(hip Jacobian det = {det:.3g}; straight or folded knee)')
+        A = ((j11 / det, -j01 / det), (-j10 / det, j00 / det))           # J^-1
+        M = np.asarray(leg.mass_matrix(q), dtype=float).tolist()
+        K = self._joint_stiffness(q, None).tolist()
+        dM = np.asarray(leg.mass_matrix_derivative(q), dtype=float).tolist()
+        dJ = np.asarray(leg.hip_jacobian_derivative(q), dtype=float).tolist()
+        MA = _mm(M, A)
+        KA = _mm(K, A)
+        Mb = _sym(_mtm(A, MA))
+        Kb = _sym(_mtm(A, KA))
+        dMb, dKb = [], []
+        for i in range(2):
+            dA = _mm(A, _mm(dJ[i], A))              # minus sign applied below
+            S = _mtm(dA, MA)
+            T = _mtm(dA, KA)
+            D = _mtm(A, _mm(dM[i], A))
+            dMb.append(((D[0][0] - 2.0 * S[0][0], D[0][1] - S[0][1] - S[1][0]),
+                        (D[1][0] - S[1][0] - S[0][1], D[1][1] - 2.0 * S[1][1])))
+            dKb.append(((-2.0 * T[0][0], -T[0][1] - T[1][0]),
+                        (-T[1][0] - T[0][1], -2.0 * T[1][1])))
+        (m11, m12), (_, m22) = Mb
+        (k11, k12), (_, k22) = Kb
+        if not all(map(math.isfinite, (m11, m12, m22, k11, k12, k22))):
+            raise ValueError(f'non-finite stance inertia or stiffness at q = {q.tolist()}')
+        if not (m11 > 0.0 and m11 * m22 - m12 * m12 > 0.0):
+            raise ValueError(f'stance inertia not positive definite at q = {q.tolist()}')
+        res = _eig2(m11, m12, m22, k11, k12, k22)
+        if res is None:
+            raise ValueError(f'repeated stance eigenvalue at q = {q.tolist()}: '
+                             'the mode direction is not defined')
+        lam1, lam2, (wa, wb) = res
+        if abs(wa[0] * d0 + wa[1] * d1) >= abs(wb[0] * d0 + wb[1] * d1):   # 001 §IV-B
+            lam, (w0, w1) = lam1, wa
+        else:
+            lam, (w0, w1) = lam2, wb
+        _, dw = _eigen_derivatives2(Mb, Kb, dMb, dKb, lam, w0, w1)
+        # dy/dw of y = atan2(w0, w1) for a unit w is (w1, -w0)      (001 eq. 15)
+        (a0, a1), (b0, b1) = dw.tolist()
+        dy0, dy1 = w1 * a0 - w0 * b0, w1 * a1 - w0 * b1
+        if not (math.isfinite(dy0) and math.isfinite(dy1)):
+            raise ValueError(f'non-finite mode Jacobian at q = {q.tolist()}')
+        return ModeJacobian(lam=lam, w=np.array([w0, w1]), y=np.array([math.atan2(w0, w1)]),
+                            dy_dq=np.array([[dy0, dy1]]))
+
+
+def _mm(X, Y):
+    """2x2 product of nested sequences."""
+    return ((X[0][0] * Y[0][0] + X[0][1] * Y[1][0], X[0][0] * Y[0][1] + X[0][1] * Y[1][1]),
+            (X[1][0] * Y[0][0] + X[1][1] * Y[1][0], X[1][0] * Y[0][1] + X[1][1] * Y[1][1]))
+
+
+def _mtm(X, Y):
+    """``X^T Y`` for 2x2 nested sequences."""
+    return ((X[0][0] * Y[0][0] + X[1][0] * Y[1][0], X[0][0] * Y[0][1] + X[1][0] * Y[1][1]),
+            (X[0][1] * Y[0][0] + X[1][1] * Y[1][0], X[0][1] * Y[0][1] + X[1][1] * Y[1][1]))
+
+
+def _sym(X):
+    o = 0.5 * (X[0][1] + X[1][0])
+    return ((X[0][0], o), (o, X[1][1]))

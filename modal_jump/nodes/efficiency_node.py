@@ -1,0 +1,202 @@
+"""``efficiency_node``: 000 eq. (25) per hop cycle and over a sliding window.
+
+Subscribes ``/joint_states`` (link velocity qdot, spring torque tau = effort),
+``/motor_states`` (motor velocity thetadot) and ``/phase_events`` (touchdown = cycle
+boundary); publishes ``/efficiency`` (``modal_jump_msgs/Efficiency``, latched) after each
+completed cycle and at ``publish_rate`` with the window figures, and logs each cycle.
+Joint and motor states are paired by stamp (the bridge stamps both with the same sim time).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from modal_jump_msgs.msg import Efficiency, PhaseEvent
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from modal_jump.core.efficiency import EfficiencyMeter
+from modal_jump.nodes.common import (
+    LATCHED_QOS, PHASE_EVENTS_QOS, STATE_SUB_QOS, DiagnosticsPublisher, JointStateReader,
+    Param, declare_config, ns_to_stamp, run_node, stamp_to_ns)
+
+DEFAULT_JOINTS = ('fore_thigh', 'fore_pulley', 'hind_thigh', 'hind_pulley')
+
+
+@dataclass(frozen=True)
+class EfficiencyConfig:
+    joint_names: tuple
+    window: float            # [s]
+    publish_rate: float      # [Hz]
+    min_motor_work: float    # [J]
+    max_gap: float           # [s]
+    pair_tolerance: float    # [s]
+    max_abs_velocity: float  # [rad/s]
+    max_abs_effort: float    # [Nm]
+    diagnostics_period: float  # [s]
+
+
+PARAMS = (
+    Param('joint_names', list(DEFAULT_JOINTS), 'joints summed in P_j and P_m (same names on '
+          '/joint_states and /motor_states)', read_only=True, min_length=1),
+    Param('window', 2.0, 'sliding window of eta_window [s]', low=0.01, high=600.0),
+    Param('publish_rate', 10.0, 'rate of window updates on /efficiency [Hz]', low=0.1,
+          high=1000.0),
+    Param('min_motor_work', 1e-6, 'positive motor work below which eta is undefined (NaN) [J]',
+          low=0.0, high=1e3),
+    Param('max_gap', 0.1, 'sample gaps longer than this are not integrated [s]', low=1e-4,
+          high=10.0),
+    Param('pair_tolerance', 5e-4, 'max stamp difference joint/motor state to pair them [s]',
+          low=0.0, high=0.1),
+    Param('max_abs_velocity', 500.0, 'joint/motor velocity above this is rejected [rad/s]',
+          low=1.0, high=1e5, read_only=True),
+    Param('max_abs_effort', 500.0, 'spring torque above this is rejected [Nm]', low=1e-3,
+          high=1e6, read_only=True),
+    Param('diagnostics_period', 1.0, 'period of /diagnostics [s]', low=0.05, high=60.0,
+          read_only=True),
+)
+
+
+class EfficiencyNode(Node):
+    def __init__(self, **kwargs):
+        super().__init__('efficiency_node', **kwargs)
+        self.config = declare_config(self, PARAMS, EfficiencyConfig, self._on_config)
+        c = self.config
+        self.meter = EfficiencyMeter(window=c.window, min_motor_work=c.min_motor_work,
+                                     max_gap=c.max_gap)
+        log = self.get_logger()
+        self.joint_reader = JointStateReader(
+            c.joint_names, require_effort=True, max_abs_position=1e9,
+            max_abs_velocity=c.max_abs_velocity, max_abs_effort=c.max_abs_effort,
+            logger=log, label='/joint_states')
+        self.motor_reader = JointStateReader(
+            c.joint_names, require_effort=False, max_abs_position=1e9,
+            max_abs_velocity=c.max_abs_velocity, logger=log, label='/motor_states')
+        self._joint = None
+        self._motor = None
+        self._last_paired_ns = None
+        self._last_boundary_hop = None
+        self.meter_errors = 0
+        self.event_rejections = 0
+        self.published = 0
+        self.pub = self.create_publisher(Efficiency, '/efficiency', LATCHED_QOS)
+        self.create_subscription(JointState, '/joint_states', self.on_joint_state, STATE_SUB_QOS)
+        self.create_subscription(JointState, '/motor_states', self.on_motor_state, STATE_SUB_QOS)
+        self.create_subscription(PhaseEvent, '/phase_events', self.on_phase_event,
+                                 PHASE_EVENTS_QOS)
+        self.timer = self.create_timer(1.0 / c.publish_rate, self.publish_window)
+        self.diagnostics = DiagnosticsPublisher(self, self._status, c.diagnostics_period)
+
+    def _on_config(self, c: EfficiencyConfig) -> None:
+        self.config = c
+        self.meter.window = c.window
+        self.meter.min_motor_work = c.min_motor_work
+        self.meter.max_gap = c.max_gap
+        self.timer.timer_period_ns = int(1e9 / c.publish_rate)
+
+    # ------------------------------------------------------------------ callbacks
+    def on_joint_state(self, msg: JointState) -> None:
+        s = self.joint_reader.read(msg)
+        if s is not None:
+            self._joint = s
+            self._try_pair()
+
+    def on_motor_state(self, msg: JointState) -> None:
+        s = self.motor_reader.read(msg)
+        if s is not None:
+            self._motor = s
+            self._try_pair()
+
+    def _try_pair(self) -> None:
+        j, m = self._joint, self._motor
+        if j is None or m is None:
+            return
+        if abs(j.stamp_ns - m.stamp_ns) > self.config.pair_tolerance * 1e9:
+            return
+        t_ns = max(j.stamp_ns, m.stamp_ns)
+        if self._last_paired_ns is not None and t_ns <= self._last_paired_ns:
+            return  # a re-published state: already integrated
+        try:
+            self.meter.add_sample(t_ns * 1e-9, j.velocity, m.velocity, j.effort)
+        except ValueError as exc:
+            self.meter_errors += 1
+            self.get_logger().error(f'efficiency sample refused: {exc}',
+                                    throttle_duration_sec=1.0)
+            return
+        self._last_paired_ns = t_ns
+
+    def on_phase_event(self, msg: PhaseEvent) -> None:
+        try:
+            event = str(msg.event)
+            t = stamp_to_ns(msg.header.stamp) * 1e-9
+            hop = int(msg.hop_index)
+        except (AttributeError, TypeError, ValueError):
+            self.event_rejections += 1
+            return
+        if event != 'touchdown':
+            return
+        if not math.isfinite(t) or (self.meter.time is not None and t < self.meter.time - 1.0):
+            self.event_rejections += 1
+            return
+        # One boundary per hop: in the quadruped both legs touch down in one hop.
+        if hop == self._last_boundary_hop:
+            return
+        self._last_boundary_hop = hop
+        cycle = self.meter.mark_cycle(t)
+        if cycle is not None:
+            self.get_logger().info(
+                f'cycle {cycle.index}: eta = {cycle.eta:.3f}  W_j+ = '
+                f'{cycle.positive_joint_work:.4f} J  W_m+ = {cycle.positive_motor_work:.4f} J  '
+                f'T = {cycle.duration:.3f} s')
+            self.publish_window()
+
+    # ------------------------------------------------------------------ output
+    def make_message(self) -> Efficiency:
+        msg = Efficiency()
+        if self.meter.time is not None:
+            ns_to_stamp(int(round(self.meter.time * 1e9)), msg.header.stamp)
+        c = self.meter.last_cycle
+        if c is not None:
+            msg.cycle_index = c.index
+            msg.cycle_start = c.start
+            msg.cycle_duration = c.duration
+            msg.eta_cycle = c.eta
+            msg.positive_joint_work_cycle = c.positive_joint_work
+            msg.positive_motor_work_cycle = c.positive_motor_work
+        else:
+            msg.eta_cycle = math.nan
+        w = self.meter.window_figures()
+        msg.window_duration = w.duration
+        msg.eta_window = w.eta
+        msg.positive_joint_work_window = w.positive_joint_work
+        msg.positive_motor_work_window = w.positive_motor_work
+        return msg
+
+    def publish_window(self) -> None:
+        if self.meter.time is None:
+            return
+        self.pub.publish(self.make_message())
+        self.published += 1
+
+    def _status(self):
+        rej = self.joint_reader.rejected + self.motor_reader.rejected
+        last = self.meter.last_cycle
+        values = {
+            'samples': self.meter.samples, 'cycles': self.meter.cycles_completed,
+            'eta_cycle': last.eta if last else math.nan,
+            'eta_window': self.meter.window_figures().eta,
+            'rejected_joint_states': self.joint_reader.rejected,
+            'rejected_motor_states': self.motor_reader.rejected,
+            'rejected_phase_events': self.event_rejections,
+            'sample_gaps': self.meter.gaps, 'meter_errors': self.meter_errors,
+        }
+        level = DiagnosticsPublisher.WARN if rej or self.meter_errors else DiagnosticsPublisher.OK
+        return level, 'rejecting input' if rej else 'ok', values
+
+
+def main(args=None) -> None:
+    raise SystemExit(run_node(lambda: EfficiencyNode(), args))
+
+
+if __name__ == '__main__':
+    main()

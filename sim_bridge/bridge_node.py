@@ -1,0 +1,465 @@
+"""``sim_bridge_node``: the pybullet robot (:class:`sim_bridge.sim.BridgeSim`) on ROS 2 topics.
+
+Publishes (docs/ARCHITECTURE.md, TOPICS table; every header stamped with *simulated* time):
+
+* ``/joint_states`` (sensor_msgs/JointState): ``<leg>_thigh``, ``<leg>_pulley`` = paper
+  ``(q1, q2)``: position [rad], velocity [rad/s], effort = spring torque [Nm];
+* ``/motor_states`` (sensor_msgs/JointState): same names, motor position [rad], velocity
+  [rad/s];
+* ``/odom`` (nav_msgs/Odometry): trunk pose in ``odom`` (x, z, pitch about y), twist in the
+  ``trunk`` frame (REP 105 / nav_msgs convention);
+* ``/clock`` (rosgraph_msgs/Clock), ``/ground_truth/contacts`` (modal_jump_msgs/ContactState,
+  validation only), ``/diagnostics`` (diagnostic_msgs/DiagnosticArray).
+
+Subscribes ``/motor_commands`` (sensor_msgs/JointState): motor positions ``theta_des`` [rad]
+matched *by name* (any order).  Mis-sized arrays, unknown / missing / duplicate names,
+non-finite values and stale stamps are rejected (rate-limited error, counted per reason in
+the diagnostics); the last good command stays.  Out-of-limit positions are clamped by the
+simulation and counted.
+
+Lockstep (default): the bridge publishes the state of step k (stamp ``t_k = k dt``) and
+advances physics, inside the subscription callback, only when a command with
+``header.stamp == t_k`` arrives; a wall-clock watchdog re-publishes state k when no such
+command came within ``command_timeout``, so a lost message cannot deadlock the loop.
+Free-running: a wall timer at ``control_period`` steps with the latest command.
+"""
+from __future__ import annotations
+
+import math
+import os
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import rclpy
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+from modal_jump_msgs.msg import ContactState
+from sim_bridge.sim import LEGS, BridgeSim, SimState, SimulationError, load_robot_params
+
+__all__ = ['BridgeConfig', 'CommandError', 'parse_motor_command', 'SimBridgeNode', 'main',
+           'stamp_to_ns', 'ns_to_stamp', 'planar_odometry']
+
+# QoS per stream (TOPICS table).
+STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                       reliability=ReliabilityPolicy.RELIABLE)
+COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                         reliability=ReliabilityPolicy.RELIABLE)
+CONTACT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                         reliability=ReliabilityPolicy.BEST_EFFORT)
+CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                       reliability=ReliabilityPolicy.RELIABLE)
+
+
+class CommandError(ValueError):
+    """A motor command message is malformed; ``reason`` is a short counter key."""
+
+    def __init__(self, reason: str, message: str):
+        super().__init__(message)
+        self.reason = reason
+
+
+def stamp_to_ns(stamp) -> int:
+    """``builtin_interfaces/Time`` -> integer nanoseconds."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def ns_to_stamp(ns: int) -> Time:
+    """Integer nanoseconds -> ``builtin_interfaces/Time`` (exact, no float round-off)."""
+    sec, nsec = divmod(int(ns), 1_000_000_000)
+    return Time(sec=sec, nanosec=nsec)
+
+
+def parse_motor_command(names, positions, velocities, efforts,
+                        expected: tuple[str, ...]) -> np.ndarray:
+    """Motor positions in ``expected`` order from a JointState's fields, matched by name.
+
+    Raises
+    ------
+    CommandError
+        ``size`` (position/velocity/effort length differs from names), ``unknown_name``,
+        ``duplicate_name``, ``missing_name`` or ``non_finite``.
+    """
+    names = list(names)
+    n = len(names)
+    if len(positions) != n:
+        raise CommandError('size', f'motor command: {n} names but {len(positions)} positions')
+    for field, values in (('velocity', velocities), ('effort', efforts)):
+        if len(values) not in (0, n):
+            raise CommandError('size', f'motor command: {n} names but {len(values)} {field} '
+                                       'values (must be 0 or equal)')
+    index = {name: i for i, name in enumerate(expected)}
+    theta = np.full(len(expected), np.nan)
+    seen = set()
+    for name, value in zip(names, positions):
+        i = index.get(name)
+        if i is None:
+            raise CommandError('unknown_name', f'motor command: unknown joint {name!r} '
+                                               f'(expected {list(expected)})')
+        if name in seen:
+            raise CommandError('duplicate_name', f'motor command: joint {name!r} given twice')
+        seen.add(name)
+        theta[i] = value
+    missing = [name for name in expected if name not in seen]
+    if missing:
+        raise CommandError('missing_name', f'motor command: joints {missing} missing')
+    if not np.all(np.isfinite(theta)):
+        bad = expected[int(np.flatnonzero(~np.isfinite(theta))[0])]
+        raise CommandError('non_finite', f'motor command: {bad!r} is not finite')
+    return theta
+
+
+def planar_odometry(pose: np.ndarray, twist: np.ndarray):
+    """Quaternion and child-frame twist of the planar trunk.
+
+    Parameters
+    ----------
+    pose : (x, z, pitch) [m, m, rad], world frame, pitch about +y.
+    twist : (vx, vz, pitch_rate) [m/s, m/s, rad/s], world frame.
+
+    Returns
+    -------
+    quat : (x, y, z, w)
+        Rotation about +y by ``pitch``.
+    v_body : (vx, vy, vz)
+        Linear velocity in the trunk frame, ``R(pitch)^T v`` (nav_msgs twist convention).
+    """
+    pitch = float(pose[2])
+    c, s = math.cos(pitch), math.sin(pitch)
+    vx, vz = float(twist[0]), float(twist[1])
+    # R_y(p) = [[c, 0, s], [0, 1, 0], [-s, 0, c]];  v_body = R^T v_world.
+    v_body = (c * vx - s * vz, 0.0, s * vx + c * vz)
+    return (0.0, math.sin(0.5 * pitch), 0.0, math.cos(0.5 * pitch)), v_body
+
+
+@dataclass(frozen=True)
+class BridgeConfig:
+    """Typed node parameters (see :data:`PARAMETERS` for meaning and ranges)."""
+
+    robot: str
+    robot_config: str
+    lockstep: bool
+    control_period: float       # [s]
+    gui: bool
+    seed: int
+    drop_height: float          # [m] lowest foot above ground at start
+    command_timeout: float      # [s] wall time before a lockstep state is re-published
+    substeps: int               # physics steps per control period (0 = from the config)
+    diagnostics_period: float   # [s] wall
+
+
+#: name -> (default, description, float range (lo, hi) or int range or None, read_only)
+PARAMETERS = {
+    'robot': ('quadruped', "robot model: 'quadruped' (000 Fig. 5) or 'hopper'", None, True),
+    'robot_config': ('', 'robot parameter YAML; empty = share/modal_jump/config/'
+                         'robot_<robot>.yaml (repo config/ as fallback)', None, True),
+    'lockstep': (True, 'step physics only on the command answering the last state', None,
+                 True),
+    'control_period': (1e-3, 'control period = one physics step of the bridge [s]',
+                       (1e-4, 1e-2), True),
+    'gui': (False, 'open the pybullet GUI instead of DIRECT', None, True),
+    'seed': (0, 'seed of the simulation random generator', (0, 2**31 - 1), True),
+    'drop_height': (0.05, 'initial height of the lowest foot above the ground [m]',
+                    (0.0, 1.0), True),
+    'command_timeout': (0.1, 'lockstep: wall time without the awaited command before the '
+                             'state is re-published [s]', (1e-3, 10.0), False),
+    'substeps': (0, 'physics substeps per control period (0 = from robot_config)',
+                 (0, 100), True),
+    'diagnostics_period': (1.0, 'wall period of /diagnostics [s]', (0.05, 60.0), True),
+}
+
+
+def _descriptor(name: str) -> ParameterDescriptor:
+    default, text, rng, read_only = PARAMETERS[name]
+    d = ParameterDescriptor(description=text, read_only=read_only)
+    if isinstance(default, float):
+        d.floating_point_range = [FloatingPointRange(from_value=rng[0], to_value=rng[1],
+                                                     step=0.0)]
+    elif isinstance(default, int) and not isinstance(default, bool) and rng is not None:
+        d.integer_range = [IntegerRange(from_value=rng[0], to_value=rng[1], step=1)]
+    return d
+
+
+def _range_text(name: str) -> str:
+    default, _, rng, _ = PARAMETERS[name]
+    if name == 'robot':
+        return f'one of {sorted(LEGS)}'
+    if rng is None:
+        return f'a {type(default).__name__}'
+    return f'in [{rng[0]}, {rng[1]}]'
+
+
+def default_robot_config(robot: str) -> str:
+    """``share/modal_jump/config/robot_<robot>.yaml`` if installed, else the repo file."""
+    filename = f'robot_{robot}.yaml'
+    try:
+        from ament_index_python.packages import (PackageNotFoundError,
+                                                 get_package_share_directory)
+        try:
+            path = Path(get_package_share_directory('modal_jump')) / 'config' / filename
+            if path.is_file():
+                return str(path)
+        except PackageNotFoundError:
+            pass
+    except ImportError:
+        pass
+    return str(Path(__file__).resolve().parents[1] / 'config' / filename)
+
+
+class SimBridgeNode(Node):
+    """The simulated robot as a ROS 2 node.  ``kwargs`` go to :class:`rclpy.node.Node`.
+
+    Raises
+    ------
+    ValueError
+        A start-up parameter is out of range (message names it and the range), or the
+        robot configuration is invalid.
+    """
+
+    def __init__(self, **kwargs):
+        super().__init__('sim_bridge_node', **kwargs)
+        self.config = self._read_parameters()
+        cfg = self.config
+        params = load_robot_params(cfg.robot, cfg.robot_config)
+        self.sim = BridgeSim(cfg.robot, params, dt=cfg.control_period,
+                             substeps=cfg.substeps or None, gui=cfg.gui, seed=cfg.seed)
+        self.names = self.sim.motor_names
+        self._dt_ns = int(round(cfg.control_period * 1e9))
+        self._state: SimState = self.sim.reset(self.sim.drop_state(cfg.drop_height))
+        self.counters = {'steps': 0, 'commands_accepted': 0, 'commands_rejected': 0,
+                         'commands_clamped': 0, 'republished': 0}
+        self.rejections: dict[str, int] = {}
+        self.last_error = ''
+        self.failed = ''                     # SimulationError text; the bridge stops
+        self._last_cmd_ns = -1
+        self._wall_start = time.monotonic()
+        self._prealloc_messages()
+
+        self.pub_joints = self.create_publisher(JointState, '/joint_states', STATE_QOS)
+        self.pub_motors = self.create_publisher(JointState, '/motor_states', STATE_QOS)
+        self.pub_odom = self.create_publisher(Odometry, '/odom', STATE_QOS)
+        self.pub_clock = self.create_publisher(Clock, '/clock', CLOCK_QOS)
+        self.pub_contacts = self.create_publisher(ContactState, '/ground_truth/contacts',
+                                                  CONTACT_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.sub_cmd = self.create_subscription(JointState, '/motor_commands',
+                                                self._on_command, COMMAND_QOS)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        if cfg.lockstep:
+            # Watchdog only: stepping happens in _on_command.  Checks wall time since the
+            # last publish, so a late timer never causes an early re-publish.
+            self._timer = self.create_timer(min(cfg.command_timeout, 0.01) / 2,
+                                            self._on_watchdog)
+        else:
+            self._timer = self.create_timer(cfg.control_period, self._on_free_running_tick)
+        self._diag_timer = self.create_timer(cfg.diagnostics_period, self._publish_diagnostics)
+        self._publish_state()
+        self.get_logger().info(
+            f'{cfg.robot} bridge up: lockstep={cfg.lockstep}, dt={cfg.control_period} s, '
+            f'substeps={self.sim.substeps}, joints={list(self.names)}')
+
+    # -- parameters ------------------------------------------------------------------
+    def _read_parameters(self) -> BridgeConfig:
+        values = {}
+        for name, (default, *_rest) in PARAMETERS.items():
+            try:
+                self.declare_parameter(name, default, _descriptor(name))
+            except Exception as exc:            # InvalidParameterValue / type exceptions
+                raise ValueError(f"parameter '{name}': must be {_range_text(name)} "
+                                 f'({exc})') from None
+            values[name] = self.get_parameter(name).value
+        if values['robot'] not in LEGS:
+            raise ValueError(f"parameter 'robot': must be {_range_text('robot')} "
+                             f"(got {values['robot']!r})")
+        if not values['robot_config']:
+            values['robot_config'] = default_robot_config(values['robot'])
+        if not os.path.isfile(values['robot_config']):
+            raise ValueError(f"parameter 'robot_config': file not found "
+                             f"({values['robot_config']!r})")
+        return BridgeConfig(**values)
+
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        for p in params:
+            if p.name == 'command_timeout':
+                lo, hi = PARAMETERS['command_timeout'][2]
+                if not (isinstance(p.value, float) and lo <= p.value <= hi):
+                    return SetParametersResult(
+                        successful=False,
+                        reason=f'command_timeout: must be a float in [{lo}, {hi}] s')
+        for p in params:
+            if p.name == 'command_timeout':
+                self.config = BridgeConfig(**{**self.config.__dict__,
+                                              'command_timeout': p.value})
+        return SetParametersResult(successful=True)
+
+    # -- state out -------------------------------------------------------------------
+    def _prealloc_messages(self) -> None:
+        self._msg_joints = JointState(name=list(self.names))
+        self._msg_motors = JointState(name=list(self.names))
+        self._msg_odom = Odometry()
+        self._msg_odom.header.frame_id = 'odom'
+        self._msg_odom.child_frame_id = 'trunk'
+        self._msg_clock = Clock()
+        self._msg_contacts = ContactState(foot_names=list(self.sim.foot_names))
+
+    @property
+    def stamp_ns(self) -> int:
+        """Stamp of the current state, ``k dt`` [ns] (sim time)."""
+        return self._state.k * self._dt_ns
+
+    def _publish_state(self) -> None:
+        s = self._state
+        stamp = ns_to_stamp(self.stamp_ns)
+        self._msg_clock.clock = stamp
+        self.pub_clock.publish(self._msg_clock)
+        m = self._msg_joints
+        m.header.stamp = stamp
+        m.position, m.velocity, m.effort = s.q.tolist(), s.dq.tolist(), s.tau.tolist()
+        self.pub_joints.publish(m)
+        m = self._msg_motors
+        m.header.stamp = stamp
+        m.position, m.velocity = s.theta.tolist(), s.dtheta.tolist()
+        self.pub_motors.publish(m)
+        quat, v_body = planar_odometry(s.base_pose, s.base_twist)
+        o = self._msg_odom
+        o.header.stamp = stamp
+        o.pose.pose.position.x, o.pose.pose.position.z = float(s.base_pose[0]), float(s.base_pose[1])
+        q = o.pose.pose.orientation
+        q.x, q.y, q.z, q.w = quat
+        o.twist.twist.linear.x, o.twist.twist.linear.y, o.twist.twist.linear.z = v_body
+        o.twist.twist.angular.y = float(s.base_twist[2])
+        self.pub_odom.publish(o)
+        c = self._msg_contacts
+        c.header.stamp = stamp
+        c.in_contact = s.foot_contact.tolist()
+        c.normal_force = s.normal_force.tolist()
+        self.pub_contacts.publish(c)
+        self._last_publish_wall = time.monotonic()
+
+    # -- commands in -----------------------------------------------------------------
+    def _reject(self, reason: str, message: str) -> None:
+        self.counters['commands_rejected'] += 1
+        self.rejections[reason] = self.rejections.get(reason, 0) + 1
+        self.last_error = message
+        self.get_logger().error(f'rejected motor command: {message}',
+                                throttle_duration_sec=1.0)
+
+    def _on_command(self, msg: JointState) -> None:
+        if self.failed:
+            return
+        try:
+            theta = parse_motor_command(msg.name, msg.position, msg.velocity, msg.effort,
+                                        self.names)
+        except CommandError as exc:
+            self._reject(exc.reason, str(exc))
+            return
+        stamp = stamp_to_ns(msg.header.stamp)
+        now = self.stamp_ns
+        if stamp > now:
+            self._reject('future_stamp', f'motor command: stamp {stamp} ns is ahead of the '
+                                         f'simulation ({now} ns)')
+            return
+        if self.config.lockstep:
+            if stamp != now:
+                self._reject('stale_stamp', f'motor command: stamp {stamp} ns does not answer '
+                                            f'the current state ({now} ns)')
+                return
+        elif stamp < self._last_cmd_ns:
+            self._reject('stale_stamp', f'motor command: stamp {stamp} ns older than the last '
+                                        f'accepted one ({self._last_cmd_ns} ns)')
+            return
+        clamped_before = self.sim.stats.clamped
+        if not self.sim.accept_command(theta):     # validated above; cannot normally fail
+            self._reject('invalid', self.sim.stats.last_error)
+            return
+        self.counters['commands_accepted'] += 1
+        if self.sim.stats.clamped != clamped_before:
+            self.counters['commands_clamped'] += 1
+        self._last_cmd_ns = stamp
+        if self.config.lockstep:
+            self._advance()
+
+    def _advance(self) -> None:
+        try:
+            self._state = self.sim.step(None)
+        except SimulationError as exc:
+            self.failed = str(exc)
+            self.get_logger().fatal(f'simulation stopped: {exc}')
+            self._publish_diagnostics()
+            return
+        self.counters['steps'] += 1
+        self._publish_state()
+
+    def _on_watchdog(self) -> None:
+        if self.failed:
+            return
+        if time.monotonic() - self._last_publish_wall >= self.config.command_timeout:
+            self.counters['republished'] += 1
+            self._publish_state()
+
+    def _on_free_running_tick(self) -> None:
+        if not self.failed:
+            self._advance()
+
+    # -- diagnostics -----------------------------------------------------------------
+    def _publish_diagnostics(self) -> None:
+        wall = max(time.monotonic() - self._wall_start, 1e-9)
+        status = DiagnosticStatus(name='sim_bridge_node: simulation', hardware_id=self.config.robot)
+        if self.failed:
+            status.level, status.message = DiagnosticStatus.ERROR, self.failed
+        elif self.counters['commands_rejected']:
+            status.level, status.message = DiagnosticStatus.WARN, 'motor commands rejected'
+        else:
+            status.level, status.message = DiagnosticStatus.OK, 'running'
+        values = {'sim_time': f'{self._state.t:.6f}', 'real_time_factor': f'{self._state.t / wall:.3f}',
+                  'lockstep': str(self.config.lockstep), 'substeps': str(self.sim.substeps),
+                  **{k: str(v) for k, v in self.counters.items()},
+                  **{f'rejected.{k}': str(v) for k, v in sorted(self.rejections.items())},
+                  'last_error': self.last_error}
+        status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = ns_to_stamp(self.stamp_ns)
+        self.pub_diag.publish(msg)
+
+    def destroy_node(self):
+        sim = getattr(self, 'sim', None)
+        if sim is not None:
+            sim.close()
+        return super().destroy_node()
+
+
+def main(args=None) -> int:
+    """Entry point of ``ros2 run modal_jump sim_bridge_node``; exits 2 on bad parameters."""
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = SimBridgeNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ValueError as exc:               # start-up parameter / configuration errors
+        print(f'sim_bridge_node: {exc}', file=sys.stderr)
+        code = 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    if node is not None and node.failed:
+        code = 1
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,147 @@
+"""Constrained stance dynamics (001 App. I) and stance modes in hip coordinates."""
+import math
+
+import numpy as np
+import pytest
+
+from modal_jump.core.modal import generalized_eigenmodes, select_mode
+from modal_jump.core.stance import (StanceModalModel, constrained_inertia,
+                                    constrained_stiffness)
+from test_matching import TwoSegmentDouble
+
+legs = pytest.importorskip('modal_jump.core.legs')
+
+DOUBLE = TwoSegmentDouble(m_t=1.0, m_l=0.2, l=0.3, k1=10.0, k2=15.0)
+QS = [np.array([0.5, -0.5]), np.array([0.2, -0.9]), np.array([0.9, -0.1]),
+      np.array([-0.6, 0.4])]
+
+
+def real_legs():
+    return [legs.TwoSegmentLeg(m_t=1.0, m_l=0.2, l=0.3, k1=10.0, k2=15.0),
+            legs.PantographLeg(m_t=0.5, m1=0.1, m2=0.2, m3=0.05, l1=0.05, l2=0.1, l3=0.05,
+                               I1c=2e-4, I2c=0.2 * 0.1 ** 2 / 12, I3c=2e-4, k_lin=1.75,
+                               alpha=1.0, beta=1.0, k_cub=0.5)]
+
+
+ALL_LEGS = [DOUBLE] + real_legs()
+IDS = ['double', 'two_segment', 'pantograph']
+
+
+def fd(f, q, h=1e-6):
+    """Central difference of f (array-valued) w.r.t. q, stacked as [i] = df/dq_i."""
+    return np.array([(f(q + h * e) - f(q - h * e)) / (2 * h) for e in np.eye(len(q))])
+
+
+def floating_base_mass_matrix(leg, q):
+    """Free-floating inertia of trunk + two segments, q_full = (hip x, hip z, q1, q2).
+
+    Independent of 000 eq. (9): point masses at the hip (m_t), thigh centre hip + l/2 e(q1),
+    shank centre hip + l e(q1) + l/2 e(q2).
+    """
+    l, m_t, m_l = leg.l, leg.m_t, leg.m_l
+
+    def ep(a):
+        return np.array([math.cos(a), math.sin(a)])
+    Jt = np.hstack([np.eye(2), np.zeros((2, 2))])
+    J1 = np.hstack([np.eye(2), np.column_stack([0.5 * l * ep(q[0]), np.zeros(2)])])
+    J2 = np.hstack([np.eye(2), np.column_stack([l * ep(q[0]), 0.5 * l * ep(q[1])])])
+    return m_t * Jt.T @ Jt + m_l * (J1.T @ J1 + J2.T @ J2)
+
+
+@pytest.mark.parametrize('q', QS)
+def test_app1_pinned_foot_equals_eq9_in_hip_coordinates(q):
+    """App. I with q_b = hip, phi = q_b + foot-from-hip(q_j): Phi_jb = -J^-1; Mbar = J^-T M9 J^-1."""
+    Mf = floating_base_mass_matrix(DOUBLE, q)
+    J = DOUBLE.hip_jacobian(q)
+    Phi_jb = -np.linalg.inv(J)
+    Mbar = constrained_inertia(Mf[:2, :2], Mf[:2, 2:], Mf[2:, 2:], Phi_jb)
+    sm = StanceModalModel(DOUBLE)
+    np.testing.assert_allclose(Mbar, sm.inertia(q), rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(constrained_stiffness(np.diag([10.0, 15.0]), Phi_jb),
+                               sm.stiffness(q), rtol=1e-12)
+    # the generalized force of eq. (9) must be -Phi_jb^T tau = J^-T tau (virtual work:
+    # f . dx = tau . dq); the printed Phi_jb^-T tau is -J^T tau, which is not.
+    tau = np.array([0.7, -1.3])
+    f = np.linalg.solve(J.T, tau)
+    np.testing.assert_allclose(-Phi_jb.T @ tau, f, rtol=1e-12)
+    assert np.linalg.norm(np.linalg.inv(Phi_jb).T @ tau - f) > 0.1
+
+
+def test_app1_blocks_equal_direct_transformation():
+    """App. I blocks (with d coordinates) equal T^T M T, T = [[I, 0], [-Phi_jb, -Phi_jd]]."""
+    rng = np.random.default_rng(4)
+    n_b, n_j = 2, 3
+    B = rng.normal(size=(n_b + n_j, n_b + n_j))
+    M = B @ B.T + np.eye(n_b + n_j)
+    Kc = rng.normal(size=(n_j, n_j))
+    K = Kc @ Kc.T + np.eye(n_j)
+    P_b = rng.normal(size=(n_j, n_b))
+    P_d = rng.normal(size=(n_j, n_j - n_b))
+    T = np.block([[np.eye(n_b), np.zeros((n_b, n_j - n_b))], [-P_b, -P_d]])
+    np.testing.assert_allclose(constrained_inertia(M[:n_b, :n_b], M[:n_b, n_b:], M[n_b:, n_b:],
+                                                   P_b, P_d), T.T @ M @ T, rtol=1e-12, atol=1e-12)
+    Kfull = np.zeros_like(M)
+    Kfull[n_b:, n_b:] = K
+    np.testing.assert_allclose(constrained_stiffness(K, P_b, P_d), T.T @ Kfull @ T,
+                               rtol=1e-12, atol=1e-12)
+    with pytest.raises(ValueError, match='Phi_jb'):
+        constrained_inertia(M[:n_b, :n_b], M[:n_b, n_b:], M[n_b:, n_b:], P_b.T)
+    with pytest.raises(ValueError, match='non-finite'):
+        constrained_stiffness(K * np.nan, P_b)
+
+
+@pytest.mark.parametrize('leg', ALL_LEGS, ids=IDS)
+def test_task_matrix_derivatives_vs_fd(leg):
+    """h = 1e-6 on O(1)-curvature trig terms: truncation ~1e-12, round-off ~1e-10 relative."""
+    sm = StanceModalModel(leg)
+    for q in QS[:3]:
+        scale_m = np.max(np.abs(sm.inertia(q)))
+        scale_k = np.max(np.abs(sm.stiffness(q)))
+        np.testing.assert_allclose(sm.inertia_derivative(q), fd(sm.inertia, q),
+                                   rtol=0, atol=1e-7 * scale_m)
+        np.testing.assert_allclose(sm.stiffness_derivative(q), fd(sm.stiffness, q),
+                                   rtol=0, atol=1e-7 * scale_k)
+
+
+@pytest.mark.parametrize('leg', ALL_LEGS, ids=IDS)
+def test_mode_agrees_with_general_path_and_fd(leg):
+    sm = StanceModalModel(leg)
+    for q in QS[:3]:
+        for w_des in (None, [1.0, 0.0]):
+            mj = sm.mode(q, w_des)
+            lam, W = generalized_eigenmodes(sm.inertia(q), sm.stiffness(q))
+            k = select_mode(W, [0.0, 1.0] if w_des is None else w_des)
+            np.testing.assert_allclose(mj.lam, lam[k], rtol=1e-12)
+            np.testing.assert_allclose(mj.w, W[:, k], rtol=0, atol=1e-12)
+            np.testing.assert_allclose(mj.y, [math.atan2(W[0, k], W[1, k])], rtol=0, atol=1e-12)
+            dy = fd(lambda x: sm.mode(x, w_des).y, q)[:, 0]
+            np.testing.assert_allclose(mj.dy_dq[0], dy, rtol=0, atol=1e-7)
+
+
+def test_massless_equal_springs_modes_along_leg_axis():
+    """m_l = 0, k1 = k2: Mbar = m_t I and the bouncing mode is the leg axis, y = -x1."""
+    leg = legs.TwoSegmentLeg(m_t=1.5, m_l=0.0, l=0.35, k1=8.0, k2=8.0)
+    sm = StanceModalModel(leg)
+    for q in QS:
+        np.testing.assert_allclose(sm.inertia(q), 1.5 * np.eye(2), rtol=0, atol=1e-12)
+        x1 = leg.task_coordinates(q)[0]        # polar angle of hip -> foot from the vertical
+        np.testing.assert_allclose(sm.mode(q).y, [-x1], rtol=0, atol=1e-12)
+        axis = -leg.hip_position(q) / np.linalg.norm(leg.hip_position(q))
+        np.testing.assert_allclose(abs(sm.mode(q).w @ axis), 1.0, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(sm.mode(q, [1.0, 0.0]).w @ axis, 0.0, rtol=0, atol=1e-12)
+
+
+def test_stance_bad_input():
+    sm = StanceModalModel(DOUBLE)
+    with pytest.raises(ValueError, match='singular leg configuration'):
+        sm.mode([0.3, 0.3])
+    with pytest.raises(ValueError, match='singular leg configuration'):
+        sm.inertia([0.3, 0.3 + math.pi])        # folded knee
+    with pytest.raises(ValueError, match='non-finite'):
+        sm.mode([np.inf, 0.0])
+    with pytest.raises(ValueError, match='shape'):
+        sm.stiffness([0.1, 0.2, 0.3])
+    with pytest.raises(ValueError, match='w_des'):
+        sm.mode(QS[0], [0.0, 0.0])
+    with pytest.raises(TypeError, match='leg has no method'):
+        StanceModalModel(object())
