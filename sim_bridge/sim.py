@@ -171,7 +171,7 @@ class PhysicsSettings:
         Compliant contact [N/m], [N s/m]; ``0`` keeps pybullet's rigid (ERP) contact.
     """
 
-    substeps: int = 2
+    substeps: int = 1
     solver_iterations: int = 20
     lateral_friction: float = 1.0
     restitution: float = 0.0
@@ -489,9 +489,7 @@ class BridgeSim:
         if not (math.isfinite(height) and height >= 0.0):
             raise ValueError(f'height: must be finite and >= 0 m (got {height})')
         q = np.tile([0.5, -0.5], len(self.legs)) if q is None else np.asarray(q, float)
-        c = self._client
         self._reset_joints(InitialState(q=q, base_pose=(x, 0.0, pitch)))
-        c.performCollisionDetection()
         lowest = min(self._foot_bottom(j) for j in self._foot_idx)
         return InitialState(q=tuple(q), base_pose=(x, height - lowest, pitch))
 
@@ -524,8 +522,13 @@ class BridgeSim:
         c = self._client
         q_u = paper_to_urdf_position(q)
         dq_u = paper_to_urdf_position(dq)
+        # base joints: x, z translate along the world axes; the pitch joint may turn about
+        # -y (URDF convention for "positive = forward"), pose pitch is about +y (REP 103)
+        signs = (1.0, 1.0, self._pitch_sign)
+        offset = (*self._trunk_offset, 0.0)
         for k, j in enumerate(self._base_idx):
-            c.resetJointState(self._robot, j, pose[k], twist[k])
+            c.resetJointState(self._robot, j, signs[k] * (pose[k] - offset[k]),
+                              signs[k] * twist[k])
         for k, j in enumerate(self._leg_idx):
             c.resetJointState(self._robot, j, q_u[k], dq_u[k])
 
@@ -539,6 +542,9 @@ class BridgeSim:
         """
         init = self.drop_state(0.1) if initial_state is None else initial_state
         self._reset_joints(init)
+        # refresh the contact list for the new pose (else getContactPoints reports the last
+        # step's contacts); contact forces stay zero until the first step
+        self._client.performCollisionDetection()
         q = self._vec('q', init.q, None, self.n)
         self._theta = self._vec('theta', init.theta, q, self.n)
         self._dtheta = self._vec('dtheta', init.dtheta, np.zeros(self.n), self.n)
@@ -684,10 +690,11 @@ class BridgeSim:
         theta, dtheta, theta_des = self._theta, self._dtheta, self._theta_des
         q = self._q                        # read at the end of the previous step
         p_from_u, tu_from_p = self._paper_from_urdf, self._urdf_torque_from_paper
+        tau = self._state.tau              # K (theta - q) at the current state
         for i in range(self.substeps):
             if i:
                 q = p_from_u @ [s[0] for s in self._get_legs()]
-            tau = act.spring_torque(theta, q)
+                tau = act.spring_torque(theta, q)
             # Motor side and links advance from the same state (explicit coupling).
             theta, dtheta = act.step(theta, dtheta, q, theta_des, h)
             self._set_torques(forces=(tu_from_p @ tau).tolist())

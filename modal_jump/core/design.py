@@ -39,6 +39,7 @@ import scipy.optimize
 
 from modal_jump.core.modal import (direction_coordinates, direction_jacobian,
                                    eigen_derivatives, generalized_eigenmodes)
+from modal_jump.core.nonlinear_modes import modal_bias
 
 __all__ = [
     'DesignError', 'DesignVariable', 'DesignResult', 'GravityResult', 'VARIABLES',
@@ -524,10 +525,12 @@ def match_design(leg, variables: Sequence, configurations, *, zeta0=None, theta=
 # ----------------------------------------------------------------------------------------
 
 def modal_gravity_force(leg, W, z) -> np.ndarray:
-    """Modal gravity bias ``bhat_g(z) = W^T dU_g/dq|_{q = W z}`` (gravity part of 000 eq. (17))."""
+    """Modal gravity bias ``bhat_g(z) = W^T dU_g/dq|_{q = W z}`` (gravity part of 000 eq. (17)).
+
+    The modal bias of :func:`modal_jump.core.nonlinear_modes.modal_bias` at ``z_dot = 0``.
+    """
     W = np.asarray(W, dtype=float)
-    z = np.asarray(z, dtype=float)
-    return W.T @ np.asarray(leg.gravity_force(W @ z), dtype=float)
+    return modal_bias(leg, W, z, np.zeros(W.shape[0]))
 
 
 @dataclass(frozen=True)

@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ['TwoSegmentLeg', 'PantographLeg', 'segment_direction', 'segment_normal']
+__all__ = ['TwoSegmentLeg', 'PantographLeg', 'paper_pantograph', 'segment_direction', 'segment_normal']
 
 
 def segment_direction(a):
@@ -496,3 +496,25 @@ class PantographLeg(_TwoAngleLeg):
         b = self.beta
         return np.array([self.k_lin / ((2 - b) * (self._Ma + self._Mab * c)),
                          self.k_lin / (b * (self._Ma - self._Mab * c))])
+
+
+def paper_pantograph(alpha_scale: float = 1.0, *, beta: float = 1.0, k_cub: float = 0.5,
+                     I1c_share: float = 0.5, g: float = 9.81) -> PantographLeg:
+    """The pantograph leg of the invariance simulation, 000 §V-A.
+
+    ``l1 = l3 = 0.05 m``, ``l2 = l1 + l3``, ``m_t = 0.5 kg``, ``m1 = 0.1 kg``, ``m2 = 0.2 kg``,
+    ``I2c = m2 l2^2 / 12`` (uniform rod; the paper prints ``m2/l2^2/12``, see the notes),
+    ``m3`` from eq. (24), ``I1c + I3c`` from eq. (20) split ``I1c = I1c_share (I1c + I3c)``
+    (the paper: ``I1c = I3c``), ``k_lin = 1.75 N m/rad``, ``k_cub = 0.5 N m/rad^3``, ``beta = 1``,
+    ``alpha = alpha_scale * beta / (2 - beta)`` (eq. 21; case #2 of Fig. 4 is ``alpha_scale = 1.5``).
+    """
+    l1 = l3 = 0.05
+    l2 = l1 + l3
+    m1, m2 = 0.1, 0.2
+    I2c = m2 * l2 ** 2 / 12.0
+    m3 = PantographLeg.gravity_invariant_m3(m1, m2, l1, l3)
+    s = PantographLeg.matched_inertia_sum(m1, m2, m3, l1, l3, I2c)
+    return PantographLeg(m_t=0.5, m1=m1, m2=m2, m3=m3, l1=l1, l2=l2, l3=l3,
+                         I1c=I1c_share * s, I2c=I2c, I3c=(1.0 - I1c_share) * s, k_lin=1.75,
+                         alpha=alpha_scale * PantographLeg.matched_alpha(beta), beta=beta,
+                         k_cub=k_cub, g=g)

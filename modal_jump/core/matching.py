@@ -130,7 +130,11 @@ def _check_options(gamma, tol, max_iter, max_step):
 def _all_finite(*arrays) -> bool:
     # math.isfinite over tolist(): several times cheaper than np.all(np.isfinite(.)) for the
     # 1x2 / 2-vectors of the per-iteration check (this loop runs at controller rate).
-    return all(math.isfinite(v) for a in arrays for v in np.ravel(a).tolist())
+    for a in arrays:
+        for v in a.ravel().tolist():
+            if not math.isfinite(v):
+                return False
+    return True
 
 
 def _evaluate(mode_fn, q, n_y, n_q, where):
@@ -201,32 +205,24 @@ def match_mode(mode_fn: Callable[[np.ndarray], ModeJacobian], q0, y_des, q_nomin
         raise MatchingInputError('q0: need at least 2 coordinates')
     q_nom = _as_vector('q_nominal', q_nominal, n)
     y_des = _as_vector('y_des', y_des, n - 1)
+    if n == 2:
+        return _match_mode2(mode_fn, q, float(y_des[0]), q_nom, gamma, tol, int(max_iter),
+                            max_step)
     for it in range(int(max_iter) + 1):
         mj, y, D = _evaluate(mode_fn, q, n - 1, n, 'match_mode')
         err = _angle_error(y_des, y)
         res = float(np.max(np.abs(err)))
+        Z = nullspace_row(D)
         if res < tol:
-            Z = nullspace_row(D)
             return MatchingResult(q=q, w=np.asarray(mj.w, dtype=float), lam=float(mj.lam),
                                   y=y, iterations=it, residual=res, converged=True,
                                   null_residual=abs(float(Z @ (q_nom - q))))
         if it == max_iter:
             break
-        if n == 2:
-            d0, d1 = float(D[0, 0]), float(D[0, 1])
-            dd = d0 * d0 + d1 * d1
-            if not dd > 1e-24:
-                raise MatchingError(f'match_mode: singular J_aug (dy/dq = 0) at q = {q.tolist()}')
-            z0, z1 = -d1 / math.sqrt(dd), d0 / math.sqrt(dd)
-            e = float(err[0]) / dd
-            zn = z0 * (q_nom[0] - q[0]) + z1 * (q_nom[1] - q[1])
-            dq = np.array([d0 * e + z0 * zn, d1 * e + z1 * zn])
-        else:
-            Z = nullspace_row(D)
-            try:
-                dq = D.T @ np.linalg.solve(D @ D.T, err) + Z * float(Z @ (q_nom - q))
-            except np.linalg.LinAlgError as exc:
-                raise MatchingError(f'match_mode: singular J_aug at q = {q.tolist()}') from exc
+        try:
+            dq = D.T @ np.linalg.solve(D @ D.T, err) + Z * float(Z @ (q_nom - q))
+        except np.linalg.LinAlgError as exc:
+            raise MatchingError(f'match_mode: singular J_aug at q = {q.tolist()}') from exc
         step = gamma * dq
         if max_step is not None:
             s = float(np.linalg.norm(step))
@@ -237,6 +233,47 @@ def match_mode(mode_fn: Callable[[np.ndarray], ModeJacobian], q0, y_des, q_nomin
             raise MatchingError('match_mode: non-finite iterate')
     raise MatchingError(f'match_mode: no convergence in {max_iter} iterations '
                         f'(|y_des - y| = {res:.3g} rad at q = {q.tolist()})')
+
+
+def _match_mode2(mode_fn, q, y_des, q_nom, gamma, tol, max_iter, max_step):
+    """:func:`match_mode` for n = 2 in plain floats (controller rate, see module doc).
+
+    ``J_aug^{-1} rhs = d^T e / |d|^2 + Z^T (Z (q_nom - q))`` with ``d = dy/dq``,
+    ``Z = (-d1, d0) / |d|``.
+    """
+    q0, q1 = q.tolist()
+    n0, n1 = q_nom.tolist()
+    two_pi = 2.0 * math.pi
+    for it in range(max_iter + 1):
+        qa = np.array([q0, q1])
+        mj, y, D = _evaluate(mode_fn, qa, 1, 2, 'match_mode')
+        (d0, d1), = D.tolist()
+        err = (y_des - float(y[0]) + math.pi) % two_pi - math.pi
+        res = abs(err)
+        dd = d0 * d0 + d1 * d1
+        if not dd > 1e-24:
+            raise MatchingError(f'match_mode: singular J_aug (dy/dq = 0) at q = {qa.tolist()}')
+        nd = math.sqrt(dd)
+        z0, z1 = -d1 / nd, d0 / nd
+        zn = z0 * (n0 - q0) + z1 * (n1 - q1)
+        if res < tol:
+            return MatchingResult(q=qa, w=np.asarray(mj.w, dtype=float), lam=float(mj.lam),
+                                  y=y, iterations=it, residual=res, converged=True,
+                                  null_residual=abs(zn))
+        if it == max_iter:
+            break
+        e = err / dd
+        s0 = gamma * (d0 * e + z0 * zn)
+        s1 = gamma * (d1 * e + z1 * zn)
+        if max_step is not None:
+            s = math.hypot(s0, s1)
+            if s > max_step:
+                s0, s1 = s0 * (max_step / s), s1 * (max_step / s)
+        q0, q1 = q0 + s0, q1 + s1
+        if not (math.isfinite(q0) and math.isfinite(q1)):
+            raise MatchingError('match_mode: non-finite iterate')
+    raise MatchingError(f'match_mode: no convergence in {max_iter} iterations '
+                        f'(|y_des - y| = {res:.3g} rad at q = {[q0, q1]})')
 
 
 def _orthonormal_nullspace(J: np.ndarray) -> np.ndarray:

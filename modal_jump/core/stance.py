@@ -136,6 +136,15 @@ class StanceModalModel:
             if not callable(getattr(leg, name, None)):
                 raise TypeError(f'StanceModalModel: leg has no method {name}()')
         self.leg = leg
+        # K(q, theta = q) is the spring Hessian at zero deflection: constant because U_e
+        # depends on q - theta only (ARCHITECTURE.md).  Evaluated once; also the reason why
+        # dK/dq = 0 in the derivatives below.
+        z = np.zeros(2)
+        K0 = np.asarray(leg.stiffness(z, z), dtype=float)
+        if K0.shape != (2, 2) or not np.all(np.isfinite(K0)):
+            raise ValueError(f'leg.stiffness: expected a finite 2x2 matrix (got {K0!r})')
+        self._K0 = 0.5 * (K0 + K0.T)
+        self._K0_list = self._K0.tolist()
 
     # -- kinematics ---------------------------------------------------------------------------
     def _q(self, q) -> np.ndarray:
@@ -169,7 +178,9 @@ class StanceModalModel:
         return -A @ dJ @ A
 
     def _joint_stiffness(self, q, theta):
-        return np.asarray(self.leg.stiffness(q, q if theta is None else theta), dtype=float)
+        if theta is None:
+            return self._K0
+        return np.asarray(self.leg.stiffness(q, theta), dtype=float)
 
     # -- task-space matrices -------------------------------------------------------------------
     def inertia(self, q) -> np.ndarray:
@@ -250,7 +261,7 @@ class StanceModalModel:
                              f'(hip Jacobian det = {det:.3g}; straight or folded knee)')
         A = ((j11 / det, -j01 / det), (-j10 / det, j00 / det))           # J^-1
         M = np.asarray(leg.mass_matrix(q), dtype=float).tolist()
-        K = self._joint_stiffness(q, None).tolist()
+        K = self._K0_list
         dM = np.asarray(leg.mass_matrix_derivative(q), dtype=float).tolist()
         dJ = np.asarray(leg.hip_jacobian_derivative(q), dtype=float).tolist()
         MA = _mm(M, A)

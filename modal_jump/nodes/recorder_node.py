@@ -53,6 +53,7 @@ class RecorderConfig:
     chunk_size: int         # [bytes]
     compression: str
     discovery_period: float  # [s]
+    diagnostics_period: float  # [s]
 
 
 PARAMS = (
@@ -65,6 +66,8 @@ PARAMS = (
           read_only=True),
     Param('discovery_period', 0.2, 'graph poll for topics of unknown type [s]', low=0.01,
           high=10.0, read_only=True),
+    Param('diagnostics_period', 1.0, 'period of /diagnostics [s]', low=0.05, high=60.0,
+          read_only=True),
 )
 
 
@@ -89,7 +92,7 @@ class RecorderNode(Node):
         if self._pending:
             self.discovery_timer = self.create_timer(c.discovery_period, self._discover,
                                                      clock=steady)
-        self.diagnostics = DiagnosticsPublisher(self, self._status, 1.0)
+        self.diagnostics = DiagnosticsPublisher(self, self._status, c.diagnostics_period)
 
     def _subscribe(self, topic: str, type_name: str) -> None:
         self.bag.add_topic(topic, type_name)

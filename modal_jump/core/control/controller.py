@@ -136,6 +136,8 @@ class LegController:
         self._theta_po = None      # eq. (23) command, held in push-off
         self._stance_cmd = None    # last stance-law command (theta(PO))
         self.n_safe = 0
+        self.last_tau_n = 0.0
+        self.last_tau_n_prev = 0.0
 
     @property
     def phase(self) -> Phase:
@@ -193,6 +195,8 @@ class LegController:
             if self.phase != Phase.FLIGHT and self._theta0 is not None:
                 terms = self.law.evaluate(m.q, self._theta0)
             tau_n = terms.tau_n if terms is not None else 0.0
+            # kept for sub-sample event location in the analysis simulator
+            self.last_tau_n_prev, self.last_tau_n = self.last_tau_n, tau_n
             events = self.machine.update(t, est.foot_height, est.normal_force, tau_n)
         except (ValueError, ArithmeticError) as exc:
             return self._safe(t, str(exc))
@@ -230,7 +234,13 @@ class LegController:
                     self.set_touchdown_target(self.planner.initial_plan(t))
                 else:
                     return self.limits.safe_posture
-            return self.target.q_td
+            q_td = np.asarray(self.target.q_td, dtype=float)
+            d = self.config.stance.flight_damping
+            if d > 0.0:
+                # damping injection through the springs (not in 001): the light leg rings on
+                # its springs after the takeoff jump of theta_des; tau = -d dq at q ~ theta
+                return q_td - self.law.spring.theta_for_torque(d * m.dq, m.q) + m.q
+            return q_td
         if phase == Phase.PUSH_OFF:
             return self._theta_po
         if terms is None:
