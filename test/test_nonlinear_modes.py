@@ -4,12 +4,12 @@ import math
 import numpy as np
 import pytest
 
+from modal_jump.core import legs
 from modal_jump.core.nonlinear_modes import (check_eigenmode_invariance, eigenmode_deviation,
                                              eigenvector_residual, modal_bias,
                                              modal_elastic_force, modal_mass_matrix,
                                              mode_complement)
 
-legs = pytest.importorskip('modal_jump.core.legs')
 
 M_T, L, K = 1.0, 0.3, 10.0
 Q0 = np.array([0.6, -0.6])                     # knee angle q2 - q1 = -1.2 rad

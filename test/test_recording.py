@@ -85,13 +85,16 @@ class _Publisher:
         from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.executors import SingleThreadedExecutor
         from sensor_msgs.msg import JointState
-        from modal_jump.nodes.common import COMMAND_QOS, DIAGNOSTICS_QOS
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from modal_jump.nodes.common import DIAGNOSTICS_QOS
         self.ctx = rclpy.Context()
         rclpy.init(context=self.ctx, domain_id=domain)
         self.node = rclpy.create_node('test_publisher', context=self.ctx)
         self.ex = SingleThreadedExecutor(context=self.ctx)
         self.ex.add_node(self.node)
-        self.pub = self.node.create_publisher(JointState, '/test_chatter', COMMAND_QOS)
+        self.pub = self.node.create_publisher(
+            JointState, '/test_chatter',
+            QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
         self.recorded = -1
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._diag, DIAGNOSTICS_QOS)
         self.JointState = JointState
@@ -174,9 +177,9 @@ def test_cli_record_duration(tmp_path, request):
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
     out = str(tmp_path / 'clibag')
     r = subprocess.run([sys.executable, '-m', 'modal_jump.cli', 'record', '--topics',
-                        '/test_chatter', '--output', out, '--duration', '0.5', '--json'],
+                        '/phase_events', '--output', out, '--duration', '0.5', '--json'],
                        env=env, capture_output=True, text=True, timeout=60)
     assert r.returncode == 0, r.stderr
     import json
     payload = json.loads(r.stdout.strip().splitlines()[-1])
-    assert payload['complete'] and payload['counts'] == {'/test_chatter': 0}
+    assert payload['complete'] and payload['counts'] == {'/phase_events': 0}

@@ -4,12 +4,12 @@ import math
 import numpy as np
 import pytest
 
+from modal_jump.core import legs
 from modal_jump.core.modal import generalized_eigenmodes, select_mode
 from modal_jump.core.stance import (StanceModalModel, constrained_inertia,
                                     constrained_stiffness)
 from test_matching import TwoSegmentDouble
 
-legs = pytest.importorskip('modal_jump.core.legs')
 
 DOUBLE = TwoSegmentDouble(m_t=1.0, m_l=0.2, l=0.3, k1=10.0, k2=15.0)
 QS = [np.array([0.5, -0.5]), np.array([0.2, -0.9]), np.array([0.9, -0.1]),
@@ -50,7 +50,7 @@ def floating_base_mass_matrix(leg, q):
 
 @pytest.mark.parametrize('q', QS)
 def test_app1_pinned_foot_equals_eq9_in_hip_coordinates(q):
-    """App. I with q_b = hip, phi = q_b + foot-from-hip(q_j): Phi_jb = -J^-1; Mbar = J^-T M9 J^-1."""
+    """App. I, q_b = hip, phi = q_b + foot-from-hip(q_j): Phi_jb = -J^-1, Mbar = J^-T M9 J^-1."""
     Mf = floating_base_mass_matrix(DOUBLE, q)
     J = DOUBLE.hip_jacobian(q)
     Phi_jb = -np.linalg.inv(J)

@@ -328,7 +328,8 @@ def match_mode_implicit(mode_fn_z: Callable[[np.ndarray], ModeJacobian],
         try:
             phi, dphi = phi_fn(z)
         except ValueError as exc:
-            raise MatchingError(f'match_mode_implicit: constraint evaluation failed: {exc}') from exc
+            raise MatchingError(
+                f'match_mode_implicit: constraint evaluation failed: {exc}') from exc
         phi = np.atleast_1d(np.asarray(phi, dtype=float))
         dphi = np.atleast_2d(np.asarray(dphi, dtype=float))
         if dphi.shape != (phi.shape[0], N) or n_y + phi.shape[0] >= N:

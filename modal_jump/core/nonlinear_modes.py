@@ -1,4 +1,4 @@
-"""Eigenvectors and eigenmodes of nonlinear dynamics, modal transformation (000 §III-C, eq. 7, 14-17).
+"""Eigenvectors and eigenmodes of nonlinear dynamics; modal transformation (000 §III, eq. 7, 14-17).
 
 Works with any model offering ``mass_matrix(q)``, ``coriolis_force(q, dq)`` (= C(q, dq) dq),
 ``gravity_force(q)`` (= dU_g/dq) and ``elastic_force(q, theta)`` (= dU_e/dq), e.g. the legs of
@@ -31,7 +31,8 @@ __all__ = ['EigenvectorResidual', 'eigenvector_residual', 'mode_complement',
 def _vector(name, v, n=None):
     v = np.asarray(v, dtype=float)
     if v.ndim != 1 or (n is not None and v.shape[0] != n):
-        raise ValueError(f'{name}: must be a vector of length {n if n else "n"} (got shape {v.shape})')
+        raise ValueError(f'{name}: must be a vector of length {n if n else "n"} '
+                         f'(got shape {v.shape})')
     if not np.all(np.isfinite(v)):
         raise ValueError(f'{name}: contains non-finite entries')
     return v

@@ -80,7 +80,8 @@ def constrained_inertia(M_bb, M_bj, M_jj, Phi_jb, Phi_jd=None) -> np.ndarray:
 def constrained_stiffness(K, Phi_jb, Phi_jd=None) -> np.ndarray:
     """Stiffness of the constrained stance dynamics in ``x = (q_b, d)`` (001 App. I).
 
-    ``Kbar_bb = Phi_jb^T K Phi_jb``, ``Kbar_bd = Phi_jb^T K Phi_jd``, ``Kbar_dd = Phi_jd^T K Phi_jd``
+    ``Kbar_bb = Phi_jb^T K Phi_jb``, ``Kbar_bd = Phi_jb^T K Phi_jd``,
+    ``Kbar_dd = Phi_jd^T K Phi_jd``
     (= ``T^T K T`` restricted to the joint block; exact at the spring equilibrium).
 
     Parameters
@@ -118,7 +119,8 @@ class StanceModalModel:
     leg
         Any model with ``mass_matrix(q)``, ``mass_matrix_derivative(q)`` (n, n, n),
         ``hip_position(q)``, ``hip_jacobian(q)`` (2, n), ``hip_jacobian_derivative(q)`` (n, 2, n)
-        and ``stiffness(q, theta)`` with n = 2 (e.g. ``legs.TwoSegmentLeg``, ``legs.PantographLeg``).
+        and ``stiffness(q, theta)`` with n = 2 (e.g. ``legs.TwoSegmentLeg``,
+        ``legs.PantographLeg``).
 
     Notes
     -----

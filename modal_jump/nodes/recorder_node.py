@@ -13,16 +13,24 @@ from __future__ import annotations
 import datetime
 import importlib
 import os
+import sys
 import time
 from dataclasses import dataclass
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from modal_jump.nodes.common import (
     COMMAND_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, MODE_STATE_QOS, PHASE_EVENTS_QOS,
     STATE_SUB_QOS, DiagnosticsPublisher, Param, declare_config, run_node)
 from modal_jump.recording import DEFAULT_TOPICS, BagWriter
+
+def _deep(profile: QoSProfile, depth: int = 1000) -> QoSProfile:
+    """Same policies with a deep history: a burst must not overwrite unread samples."""
+    return QoSProfile(history=profile.history, depth=max(profile.depth, depth),
+                      reliability=profile.reliability, durability=profile.durability)
+
 
 #: subscription QoS per topic, compatible with the publishers of the TOPICS table
 TOPIC_QOS = {
@@ -32,6 +40,21 @@ TOPIC_QOS = {
     '/phase_events': PHASE_EVENTS_QOS, '/touchdown_target': LATCHED_QOS,
     '/mode_state': MODE_STATE_QOS, '/efficiency': LATCHED_QOS, '/diagnostics': DIAGNOSTICS_QOS,
 }
+TOPIC_QOS = {k: _deep(v) for k, v in TOPIC_QOS.items()}
+
+
+def adapted_qos(publishers) -> QoSProfile:
+    """QoS matching every offered profile (as rosbag2 does): reliable / transient-local only
+    if all publishers offer it."""
+    rel = ReliabilityPolicy.RELIABLE
+    dur = DurabilityPolicy.TRANSIENT_LOCAL
+    for info in publishers:
+        if info.qos_profile.reliability != ReliabilityPolicy.RELIABLE:
+            rel = ReliabilityPolicy.BEST_EFFORT
+        if info.qos_profile.durability != DurabilityPolicy.TRANSIENT_LOCAL:
+            dur = DurabilityPolicy.VOLATILE
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=rel,
+                      durability=dur)
 
 
 def default_output_dir(root: str = 'runs') -> str:
@@ -94,7 +117,7 @@ class RecorderNode(Node):
                                                      clock=steady)
         self.diagnostics = DiagnosticsPublisher(self, self._status, c.diagnostics_period)
 
-    def _subscribe(self, topic: str, type_name: str) -> None:
+    def _subscribe(self, topic: str, type_name: str, qos: QoSProfile | None = None) -> None:
         self.bag.add_topic(topic, type_name)
         self.received[topic] = 0
         write = self.bag.write
@@ -105,8 +128,8 @@ class RecorderNode(Node):
             received[topic] += 1
 
         self._subs.append(self.create_subscription(
-            message_class(type_name), topic, callback, TOPIC_QOS.get(topic, STATE_SUB_QOS),
-            raw=True))
+            message_class(type_name), topic, callback,
+            qos or TOPIC_QOS.get(topic, _deep(STATE_SUB_QOS)), raw=True))
 
     def _discover(self) -> None:
         if not self._pending:
@@ -115,7 +138,8 @@ class RecorderNode(Node):
         for topic in list(self._pending):
             types = graph.get(topic)
             if types:
-                self._subscribe(topic, types[0])
+                qos = adapted_qos(self.get_publishers_info_by_topic(topic))
+                self._subscribe(topic, types[0], qos)
                 self._pending.remove(topic)
                 self.get_logger().info(f'recording {topic} ({types[0]})')
 
@@ -127,8 +151,11 @@ class RecorderNode(Node):
     def close(self) -> None:
         if not self.bag.closed:
             self.bag.close()
-            self.get_logger().info(
-                f'closed {self.bag.path}: {self.bag.message_count} messages')
+            text = f'closed {self.bag.path}: {self.bag.message_count} messages'
+            if self.context.ok():
+                self.get_logger().info(text)
+            else:  # after SIGINT/SIGTERM the context (and /rosout) is gone
+                print(f'[recorder_node] {text}', file=sys.stderr, flush=True)
 
     def destroy_node(self) -> None:
         # Stop callbacks first so the count in the file equals `received`.

@@ -1,0 +1,244 @@
+"""sim_bridge_node over ROS 2: lockstep protocol, message contents, command rejection.
+
+Each test has its own ``rclpy.Context`` and ROS domain id; bridge and a probe node share one
+``SingleThreadedExecutor``.  Waits are condition loops with a deadline, never fixed sleeps.
+"""
+import math
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip('rclpy')
+pytest.importorskip('modal_jump_msgs.msg')
+pytest.importorskip('pybullet')
+
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.qos import qos_profile_sensor_data  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from nav_msgs.msg import Odometry  # noqa: E402
+from rosgraph_msgs.msg import Clock  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+
+from modal_jump_msgs.msg import ContactState  # noqa: E402
+from sim_bridge.bridge_node import (COMMAND_QOS, SimBridgeNode, ns_to_stamp,  # noqa: E402
+                                    parse_motor_command, CommandError, stamp_to_ns)
+from sim_bridge.sim import BridgeSim  # noqa: E402
+
+pytestmark = pytest.mark.ros
+
+DEADLINE = 20.0          # [s] wall bound of every wait (never reached when things work)
+DT_NS = 1_000_000
+
+
+def _domain_id() -> int:
+    # Spread concurrent test processes over domains 30..89 (valid for every RMW).
+    return 30 + os.getpid() % 60
+
+
+class Probe:
+    """Test node: records bridge output, publishes motor commands."""
+
+    def __init__(self, context):
+        self.node = rclpy.create_node('bridge_probe', context=context)
+        self.joints, self.motors, self.odom, self.clock = [], [], [], []
+        self.contacts, self.diag = [], []
+        n = self.node
+        n.create_subscription(JointState, '/joint_states', self.joints.append,
+                              qos_profile_sensor_data)
+        n.create_subscription(JointState, '/motor_states', self.motors.append,
+                              qos_profile_sensor_data)
+        n.create_subscription(Odometry, '/odom', self.odom.append, qos_profile_sensor_data)
+        n.create_subscription(Clock, '/clock', self.clock.append, 10)
+        n.create_subscription(ContactState, '/ground_truth/contacts', self.contacts.append,
+                              qos_profile_sensor_data)
+        n.create_subscription(DiagnosticArray, '/diagnostics', self.diag.append, 10)
+        self.pub = n.create_publisher(JointState, '/motor_commands', COMMAND_QOS)
+
+    def command(self, names, positions, stamp_ns):
+        msg = JointState(name=list(names), position=[float(p) for p in positions])
+        msg.header.stamp = ns_to_stamp(stamp_ns)
+        self.pub.publish(msg)
+
+
+@pytest.fixture
+def ros():
+    os.environ['ROS_DOMAIN_ID'] = str(_domain_id())
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=_domain_id())
+    executor = SingleThreadedExecutor(context=context)
+    nodes = []
+
+    def make_bridge(**params):
+        overrides = [Parameter(k, value=v) for k, v in params.items()]
+        bridge = SimBridgeNode(context=context, parameter_overrides=overrides)
+        nodes.append(bridge)
+        executor.add_node(bridge)
+        return bridge
+
+    probe = Probe(context)
+    nodes.append(probe.node)
+    executor.add_node(probe.node)
+
+    def spin_until(cond, what):
+        end = time.monotonic() + DEADLINE
+        while not cond():
+            if time.monotonic() > end:
+                raise AssertionError(f'timed out waiting for {what}')
+            executor.spin_once(timeout_sec=0.01)
+
+    yield make_bridge, probe, spin_until, executor
+    for n in nodes:
+        executor.remove_node(n)
+        n.destroy_node()
+    executor.shutdown()
+    rclpy.try_shutdown(context=context)
+
+
+def _stamps(msgs):
+    return [stamp_to_ns(m.header.stamp) for m in msgs]
+
+
+def test_lockstep_advances_exactly_one_step_per_command(ros):
+    make_bridge, probe, spin_until, executor = ros
+    bridge = make_bridge(robot='quadruped', lockstep=True, command_timeout=5.0,
+                         drop_height=0.02)
+    names = bridge.names
+    assert names == ('fore_thigh', 'fore_pulley', 'hind_thigh', 'hind_pulley')
+    # the subscriber may join after the first publish: wait for the (re)published state 0
+    bridge.config = bridge.config.__class__(**{**bridge.config.__dict__,
+                                               'command_timeout': 0.05})
+    spin_until(lambda: probe.joints and probe.motors and probe.odom and probe.contacts,
+               'state 0')
+    bridge.config = bridge.config.__class__(**{**bridge.config.__dict__,
+                                               'command_timeout': 5.0})
+    assert set(_stamps(probe.joints)) == {0}
+
+    # reference: the same simulation without ROS
+    ref = BridgeSim('quadruped', dt=1e-3, seed=0)
+    ref_state = ref.reset(ref.drop_state(0.02))
+    rng = np.random.default_rng(1)
+    theta0 = np.array(probe.motors[-1].position)
+    for k in range(25):
+        cmd = theta0 + rng.normal(0.0, 0.1, 4)
+        order = rng.permutation(4)                     # by name, any order
+        n_before = len(probe.joints)
+        probe.command([names[i] for i in order], cmd[order], k * DT_NS)
+        spin_until(lambda: any(s == (k + 1) * DT_NS for s in _stamps(probe.joints)),
+                   f'state {k + 1}')
+        ref_state = ref.step(cmd)
+        new = [m for m in probe.joints[n_before:]]
+        assert _stamps(new) == [(k + 1) * DT_NS]        # exactly one step per command
+    ref.close()
+    # no command answers state 25: a bounded spin shows no further step
+    for _ in range(30):
+        executor.spin_once(timeout_sec=0.005)
+    assert max(_stamps(probe.joints)) == 25 * DT_NS
+    assert bridge.counters['steps'] == 25 and bridge.counters['commands_rejected'] == 0
+
+    # contents equal the direct simulation bit for bit (names, order, units)
+    js, ms = probe.joints[-1], probe.motors[-1]
+    assert list(js.name) == list(names) and list(ms.name) == list(names)
+    np.testing.assert_array_equal(js.position, ref_state.q)        # [rad] paper q1, q2
+    np.testing.assert_array_equal(js.velocity, ref_state.dq)       # [rad/s]
+    np.testing.assert_array_equal(js.effort, ref_state.tau)        # [Nm] spring torque
+    np.testing.assert_array_equal(ms.position, ref_state.theta)
+    np.testing.assert_array_equal(ms.velocity, ref_state.dtheta)
+    spin_until(lambda: _stamps(probe.odom)[-1] == 25 * DT_NS and
+               stamp_to_ns(probe.clock[-1].clock) == 25 * DT_NS, 'odom/clock 25')
+    odom = probe.odom[-1]
+    assert (odom.header.frame_id, odom.child_frame_id) == ('odom', 'trunk')
+    assert odom.pose.pose.position.x == ref_state.base_pose[0]
+    assert odom.pose.pose.position.z == ref_state.base_pose[1]
+    o = odom.pose.pose.orientation
+    assert math.isclose(o.x**2 + o.y**2 + o.z**2 + o.w**2, 1.0, rel_tol=1e-12)
+    assert math.isclose(2 * math.atan2(o.y, o.w), ref_state.base_pose[2], abs_tol=1e-12)
+    contacts = probe.contacts[-1]
+    assert list(contacts.foot_names) == ['fore_foot', 'hind_foot']
+    assert len(contacts.in_contact) == 2 and len(contacts.normal_force) == 2
+
+
+def test_bad_commands_are_rejected_and_counted(ros):
+    make_bridge, probe, spin_until, executor = ros
+    bridge = make_bridge(robot='hopper', lockstep=True, command_timeout=0.05)
+    names = list(bridge.names)
+    spin_until(lambda: probe.joints, 'state 0')
+    good = [0.4, -0.5]
+    bad = [
+        (names, [0.1], 0, 'size'),                                  # mis-sized
+        (['leg_thigh', 'leg_knee'], good, 0, 'unknown_name'),
+        (['leg_thigh'], [0.1], 0, 'missing_name'),
+        (['leg_thigh', 'leg_thigh'], good, 0, 'duplicate_name'),
+        (names, [math.nan, 0.0], 0, 'non_finite'),
+        (names, [0.0, math.inf], 0, 'non_finite'),
+        (names, good, 5 * DT_NS, 'future_stamp'),
+    ]
+    for n, p, stamp, _ in bad:
+        probe.command(n, p, stamp)
+    spin_until(lambda: bridge.counters['commands_rejected'] == len(bad), 'rejections')
+    assert bridge.counters['steps'] == 0
+    expected = {}
+    for *_, reason in bad:
+        expected[reason] = expected.get(reason, 0) + 1
+    assert bridge.rejections == expected
+    # a good one (reversed order) steps, and a late duplicate of it is stale
+    probe.command(names[::-1], good[::-1], 0)
+    spin_until(lambda: bridge.counters['steps'] == 1, 'step 1')
+    np.testing.assert_array_equal(bridge.sim.state.theta_des, good)
+    probe.command(names, good, 0)
+    spin_until(lambda: bridge.rejections.get('stale_stamp') == 1, 'stale rejection')
+    # out of limits: clamped, counted, not rejected
+    probe.command(names, [100.0, -100.0], DT_NS)
+    spin_until(lambda: bridge.counters['steps'] == 2, 'step 2')
+    np.testing.assert_array_equal(bridge.sim.state.theta_des,
+                                  [bridge.sim.theta_upper[0], bridge.sim.theta_lower[1]])
+    assert bridge.counters['commands_clamped'] == 1
+    # the watchdog re-publishes the state while waiting; diagnostics carry the counters
+    spin_until(lambda: bridge.counters['republished'] >= 1, 'republish')
+    bridge._publish_diagnostics()
+    spin_until(lambda: probe.diag, 'diagnostics')
+    values = {kv.key: kv.value for kv in probe.diag[-1].status[0].values}
+    assert values['commands_rejected'] == str(len(bad) + 1)
+    assert values['rejected.non_finite'] == '2'
+    assert values['commands_clamped'] == '1'
+
+
+def test_free_running_steps_without_commands(ros):
+    make_bridge, probe, spin_until, _ = ros
+    bridge = make_bridge(robot='hopper', lockstep=False)
+    spin_until(lambda: bridge.counters['steps'] >= 20 and probe.joints, '20 free steps')
+    stamps = _stamps(probe.joints)
+    assert stamps == sorted(stamps) and all(s % DT_NS == 0 for s in stamps)
+
+
+def test_parse_motor_command_by_name():
+    names = ('a_thigh', 'a_pulley')
+    np.testing.assert_array_equal(
+        parse_motor_command(['a_pulley', 'a_thigh'], [2.0, 1.0], [], [], names), [1.0, 2.0])
+    with pytest.raises(CommandError, match='velocity'):
+        parse_motor_command(list(names), [1.0, 2.0], [0.0], [], names)
+
+
+def test_invalid_startup_parameters(ros):
+    make_bridge, *_ = ros
+    with pytest.raises(ValueError, match=r"control_period.*\[0\.0001, 0\.01\]"):
+        make_bridge(control_period=0.5)
+    with pytest.raises(ValueError, match="robot.*'hopper'"):
+        make_bridge(robot='biped')
+    with pytest.raises(ValueError, match='robot_config'):
+        make_bridge(robot_config='/nonexistent.yaml')
+
+
+def test_executable_exits_nonzero_naming_the_parameter():
+    env = dict(os.environ, ROS_DOMAIN_ID=str(_domain_id()),
+               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    proc = subprocess.run(
+        [sys.executable, '-m', 'sim_bridge.bridge_node', '--ros-args', '-p',
+         'drop_height:=-1.0'], env=env, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2
+    assert 'drop_height' in proc.stderr and '[0.0, 1.0]' in proc.stderr
