@@ -229,11 +229,16 @@ class SimBridgeNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__('sim_bridge_node', **kwargs)
-        self.config = self._read_parameters()
-        cfg = self.config
-        params = load_robot_params(cfg.robot, cfg.robot_config)
-        self.sim = BridgeSim(cfg.robot, params, dt=cfg.control_period,
-                             substeps=cfg.substeps or None, gui=cfg.gui, seed=cfg.seed)
+        self.sim = None
+        try:
+            self.config = self._read_parameters()
+            cfg = self.config
+            params = load_robot_params(cfg.robot, cfg.robot_config)
+            self.sim = BridgeSim(cfg.robot, params, dt=cfg.control_period,
+                                 substeps=cfg.substeps or None, gui=cfg.gui, seed=cfg.seed)
+        except Exception:
+            self.destroy_node()             # leave no half-built node in the context
+            raise
         self.names = self.sim.motor_names
         self._dt_ns = int(round(cfg.control_period * 1e9))
         self._state: SimState = self.sim.reset(self.sim.drop_state(cfg.drop_height))
@@ -433,9 +438,9 @@ class SimBridgeNode(Node):
         self.pub_diag.publish(msg)
 
     def destroy_node(self):
-        sim = getattr(self, 'sim', None)
-        if sim is not None:
-            sim.close()
+        if getattr(self, 'sim', None) is not None:
+            self.sim.close()
+            self.sim = None
         return super().destroy_node()
 
 

@@ -447,6 +447,9 @@ class BridgeSim:
             c.resetJointState(self._robot, j, 0.0, 0.0)
         pos = c.getLinkState(self._robot, self._trunk_idx, computeForwardKinematics=1)[4]
         self._trunk_offset = (float(pos[0]), float(pos[2]))
+        nb = len(self._base_idx)
+        self._base_sign = np.array([1.0, 1.0, self._pitch_sign])[:nb]
+        self._base_offset = np.array([pos[0], pos[2], 0.0])
 
     def close(self) -> None:
         """Disconnect the pybullet client (idempotent)."""
@@ -597,21 +600,18 @@ class BridgeSim:
     def _read_state(self) -> SimState:
         js = self._get_joints()
         nb = len(self._base_idx)
-        q = self._paper_from_urdf @ [s[0] for s in js[nb:]]
-        dq = self._paper_from_urdf @ [s[1] for s in js[nb:]]
+        pv = np.array([[s[0] for s in js], [s[1] for s in js]])      # (2, nb + n) URDF
+        legs = pv[:, nb:] @ self._paper_from_urdf.T
+        q, dq = legs[0], legs[1]
         self._q = q
         tau = np.asarray(self._actuator.spring_torque(self._theta, q), dtype=float)
-        # Planar base: world-aligned prismatic x, z (+ pitch about y); the base joint
-        # coordinates are the trunk pose up to the constant offset of the trunk frame.
-        base_q = [s[0] for s in js[:nb]]
-        base_v = [s[1] for s in js[:nb]]
-        x0, z0 = self._trunk_offset
-        if nb == 3:
-            pitch, pitch_rate = self._pitch_sign * base_q[2], self._pitch_sign * base_v[2]
-        else:
-            pitch, pitch_rate = 0.0, 0.0
-        pose = np.array([x0 + base_q[0], z0 + base_q[1], pitch])
-        twist = np.array([base_v[0], base_v[1], pitch_rate])
+        # Planar base: world-aligned prismatic x, z (+ pitch); the base joint coordinates
+        # are the trunk pose up to the constant offset of the trunk frame and the sign of
+        # the pitch axis (pose pitch is about +y, REP 103).
+        base = np.zeros((2, 3))
+        base[:, :nb] = pv[:, :nb] * self._base_sign
+        pose = base[0] + self._base_offset
+        twist = base[1]
         m = len(self.legs)
         force = np.zeros(m)
         contact = np.zeros(m, dtype=bool)
@@ -713,8 +713,9 @@ def measure_real_time_factor(robot: str = 'quadruped', params=None, seconds: flo
     """Physics-alone real-time factor: simulated seconds per wall second of :meth:`step`.
 
     The robot is dropped and driven by a deterministic sinusoidal command (plus seeded
-    noise) so contacts open and close as in hopping.  Returns a dict with ``rtf``,
-    ``step_us`` (median wall time of one control step [us]), ``dt``, ``substeps``.
+    noise) so contacts open and close as in hopping.  Returns a dict with ``rtf`` (whole
+    run), ``rtf_median`` (``dt`` / median step time), ``step_us`` (median wall time of one
+    control step [us]), ``dt``, ``substeps``, ``solver_iterations``.
     """
     with BridgeSim(robot, params, dt=dt, substeps=substeps, seed=seed) as sim:
         s = sim.reset(sim.drop_state(0.05))
@@ -722,12 +723,21 @@ def measure_real_time_factor(robot: str = 'quadruped', params=None, seconds: flo
         n = int(round(seconds / dt))
         noise = sim.rng.normal(0.0, 0.01, (n, sim.n))
         phase = 2.0 * math.pi * 3.0 * dt * np.arange(n)
-        cmds = theta0 + 0.3 * np.sin(phase)[:, None] * np.tile([-1.0, 1.0], len(sim.legs)) + noise
+        # in-phase 3 Hz leg compression, small enough that the quadruped does not tip over
+        cmds = theta0 + 0.1 * np.sin(phase)[:, None] * np.tile([-1.0, 1.0], len(sim.legs)) + noise
         times = np.empty(n)
+        stance = 0
+        fell = False
         for i in range(n):
             t0 = time.perf_counter()
-            sim.step(cmds[i])
+            state = sim.step(cmds[i])
             times[i] = time.perf_counter() - t0
-        return {'rtf': n * dt / float(times.sum()), 'step_us': float(np.median(times) * 1e6),
+            stance += bool(state.foot_contact.any())
+            fell |= state.body_contact
+        # rtf: over the whole run; rtf_median: from the median step (robust to other load
+        # on a shared machine)
+        return {'rtf': n * dt / float(times.sum()), 'rtf_median': dt / float(np.median(times)),
+                'step_us': float(np.median(times) * 1e6),
                 'dt': dt, 'substeps': sim.substeps,
-                'solver_iterations': sim.physics.solver_iterations}
+                'solver_iterations': sim.physics.solver_iterations,
+                'stance_fraction': stance / n, 'fell': fell}

@@ -28,8 +28,8 @@ def test_spring_law_and_inverse():
             np.testing.assert_allclose(a.spring_torque(th, q), Km @ (th - q), rtol=1e-14)
             # the torque is minus the gradient of the spring potential w.r.t. q
             h = 1e-6
-            grad = [(a.spring_potential(th, q + h * e) - a.spring_potential(th, q - h * e)) / (2 * h)
-                    for e in np.eye(2)]
+            grad = [(a.spring_potential(th, q + h * e) - a.spring_potential(th, q - h * e))
+                    / (2 * h) for e in np.eye(2)]
             np.testing.assert_allclose(a.spring_torque(th, q), -np.array(grad), rtol=1e-7)
 
 
@@ -141,7 +141,8 @@ def test_natural_frequency():
 
 
 @pytest.mark.parametrize('kw,match', [
-    (dict(B=[-1e-3, 1e-3]), 'B'), (dict(kp=[100.0]), 'kp'), (dict(K=[[1.0, 2.0], [0.0, 1.0]]), 'K'),
+    (dict(B=[-1e-3, 1e-3]), 'B'), (dict(kp=[100.0]), 'kp'),
+    (dict(K=[[1.0, 2.0], [0.0, 1.0]]), 'K'),
     (dict(kd=[-0.1, 0.1]), 'kd'), (dict(theta_min=[3.0, -3.0]), 'theta_min'),
     (dict(K=[np.nan, 1.0]), 'K'), (dict(tau_max=[0.0, 1.0]), 'tau_max')])
 def test_rejects_bad_parameters(kw, match):

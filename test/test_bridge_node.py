@@ -29,7 +29,7 @@ from sim_bridge.bridge_node import (COMMAND_QOS, SimBridgeNode, ns_to_stamp,  # 
                                     parse_motor_command, CommandError, stamp_to_ns)
 from sim_bridge.sim import BridgeSim  # noqa: E402
 
-pytestmark = pytest.mark.ros
+pytestmark = [pytest.mark.ros, pytest.mark.sim]
 
 DEADLINE = 20.0          # [s] wall bound of every wait (never reached when things work)
 DT_NS = 1_000_000
@@ -106,17 +106,14 @@ def _stamps(msgs):
 
 def test_lockstep_advances_exactly_one_step_per_command(ros):
     make_bridge, probe, spin_until, executor = ros
-    bridge = make_bridge(robot='quadruped', lockstep=True, command_timeout=5.0,
-                         drop_height=0.02)
+    bridge = make_bridge(robot='quadruped', lockstep=True, drop_height=0.02)
     names = bridge.names
     assert names == ('fore_thigh', 'fore_pulley', 'hind_thigh', 'hind_pulley')
-    # the subscriber may join after the first publish: wait for the (re)published state 0
-    bridge.config = bridge.config.__class__(**{**bridge.config.__dict__,
-                                               'command_timeout': 0.05})
-    spin_until(lambda: probe.joints and probe.motors and probe.odom and probe.contacts,
-               'state 0')
-    bridge.config = bridge.config.__class__(**{**bridge.config.__dict__,
-                                               'command_timeout': 5.0})
+    # the probe may join after the first publish: the watchdog re-publishes state 0
+    bridge.set_parameters([Parameter('command_timeout', value=0.02)])
+    spin_until(lambda: probe.joints and probe.motors and probe.odom and probe.contacts
+               and probe.pub.get_subscription_count() >= 1, 'state 0 and matched command')
+    bridge.set_parameters([Parameter('command_timeout', value=5.0)])
     assert set(_stamps(probe.joints)) == {0}
 
     # reference: the same simulation without ROS
@@ -167,7 +164,7 @@ def test_bad_commands_are_rejected_and_counted(ros):
     make_bridge, probe, spin_until, executor = ros
     bridge = make_bridge(robot='hopper', lockstep=True, command_timeout=0.05)
     names = list(bridge.names)
-    spin_until(lambda: probe.joints, 'state 0')
+    spin_until(lambda: probe.joints and probe.pub.get_subscription_count() >= 1, 'state 0')
     good = [0.4, -0.5]
     bad = [
         (names, [0.1], 0, 'size'),                                  # mis-sized
@@ -232,6 +229,11 @@ def test_invalid_startup_parameters(ros):
         make_bridge(robot='biped')
     with pytest.raises(ValueError, match='robot_config'):
         make_bridge(robot_config='/nonexistent.yaml')
+    bridge = make_bridge(robot='hopper')
+    result = bridge.set_parameters([Parameter('command_timeout', value=100.0)])[0]
+    assert not result.successful                     # runtime change refused, with reason
+    result = bridge.set_parameters([Parameter('lockstep', value=False)])[0]
+    assert not result.successful and 'read-only' in result.reason
 
 
 def test_executable_exits_nonzero_naming_the_parameter():
@@ -242,3 +244,35 @@ def test_executable_exits_nonzero_naming_the_parameter():
          'drop_height:=-1.0'], env=env, capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2
     assert 'drop_height' in proc.stderr and '[0.0, 1.0]' in proc.stderr
+
+
+def test_fuzz_malformed_commands_never_reach_the_motors(ros):
+    """10 000 random (mostly malformed) commands straight into the subscription callback."""
+    make_bridge, *_ = ros
+    bridge = make_bridge(robot='hopper', lockstep=True)
+    rng = np.random.default_rng(7)
+    names = list(bridge.names)
+    pool = names + ['leg_knee', 'leg_hip', '', 'fore_thigh']
+    values = [0.1, -0.3, math.nan, math.inf, -math.inf, 1e300, -50.0, 0.0]
+    lower, upper = bridge.sim.theta_lower, bridge.sim.theta_upper
+    n_msgs = 10_000
+    for _ in range(n_msgs):
+        n = int(rng.integers(0, 4))
+        msg = JointState(name=[str(x) for x in rng.choice(pool, n)] if rng.random() < 0.5
+                         else list(rng.permutation(names)))
+        m = len(msg.name) + int(rng.integers(-1, 2)) * (rng.random() < 0.2)
+        msg.position = [float(rng.choice(values)) if rng.random() < 0.3
+                        else float(rng.uniform(-4, 4)) for _ in range(max(m, 0))]
+        if rng.random() < 0.1:
+            msg.velocity = [0.0] * int(rng.integers(0, 4))
+        stamp = bridge.stamp_ns + int(rng.choice([-DT_NS, 0, 0, 0, DT_NS]))
+        msg.header.stamp = ns_to_stamp(max(stamp, 0))
+        bridge._on_command(msg)
+        theta_des = bridge.sim.state.theta_des
+        assert np.all(np.isfinite(theta_des))
+        assert np.all(theta_des >= lower) and np.all(theta_des <= upper)
+    c = bridge.counters
+    assert c['commands_accepted'] + c['commands_rejected'] == n_msgs
+    assert sum(bridge.rejections.values()) == c['commands_rejected']
+    assert c['steps'] == c['commands_accepted'] > 0          # lockstep: one step per good one
+    assert not bridge.failed

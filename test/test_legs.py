@@ -201,7 +201,8 @@ def test_hip_jacobians_fd(make):
 
 
 def test_task_coordinates_eq11():
-    """000 eq. (11): x1 = (q1 + q2)/2 (the printed formula lost it), x2 = l sqrt(2 (1 + cos(q2 - q1)))."""
+    """000 eq. (11): x1 = (q1 + q2)/2 (the printed formula lost it),
+    x2 = l sqrt(2 (1 + cos(q2 - q1)))."""
     leg = two_segment()
     for q in samples()[0]:
         x = leg.task_coordinates(q)
@@ -365,7 +366,7 @@ def test_pantograph_i2c_uniform_rod():
 # ------------------------------------------------------------------ dynamics
 @pytest.mark.parametrize('make', LEGS)
 def test_forward_dynamics_conserves_energy(make):
-    """Full nonlinear dynamics, constant theta: T + U_g + U_e conserved to integration tolerance."""
+    """Full nonlinear dynamics, constant theta: T + U_g + U_e conserved to solver tolerance."""
     leg = make()
     theta = np.array([0.1, -0.9])
     y0 = np.array([0.15, -0.6, 0.0, 0.0])
@@ -434,3 +435,18 @@ def test_frozen_and_with_params():
         leg.m_t = 3.0
     other = leg.with_params(k2=2.0)
     assert other.k2 == 2.0 and leg.k2 == 3.0 and other.m_t == leg.m_t
+
+
+@pytest.mark.parametrize('make', LEGS)
+def test_public_constants_consistent(make):
+    """bodies / hip_coefficients / segment_inertias rebuild Ma, Mb, Mab, Ga, Gb."""
+    leg = make()
+    b = leg.bodies
+    Ia, Ib = leg.segment_inertias
+    Ma, Mb, Mab = leg.inertia_constants
+    assert Ma == pytest.approx(sum(m * a * a for m, a, _ in b) + Ia, rel=1e-14)
+    assert Mb == pytest.approx(sum(m * c * c for m, _, c in b) + Ib, rel=1e-14)
+    assert Mab == pytest.approx(sum(m * a * c for m, a, c in b), rel=1e-14)
+    assert b[0][1:] == leg.hip_coefficients
+    q = np.array([0.2, -0.4])
+    np.testing.assert_allclose(leg.stiffness(q, q), leg.stiffness_matrix, rtol=1e-15)

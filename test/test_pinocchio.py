@@ -176,7 +176,7 @@ def test_forward_dynamics_equation_and_paper_coordinates(robot, request):
 
 
 def test_flight_energy_conserved(hopper):
-    """Ballistic flight with springs replaced by zero torque: T + U_g constant (aba + solve_ivp)."""
+    """Ballistic flight, zero joint torque: T + U_g constant (aba + solve_ivp)."""
     _, m = hopper
     y0 = np.concatenate([[0.0, 0.5, 0.4, -0.8], [0.5, 1.0, 3.0, -4.0]])
 

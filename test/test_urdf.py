@@ -23,7 +23,9 @@ FEET = {'two_segment_leg.urdf': ['leg_foot'], 'pantograph_leg.urdf': ['leg_toe']
 
 
 def test_committed_urdfs_in_sync():
-    """Regenerate from config/ and compare with modal_jump/urdf/ (run python -m modal_jump.core.urdf)."""
+    """Regenerate from config/ and compare with modal_jump/urdf/.
+
+    Fix a failure with ``python -m modal_jump.core.urdf``."""
     for name, text in generated_urdfs().items():
         committed = (URDF_DIR / name).read_text(encoding='utf-8')
         assert committed == text, f'{name} is stale: python -m modal_jump.core.urdf'
@@ -73,7 +75,10 @@ def test_inertia_floor_applied():
     leg = load_robot('hopper').two_segment_leg()
     floored = ET.fromstring(two_segment_leg_urdf(leg))
     exact = ET.fromstring(two_segment_leg_urdf(leg, min_inertia=0.0))
-    thigh = lambda r: [l for l in r.findall('link') if l.get('name') == 'leg_thigh'][0]  # noqa: E731
+
+    def thigh(r):
+        return [l for l in r.findall('link') if l.get('name') == 'leg_thigh'][0]
+
     assert float(thigh(floored).find('inertial/inertia').get('iyy')) == MIN_INERTIA
     assert float(thigh(exact).find('inertial/inertia').get('iyy')) == 0.0
     # real segment inertias (pantograph) are kept when above the floor

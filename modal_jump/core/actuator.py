@@ -1,4 +1,4 @@
-"""Series-elastic actuator of 001 §III-B: motor inertia, spring to the link, stiff PD on the motor.
+"""Series-elastic actuator of 001 §III-B: motor inertia, spring to the link, stiff motor PD.
 
 One copy of the law, used by the analysis hopper and by the pybullet bridge::
 
@@ -137,11 +137,13 @@ class SeriesElasticActuator:
         """PD motor torque ``tau_m = -K_P (theta - theta_des) - K_D theta_d`` [N m] (001 §III-B),
         saturated at ``tau_max``; ``theta_des`` is clamped to the motor limits first."""
         th_des = np.clip(self._vec('theta_des', theta_des), self.theta_min, self.theta_max)
-        tau_m = -self.kp @ (self._vec('theta', theta) - th_des) - self.kd @ self._vec('dtheta', dtheta)
+        tau_m = (-self.kp @ (self._vec('theta', theta) - th_des)
+                 - self.kd @ self._vec('dtheta', dtheta))
         return np.clip(tau_m, -self.tau_max, self.tau_max)
 
     def motor_acceleration(self, theta, dtheta, q, theta_des) -> np.ndarray:
-        """``theta_dd = B^{-1} (tau_m - tau)`` [rad/s^2] from ``B theta_dd + tau = tau_m`` (001 §III-B)."""
+        """``theta_dd = B^{-1} (tau_m - tau)`` [rad/s^2] from ``B theta_dd + tau = tau_m``
+        (001 §III-B)."""
         rhs = self.motor_torque(theta, dtheta, theta_des) - self.spring_torque(theta, q)
         return np.linalg.solve(self.B, rhs)
 
@@ -180,9 +182,10 @@ class SeriesElasticActuator:
         return theta_new, dtheta_new
 
     def equilibrium(self, q, theta_des) -> np.ndarray:
-        """Motor rest position for fixed ``q``: ``K_P (theta - theta_des) + K (theta - q) = 0`` [rad]."""
-        return np.linalg.solve(self.kp + self.K,
-                               self.kp @ self._vec('theta_des', theta_des) + self.K @ self._vec('q', q))
+        """Motor rest position [rad] for fixed ``q``:
+        ``K_P (theta - theta_des) + K (theta - q) = 0``."""
+        rhs = self.kp @ self._vec('theta_des', theta_des) + self.K @ self._vec('q', q)
+        return np.linalg.solve(self.kp + self.K, rhs)
 
     def natural_frequency(self) -> float:
         """Highest motor-side natural frequency ``sqrt(eig(B^-1 (K_P + K)))`` [rad/s] (time-scale

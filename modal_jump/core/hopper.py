@@ -46,7 +46,7 @@ from .actuator import SeriesElasticActuator
 from .control.controller import LegMeasurement
 from .control.phases import EVENT_PUSH_OFF, EVENT_TAKEOFF, EVENT_TOUCHDOWN, Phase
 
-__all__ = ['GroundParams', 'MotorParams', 'SimParams', 'PlanarChain', 'hopper_chain',
+__all__ = ['GroundParams', 'SimParams', 'make_hopper_sim', 'drop_state', 'ground_from_robot', 'PlanarChain', 'hopper_chain',
            'quadruped_chain', 'HopperState', 'HopRecord', 'HopperSim']
 
 
@@ -54,29 +54,20 @@ __all__ = ['GroundParams', 'MotorParams', 'SimParams', 'PlanarChain', 'hopper_ch
 @dataclasses.dataclass(frozen=True)
 class GroundParams:
     """Compliant ground (module notes)."""
-    k_n: float = 1.0e4      # [N/m] normal stiffness
-    c_n: float = 40.0       # [N s/m] normal damping
-    k_t: float = 1.0e4      # [N/m] tangential anchor stiffness
-    c_t: float = 40.0       # [N s/m] tangential damping
+    k_n: float = 3.0e4      # [N/m] normal stiffness
+    c_n: float = 300.0      # [N s/m] normal damping
+    k_t: float = 3.0e4      # [N/m] tangential anchor stiffness
+    c_t: float = 300.0      # [N s/m] tangential damping
     mu: float = 1.0         # [-] Coulomb friction coefficient
 
 
 @dataclasses.dataclass(frozen=True)
-class MotorParams:
-    """Motor side of the series-elastic actuators (001 §III-B)."""
-    B: float = 1.0e-4            # [kg m^2] motor inertia (reflected)
-    bandwidth: float = 250.0     # [rad/s] sqrt(K_P / B)
-    damping_ratio: float = 1.0   # [-] K_D = 2 zeta sqrt(K_P B)
-    joint_damping: float = 0.002  # [N m s/rad] viscous damping of each spring
-
-
-@dataclasses.dataclass(frozen=True)
 class SimParams:
-    dt: float = 2.5e-4            # [s] physics step
+    dt: float = 2.0e-4            # [s] physics step
     control_dt: float = 1.0e-3    # [s] controller period (multiple of dt)
     locate_events: bool = True
     ground: GroundParams = GroundParams()
-    motor: MotorParams = MotorParams()
+    joint_damping: float = 0.002  # [N m s/rad] viscous damping of each spring
 
     def __post_init__(self):
         if not (self.dt > 0 and self.control_dt >= self.dt):
@@ -259,7 +250,8 @@ class HopperSim:
     """
 
     def __init__(self, chain: PlanarChain, leg_names, plant_legs, joint_index, controller,
-                 params: SimParams | None = None, hip_points=None):
+                 actuator: SeriesElasticActuator, params: SimParams | None = None,
+                 hip_points=None):
         self.chain = chain
         self.params = params or SimParams()
         self.leg_names = list(leg_names)
@@ -268,11 +260,13 @@ class HopperSim:
         self.nl = len(self.leg_names)
         self.controller = controller
         K = np.concatenate([np.diag(l.stiffness_matrix) for l in self.plant_legs])
-        mp = self.params.motor
-        kp = mp.B * mp.bandwidth ** 2
-        kd = 2.0 * mp.damping_ratio * math.sqrt(kp * mp.B)
-        self.actuator = SeriesElasticActuator(B=np.full(K.size, mp.B), kp=np.full(K.size, kp),
-                                              kd=np.full(K.size, kd), K=K)
+        if actuator.n != K.size or not np.allclose(np.diag(actuator.K), K):
+            raise ValueError('actuator: its spring stiffness must equal the plant legs\' springs')
+        for name in ('B', 'kp', 'kd'):
+            A = getattr(actuator, name)
+            if np.any(A != np.diag(np.diag(A))):
+                raise ValueError(f'actuator.{name}: the simulator needs diagonal matrices')
+        self.actuator = actuator
         self.K = K
         self._B = np.diag(self.actuator.B).copy()
         self._kp = np.diag(self.actuator.kp).copy()
@@ -294,41 +288,62 @@ class HopperSim:
         q = X[self._qidx]
         dq = V[self._qidx]
         Q = -hb
-        tau = self.K * (st.theta - q) - self.params.motor.joint_damping * dq
+        tau = self.K * (st.theta - q) - self.params.joint_damping * dq
         Q[self._qidx] += tau
         vfx = Jfx @ V
         vfz = Jfz @ V
+        # contact dampers are taken implicitly: (M + h C) V' = M V + h (Q - C V) with
+        # C = sum c J^T J; explicit damping would be unstable for the light foot
+        # (c dt / m_foot > 2 for the robot's contact damping)
+        Mi = M
         for i in range(Fx.shape[0]):
             pen = -Fz[i]
-            if pen > 0.0:
+            if pen > 0.0 and gp.k_n * pen - gp.c_n * vfz[i] > 0.0:
                 if math.isnan(st.anchor[i]):
                     st.anchor[i] = Fx[i]
-                fn = gp.k_n * pen - gp.c_n * vfz[i]
-                if fn < 0.0:
-                    fn = 0.0
-                ft = -gp.k_t * (Fx[i] - st.anchor[i]) - gp.c_t * vfx[i]
-                cap = gp.mu * fn
+                fn_spring = gp.k_n * pen
+                cap = gp.mu * (fn_spring - gp.c_n * vfz[i])
+                ft_spring = -gp.k_t * (Fx[i] - st.anchor[i])
+                ft = ft_spring - gp.c_t * vfx[i]
+                Q = Q + Jfz[i] * fn_spring
+                Mi = Mi + (h * gp.c_n) * np.outer(Jfz[i], Jfz[i])
+                Q = Q - (gp.c_n * vfz[i]) * Jfz[i]
                 if abs(ft) > cap:
+                    # sliding: Coulomb force, anchor follows so the spring part equals the cap
                     ft = math.copysign(cap, ft)
-                    # slide the anchor so the spring part alone equals the cap
-                    st.anchor[i] = Fx[i] + (ft + gp.c_t * vfx[i]) / gp.k_t
-                Q = Q + Jfx[i] * ft + Jfz[i] * fn
-            else:
+                    st.anchor[i] = Fx[i] - ft / gp.k_t
+                    Q = Q + Jfx[i] * ft
+                else:
+                    Q = Q + Jfx[i] * ft_spring
+                    Mi = Mi + (h * gp.c_t) * np.outer(Jfx[i], Jfx[i])
+                    Q = Q - (gp.c_t * vfx[i]) * Jfx[i]
+            elif pen <= 0.0:
                 st.anchor[i] = math.nan
-        acc = np.linalg.solve(M, Q)
+        acc = np.linalg.solve(Mi, Q)
         V = V + h * acc
         X = X + h * V
         th, dth = self._motor_step(st.theta, st.dtheta, q, theta_des, h)
         return HopperState(st.t + h, X, V, th, dth, st.anchor)
 
     def _motor_step(self, theta, dtheta, q, theta_des, h):
-        """``SeriesElasticActuator.step`` specialised to diagonal ``B, K_P, K_D`` and no limits
+        """``SeriesElasticActuator.step`` specialised to diagonal ``B, K_P, K_D``
         (same update: implicit damping, then position; ``test_hopper`` checks the agreement).
         Called every physics step, so the per-call validation of the general method is skipped."""
+        act = self.actuator
+        th_des = np.minimum(np.maximum(theta_des, act.theta_min), act.theta_max)
         tau = self.K * (theta - q)
-        f = -self._kp * (theta - theta_des)
+        f = -self._kp * (theta - th_des)
         dth = (self._B * dtheta + h * (f - tau)) / (self._B + h * self._kd)
-        return theta + h * dth, dth
+        tau_m = f - self._kd * dth
+        if np.any(np.abs(tau_m) > act.tau_max):
+            tau_m = np.clip(f - self._kd * dtheta, -act.tau_max, act.tau_max)
+            dth = dtheta + h * (tau_m - tau) / self._B
+        th = theta + h * dth
+        hit = (th < act.theta_min) | (th > act.theta_max)
+        if np.any(hit):
+            th = np.clip(th, act.theta_min, act.theta_max)
+            dth = np.where(hit, 0.0, dth)
+        return th, dth
 
     def integrate(self, st: HopperState, theta_des, duration: float) -> HopperState:
         """Integrate ``duration`` [s] with a constant command (fixed steps, last one partial)."""
@@ -462,7 +477,10 @@ class HopperSim:
             prev_meas = meas
             if trace is not None:
                 trace.append((st.t, st.X.copy(), st.theta.copy(), theta_cmd.copy(),
-                              tuple(int(new[n].phase) for n in self.leg_names)))
+                              tuple(int(new[n].phase) for n in self.leg_names),
+                              tuple(new[n].diagnostics.get('tau_n', 0.0) for n in self.leg_names),
+                              tuple(new[n].diagnostics.get('normal_force', 0.0)
+                                    for n in self.leg_names)))
             if section_state is not None:
                 self.trace = trace
                 return section_state
@@ -543,3 +561,31 @@ def _deflection_angles(path, y_mode, alpha_td):
 
     u_v = np.array([math.sin(alpha_td), math.cos(alpha_td)]) if math.isfinite(alpha_td) else w
     return ang(w), ang(u_v)
+
+
+def ground_from_robot(robot) -> GroundParams:
+    """Ground of ``config/robot_*.yaml``: the same spring-damper normal and tangential."""
+    g = robot.ground
+    return GroundParams(k_n=g.contact_stiffness, c_n=g.contact_damping, k_t=g.contact_stiffness,
+                        c_t=g.contact_damping, mu=g.friction)
+
+
+def make_hopper_sim(robot, controller, params: SimParams | None = None, leg=None) -> HopperSim:
+    """Analysis hopper from ``robots.load_robot('hopper')`` (001 Fig. 2).
+
+    ``leg`` overrides the plant leg (default ``robot.two_segment_leg()``); ``params.ground`` is
+    replaced by the robot's ground unless ``params`` is given explicitly."""
+    leg = leg or robot.two_segment_leg()
+    if params is None:
+        params = SimParams(ground=ground_from_robot(robot))
+    return HopperSim(hopper_chain(leg), ['leg'], [leg], [[2, 3]], controller,
+                     robot.make_actuator(), params)
+
+
+def drop_state(leg, q0, drop_height: float, velocity=(0.0, 0.0), n_feet: int = 1) -> HopperState:
+    """Hopper at rest in the configuration ``q0`` [rad] with the foot ``drop_height`` [m] above
+    the ground, motors at ``q0`` (relaxed springs), hip velocity ``velocity`` [m/s]."""
+    q0 = np.asarray(q0, dtype=float)
+    X = np.array([0.0, float(leg.hip_position(q0)[1]) + drop_height, q0[0], q0[1]])
+    V = np.array([velocity[0], velocity[1], 0.0, 0.0])
+    return HopperState(0.0, X, V, q0.copy(), np.zeros(2), np.full(n_feet, np.nan))

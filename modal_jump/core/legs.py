@@ -25,15 +25,16 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ['TwoSegmentLeg', 'PantographLeg', 'paper_pantograph', 'segment_direction', 'segment_normal']
+__all__ = ['TwoSegmentLeg', 'PantographLeg', 'paper_pantograph', 'segment_direction',
+           'segment_normal']
 
 
 def segment_direction(a):
-    """Unit vector ``e(a) = (sin a, -cos a)`` of a segment at angle ``a`` from the downward vertical."""
+    """Unit vector ``e(a) = (sin a, -cos a)`` of a segment at ``a`` from the downward vertical."""
     return np.array([np.sin(a), -np.cos(a)])
 
 
@@ -77,7 +78,7 @@ class _TwoAngleLeg:
 
     # ------------------------------------------------------------------ set-up
     def _set_constants(self, A, hip_c, bodies, rot_inertia):
-        """``bodies``: list of ``(mass, c_a, c_b)``; ``rot_inertia``: ``(I_a, I_b)`` about the COMs."""
+        """``bodies``: ``[(mass, c_a, c_b), ...]``; ``rot_inertia``: ``(I_a, I_b)`` about COMs."""
         A = np.asarray(A, dtype=float)
         Ma = sum(m * ca * ca for m, ca, _ in bodies) + rot_inertia[0]
         Mb = sum(m * cb * cb for m, _, cb in bodies) + rot_inertia[1]
@@ -86,20 +87,38 @@ class _TwoAngleLeg:
         Gb = sum(m * cb for m, _, cb in bodies)
         d = A[1] - A[0]  # knee-angle row: d = phi_b - phi_a = d . q
         consts = dict(_A=A, _d=d, _hip_c=np.asarray(hip_c, float), _Ma=Ma, _Mb=Mb, _Mab=Mab,
-                      _Ga=Ga, _Gb=Gb, _bodies=tuple(bodies))
+                      _Ga=Ga, _Gb=Gb, _bodies=tuple(bodies),
+                      _rot=(float(rot_inertia[0]), float(rot_inertia[1])))
         for k, v in consts.items():
             object.__setattr__(self, k, v)
 
     @property
     def inertia_constants(self) -> tuple[float, float, float]:
-        """``(Ma, Mb, Mab)`` [kg m^2] of ``M_phi`` (module doc).  ``Ma = Theta_1``, ``Mab = Theta_2``
-        in the eigenvalues of 000 §IV-B."""
+        """``(Ma, Mb, Mab)`` [kg m^2] of ``M_phi`` (module doc).
+
+        ``Ma = Theta_1``, ``Mab = Theta_2`` in the eigenvalues of 000 §IV-B."""
         return self._Ma, self._Mb, self._Mab
 
     @property
     def gravity_constants(self) -> tuple[float, float]:
         """``(Ga, Gb)`` [kg m] of ``U_g = g (Ga cos phi_a + Gb cos phi_b)``."""
         return self._Ga, self._Gb
+
+    @property
+    def bodies(self) -> tuple:
+        """``((m, c_a, c_b), ...)`` [kg, m, m]: trunk first, then the segment COMs, each at
+        ``-(c_a e(phi_a) + c_b e(phi_b))`` relative to the foot."""
+        return self._bodies
+
+    @property
+    def hip_coefficients(self) -> tuple[float, float]:
+        """``(c_a, c_b)`` [m] of the hip: ``hip = -(c_a e(phi_a) + c_b e(phi_b))``."""
+        return float(self._hip_c[0]), float(self._hip_c[1])
+
+    @property
+    def segment_inertias(self) -> tuple[float, float]:
+        """Rotational inertias about the COMs [kg m^2] turning with ``phi_a`` and ``phi_b``."""
+        return self._rot
 
     @property
     def angle_map(self) -> np.ndarray:
@@ -146,8 +165,8 @@ class _TwoAngleLeg:
     def coriolis_force(self, q, dq) -> np.ndarray:
         """Coriolis/centrifugal vector ``C(q, dq) dq`` [N m] (Christoffel symbols of ``M``).
 
-        In segment angles ``c_phi = Mab sin d (-phi_b_dot^2, phi_a_dot^2)``; ``phi = A q`` is linear, so
-        ``c = A^T c_phi``.
+        In segment angles ``c_phi = Mab sin d (-phi_b_dot^2, phi_a_dot^2)``; ``phi = A q`` is
+        linear, so ``c = A^T c_phi``.
         """
         q = _vec('q', q)
         dphi = self._A @ _vec('dq', dq)
@@ -172,7 +191,7 @@ class _TwoAngleLeg:
                                                 self._Gb * math.sin(phi[1])]))
 
     def gravity_stiffness(self, q) -> np.ndarray:
-        """Hessian of ``U_g`` [N m/rad] (not part of ``K``; for linearizations that include gravity)."""
+        """Hessian of ``U_g`` [N m/rad] (not part of ``K``; for linearizations with gravity)."""
         phi = self._phi(_vec('q', q))
         A = self._A
         return -self.g * (A.T @ np.diag([self._Ga * math.cos(phi[0]),
@@ -188,7 +207,8 @@ class _TwoAngleLeg:
 
     # ------------------------------------------------------------------ kinematics
     def hip_position(self, q) -> np.ndarray:
-        """Hip (trunk point mass) relative to the pinned foot [m]: ``-(c_a e(phi_a) + c_b e(phi_b))``."""
+        """Hip (trunk point mass) relative to the pinned foot [m]:
+        ``-(c_a e(phi_a) + c_b e(phi_b))``."""
         phi = self._phi(_vec('q', q))
         ca, cb = self._hip_c
         return -(ca * segment_direction(phi[0]) + cb * segment_direction(phi[1]))
@@ -218,11 +238,13 @@ class _TwoAngleLeg:
         return self.hip_jacobian(q) @ _vec('dq', dq)
 
     def task_coordinates(self, q) -> np.ndarray:
-        """``x = (x1, x2)``: polar angle of the leg axis hip -> foot from the downward vertical [rad]
-        and leg length [m] (000 eq. 11; pantograph formula of 000 §IV-B, corrected in the notes).
+        """``x = (x1, x2)``: polar angle of the leg axis hip -> foot from the downward vertical
+        [rad] and leg length [m] (000 eq. 11; pantograph formula of 000 §IV-B, corrected in the
+        notes).
 
-        Computed from the hip position, so it is valid for any segment lengths; with ``l2 = l1 + l3``
-        (pantograph) it equals ``((1 - beta/2) q1 + beta q2 / 2, (l1 + l3) sqrt(2 (1 + cos beta (q2 - q1))))``
+        Computed from the hip position, so it is valid for any segment lengths; with
+        ``l2 = l1 + l3`` (pantograph) it equals
+        ``((1 - beta/2) q1 + beta q2 / 2, (l1 + l3) sqrt(2 (1 + cos beta (q2 - q1))))``
         as long as the knee is not over-stretched (``|phi_b - phi_a| < pi``).
         """
         h = self.hip_position(q)
@@ -244,7 +266,7 @@ class _TwoAngleLeg:
         return P @ self.hip_jacobian(q)
 
     def joint_positions(self, q) -> np.ndarray:
-        """Hip, knee, (ankle,) foot positions relative to the foot [m], rows ``(k, 2)`` (for plotting)."""
+        """Hip, knee, (ankle,) foot relative to the foot [m], rows ``(k, 2)`` (for plotting)."""
         raise NotImplementedError
 
     def com_positions(self, q) -> np.ndarray:
@@ -255,13 +277,14 @@ class _TwoAngleLeg:
 
     # ------------------------------------------------------------------ dynamics
     def forward_dynamics(self, q, dq, theta=None, tau_ext=None) -> np.ndarray:
-        """Joint acceleration [rad/s^2] of ``M q_ddot + C q_dot + dU_g/dq + dU_e/dq = tau_ext`` (000 eq. 1).
+        """Joint acceleration [rad/s^2] of 000 eq. (1),
+        ``M q_ddot + C q_dot + dU_g/dq + dU_e/dq = tau_ext``.
 
         Raises
         ------
         ValueError
-            Non-finite / mis-sized input or a singular inertia matrix (e.g. massless legs at a fully
-            stretched knee).
+            Non-finite / mis-sized input or a singular inertia matrix (e.g. massless legs at a
+            fully stretched knee).
         """
         q = _vec('q', q)
         dq = _vec('dq', dq)
@@ -271,7 +294,8 @@ class _TwoAngleLeg:
         M = self.mass_matrix(q)
         det = M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0]
         if not abs(det) > 1e-14 * max(1.0, M[0, 0] * M[1, 1]):
-            raise ValueError(f'q: singular inertia matrix at q = {q} (stretched knee with massless legs?)')
+            raise ValueError(f'q: singular inertia matrix at q = {q} '
+                             '(stretched knee with massless legs?)')
         # 2x2 inverse by hand: faster than np.linalg.solve at this size
         return np.array([M[1, 1] * rhs[0] - M[0, 1] * rhs[1],
                          M[0, 0] * rhs[1] - M[1, 0] * rhs[0]]) / det
@@ -298,7 +322,8 @@ class TwoSegmentLeg(_TwoAngleLeg):
     Notes
     -----
     Coordinates: thigh angle ``q1``, shank absolute angle ``q2`` (pulley), knee ``q3 = q2 - q1``.
-    ``hip = -l (e(q1) + e(q2))``.  Springs ``U_e = k1 (q1 - theta1)^2 / 2 + k2 (q2 - theta2)^2 / 2``.
+    ``hip = -l (e(q1) + e(q2))``.  Springs
+    ``U_e = k1 (q1 - theta1)^2 / 2 + k2 (q2 - theta2)^2 / 2``.
     """
 
     m_t: float
@@ -331,7 +356,8 @@ class TwoSegmentLeg(_TwoAngleLeg):
         return 0.5 * (self.k1 * dx[0] ** 2 + self.k2 * dx[1] ** 2)
 
     def elastic_force(self, q, theta=None) -> np.ndarray:
-        """``dU_e/dq = K (q - theta)`` [N m]; the spring torque on the links is its negative (001 eq. 2)."""
+        """``dU_e/dq = K (q - theta)`` [N m]; the spring torque on the links is its negative
+        (001 eq. 2)."""
         dx = _vec('q', q) - self._theta(theta)
         return np.array([self.k1 * dx[0], self.k2 * dx[1]])
 
@@ -348,8 +374,9 @@ class TwoSegmentLeg(_TwoAngleLeg):
         return np.array([-self.l * (e1 + e2), -self.l * e2, np.zeros(2)])
 
     def eigenvalues_matched(self, q) -> np.ndarray:
-        """Closed-form eigenvalues for ``m_l = 0, k1 = k2`` [1/s^2], order of ``W`` in 000 eq. (12):
-        ``k1 / (m_t l^2 (1 -+ cos(q2 - q1)))`` (000 eq. 13 with ``m_t`` in place of the printed ``m_l``)."""
+        """Closed-form eigenvalues for ``m_l = 0, k1 = k2`` [1/s^2], order of ``W`` in 000
+        eq. (12): ``k1 / (m_t l^2 (1 -+ cos(q2 - q1)))`` (000 eq. 13 with ``m_t`` in place of the
+        printed ``m_l``)."""
         q = _vec('q', q)
         c = math.cos(q[1] - q[0])
         return self.k1 / (self.m_t * self.l ** 2 * np.array([1.0 - c, 1.0 + c]))
@@ -432,8 +459,14 @@ class PantographLeg(_TwoAngleLeg):
     def _spring(self, x):
         return self.k_lin * x + self.k_cub * x ** 3
 
+    @property
+    def stiffness_matrix(self) -> np.ndarray:
+        """Linear part ``diag(k_lin, alpha k_lin)`` of the stiffness [N m/rad] (K at q = theta)."""
+        return np.diag([self.k_lin, self.alpha * self.k_lin])
+
     def elastic_potential(self, q, theta=None) -> float:
-        """``U_e = U(q1 - theta1) + alpha U(q2 - theta2)``, ``U(x) = k_lin x^2/2 + k_cub x^4/4`` [J]."""
+        """``U_e = U(q1 - theta1) + alpha U(q2 - theta2)``, ``U(x) = k_lin x^2/2 + k_cub x^4/4``
+        [J]."""
         x = _vec('q', q) - self._theta(theta)
         u = 0.5 * self.k_lin * x ** 2 + 0.25 * self.k_cub * x ** 4
         return float(u[0] + self.alpha * u[1])
@@ -460,7 +493,8 @@ class PantographLeg(_TwoAngleLeg):
         return np.array([hip, knee, ankle, np.zeros(2)])
 
     def body_positions(self, q) -> dict:
-        """Named points for plotting: ``hip, knee, ankle, toe`` and COMs ``trunk, thigh, shank, foot`` [m]."""
+        """Named points for plotting [m]: ``hip, knee, ankle, toe`` and the COMs ``trunk, thigh,
+        shank, foot``."""
         J = self.joint_positions(q)
         C = self.com_positions(q)
         return dict(hip=J[0], knee=J[1], ankle=J[2], toe=J[3],
@@ -468,7 +502,7 @@ class PantographLeg(_TwoAngleLeg):
 
     @staticmethod
     def matched_inertia_sum(m1, m2, m3, l1, l3, I2c) -> float:
-        """``I1c + I3c`` of 000 eq. (20) [kg m^2] (constant eigenvectors; requires ``l2 = l1 + l3``)."""
+        """``I1c + I3c`` of 000 eq. (20) [kg m^2] (constant eigenvectors, needs l2 = l1 + l3)."""
         return ((3 * m1 + m2) / 4 * l1 ** 2 + (2 * m1 + m2) / 2 * l1 * l3
                 - (3 * m2 + m3) / 4 * l3 ** 2 + I2c)
 
@@ -483,14 +517,17 @@ class PantographLeg(_TwoAngleLeg):
         return (m1 * l1 + m2 * (l1 - l3)) / l3
 
     def matched_eigenvectors(self) -> np.ndarray:
-        """Columns of 000 eq. (22) (not normalized): polar ``(1, 1)``, radial ``(beta/(beta-2), 1)``."""
+        """Columns of 000 eq. (22), not normalized.
+
+        Polar mode ``(1, 1)``, radial mode ``(beta/(beta-2), 1)``."""
         b = self.beta
         return np.array([[1.0, b / (b - 2.0)], [1.0, 1.0]])
 
     def eigenvalues_matched(self, q) -> np.ndarray:
-        """Eigenvalues of 000 §IV-B (``k_cub = 0``, eq. 20–21 satisfied), in the column order of eq. (22)
-        [1/s^2]: ``k_lin / ((2 - beta)(Theta1 + Theta2 cos q3))``, ``k_lin / (beta (Theta1 - Theta2 cos q3))``
-        with ``Theta1 = Ma``, ``Theta2 = Mab`` (:attr:`inertia_constants`)."""
+        """Eigenvalues of 000 §IV-B (``k_cub = 0``, eq. 20–21 satisfied) in the column order of
+        eq. (22) [1/s^2]: ``k_lin / ((2 - beta)(Theta1 + Theta2 cos q3))`` and
+        ``k_lin / (beta (Theta1 - Theta2 cos q3))`` with ``Theta1 = Ma``, ``Theta2 = Mab``
+        (:attr:`inertia_constants`)."""
         q = _vec('q', q)
         c = math.cos(self.beta * (q[1] - q[0]))
         b = self.beta
@@ -506,7 +543,7 @@ def paper_pantograph(alpha_scale: float = 1.0, *, beta: float = 1.0, k_cub: floa
     ``I2c = m2 l2^2 / 12`` (uniform rod; the paper prints ``m2/l2^2/12``, see the notes),
     ``m3`` from eq. (24), ``I1c + I3c`` from eq. (20) split ``I1c = I1c_share (I1c + I3c)``
     (the paper: ``I1c = I3c``), ``k_lin = 1.75 N m/rad``, ``k_cub = 0.5 N m/rad^3``, ``beta = 1``,
-    ``alpha = alpha_scale * beta / (2 - beta)`` (eq. 21; case #2 of Fig. 4 is ``alpha_scale = 1.5``).
+    ``alpha = alpha_scale * beta / (2 - beta)`` (eq. 21; case #2 of Fig. 4: ``alpha_scale = 1.5``).
     """
     l1 = l3 = 0.05
     l2 = l1 + l3

@@ -96,7 +96,8 @@ def _sym(M):
 
 class PinocchioStanceLeg:
     """Stance model of a single leg from its planar-base URDF (same interface as the analytic legs
-    for ``mass_matrix``, ``coriolis_force``, ``gravity_force``, ``hip_position``, ``hip_jacobian``).
+    for ``mass_matrix``, ``coriolis_force``, ``gravity_force``, ``hip_position``,
+    ``hip_jacobian``).
 
     The foot constraint is solved explicitly: with URDF joints ``q_u = S q`` the trunk (base)
     position is ``-p_foot(q_u)`` (foot at the origin), so the URDF coordinates are
@@ -135,7 +136,7 @@ class PinocchioStanceLeg:
 
     @classmethod
     def from_leg(cls, leg, *, min_inertia: float = 0.0) -> 'PinocchioStanceLeg':
-        """Build the URDF of an analytic leg (``min_inertia=0``: identical geometry and inertia)."""
+        """From the URDF of an analytic leg (``min_inertia=0``: identical geometry, inertia)."""
         if isinstance(leg, TwoSegmentLeg):
             return cls(two_segment_leg_urdf(leg, min_inertia=min_inertia), _S_LEG, 'leg_foot',
                        leg.g)

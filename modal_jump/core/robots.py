@@ -300,7 +300,8 @@ class QuadrupedParams(_Validated):
         return self.lump * np.diag([self.leg.k1, self.leg.k2])
 
     def make_actuator(self) -> SeriesElasticActuator:
-        """Actuator of the four lumped motors ``(fore_thigh, fore_pulley, hind_thigh, hind_pulley)``;
+        """Actuator of the four lumped motors
+        ``(fore_thigh, fore_pulley, hind_thigh, hind_pulley)``;
         inertia, gains and torque limit of a pair are twice those of one physical motor."""
         return _actuator_for(2, self.actuator, self.stiffness, scale=float(self.lump))
 
@@ -351,7 +352,7 @@ def load_robot(robot: str, path: str | os.PathLike | None = None):
     Raises
     ------
     ConfigError
-        Unknown robot, unreadable file or a missing / non-physical value (named by its dotted path).
+        Unknown robot, unreadable file or a missing / non-physical value (named by dotted path).
     """
     p = default_config_path(robot) if path is None else Path(path)
     return robot_from_dict(robot, load_yaml(p))

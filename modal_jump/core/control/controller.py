@@ -128,8 +128,11 @@ class LegController:
         self.reset()
 
     # -- state -------------------------------------------------------------------------------
-    def reset(self, phase: Phase = Phase.FLIGHT, hop_index: int = 0) -> None:
-        self.machine.reset(phase, hop_index)
+    def reset(self, phase: Phase = Phase.FLIGHT, hop_index: int = 0,
+              t_phase_start: float | None = None) -> None:
+        """Restart in ``phase``; ``t_phase_start`` [s] is when that phase began (default: the
+        first measurement), which matters for the minimum phase durations."""
+        self.machine.reset(phase, hop_index, t_phase_start)
         self._theta_cmd = None     # last emitted command
         self._t_cmd = None
         self._theta0 = None        # q(TD), eq. (19)-(22)

@@ -1,0 +1,53 @@
+# Parameters of the modal_jump nodes (ROS 2 params-file format).
+#   ros2 run modal_jump stance_control_node --ros-args --params-file config/nodes.yaml
+# Every parameter is declared with a description and range in the node
+# (ros2 param describe /stance_control_node stale_timeout); values out of range make the node
+# exit with status 2 naming the parameter.  Floats must be written with a decimal point.
+
+mode_matching_node:
+  ros__parameters:
+    robot: quadruped
+    robot_config: ""          # empty: share/modal_jump/config/robot_quadruped.yaml
+    control_config: ""        # empty: config/quadruped_control.yaml, else hopper_control.yaml
+    mode_rate: 100.0          # [Hz] /mode_state, by message stamps
+    takeoff_angle_des: 0.15   # [rad] desired takeoff velocity angle (forward hopping)
+    forward_speed_des: -1.0e9 # [m/s] below -1000: not used
+    max_abs_position: 6.283185307179586   # [rad]
+    max_abs_velocity: 500.0   # [rad/s]
+    max_abs_trunk_speed: 50.0 # [m/s]
+    diagnostics_period: 1.0   # [s]
+
+stance_control_node:
+  ros__parameters:
+    robot: quadruped
+    robot_config: ""
+    control_config: ""
+    stale_timeout: 0.02       # [s] node clock: no joint/motor/odom input this long -> hold
+    watchdog_period: 0.005    # [s]
+    max_abs_position: 6.283185307179586
+    max_abs_velocity: 500.0
+    max_abs_effort: 500.0     # [Nm]
+    max_abs_trunk_speed: 50.0
+    diagnostics_period: 1.0
+
+efficiency_node:
+  ros__parameters:
+    joint_names: [fore_thigh, fore_pulley, hind_thigh, hind_pulley]
+    window: 2.0               # [s] sliding window of eta_window
+    publish_rate: 10.0        # [Hz]
+    min_motor_work: 1.0e-6    # [J] below: eta undefined (NaN)
+    max_gap: 0.1              # [s] gaps longer than this are not integrated
+    pair_tolerance: 0.0005    # [s] joint/motor state stamps paired within this
+    max_abs_velocity: 500.0
+    max_abs_effort: 500.0
+    diagnostics_period: 1.0
+
+recorder_node:
+  ros__parameters:
+    # topics: default = the whole TOPICS table (docs/ARCHITECTURE.md)
+    output: ""                # empty: runs/<timestamp>/bag
+    flush_period: 0.5         # [s] chunk closed + file flushed: SIGKILL loses <= this
+    chunk_size: 1048576       # [bytes]
+    compression: zstd
+    discovery_period: 0.2     # [s]
+    diagnostics_period: 1.0

@@ -1,0 +1,223 @@
+"""``mode_matching_node``: current stance mode per leg, and the touchdown target at each takeoff.
+
+* ``/mode_state`` (one ``ModeState`` per leg, decimated to ``mode_rate`` by stamp): the mode of
+  the stance dynamics at the current joint configuration (001 eq. 11-12) nearest the latest
+  target direction, via :meth:`FootPlacementPlanner.current_mode`.
+* ``/touchdown_target`` (latched): at start-up the drop plan, and at each ``takeoff`` on
+  ``/phase_events`` the plan of 001 §V-B for every leg (modal matching eq. 18 + repetitive
+  beta law) from the hip velocity at the takeoff stamp.  One plan per hop index.
+"""
+from __future__ import annotations
+
+import collections
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from modal_jump_msgs.msg import ModeState, PhaseEvent, TouchdownTarget
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from modal_jump.core.config import ConfigError
+from modal_jump.core.control import FootPlacementPlanner
+from modal_jump.core.leg_state import hip_state, planar_trunk_state
+from modal_jump.nodes.common import (
+    LATCHED_QOS, MODE_STATE_QOS, PHASE_EVENTS_QOS, STATE_SUB_QOS, DiagnosticsPublisher,
+    JointStateReader, Param, ParameterError, declare_config, ns_to_stamp, run_node, stamp_to_ns)
+from modal_jump.nodes.robot_setup import load_setup
+
+
+@dataclass(frozen=True)
+class ModeMatchingConfig:
+    robot: str
+    robot_config: str
+    control_config: str
+    mode_rate: float              # [Hz] of /mode_state (by message stamps)
+    takeoff_angle_des: float      # [rad]
+    forward_speed_des: float      # [m/s], NaN-free: <= -1e3 means "not used"
+    max_abs_position: float       # [rad]
+    max_abs_velocity: float       # [rad/s]
+    max_abs_trunk_speed: float    # [m/s]
+    diagnostics_period: float     # [s]
+
+
+PARAMS = (
+    Param('robot', 'quadruped', 'robot model', choices=('quadruped', 'hopper'), read_only=True),
+    Param('robot_config', '', 'robot parameter YAML (empty: config/robot_<robot>.yaml)',
+          read_only=True),
+    Param('control_config', '', 'controller YAML (foot placement section)', read_only=True),
+    Param('mode_rate', 100.0, 'rate of /mode_state by message stamps [Hz]', low=0.1,
+          high=1000.0),
+    Param('takeoff_angle_des', 0.0, 'desired takeoff velocity angle alpha_v,TO [rad] '
+          '(ignored when forward_speed_des is set)', low=-1.2, high=1.2),
+    Param('forward_speed_des', -1e9, 'forward speed set point [m/s]; below -1000: not used '
+          '(takeoff_angle_des applies)', low=-1e9, high=10.0),
+    Param('max_abs_position', 2 * math.pi, 'joint positions beyond this are rejected [rad]',
+          low=0.1, high=100.0, read_only=True),
+    Param('max_abs_velocity', 500.0, 'joint velocities beyond this are rejected [rad/s]',
+          low=1.0, high=1e5, read_only=True),
+    Param('max_abs_trunk_speed', 50.0, 'odometry speeds beyond this are rejected [m/s]',
+          low=0.1, high=1e3, read_only=True),
+    Param('diagnostics_period', 1.0, 'period of /diagnostics [s]', low=0.05, high=60.0,
+          read_only=True),
+)
+
+
+class ModeMatchingNode(Node):
+    def __init__(self, **kwargs):
+        super().__init__('mode_matching_node', **kwargs)
+        self.config = c = declare_config(self, PARAMS, ModeMatchingConfig, self._on_config)
+        try:
+            self.setup = load_setup(c.robot, c.robot_config, c.control_config)
+        except (ConfigError, OSError) as exc:
+            raise ParameterError(f'robot_config/control_config: {exc}') from None
+        s = self.setup
+        self.planners = {leg: FootPlacementPlanner(s.models[leg], s.control.foot_placement)
+                         for leg in s.legs}
+        self._apply_set_points(c)
+        self.reader = JointStateReader(s.joint_names, max_abs_position=c.max_abs_position,
+                                       max_abs_velocity=c.max_abs_velocity,
+                                       logger=self.get_logger(), label='/joint_states')
+        # odometry by stamp, so the takeoff plan uses the state of the takeoff step
+        self._odom = collections.OrderedDict()
+        self._odom_keep = 64
+        self._last_mode_ns = None
+        self._planned_hop = None
+        self.counts = {'plans': 0, 'plan_failures': 0, 'match_iterations': 0,
+                       'rejected_odom': 0, 'rejected_events': 0, 'mode_errors': 0,
+                       'mode_states': 0}
+        self.pub_mode = self.create_publisher(ModeState, '/mode_state', MODE_STATE_QOS)
+        self.pub_target = self.create_publisher(TouchdownTarget, '/touchdown_target', LATCHED_QOS)
+        self.create_subscription(JointState, '/joint_states', self.on_joint_state, STATE_SUB_QOS)
+        self.create_subscription(Odometry, '/odom', self.on_odom, STATE_SUB_QOS)
+        self.create_subscription(PhaseEvent, '/phase_events', self.on_phase_event,
+                                 PHASE_EVENTS_QOS)
+        self._msg_modes = {leg: ModeState(leg=leg) for leg in s.legs}
+        self.diagnostics = DiagnosticsPublisher(self, self._status, c.diagnostics_period)
+        # The drop plan: the first touchdown needs a target before any takeoff happened.
+        plans = {leg: p.initial_plan(0.0) for leg, p in self.planners.items()}
+        self._publish_target(plans, 0)
+
+    def _apply_set_points(self, c: ModeMatchingConfig) -> None:
+        for p in self.planners.values():
+            p.set_desired_takeoff_angle(c.takeoff_angle_des)
+            if c.forward_speed_des > -1e3:
+                p.set_desired_forward_speed(c.forward_speed_des)
+
+    def _on_config(self, c: ModeMatchingConfig) -> None:
+        self.config = c
+        self._apply_set_points(c)
+
+    # ------------------------------------------------------------------ inputs
+    def on_odom(self, msg: Odometry) -> None:
+        try:
+            stamp = stamp_to_ns(msg.header.stamp)
+            p, o = msg.pose.pose.position, msg.pose.pose.orientation
+            v, w = msg.twist.twist.linear, msg.twist.twist.angular
+            pose, twist = planar_trunk_state((p.x, p.z), (o.x, o.y, o.z, o.w), (v.x, v.z), w.y)
+            if np.any(np.abs(twist[:2]) > self.config.max_abs_trunk_speed):
+                raise ValueError('trunk speed out of range')
+            if self._odom and stamp < next(reversed(self._odom)):
+                raise ValueError('stamp went backwards')
+        except (ValueError, TypeError, AttributeError) as exc:
+            self.counts['rejected_odom'] += 1
+            self.get_logger().error(f'/odom: rejected message: {exc}', throttle_duration_sec=1.0)
+            return
+        self._odom[stamp] = (pose, twist)
+        while len(self._odom) > self._odom_keep:
+            self._odom.popitem(last=False)
+
+    def on_joint_state(self, msg: JointState) -> None:
+        s = self.reader.read(msg)
+        if s is None:
+            return
+        period_ns = 1e9 / self.config.mode_rate
+        if self._last_mode_ns is not None and s.stamp_ns - self._last_mode_ns < period_ns - 1:
+            return
+        self._last_mode_ns = s.stamp_ns
+        for i, leg in enumerate(self.setup.legs):
+            try:
+                info = self.planners[leg].current_mode(s.position[2 * i:2 * i + 2])
+            except (ValueError, ArithmeticError) as exc:
+                self.counts['mode_errors'] += 1
+                self.get_logger().warn(f'mode of {leg}: {exc}', throttle_duration_sec=1.0)
+                continue
+            m = self._msg_modes[leg]
+            ns_to_stamp(s.stamp_ns, m.header.stamp)
+            m.eigenvalue = info.lam
+            m.eigenvector = [float(info.w[0]), float(info.w[1])]
+            m.mode_angle = info.y
+            m.mode_angle_desired = info.y_des
+            m.distance_to_desired = info.distance
+            self.pub_mode.publish(m)
+            self.counts['mode_states'] += 1
+
+    def on_phase_event(self, msg: PhaseEvent) -> None:
+        try:
+            event = str(msg.event)
+            stamp = stamp_to_ns(msg.header.stamp)
+            hop = int(msg.hop_index)
+        except (AttributeError, TypeError, ValueError):
+            self.counts['rejected_events'] += 1
+            return
+        if event != 'takeoff' or hop == self._planned_hop:
+            return
+        odom = self._odom.get(stamp)
+        if odom is None:
+            if not self._odom:
+                self.counts['rejected_events'] += 1
+                self.get_logger().error('takeoff before any odometry: no plan',
+                                        throttle_duration_sec=1.0)
+                return
+            odom = next(reversed(self._odom.values()))   # nearest we have: the latest
+        pose, twist = odom
+        plans = {}
+        for leg, planner in self.planners.items():
+            z, v = hip_state(pose, twist, self.setup.hip_offsets.get(leg, 0.0))
+            plan = planner.on_takeoff(stamp * 1e-9, v, hop, takeoff_height=z)
+            plans[leg] = plan
+            self.counts['match_iterations'] += plan.iterations
+            if not plan.converged:
+                self.counts['plan_failures'] += 1
+                self.get_logger().warn(f'{leg}: modal matching did not converge for hop {hop} '
+                                       f'(residual {plan.residual:.3g}); keeping the previous '
+                                       'touchdown configuration')
+        self._planned_hop = hop
+        self._publish_target(plans, stamp)
+
+    # ------------------------------------------------------------------ output
+    def _publish_target(self, plans: dict, stamp_ns: int) -> None:
+        legs = self.setup.legs
+        first = plans[legs[0]]
+        msg = TouchdownTarget()
+        ns_to_stamp(stamp_ns, msg.header.stamp)
+        msg.hop_index = int(first.hop_index)
+        msg.joint_names = list(self.setup.joint_names)
+        msg.joint_positions = [float(x) for leg in legs for x in plans[leg].q_td]
+        msg.touchdown_velocity_angle = float(first.alpha_td)
+        msg.takeoff_velocity_angle = float(first.alpha_to)
+        msg.angle_of_attack = float(first.beta)
+        msg.mode_angle = float(first.y)
+        msg.iterations = int(max(p.iterations for p in plans.values()))
+        res = max(p.residual for p in plans.values())
+        msg.residual = float(res)
+        msg.converged = all(p.converged for p in plans.values())
+        self.pub_target.publish(msg)
+        self.counts['plans'] += 1
+
+    def _status(self):
+        values = dict(self.counts)
+        values['rejected_joint_states'] = self.reader.rejected
+        values.update({f'beta.{leg}': p.beta for leg, p in self.planners.items()})
+        bad = self.counts['plan_failures'] or self.reader.rejected or self.counts['rejected_odom']
+        return (DiagnosticsPublisher.WARN if bad else DiagnosticsPublisher.OK,
+                'ok' if not bad else 'rejections or matching failures', values)
+
+
+def main(args=None) -> None:
+    raise SystemExit(run_node(lambda: ModeMatchingNode(), args))
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,109 @@
+"""Construction of the core objects the nodes drive (robot parameters -> models -> controllers).
+
+Glue only: which core classes are built from which configuration files.  No numerics.
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+from modal_jump.core.config import ConfigError
+
+__all__ = ['RobotSetup', 'load_setup', 'default_config_file', 'RobotControl']
+
+
+def default_config_file(filename: str) -> str:
+    """``share/modal_jump/config/<filename>`` if installed there, else the repository file."""
+    try:
+        from ament_index_python.packages import (PackageNotFoundError,
+                                                 get_package_share_directory)
+        try:
+            path = Path(get_package_share_directory('modal_jump')) / 'config' / filename
+            if path.is_file():
+                return str(path)
+        except PackageNotFoundError:
+            pass
+    except ImportError:
+        pass
+    return str(Path(__file__).resolve().parents[2] / 'config' / filename)
+
+
+@dataclass
+class RobotSetup:
+    robot: str
+    params: object                 # HopperParams / QuadrupedParams
+    legs: tuple                    # leg names in vector order
+    joint_names: tuple             # <leg>_thigh, <leg>_pulley, ...
+    hip_offsets: dict              # leg -> hip x in the trunk frame [m]
+    control: object                # ControlConfig
+    models: dict                   # leg -> StanceModalModel
+
+
+def _leg_model(params, leg: str):
+    """Stance model (analytic two-segment leg) of one leg of ``params``."""
+    for attr in ('stance_leg', 'leg_model'):
+        fn = getattr(params, attr, None)
+        if callable(fn):
+            return fn(leg)
+    fn = getattr(params, 'two_segment_leg', None)
+    if callable(fn):
+        return fn()
+    raise ConfigError(f'{params.name}: no stance leg model (expected stance_leg(leg) or '
+                      'two_segment_leg())')
+
+
+def _control_file(robot: str, path: str) -> str:
+    if path:
+        return path
+    own = default_config_file(f'{robot}_control.yaml')
+    if os.path.isfile(own):
+        return own
+    return default_config_file('hopper_control.yaml')
+
+
+def load_setup(robot: str, robot_config: str = '', control_config: str = '') -> RobotSetup:
+    """Load robot parameters and controller configuration; ``ConfigError`` names the field."""
+    from modal_jump.core.control import load_control_config
+    from modal_jump.core.robots import LEGS, load_robot
+    from modal_jump.core.stance import StanceModalModel
+    if robot not in LEGS:
+        raise ConfigError(f'robot: must be one of {sorted(LEGS)} (got {robot!r})')
+    params = load_robot(robot, robot_config or None)
+    legs = tuple(LEGS[robot])
+    offsets = dict(getattr(params, 'hip_offsets', None) or {leg: 0.0 for leg in legs})
+    control = load_control_config(_control_file(robot, control_config))
+    models = {leg: StanceModalModel(_leg_model(params, leg)) for leg in legs}
+    names = tuple(f'{leg}_{j}' for leg in legs for j in ('thigh', 'pulley'))
+    return RobotSetup(robot, params, legs, names, offsets, control, models)
+
+
+class RobotControl:
+    """All legs' controllers behind one ``step(t, meas_by_leg) -> {leg: MotorCommand}``.
+
+    Uses :class:`modal_jump.core.control.QuadrupedController` (001 §V-E) for two legs when the
+    core provides it, else one independent :class:`LegController` per leg.
+    """
+
+    def __init__(self, setup: RobotSetup):
+        from modal_jump.core import control
+        self.legs = setup.legs
+        self.leg_controllers = {leg: control.LegController(setup.models[leg], setup.control)
+                                for leg in setup.legs}
+        multi = getattr(control, 'QuadrupedController', None)
+        self._multi = None
+        if multi is not None and len(setup.legs) == 2:
+            c = self.leg_controllers
+            self._multi = multi(c['fore'], c['hind'], setup.control)
+        self.limits = setup.control.limits
+
+    def step(self, t: float, meas: dict) -> dict:
+        if self._multi is not None:
+            return self._multi.step(t, meas)
+        return {leg: self.leg_controllers[leg].step(t, meas[leg]) for leg in self.legs}
+
+    def set_touchdown_target(self, leg: str, plan) -> None:
+        self.leg_controllers[leg].set_touchdown_target(plan)
+
+    def phases(self) -> dict:
+        return {leg: c.phase for leg, c in self.leg_controllers.items()}

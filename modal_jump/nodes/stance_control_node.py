@@ -1,0 +1,315 @@
+"""``stance_control_node``: state machine, stance law (001 eq. 22), push-off (eq. 23), flight
+posture; the single publisher of the motor commands.
+
+Inputs (validated by name, :class:`~modal_jump.nodes.common.JointStateReader`):
+``/joint_states`` (q, qdot, tau), ``/motor_states`` (theta), ``/odom`` (trunk), and
+``/touchdown_target`` (latest ``q_TD`` per leg, from the mode-matching node).
+
+Lockstep: the bridge stamps joint states, motor states and odometry of step k with t_k.  When
+all three with the same stamp have arrived the node steps the core controller once and
+publishes ``/motor_commands`` with ``header.stamp = t_k`` (and the same values on
+``/stance_control/commands``).  A state that was answered already (the bridge re-publishes it
+if our command got lost) is answered again with the same command, without stepping.
+
+Stale input: if one of the three streams has not delivered for ``stale_timeout`` (node clock)
+the node publishes ``safe_hold``, answers states with the hold command (last command, or the
+configured safe posture) and publishes ``resume`` when all streams are fresh again.
+
+Phase events go to ``/phase_events``; ``header.frame_id`` carries the leg name (the message
+has no leg field).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from modal_jump_msgs.msg import PhaseEvent, TouchdownTarget
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+from modal_jump.core.config import ConfigError
+from modal_jump.core.control import Phase, TouchdownPlan
+from modal_jump.core.leg_state import leg_measurements, planar_trunk_state
+from modal_jump.nodes.common import (
+    COMMAND_QOS, LATCHED_QOS, PHASE_EVENTS_QOS, STATE_SUB_QOS, DiagnosticsPublisher,
+    JointStateReader, Param, ParameterError, StaleWatchdog, declare_config, ns_to_stamp,
+    run_node, stamp_to_ns)
+from modal_jump.nodes.robot_setup import RobotControl, load_setup
+
+
+@dataclass(frozen=True)
+class StanceControlConfig:
+    robot: str
+    robot_config: str
+    control_config: str
+    stale_timeout: float        # [s] node clock
+    watchdog_period: float      # [s]
+    max_abs_position: float     # [rad]
+    max_abs_velocity: float     # [rad/s]
+    max_abs_effort: float       # [Nm]
+    max_abs_trunk_speed: float  # [m/s]
+    diagnostics_period: float   # [s]
+
+
+PARAMS = (
+    Param('robot', 'quadruped', 'robot model', choices=('quadruped', 'hopper'), read_only=True),
+    Param('robot_config', '', 'robot parameter YAML (empty: config/robot_<robot>.yaml)',
+          read_only=True),
+    Param('control_config', '', 'controller YAML (empty: config/<robot>_control.yaml, else '
+          'config/hopper_control.yaml)', read_only=True),
+    Param('stale_timeout', 0.02, 'input older than this triggers the safe hold [s] '
+          '(node clock)', low=1e-3, high=10.0),
+    Param('watchdog_period', 0.005, 'period of the stale-input check [s]', low=1e-4, high=1.0,
+          read_only=True),
+    Param('max_abs_position', 2 * math.pi, 'joint/motor positions beyond this are rejected '
+          '[rad]', low=0.1, high=100.0, read_only=True),
+    Param('max_abs_velocity', 500.0, 'joint/motor velocities beyond this are rejected [rad/s]',
+          low=1.0, high=1e5, read_only=True),
+    Param('max_abs_effort', 500.0, 'spring torques beyond this are rejected [Nm]', low=1e-3,
+          high=1e6, read_only=True),
+    Param('max_abs_trunk_speed', 50.0, 'odometry speeds beyond this are rejected [m/s]',
+          low=0.1, high=1e3, read_only=True),
+    Param('diagnostics_period', 1.0, 'period of /diagnostics [s]', low=0.05, high=60.0,
+          read_only=True),
+)
+
+
+class StanceControlNode(Node):
+    def __init__(self, **kwargs):
+        super().__init__('stance_control_node', **kwargs)
+        self.config = c = declare_config(self, PARAMS, StanceControlConfig, self._on_config)
+        try:
+            self.setup = load_setup(c.robot, c.robot_config, c.control_config)
+        except (ConfigError, OSError) as exc:
+            raise ParameterError(f'robot_config/control_config: {exc}') from None
+        self.control = RobotControl(self.setup)
+        names = self.setup.joint_names
+        log = self.get_logger()
+        self.joint_reader = JointStateReader(
+            names, require_effort=True, max_abs_position=c.max_abs_position,
+            max_abs_velocity=c.max_abs_velocity, max_abs_effort=c.max_abs_effort, logger=log,
+            label='/joint_states')
+        self.motor_reader = JointStateReader(
+            names, max_abs_position=c.max_abs_position, max_abs_velocity=c.max_abs_velocity,
+            logger=log, label='/motor_states')
+        self.watchdogs = {k: StaleWatchdog(c.stale_timeout) for k in ('joints', 'motors', 'odom')}
+        limits = self.setup.control.limits
+        n_legs = len(self.setup.legs)
+        # The per-leg limits of the core, tiled over the legs (joint order of `names`).
+        self._lower = np.tile(limits.lower, n_legs)
+        self._upper = np.tile(limits.upper, n_legs)
+        self._hold = np.tile(limits.safe_posture, n_legs)
+        self._joint = None
+        self._motor = None
+        self._odom = None            # (stamp_ns, pose, twist)
+        self._answered_ns = None
+        self._last_cmd = None        # ndarray, last published theta_des
+        self.safe_hold = False
+        self.counts = {'commands': 0, 'republished_answers': 0, 'safe_commands': 0,
+                       'rejected_odom': 0, 'rejected_targets': 0, 'guard_replaced': 0,
+                       'controller_safe': 0, 'stale_trips': 0}
+        self._now_ns = lambda: self.get_clock().now().nanoseconds
+
+        self.pub_cmd = self.create_publisher(JointState, '/motor_commands', COMMAND_QOS)
+        self.pub_array = self.create_publisher(Float64MultiArray, '/stance_control/commands',
+                                               COMMAND_QOS)
+        self.pub_events = self.create_publisher(PhaseEvent, '/phase_events', PHASE_EVENTS_QOS)
+        self.create_subscription(JointState, '/joint_states', self.on_joint_state, STATE_SUB_QOS)
+        self.create_subscription(JointState, '/motor_states', self.on_motor_state, STATE_SUB_QOS)
+        self.create_subscription(Odometry, '/odom', self.on_odom, STATE_SUB_QOS)
+        self.create_subscription(TouchdownTarget, '/touchdown_target', self.on_target,
+                                 LATCHED_QOS)
+        self._cmd_msg = JointState(name=list(names))
+        self._array_msg = Float64MultiArray()
+        self._array_msg.layout.dim = [MultiArrayDimension(label='joints', size=len(names),
+                                                          stride=len(names))]
+        self.watchdog_timer = self.create_timer(c.watchdog_period, self.check_stale)
+        self.diagnostics = DiagnosticsPublisher(self, self._status, c.diagnostics_period)
+
+    def _on_config(self, c: StanceControlConfig) -> None:
+        self.config = c
+        for w in self.watchdogs.values():
+            w.timeout_ns = int(round(c.stale_timeout * 1e9))
+
+    # ------------------------------------------------------------------ inputs
+    def on_joint_state(self, msg: JointState) -> None:
+        s = self.joint_reader.read(msg)
+        if s is not None:
+            self._joint = s
+            self._fed('joints')
+            self._maybe_step()
+
+    def on_motor_state(self, msg: JointState) -> None:
+        s = self.motor_reader.read(msg)
+        if s is not None:
+            self._motor = s
+            self._fed('motors')
+            self._maybe_step()
+
+    def on_odom(self, msg: Odometry) -> None:
+        try:
+            stamp = stamp_to_ns(msg.header.stamp)
+            p, o, v, w = msg.pose.pose.position, msg.pose.pose.orientation, msg.twist.twist.linear, \
+                msg.twist.twist.angular
+            pose, twist = planar_trunk_state((p.x, p.z), (o.x, o.y, o.z, o.w), (v.x, v.z), w.y)
+            if np.any(np.abs(twist[:2]) > self.config.max_abs_trunk_speed):
+                raise ValueError('trunk speed out of range')
+            if self._odom is not None and stamp < self._odom[0]:
+                raise ValueError('stamp went backwards')
+        except (ValueError, TypeError, AttributeError) as exc:
+            self.counts['rejected_odom'] += 1
+            self.get_logger().error(f'/odom: rejected message: {exc}', throttle_duration_sec=1.0)
+            return
+        self._odom = (stamp, pose, twist)
+        self._fed('odom')
+        self._maybe_step()
+
+    def on_target(self, msg: TouchdownTarget) -> None:
+        try:
+            names = list(msg.joint_names)
+            pos = np.asarray(msg.joint_positions, dtype=float)
+            if len(names) != len(pos) or len(set(names)) != len(names):
+                raise ValueError('joint_names and joint_positions differ in length or repeat')
+            if not np.all(np.isfinite(pos)):
+                raise ValueError('non-finite joint position')
+            index = {n: i for i, n in enumerate(names)}
+            plans = {}
+            for leg in self.setup.legs:
+                keys = (f'{leg}_thigh', f'{leg}_pulley')
+                if not all(k in index for k in keys):
+                    raise ValueError(f'missing joints of leg {leg!r}')
+                q_td = np.array([pos[index[k]] for k in keys])
+                plans[leg] = TouchdownPlan(
+                    hop_index=int(msg.hop_index), q_td=q_td,
+                    alpha_td=float(msg.touchdown_velocity_angle),
+                    alpha_to=float(msg.takeoff_velocity_angle), beta=float(msg.angle_of_attack),
+                    y=float(msg.mode_angle), iterations=int(msg.iterations),
+                    residual=float(msg.residual), converged=bool(msg.converged),
+                    t=stamp_to_ns(msg.header.stamp) * 1e-9)
+            for leg, plan in plans.items():
+                self.control.set_touchdown_target(leg, plan)
+        except (ValueError, TypeError, AttributeError) as exc:
+            self.counts['rejected_targets'] += 1
+            self.get_logger().error(f'/touchdown_target: rejected message: {exc}',
+                                    throttle_duration_sec=1.0)
+
+    # ------------------------------------------------------------------ watchdog
+    def _fed(self, stream: str) -> None:
+        self.watchdogs[stream].feed(self._now_ns())
+        if self.safe_hold and not any(w.stale for w in self.watchdogs.values()):
+            self.safe_hold = False
+            self.get_logger().info('input fresh again: resuming control')
+            self._publish_event('resume', self._latest_stamp_ns())
+
+    def check_stale(self) -> None:
+        now = self._now_ns()
+        tripped = [k for k, w in self.watchdogs.items() if w.check(now) == 'stale']
+        if tripped and not self.safe_hold:
+            self.safe_hold = True
+            self.counts['stale_trips'] += 1
+            self.get_logger().warn(f'stale input ({", ".join(tripped)}) for more than '
+                                   f'{self.config.stale_timeout} s: motors hold')
+            stamp = self._latest_stamp_ns()
+            self._publish_event('safe_hold', stamp)
+            self._publish_command(self._hold_command(), stamp)
+
+    def _latest_stamp_ns(self) -> int:
+        stamps = [s.stamp_ns for s in (self._joint, self._motor) if s is not None]
+        if self._odom is not None:
+            stamps.append(self._odom[0])
+        return max(stamps) if stamps else 0
+
+    def _hold_command(self) -> np.ndarray:
+        return self._last_cmd if self._last_cmd is not None else self._hold
+
+    # ------------------------------------------------------------------ control step
+    def _maybe_step(self) -> None:
+        j, m, o = self._joint, self._motor, self._odom
+        if j is None or m is None or o is None:
+            return
+        t_ns = j.stamp_ns
+        if m.stamp_ns != t_ns or o[0] != t_ns:
+            return
+        if self._answered_ns is not None and t_ns <= self._answered_ns:
+            if t_ns == self._answered_ns and self._last_cmd is not None:
+                self.counts['republished_answers'] += 1
+                self._publish_command(self._last_cmd, t_ns)
+            return
+        if self.safe_hold:
+            self.counts['safe_commands'] += 1
+            theta = self._hold_command()
+        else:
+            meas = leg_measurements(t_ns * 1e-9, self.setup.legs, j.position, j.velocity,
+                                    m.position, j.effort, o[1], o[2], self.setup.hip_offsets)
+            cmds = self.control.step(t_ns * 1e-9, meas)
+            theta = np.concatenate([cmds[leg].theta_des for leg in self.setup.legs])
+            for leg in self.setup.legs:
+                cmd = cmds[leg]
+                if cmd.safe:
+                    self.counts['controller_safe'] += 1
+                for ev in cmd.events:
+                    self._publish_event(ev.event, t_ns, leg, ev)
+        self._answered_ns = t_ns
+        self._publish_command(theta, t_ns)
+
+    def _publish_command(self, theta: np.ndarray, stamp_ns: int) -> None:
+        theta = np.asarray(theta, dtype=float)
+        # Last line of defence: the core enforces the limits; a violation here is a bug,
+        # replaced by the hold command and counted rather than sent to the motors.
+        if (theta.shape != self._lower.shape or not np.all(np.isfinite(theta))
+                or np.any(theta < self._lower) or np.any(theta > self._upper)):
+            self.counts['guard_replaced'] += 1
+            theta = self._hold_command()
+        self._last_cmd = theta
+        values = theta.tolist()
+        msg = self._cmd_msg
+        ns_to_stamp(stamp_ns, msg.header.stamp)
+        msg.position = values
+        self.pub_cmd.publish(msg)
+        self._array_msg.data = values
+        self.pub_array.publish(self._array_msg)
+        self.counts['commands'] += 1
+
+    def _publish_event(self, event: str, stamp_ns: int, leg: str = '', ev=None) -> None:
+        msg = PhaseEvent()
+        ns_to_stamp(stamp_ns, msg.header.stamp)
+        msg.header.frame_id = leg
+        if ev is not None:
+            msg.hop_index = int(ev.hop_index)
+            msg.previous_phase = int(ev.previous)
+            msg.phase = int(ev.phase)
+            msg.modal_force = float(ev.modal_force)
+            msg.normal_force_estimate = float(ev.normal_force)
+        else:
+            phases = self.control.phases()
+            first = phases[self.setup.legs[0]]
+            msg.previous_phase = msg.phase = int(first)
+            msg.hop_index = int(self.control.leg_controllers[self.setup.legs[0]].hop_index)
+        msg.event = event
+        self.pub_events.publish(msg)
+
+    def _status(self):
+        rej = self.joint_reader.rejected + self.motor_reader.rejected + \
+            self.counts['rejected_odom'] + self.counts['rejected_targets']
+        values = dict(self.counts)
+        values.update({'rejected_joint_states': self.joint_reader.rejected,
+                       'rejected_motor_states': self.motor_reader.rejected,
+                       'safe_hold': self.safe_hold})
+        for leg, ph in self.control.phases().items():
+            values[f'phase.{leg}'] = Phase(ph).name
+        if self.safe_hold:
+            return DiagnosticsPublisher.ERROR, 'stale input: motors hold', values
+        if rej or self.counts['guard_replaced']:
+            return DiagnosticsPublisher.WARN, 'rejecting input', values
+        return DiagnosticsPublisher.OK, 'ok', values
+
+
+def main(args=None) -> None:
+    raise SystemExit(run_node(lambda: StanceControlNode(), args))
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,337 @@
+"""Node plumbing: validation by name, NaN, mis-sized, stale -> hold -> resume, parameters, fuzz.
+
+Callbacks are called directly with constructed messages (deterministic, no executor); each
+test has its own rclpy Context and ROS_DOMAIN_ID.
+"""
+import math
+import os
+import subprocess
+import sys
+import zlib
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.ros
+
+JOINTS = ['fore_thigh', 'fore_pulley', 'hind_thigh', 'hind_pulley']
+
+
+@pytest.fixture
+def ctx(request):
+    import rclpy
+    c = rclpy.Context()
+    rclpy.init(context=c, domain_id=140 + zlib.crc32(request.node.nodeid.encode()) % 20)
+    nodes = []
+    c.test_nodes = nodes
+    yield c
+    for n in nodes:
+        n.destroy_node()
+    rclpy.try_shutdown(context=c)
+
+
+def _make(ctx, cls, **overrides):
+    from rclpy.parameter import Parameter
+    node = cls(context=ctx, parameter_overrides=[Parameter(k, value=v)
+                                                 for k, v in overrides.items()])
+    ctx.test_nodes.append(node)
+    return node
+
+
+def _js(names, pos, vel=None, eff=None, sec=0, nsec=0):
+    from sensor_msgs.msg import JointState
+    m = JointState(name=list(names), position=[float(x) for x in pos])
+    if vel is not None:
+        m.velocity = [float(x) for x in vel]
+    if eff is not None:
+        m.effort = [float(x) for x in eff]
+    m.header.stamp.sec, m.header.stamp.nanosec = sec, nsec
+    return m
+
+
+# --------------------------------------------------------------------------- JointStateReader
+def test_reader_orders_by_name_and_rejects_malformed():
+    from modal_jump.nodes.common import JointStateReader
+    r = JointStateReader(JOINTS, require_effort=True, max_abs_velocity=100.0)
+    s = r.read(_js(JOINTS, [1, 2, 3, 4], [5, 6, 7, 8], [9, 10, 11, 12], sec=1))
+    np.testing.assert_array_equal(s.position, [1, 2, 3, 4])
+    # Same joints in another order -> same arrays in our order.
+    perm = [2, 0, 3, 1]
+    s2 = r.read(_js([JOINTS[i] for i in perm], [[1, 2, 3, 4][i] for i in perm],
+                    [[5, 6, 7, 8][i] for i in perm], [[9, 10, 11, 12][i] for i in perm], sec=2))
+    np.testing.assert_array_equal(s2.position, [1, 2, 3, 4])
+    np.testing.assert_array_equal(s2.effort, [9, 10, 11, 12])
+    bad = {
+        'names': [_js(JOINTS[:3], [0] * 3, [0] * 3, [0] * 3, sec=3),                 # missing
+                  _js(JOINTS[:3] + ['elbow'], [0] * 4, [0] * 4, [0] * 4, sec=3),    # unknown
+                  _js(JOINTS[:3] + ['fore_thigh'], [0] * 4, [0] * 4, [0] * 4, sec=3)],  # dup
+        'length': [_js(JOINTS, [0] * 3, [0] * 4, [0] * 4, sec=3),
+                   _js(JOINTS, [0] * 4, [0] * 4, [], sec=3)],
+        'non_finite': [_js(JOINTS, [0, math.nan, 0, 0], [0] * 4, [0] * 4, sec=3),
+                       _js(JOINTS, [0] * 4, [0, 0, math.inf, 0], [0] * 4, sec=3)],
+        'range': [_js(JOINTS, [0] * 4, [0, 0, 0, 1e3], [0] * 4, sec=3)],
+        'stamp': [_js(JOINTS, [0] * 4, [0] * 4, [0] * 4, sec=1)],
+    }
+    for reason, msgs in bad.items():
+        for m in msgs:
+            assert r.read(m) is None, reason
+    assert dict(r.rejections) == {k: len(v) for k, v in bad.items()}
+    assert r.accepted == 2
+    np.testing.assert_array_equal(r.last.position, [1, 2, 3, 4])   # last good kept
+    # Equal stamp (lockstep re-publication) is accepted.
+    assert r.read(_js(JOINTS, [0] * 4, [0] * 4, [0] * 4, sec=2)) is not None
+
+
+def test_watchdog_transitions():
+    from modal_jump.nodes.common import StaleWatchdog
+    w = StaleWatchdog(0.02)
+    assert w.check(10**9) is None            # not armed before the first input
+    w.feed(0)
+    assert w.check(20_000_000) is None       # exactly the timeout: not yet stale
+    assert w.check(20_000_001) == 'stale'
+    assert w.check(30_000_000) is None       # reported once
+    assert w.feed(31_000_000) == 'resumed'
+    assert not w.stale and w.trips == 1
+
+
+# --------------------------------------------------------------------------- parameters
+def test_invalid_startup_parameter_names_parameter_and_range(ctx):
+    from modal_jump.nodes.common import ParameterError
+    from modal_jump.nodes.efficiency_node import EfficiencyNode
+    with pytest.raises(ParameterError, match=r'window: must be .*0\.01, 600\.0'):
+        _make(ctx, EfficiencyNode, window=-1.0)
+
+
+def test_runtime_parameter_changes_validated_with_reason(ctx):
+    from rclpy.parameter import Parameter
+    from modal_jump.nodes.efficiency_node import EfficiencyNode
+    node = _make(ctx, EfficiencyNode)
+    ok = node.set_parameters([Parameter('window', value=0.5)])[0]
+    assert ok.successful and node.meter.window == 0.5 and node.config.window == 0.5
+    bad = node.set_parameters([Parameter('window', value=1e6)])[0]
+    assert not bad.successful and 'window' in bad.reason
+    assert node.config.window == 0.5
+    ro = node.set_parameters([Parameter('max_abs_effort', value=1.0)])[0]
+    assert not ro.successful and 'read-only' in ro.reason.lower()
+    desc = node.describe_parameter('window')
+    assert desc.floating_point_range[0].step == 0.0 and desc.description
+
+
+def test_invalid_parameter_exits_nonzero_with_name():
+    env = dict(os.environ, ROS_DOMAIN_ID='159')
+    r = subprocess.run([sys.executable, '-m', 'modal_jump.nodes.efficiency_node', '--ros-args',
+                        '-p', 'publish_rate:=0.0'], env=env, capture_output=True, text=True,
+                       timeout=60)
+    assert r.returncode == 2
+    assert 'publish_rate' in r.stderr and '[0.1, 1000.0]' in r.stderr
+
+
+# --------------------------------------------------------------------------- efficiency node
+def test_efficiency_node_cycles_match_batch(ctx):
+    from modal_jump_msgs.msg import PhaseEvent
+    from modal_jump.core.efficiency import efficiency
+    from modal_jump.nodes.efficiency_node import EfficiencyNode
+    node = _make(ctx, EfficiencyNode, window=0.3)
+    published = []
+    node.pub.publish = published.append
+    dt, w = 1e-3, 2 * math.pi * 3.0
+    t = np.arange(0, 1.0, dt)
+    dq = np.stack([np.cos(w * t), 0.5 * np.cos(w * t + 0.3)] * 2, axis=1)
+    dth = 0.4 * np.stack([np.cos(w * t + 1.0), np.cos(w * t)] * 2, axis=1)
+    tau = np.stack([np.sin(w * t), np.sin(w * t + 0.2)] * 2, axis=1)
+    order = [3, 1, 0, 2]   # motor states arrive in another joint order
+    td = {200: 1, 533: 2, 866: 3}
+    for i, ti in enumerate(t):
+        sec, nsec = divmod(int(round(ti * 1e9)), 10**9)
+        node.on_joint_state(_js(JOINTS, [0] * 4, dq[i], tau[i], sec, nsec))
+        node.on_motor_state(_js([JOINTS[k] for k in order], [0] * 4, dth[i][order], None, sec, nsec))
+        if i in td:
+            ev = PhaseEvent(event='touchdown', hop_index=td[i])
+            ev.header.stamp.sec, ev.header.stamp.nanosec = sec, nsec
+            node.on_phase_event(ev)
+            node.on_phase_event(ev)   # the other leg's touchdown of the same hop: no boundary
+    assert node.meter.cycles_completed == 2
+    pj, pm = np.sum(dq * tau, axis=1), np.sum(dth * tau, axis=1)
+    ref = efficiency(pj[533:867], pm[533:867], t[533:867])
+    c = node.meter.last_cycle
+    np.testing.assert_allclose(c.eta, ref.eta, rtol=1e-12)
+    np.testing.assert_allclose(published[-1].eta_cycle, ref.eta, rtol=1e-12)
+    np.testing.assert_allclose(published[-1].positive_motor_work_cycle,
+                               ref.positive_motor_work, rtol=1e-12)
+    assert published[-1].cycle_index == 1
+    assert node.joint_reader.rejected == 0 and node.motor_reader.rejected == 0
+
+
+# --------------------------------------------------------------------------- stance node
+def _state(node, k, q=None, dq=None, theta=None, tau=None, z=0.3, vx=0.0, vz=0.0):
+    """Feed one complete state (joints, motors, odom) with stamp k ms."""
+    from nav_msgs.msg import Odometry
+    names = list(node.setup.joint_names)
+    n = len(names)
+    q = np.full(n, 0.3) * np.tile([1, -1], n // 2) if q is None else q
+    theta = q if theta is None else theta
+    dq = np.zeros(n) if dq is None else dq
+    tau = np.zeros(n) if tau is None else tau
+    sec, nsec = divmod(k * 1_000_000, 10**9)
+    node.on_joint_state(_js(names, q, dq, tau, sec, nsec))
+    node.on_motor_state(_js(names, theta, np.zeros(n), None, sec, nsec))
+    o = Odometry()
+    o.header.stamp.sec, o.header.stamp.nanosec = sec, nsec
+    o.pose.pose.position.z = z
+    o.pose.pose.orientation.w = 1.0
+    o.twist.twist.linear.x, o.twist.twist.linear.z = vx, vz
+    node.on_odom(o)
+
+
+class _Capture:
+    def __init__(self, node):
+        self.cmds, self.events = [], []
+        node.pub_cmd.publish = lambda m: self.cmds.append(
+            (m.header.stamp.sec * 10**9 + m.header.stamp.nanosec, list(m.position)))
+        node.pub_events.publish = lambda m: self.events.append(m.event)
+        node.pub_array.publish = lambda m: None
+
+
+def _assert_commands_ok(node, cmds):
+    lo, hi = node._lower, node._upper
+    for _, th in cmds:
+        th = np.asarray(th)
+        assert np.all(np.isfinite(th)) and np.all(th >= lo) and np.all(th <= hi)
+
+
+def test_stance_node_lockstep_answers_each_state_once(ctx):
+    from modal_jump.nodes.stance_control_node import StanceControlNode
+    node = _make(ctx, StanceControlNode)
+    cap = _Capture(node)
+    for k in range(1, 21):
+        _state(node, k)
+    assert [s for s, _ in cap.cmds] == [k * 1_000_000 for k in range(1, 21)]
+    # The bridge re-publishes state 20 (our command was lost): answered again, same command.
+    _state(node, 20)
+    assert cap.cmds[-1] == cap.cmds[-2] and node.counts['republished_answers'] >= 1
+    _assert_commands_ok(node, cap.cmds)
+
+
+def test_stance_node_rejects_bad_input_and_never_commands_nonsense(ctx):
+    from modal_jump.nodes.stance_control_node import StanceControlNode
+    node = _make(ctx, StanceControlNode)
+    cap = _Capture(node)
+    names = list(node.setup.joint_names)
+    _state(node, 1)
+    n0 = len(cap.cmds)
+    node.on_joint_state(_js(names, [math.nan] * 4, [0] * 4, [0] * 4, 0, 2_000_000))
+    node.on_joint_state(_js(names[:3], [0] * 3, [0] * 3, [0] * 3, 0, 2_000_000))
+    node.on_joint_state(_js(names, [0] * 4, [0] * 4, [0] * 3, 0, 2_000_000))
+    assert len(cap.cmds) == n0                      # nothing answered on rejected input
+    assert node.joint_reader.rejected == 3
+    _state(node, 2, q=np.array([0.3, -0.3, 0.3, -0.3])[[0, 1, 2, 3]])
+    assert len(cap.cmds) == n0 + 1
+    _assert_commands_ok(node, cap.cmds)
+
+
+def test_stance_node_stale_input_holds_and_resumes(ctx):
+    from modal_jump.nodes.stance_control_node import StanceControlNode
+    node = _make(ctx, StanceControlNode, stale_timeout=0.02)
+    cap = _Capture(node)
+    clock = {'ns': 0}
+    node._now_ns = lambda: clock['ns']
+    for k in range(1, 6):
+        clock['ns'] = k * 1_000_000
+        _state(node, k)
+    last = cap.cmds[-1][1]
+    clock['ns'] = 5_000_000 + 20_000_000
+    node.check_stale()
+    assert not node.safe_hold                       # exactly the timeout: still fresh
+    clock['ns'] += 1
+    node.check_stale()
+    assert node.safe_hold and cap.events[-1] == 'safe_hold'
+    assert cap.cmds[-1][1] == last                   # motors hold the last command
+    node.check_stale()
+    assert cap.events.count('safe_hold') == 1        # reported once
+    clock['ns'] += 1_000_000
+    _state(node, 6)
+    assert not node.safe_hold and cap.events[-1] == 'resume'
+    assert cap.cmds[-1][0] == 6_000_000
+    _assert_commands_ok(node, cap.cmds)
+
+
+# --------------------------------------------------------------------------- fuzz
+def _random_joint_state(rng, names, need_effort):
+    """A JointState that is malformed in one random way (or occasionally valid)."""
+    from sensor_msgs.msg import JointState
+    n = len(names)
+    kind = rng.integers(0, 9)
+    nm = list(names)
+    pos, vel, eff = rng.normal(size=n), rng.normal(size=n), rng.normal(size=n)
+    if kind == 0:
+        nm = list(rng.permutation(nm))                 # valid, other order
+    elif kind == 1:
+        nm = nm[:rng.integers(0, n)]                   # missing
+    elif kind == 2:
+        nm[rng.integers(0, n)] = 'bogus'               # unknown
+    elif kind == 3:
+        pos = rng.normal(size=rng.integers(0, 2 * n))  # mis-sized
+    elif kind == 4:
+        vel[rng.integers(0, n)] = rng.choice([np.nan, np.inf, -np.inf])
+    elif kind == 5:
+        pos[rng.integers(0, n)] = rng.choice([1e6, -1e9, np.nan])
+    elif kind == 6:
+        eff = np.array([]) if need_effort else eff
+    elif kind == 7:
+        nm[0] = nm[-1]                                 # duplicate
+    m = JointState(name=nm, position=pos.tolist(), velocity=vel.tolist(), effort=eff.tolist())
+    stamp = int(rng.integers(0, 2_000_000_000))        # backwards half of the time
+    m.header.stamp.sec, m.header.stamp.nanosec = divmod(stamp, 10**9)
+    return m
+
+
+def test_fuzz_malformed_messages(ctx):
+    from modal_jump_msgs.msg import PhaseEvent, TouchdownTarget
+    from nav_msgs.msg import Odometry
+    from modal_jump.nodes.efficiency_node import EfficiencyNode
+    from modal_jump.nodes.mode_matching_node import ModeMatchingNode
+    from modal_jump.nodes.stance_control_node import StanceControlNode
+    rng = np.random.default_rng(12345)
+    stance = _make(ctx, StanceControlNode)
+    eff = _make(ctx, EfficiencyNode)
+    mm = _make(ctx, ModeMatchingNode)
+    cap = _Capture(stance)
+    mm.pub_mode.publish = lambda m: None
+    targets = []
+    mm.pub_target.publish = targets.append
+    names = list(stance.setup.joint_names)
+    N = 10_000
+    for i in range(N):
+        js = _random_joint_state(rng, names, True)
+        ms = _random_joint_state(rng, names, False)
+        stance.on_joint_state(js)
+        stance.on_motor_state(ms)
+        eff.on_joint_state(js)
+        eff.on_motor_state(ms)
+        mm.on_joint_state(js)
+        o = Odometry()
+        o.header.stamp.sec = int(rng.integers(0, 3))
+        o.pose.pose.position.z = float(rng.choice([0.3, np.nan, 1e9]))
+        o.pose.pose.orientation.w = float(rng.choice([1.0, 0.0, np.inf]))
+        o.pose.pose.orientation.x = float(rng.choice([0.0, 0.5]))
+        o.twist.twist.linear.x = float(rng.choice([0.1, np.nan, 1e4]))
+        stance.on_odom(o)
+        mm.on_odom(o)
+        if i % 10 == 0:
+            t = TouchdownTarget(joint_names=list(rng.permutation(names))[:rng.integers(0, 5)],
+                                joint_positions=rng.normal(size=rng.integers(0, 5)).tolist())
+            stance.on_target(t)
+            ev = PhaseEvent(event=str(rng.choice(['takeoff', 'touchdown', 'x'])),
+                            hop_index=int(rng.integers(0, 5)))
+            ev.header.stamp.sec = int(rng.integers(0, 3))
+            eff.on_phase_event(ev)
+            mm.on_phase_event(ev)
+    _assert_commands_ok(stance, cap.cmds)
+    for m in targets:
+        assert np.all(np.isfinite(m.joint_positions))
+    # Counters match what was rejected: every message is either accepted or counted.
+    for r in (stance.joint_reader, stance.motor_reader, eff.joint_reader, eff.motor_reader,
+              mm.reader):
+        assert r.accepted + r.rejected == N
+        assert r.rejected > N // 2
+    assert stance.counts['guard_replaced'] == 0
