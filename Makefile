@@ -36,7 +36,7 @@ $(STAMP_REQS): requirements.txt
 	@touch $@
 
 $(STAMP_MSGS): $(STAMP_REQS) $(MSG_SRC)
-	rm -rf $(BUILD)/modal_jump_msgs
+	rm -rf $(BUILD)/modal_jump_msgs && mkdir -p $(BUILD)
 	cmake -S msg_defs -B $(BUILD)/modal_jump_msgs -DCMAKE_PREFIX_PATH=$(VENV) \
 	  -DCMAKE_INSTALL_PREFIX=$(VENV) -DPython3_EXECUTABLE=$(PY) -DBUILD_TESTING=OFF \
 	  -DCMAKE_BUILD_TYPE=Release > $(BUILD)/modal_jump_msgs.configure.log 2>&1 \

@@ -61,13 +61,14 @@ def bench_matching(n=400):
     pc = time.perf_counter
     for y_des in targets[:20]:
         match_mode(model.mode, q_nom, y_des, q_nom, tol=1e-9)
-    errs = []
+    errs, nulls = [], []
     for y_des in targets:
         t0 = pc()
         res = match_mode(model.mode, q_nom, y_des, q_nom, tol=1e-9)
         times.append(pc() - t0)
         iters.append(res.iterations)
         errs.append(abs(res.y[0] - y_des))
+        nulls.append(res.null_residual)
 
     def residual(q, y_des):
         mj = model.mode(q)
@@ -90,11 +91,31 @@ def bench_matching(n=400):
         'matching_iterations_median': float(np.median(iters)),
         'matching_iterations_max': int(np.max(iters)),
         'matching_max_abs_dy_rad': float(np.max(errs)),
+        'matching_max_null_residual_rad': float(np.max(nulls)),
         'baseline_scipy_lm_fd_median_us': bmed, 'baseline_scipy_lm_fd_p99_us': bp99,
         'baseline_nfev_median': float(np.median(base_nfev)),
         'baseline_max_abs_dy_rad': float(np.max(base_err)),
         'speedup_vs_baseline': bmed / med,
     }
+
+
+def bench_mode_call(n=3000):
+    """One ``StanceModalModel.mode`` evaluation (the unit of work of the matching loop and of
+    the controller's stance law), and the leg terms it needs."""
+    from modal_jump.core.stance import StanceModalModel
+
+    leg = _bench_leg()
+    model = StanceModalModel(leg)
+    q = np.array([-0.6, 0.3])
+    figs = {'mode_call_median_us': _percentiles(_time_calls(lambda: model.mode(q), n))[0],
+            'mode_call_p99_us': _percentiles(_time_calls(lambda: model.mode(q), n))[1]}
+    if hasattr(leg, 'stance_terms'):
+        figs['leg_stance_terms_median_us'] = _percentiles(
+            _time_calls(lambda: leg.stance_terms(q), n))[0]
+    figs['leg_four_methods_median_us'] = _percentiles(_time_calls(lambda: (
+        leg.mass_matrix(q), leg.mass_matrix_derivative(q), leg.hip_jacobian(q),
+        leg.hip_jacobian_derivative(q)), n))[0]
+    return figs
 
 
 def bench_eigen_derivative(n=2000):
@@ -138,6 +159,7 @@ def bench_eigen_derivative(n=2000):
 
 SECTIONS = [
     ('modal matching (2-DoF, |dy| < 1e-9)', bench_matching),
+    ('stance mode() per call', bench_mode_call),
     ('eigenvector derivative', bench_eigen_derivative),
 ]
 

@@ -25,11 +25,11 @@ Free-running: a wall timer at ``control_period`` steps with the latest command.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import sys
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -39,6 +39,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -143,7 +144,7 @@ def planar_odometry(pose: np.ndarray, twist: np.ndarray):
     return (0.0, math.sin(0.5 * pitch), 0.0, math.cos(0.5 * pitch)), v_body
 
 
-@dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True)
 class BridgeConfig:
     """Typed node parameters (see :data:`PARAMETERS` for meaning and ranges)."""
 
@@ -236,12 +237,12 @@ class SimBridgeNode(Node):
             params = load_robot_params(cfg.robot, cfg.robot_config)
             self.sim = BridgeSim(cfg.robot, params, dt=cfg.control_period,
                                  substeps=cfg.substeps or None, gui=cfg.gui, seed=cfg.seed)
+            self._state: SimState = self.sim.reset(self.sim.drop_state(cfg.drop_height))
         except Exception:
             self.destroy_node()             # leave no half-built node in the context
             raise
         self.names = self.sim.motor_names
         self._dt_ns = int(round(cfg.control_period * 1e9))
-        self._state: SimState = self.sim.reset(self.sim.drop_state(cfg.drop_height))
         self.counters = {'steps': 0, 'commands_accepted': 0, 'commands_rejected': 0,
                          'commands_clamped': 0, 'republished': 0}
         self.rejections: dict[str, int] = {}
@@ -249,17 +250,27 @@ class SimBridgeNode(Node):
         self.failed = ''                     # SimulationError text; the bridge stops
         self._last_cmd_ns = -1
         self._wall_start = time.monotonic()
+        self._diag_last = (self._wall_start, 0, 0)      # wall, steps, rejections
         self._prealloc_messages()
 
-        self.pub_joints = self.create_publisher(JointState, '/joint_states', STATE_QOS)
-        self.pub_motors = self.create_publisher(JointState, '/motor_states', STATE_QOS)
-        self.pub_odom = self.create_publisher(Odometry, '/odom', STATE_QOS)
-        self.pub_clock = self.create_publisher(Clock, '/clock', CLOCK_QOS)
+        # rclpy's default QoS-event handlers (incompatible-QoS warnings) put two waitables
+        # per endpoint into every executor wait: on the 1 kHz path they cost more than the
+        # physics.  The per-step endpoints go without them; /diagnostics keeps them.
+        quiet_pub = PublisherEventCallbacks(use_default_callbacks=False)
+        self.pub_joints = self.create_publisher(JointState, '/joint_states', STATE_QOS,
+                                                event_callbacks=quiet_pub)
+        self.pub_motors = self.create_publisher(JointState, '/motor_states', STATE_QOS,
+                                                event_callbacks=quiet_pub)
+        self.pub_odom = self.create_publisher(Odometry, '/odom', STATE_QOS,
+                                              event_callbacks=quiet_pub)
+        self.pub_clock = self.create_publisher(Clock, '/clock', CLOCK_QOS,
+                                               event_callbacks=quiet_pub)
         self.pub_contacts = self.create_publisher(ContactState, '/ground_truth/contacts',
-                                                  CONTACT_QOS)
+                                                  CONTACT_QOS, event_callbacks=quiet_pub)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.sub_cmd = self.create_subscription(JointState, '/motor_commands',
-                                                self._on_command, COMMAND_QOS)
+        self.sub_cmd = self.create_subscription(
+            JointState, '/motor_commands', self._on_command, COMMAND_QOS,
+            event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
         self.add_on_set_parameters_callback(self._on_set_parameters)
         if cfg.lockstep:
             # Watchdog only: stepping happens in _on_command.  Checks wall time since the
@@ -304,8 +315,7 @@ class SimBridgeNode(Node):
                         reason=f'command_timeout: must be a float in [{lo}, {hi}] s')
         for p in params:
             if p.name == 'command_timeout':
-                self.config = BridgeConfig(**{**self.config.__dict__,
-                                              'command_timeout': p.value})
+                self.config = dataclasses.replace(self.config, command_timeout=p.value)
         return SetParametersResult(successful=True)
 
     # -- state out -------------------------------------------------------------------
@@ -339,7 +349,8 @@ class SimBridgeNode(Node):
         quat, v_body = planar_odometry(s.base_pose, s.base_twist)
         o = self._msg_odom
         o.header.stamp = stamp
-        o.pose.pose.position.x, o.pose.pose.position.z = float(s.base_pose[0]), float(s.base_pose[1])
+        pos = o.pose.pose.position
+        pos.x, pos.z = float(s.base_pose[0]), float(s.base_pose[1])
         q = o.pose.pose.orientation
         q.x, q.y, q.z, q.w = quat
         o.twist.twist.linear.x, o.twist.twist.linear.y, o.twist.twist.linear.z = v_body
@@ -419,15 +430,25 @@ class SimBridgeNode(Node):
 
     # -- diagnostics -----------------------------------------------------------------
     def _publish_diagnostics(self) -> None:
-        wall = max(time.monotonic() - self._wall_start, 1e-9)
-        status = DiagnosticStatus(name='sim_bridge_node: simulation', hardware_id=self.config.robot)
+        now = time.monotonic()
+        wall = max(now - self._wall_start, 1e-9)
+        last_wall, last_steps, last_rejected = self._diag_last
+        period = max(now - last_wall, 1e-9)
+        new_rejections = self.counters['commands_rejected'] - last_rejected
+        self._diag_last = (now, self.counters['steps'], self.counters['commands_rejected'])
+        status = DiagnosticStatus(name='sim_bridge_node: simulation',
+                                  hardware_id=self.config.robot)
         if self.failed:
             status.level, status.message = DiagnosticStatus.ERROR, self.failed
-        elif self.counters['commands_rejected']:
-            status.level, status.message = DiagnosticStatus.WARN, 'motor commands rejected'
+        elif new_rejections:
+            status.level = DiagnosticStatus.WARN
+            status.message = f'{new_rejections} motor commands rejected: {self.last_error}'
         else:
             status.level, status.message = DiagnosticStatus.OK, 'running'
-        values = {'sim_time': f'{self._state.t:.6f}', 'real_time_factor': f'{self._state.t / wall:.3f}',
+        values = {'sim_time': f'{self._state.t:.6f}',
+                  'real_time_factor': f'{self._state.t / wall:.3f}',
+                  'step_rate_hz': f'{(self.counters["steps"] - last_steps) / period:.1f}',
+                  'waiting_for_command_s': f'{now - self._last_publish_wall:.3f}',
                   'lockstep': str(self.config.lockstep), 'substeps': str(self.sim.substeps),
                   **{k: str(v) for k, v in self.counters.items()},
                   **{f'rejected.{k}': str(v) for k, v in sorted(self.rejections.items())},

@@ -30,6 +30,8 @@ from __future__ import annotations
 
 import functools
 import math
+import os
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -40,7 +42,7 @@ import pybullet
 from pybullet_utils import bullet_client
 
 __all__ = [
-    'LEGS', 'SimulationError', 'SimState', 'InitialState', 'PhysicsSettings',
+    'LEGS', 'SimulationError', 'SimState', 'InitialState', 'PhysicsSettings', 'CommandStats',
     'BridgeSim', 'motor_names', 'foot_names', 'paper_to_urdf_position',
     'urdf_to_paper_position', 'paper_to_urdf_torque', 'validate_command',
     'measure_real_time_factor', 'load_robot_params', 'urdf_path', 'physics_from_params',
@@ -366,9 +368,15 @@ class BridgeSim:
         self.theta_upper = np.array(self._actuator.theta_max, dtype=float)
         self.stats = CommandStats()
         self.rng = np.random.default_rng(seed)
-        self._gui = gui
-        self._client = bullet_client.BulletClient(
-            connection_mode=pybullet.GUI if gui else pybullet.DIRECT)
+        self.gui = bool(gui)
+        if self.gui and sys.platform.startswith('linux') and not os.environ.get('DISPLAY'):
+            # pybullet's GUI calls exit() when it cannot reach an X server: refuse first
+            raise ValueError('gui: no X display (DISPLAY unset); run headless with gui=False')
+        try:
+            self._client = bullet_client.BulletClient(
+                connection_mode=pybullet.GUI if gui else pybullet.DIRECT)
+        except pybullet.error as exc:
+            raise ValueError(f'gui: cannot connect to pybullet ({exc}; no display?)') from None
         try:
             self._build_world()
         except Exception:
@@ -437,10 +445,11 @@ class BridgeSim:
         expected = [(1.0, 0.0, 0.0), (0.0, 0.0, 1.0), (0.0, 1.0, 0.0)]
         for k, j in enumerate(self._base_idx):
             info = c.getJointInfo(self._robot, j)
-            axis = np.asarray(info[13])
-            if abs(abs(float(axis @ expected[k])) - 1.0) > 1e-9 or (k < 2 and axis @ expected[k] < 0):
+            along = float(np.asarray(info[13]) @ expected[k])
+            axis = tuple(info[13])
+            if abs(abs(along) - 1.0) > 1e-9 or (k < 2 and along < 0):
                 raise ValueError(f'{self.urdf_path}: base joint {info[1].decode()} has '
-                                 f'axis {tuple(axis)}, expected {expected[k]}')
+                                 f'axis {axis}, expected {expected[k]}')
         self._pitch_sign = float(np.sign(c.getJointInfo(self._robot, self._base_idx[2])[13][1])) \
             if len(self._base_idx) == 3 else 0.0
         for j in self._base_idx:
@@ -468,7 +477,10 @@ class BridgeSim:
         self.close()
 
     def __del__(self):
-        self.close()
+        try:
+            self.close()
+        except Exception:       # interpreter shutdown: pybullet may already be gone
+            pass
 
     # -- state -----------------------------------------------------------------------
     @property

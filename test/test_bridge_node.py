@@ -129,8 +129,10 @@ def test_lockstep_advances_exactly_one_step_per_command(ros):
         spin_until(lambda: any(s == (k + 1) * DT_NS for s in _stamps(probe.joints)),
                    f'state {k + 1}')
         ref_state = ref.step(cmd)
-        new = [m for m in probe.joints[n_before:]]
-        assert _stamps(new) == [(k + 1) * DT_NS]        # exactly one step per command
+        # exactly one step per command (a late re-publish of state k may still arrive)
+        assert [t for t in _stamps(probe.joints[n_before:]) if t > k * DT_NS] == \
+            [(k + 1) * DT_NS]
+        assert bridge.counters['steps'] == k + 1
     ref.close()
     # no command answers state 25: a bounded spin shows no further step
     for _ in range(30):

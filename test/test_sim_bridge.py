@@ -1,4 +1,5 @@
-"""pybullet bridge simulation (no ROS): loading, drop, determinism, springs, torque map, commands."""
+"""pybullet bridge simulation (no ROS): loading, drop, determinism, springs, torque map,
+commands."""
 import math
 
 import numpy as np
@@ -236,3 +237,10 @@ def test_blow_up_and_bad_initial_state_raise():
         BridgeSim('biped')
     with pytest.raises(ValueError, match='substeps'):
         BridgeSim('hopper', substeps=0)
+
+
+def test_gui_without_display_is_refused(monkeypatch):
+    # pybullet's GUI would call exit() without an X server; the bridge refuses first
+    monkeypatch.delenv('DISPLAY', raising=False)
+    with pytest.raises(ValueError, match='gui'):
+        BridgeSim('hopper', gui=True)

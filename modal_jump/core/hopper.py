@@ -63,7 +63,7 @@ class GroundParams:
 
 @dataclasses.dataclass(frozen=True)
 class SimParams:
-    dt: float = 2.0e-4            # [s] physics step
+    dt: float = 2.5e-4            # [s] physics step
     control_dt: float = 1.0e-3    # [s] controller period (multiple of dt)
     locate_events: bool = True
     ground: GroundParams = GroundParams()
@@ -300,7 +300,11 @@ class HopperSim:
             pen = -Fz[i]
             if pen > 0.0 and gp.k_n * pen - gp.c_n * vfz[i] > 0.0:
                 if math.isnan(st.anchor[i]):
-                    st.anchor[i] = Fx[i]
+                    # anchor at the interpolated crossing point, not at the first penetrating
+                    # sample: a sample-quantized anchor preloads the stiff tangential spring by
+                    # k_t v_x dt and makes the return map non-smooth
+                    back = pen / -vfz[i] if vfz[i] < 0.0 else 0.0
+                    st.anchor[i] = Fx[i] - vfx[i] * min(back, h)
                 fn_spring = gp.k_n * pen
                 cap = gp.mu * (fn_spring - gp.c_n * vfz[i])
                 ft_spring = -gp.k_t * (Fx[i] - st.anchor[i])

@@ -29,6 +29,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .modal import _congruence
+
 __all__ = ['TwoSegmentLeg', 'PantographLeg', 'paper_pantograph', 'segment_direction',
            'segment_normal']
 
@@ -61,9 +63,22 @@ def _vec(name: str, value, n: int = 2) -> np.ndarray:
     arr = np.asarray(value, dtype=float)
     if arr.shape != (n,):
         raise ValueError(f'{name}: expected shape ({n},), got {arr.shape}')
-    if not np.all(np.isfinite(arr)):
+    # math.isfinite over tolist(): several times cheaper than np.all(np.isfinite(.)) for the
+    # 2-vectors of the per-call check (these methods run at controller rate)
+    if not all(map(math.isfinite, arr.tolist())):
         raise ValueError(f'{name}: must be finite (got {arr})')
     return arr
+
+
+def _q2(name: str, value) -> tuple[float, float]:
+    """Validated 2-vector as two floats (same checks and messages as :func:`_vec`)."""
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != (2,):
+        raise ValueError(f'{name}: expected shape (2,), got {arr.shape}')
+    a, b = arr.tolist()
+    if not (math.isfinite(a) and math.isfinite(b)):
+        raise ValueError(f'{name}: must be finite (got {arr})')
+    return a, b
 
 
 class _TwoAngleLeg:
@@ -88,7 +103,11 @@ class _TwoAngleLeg:
         d = A[1] - A[0]  # knee-angle row: d = phi_b - phi_a = d . q
         consts = dict(_A=A, _d=d, _hip_c=np.asarray(hip_c, float), _Ma=Ma, _Mb=Mb, _Mab=Mab,
                       _Ga=Ga, _Gb=Gb, _bodies=tuple(bodies),
-                      _rot=(float(rot_inertia[0]), float(rot_inertia[1])))
+                      _rot=(float(rot_inertia[0]), float(rot_inertia[1])),
+                      # plain-float copies for the 2x2 kernels below (numpy's per-call
+                      # overhead dominates at this size)
+                      _Af=tuple(map(tuple, A.tolist())), _df=tuple(d.tolist()),
+                      _hcf=(float(hip_c[0]), float(hip_c[1])))
         for k, v in consts.items():
             object.__setattr__(self, k, v)
 
@@ -148,19 +167,27 @@ class _TwoAngleLeg:
         Derived from the kinetic energy of trunk point mass, segment COMs at ``l_i/2`` and segment
         rotational inertias.
         """
-        q = _vec('q', q)
-        c = self._Mab * math.cos(self._d @ q)
-        Mphi = np.array([[self._Ma, c], [c, self._Mb]])
-        A = self._A
-        return A.T @ Mphi @ A
+        return np.array(self._mass_matrix_f(*_q2('q', q)))
 
     def mass_matrix_derivative(self, q) -> np.ndarray:
         """``dM/dq`` as shape ``(n, n, n)``, ``[i] = dM/dq_i`` [kg m^2/rad]."""
-        q = _vec('q', q)
-        s = -self._Mab * math.sin(self._d @ q)
-        A = self._A
-        base = A.T @ np.array([[0.0, s], [s, 0.0]]) @ A
-        return self._d[:, None, None] * base[None, :, :]
+        return np.array(self._mass_matrix_derivative_f(*_q2('q', q)))
+
+    def _mass_matrix_f(self, q0, q1):
+        """:meth:`mass_matrix` as a nested float tuple, unvalidated ``q``."""
+        (d0, d1) = self._df
+        c = self._Mab * math.cos(d0 * q0 + d1 * q1)
+        return _congruence(*self._Af[0], *self._Af[1], self._Ma, c, self._Mb)
+
+    def _mass_matrix_derivative_f(self, q0, q1):
+        """:meth:`mass_matrix_derivative` as a nested float tuple, unvalidated ``q``.
+
+        ``dM/dq_i = d_i A^T [[0, s], [s, 0]] A`` with ``s = -Mab sin(d . q)``."""
+        (d0, d1) = self._df
+        s = -self._Mab * math.sin(d0 * q0 + d1 * q1)
+        (b00, b01), (_, b11) = _congruence(*self._Af[0], *self._Af[1], 0.0, s, 0.0)
+        return (((d0 * b00, d0 * b01), (d0 * b01, d0 * b11)),
+                ((d1 * b00, d1 * b01), (d1 * b01, d1 * b11)))
 
     def coriolis_force(self, q, dq) -> np.ndarray:
         """Coriolis/centrifugal vector ``C(q, dq) dq`` [N m] (Christoffel symbols of ``M``).
@@ -215,23 +242,70 @@ class _TwoAngleLeg:
 
     def hip_jacobian(self, q) -> np.ndarray:
         """``d hip / dq``, shape ``(2, n)`` [m/rad]."""
-        phi = self._phi(_vec('q', q))
-        ca, cb = self._hip_c
-        Jphi = -np.column_stack([ca * segment_normal(phi[0]), cb * segment_normal(phi[1])])
-        return Jphi @ self._A
+        return np.array(self._hip_jacobian_f(*_q2('q', q)))
 
     def hip_jacobian_derivative(self, q) -> np.ndarray:
         """``d J_hip / dq``, shape ``(n, 2, n)``, ``[i] = dJ/dq_i`` [m/rad^2]."""
-        phi = self._phi(_vec('q', q))
-        ca, cb = self._hip_c
-        A = self._A
-        ea = ca * segment_direction(phi[0])
-        eb = cb * segment_direction(phi[1])
-        # d/dq_i of -c n(phi) A_col = c e(phi) A[., i]  (since dn/dphi = -e)
-        out = np.empty((2, 2, 2))
-        for i in range(2):
-            out[i] = np.column_stack([ea * A[0, i], eb * A[1, i]]) @ A
-        return out
+        return np.array(self._hip_jacobian_derivative_f(*_q2('q', q)))
+
+    def _segment_trig(self, q0, q1):
+        """``(cos phi_a, sin phi_a, cos phi_b, sin phi_b)`` for ``phi = A q``."""
+        (a00, a01), (a10, a11) = self._Af
+        pa, pb = a00 * q0 + a01 * q1, a10 * q0 + a11 * q1
+        return math.cos(pa), math.sin(pa), math.cos(pb), math.sin(pb)
+
+    def _hip_jacobian_f(self, q0, q1, trig=None):
+        """:meth:`hip_jacobian` as a nested float tuple, unvalidated ``q``:
+        ``J = -[c_a n(phi_a), c_b n(phi_b)] A`` with ``n(a) = de/da = (cos a, sin a)``."""
+        ka, sa, kb, sb = trig or self._segment_trig(q0, q1)
+        ca, cb = self._hcf
+        (a00, a01), (a10, a11) = self._Af
+        p00, p01, p10, p11 = -ca * ka, -cb * kb, -ca * sa, -cb * sb      # J_phi
+        return ((p00 * a00 + p01 * a10, p00 * a01 + p01 * a11),
+                (p10 * a00 + p11 * a10, p10 * a01 + p11 * a11))
+
+    def _hip_jacobian_derivative_f(self, q0, q1, trig=None):
+        """:meth:`hip_jacobian_derivative` as a nested float tuple, unvalidated ``q``.
+
+        ``d/dq_i`` of ``-c n(phi) A[., j]`` is ``c e(phi) A[., i] A[., j]`` (``dn/dphi = -e``),
+        so ``dJ/dq_i = [c_a e(phi_a) A[0, i], c_b e(phi_b) A[1, i]] A``."""
+        ka, sa, kb, sb = trig or self._segment_trig(q0, q1)
+        ca, cb = self._hcf
+        (a00, a01), (a10, a11) = self._Af
+        ea0, ea1, eb0, eb1 = ca * sa, -ca * ka, cb * sb, -cb * kb         # c e(phi)
+        out = []
+        for ai, bi in ((a00, a10), (a01, a11)):
+            p00, p01, p10, p11 = ea0 * ai, eb0 * bi, ea1 * ai, eb1 * bi
+            out.append(((p00 * a00 + p01 * a10, p00 * a01 + p01 * a11),
+                        (p10 * a00 + p11 * a10, p10 * a01 + p11 * a11)))
+        return tuple(out)
+
+    def _stance_terms_f(self, q0, q1):
+        """:meth:`stance_terms` as nested float tuples, unvalidated ``q`` (for
+        :meth:`modal_jump.core.stance.StanceModalModel.mode`, which validates ``q`` itself).
+
+        The same kernels as the four methods, with the trigonometry shared."""
+        (a00, a01), (a10, a11) = self._Af
+        pa, pb = a00 * q0 + a01 * q1, a10 * q0 + a11 * q1
+        trig = (math.cos(pa), math.sin(pa), math.cos(pb), math.sin(pb))
+        return (self._mass_matrix_f(q0, q1), self._mass_matrix_derivative_f(q0, q1),
+                self._hip_jacobian_f(q0, q1, trig), self._hip_jacobian_derivative_f(q0, q1, trig))
+
+    def stance_terms(self, q):
+        """``(M, dM, J, dJ)`` in one call: :meth:`mass_matrix`, :meth:`mass_matrix_derivative`,
+        :meth:`hip_jacobian`, :meth:`hip_jacobian_derivative` at ``q`` (same values).
+
+        What the stance modes (001 eq. 10, App. II) need at every evaluation; one validation
+        of ``q`` and shared trigonometry instead of four separate calls.
+
+        Returns
+        -------
+        M : ndarray (2, 2) [kg m^2]
+        dM : ndarray (2, 2, 2) [kg m^2/rad], ``[i] = dM/dq_i``
+        J : ndarray (2, 2) [m/rad]
+        dJ : ndarray (2, 2, 2) [m/rad^2], ``[i] = dJ/dq_i``
+        """
+        return tuple(np.array(t) for t in self._stance_terms_f(*_q2('q', q)))
 
     def hip_velocity(self, q, dq) -> np.ndarray:
         """Hip velocity [m/s] ``J_hip(q) dq``."""

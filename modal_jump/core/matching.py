@@ -111,7 +111,7 @@ def _as_vector(name: str, v, n: int | None = None) -> np.ndarray:
     v = np.array(v, dtype=float).reshape(-1) if np.ndim(v) <= 1 else None
     if v is None or (n is not None and v.shape[0] != n):
         raise MatchingInputError(f'{name}: must be a vector of length {n}')
-    if not np.all(np.isfinite(v)):
+    if not _all_finite(v):
         raise MatchingInputError(f'{name}: contains non-finite entries')
     return v
 
@@ -137,7 +137,7 @@ def _all_finite(*arrays) -> bool:
     return True
 
 
-def _evaluate(mode_fn, q, n_y, n_q, where):
+def _evaluate(mode_fn, q, n_y, n_q, where, check_finite=True):
     try:
         mj = mode_fn(q)
     except ValueError as exc:      # e.g. singular leg Jacobian (straight knee)
@@ -147,7 +147,7 @@ def _evaluate(mode_fn, q, n_y, n_q, where):
     if y.shape != (n_y,) or D.shape != (n_y, n_q):
         raise MatchingInputError(f'{where}: mode_fn returned y {y.shape} and dy_dq {D.shape}, '
                                  f'expected ({n_y},) and ({n_y}, {n_q})')
-    if not (_all_finite(y, D) and math.isfinite(mj.lam)):
+    if check_finite and not (_all_finite(y, D) and math.isfinite(mj.lam)):
         raise MatchingError(f'{where}: non-finite mode or Jacobian at q = {q.tolist()}')
     return mj, y, D
 
@@ -238,17 +238,32 @@ def match_mode(mode_fn: Callable[[np.ndarray], ModeJacobian], q0, y_des, q_nomin
 def _match_mode2(mode_fn, q, y_des, q_nom, gamma, tol, max_iter, max_step):
     """:func:`match_mode` for n = 2 in plain floats (controller rate, see module doc).
 
-    ``J_aug^{-1} rhs = d^T e / |d|^2 + Z^T (Z (q_nom - q))`` with ``d = dy/dq``,
-    ``Z = (-d1, d0) / |d|``.
+    The equations are those of 001 eq. (18): ``F(q) = [y(q) - y_des; g(q)] = 0`` with
+    ``g(q) = Z(q) (q_nom - q)``, ``Z = (-d1, d0) / |d|``, ``d = dy/dq``.  The paper's step
+    solves ``[d; -Z] dq = -F``: exact Newton in the ``y`` row, but ``-Z`` is only part of
+    ``dg/dq = -Z + (q_nom - q)^T dZ/dq`` (the second part needs second derivatives of ``y``),
+    so ``g`` converges only linearly, and ``y``, disturbed by every null-space step, with it.
+    Here the missing part is estimated by a secant (Broyden) update, ``dg/dq ~ -Z + c`` with
+    ``c`` fitted to the observed change of ``g`` along the last step.  The first step
+    (``c = 0``) is the paper's step; ``c`` is dropped (back to the paper's step) unless
+    ``c Z^T <= 1/2`` (``det [d; -Z + c] = -|d| (1 - c Z^T)``, so ``|det| >= |d| / 2``) and
+    ``|c| <= 4``.  A different ``J_aug`` changes the path, not the fixed point: the
+    iteration stops only where ``F`` is small.
     """
     q0, q1 = q.tolist()
     n0, n1 = q_nom.tolist()
     two_pi = 2.0 * math.pi
+    c0 = c1 = 0.0                       # secant estimate of (q_nom - q)^T dZ/dq
+    prev = None                         # (q0, q1, g) of the previous iterate
     for it in range(max_iter + 1):
         qa = np.array([q0, q1])
-        mj, y, D = _evaluate(mode_fn, qa, 1, 2, 'match_mode')
+        mj, y, D = _evaluate(mode_fn, qa, 1, 2, 'match_mode', check_finite=False)
         (d0, d1), = D.tolist()
-        err = (y_des - float(y[0]) + math.pi) % two_pi - math.pi
+        y0 = y.item()
+        if not (math.isfinite(y0) and math.isfinite(d0) and math.isfinite(d1)
+                and math.isfinite(mj.lam)):
+            raise MatchingError(f'match_mode: non-finite mode or Jacobian at q = {[q0, q1]}')
+        err = (y_des - y0 + math.pi) % two_pi - math.pi
         res = abs(err)
         dd = d0 * d0 + d1 * d1
         if not dd > 1e-24:
@@ -262,9 +277,25 @@ def _match_mode2(mode_fn, q, y_des, q_nom, gamma, tol, max_iter, max_step):
                                   null_residual=abs(zn))
         if it == max_iter:
             break
-        e = err / dd
-        s0 = gamma * (d0 * e + z0 * zn)
-        s1 = gamma * (d1 * e + z1 * zn)
+        if prev is not None:
+            # Broyden: make b = -Z + c reproduce the observed change of g = zn along the step
+            p0, p1 = q0 - prev[0], q1 - prev[1]
+            pp = p0 * p0 + p1 * p1
+            if pp > 1e-28:
+                r = ((zn - prev[2]) - ((c0 - z0) * p0 + (c1 - z1) * p1)) / pp
+                c0, c1 = c0 + r * p0, c1 + r * p1
+                if not (c0 * z0 + c1 * z1 <= 0.5 and c0 * c0 + c1 * c1 <= 16.0):
+                    c0 = c1 = 0.0
+        prev = (q0, q1, zn)
+        if c0 == 0.0 and c1 == 0.0:
+            e = err / dd                # the paper's step: d^T e / |d|^2 + Z^T (Z (q_nom - q))
+            s0 = gamma * (d0 * e + z0 * zn)
+            s1 = gamma * (d1 * e + z1 * zn)
+        else:                           # [d; b] s = [err; -g] by Cramer's rule, b = -Z + c
+            b0, b1 = c0 - z0, c1 - z1
+            det = d0 * b1 - d1 * b0
+            s0 = gamma * (err * b1 + d1 * zn) / det
+            s1 = gamma * (-d0 * zn - b0 * err) / det
         if max_step is not None:
             s = math.hypot(s0, s1)
             if s > max_step:

@@ -52,6 +52,15 @@ def _fix_sign(w: np.ndarray) -> np.ndarray:
     return w
 
 
+def _congruence(a00, a01, a10, a11, x, y, z):
+    """``A^T [[x, y], [y, z]] A`` for a 2x2 ``A`` in floats, as an exactly symmetric nested
+    tuple (the 2x2 congruences of the stance models at controller rate)."""
+    u00, u01 = x * a00 + y * a10, x * a01 + y * a11
+    u10, u11 = y * a00 + z * a10, y * a01 + z * a11
+    r01 = a00 * u01 + a10 * u11
+    return ((a00 * u00 + a10 * u10, r01), (r01, a01 * u01 + a11 * u11))
+
+
 def _eig2(m11, m12, m22, k11, k12, k22):
     """Closed-form 2x2 generalized eigenproblem in floats, or ``None`` if (nearly) repeated.
 
@@ -236,8 +245,16 @@ def _eigen_derivatives2(M, K, dM, dK, lam, w0, w1):
     """:func:`eigen_derivatives` for n = 2 in floats (nested lists in, arrays out).
 
     Same equations (25), (26) with the row of the larger ``|w_k|`` replaced by ``w^T dw = 0``;
-    the 2x2 system is solved by Cramer's rule.  Used at controller rate.
+    the 2x2 system is solved by Cramer's rule (:func:`_eigen_derivatives2_f`).
     """
+    dl, dwc = _eigen_derivatives2_f(M, K, dM, dK, lam, w0, w1)
+    return np.array(dl), np.array(dwc).T.reshape(2, len(dl))
+
+
+def _eigen_derivatives2_f(M, K, dM, dK, lam, w0, w1):
+    """Float kernel of :func:`_eigen_derivatives2`: ``(dlam, dw_columns)`` as tuples,
+    ``dw_columns[i] = (dw0/dz_i, dw1/dz_i)``.  Used at controller rate by
+    :meth:`modal_jump.core.stance.StanceModalModel.mode` (no arrays in the loop)."""
     (m00, m01), (m10, m11) = M
     (k00, k01), (k10, k11) = K
     mw0 = m00 * w0 + m01 * w1
@@ -255,12 +272,9 @@ def _eigen_derivatives2(M, K, dM, dK, lam, w0, w1):
     det = a00 * a11 - a01 * a10
     if det == 0.0:
         raise ValueError('eigen_derivatives: singular system (repeated eigenvalue?)')
-    p = len(dM)
-    dlam = np.empty(p)
-    dw = np.empty((2, p))
-    for i in range(p):
-        (b00, b01), (b10, b11) = dM[i]
-        (c00, c01), (c10, c11) = dK[i]
+    dlam, dw = [], []
+    for (b00, b01), (b10, b11) in dM:
+        (c00, c01), (c10, c11) = dK[len(dlam)]
         g0 = (c00 - lam * b00) * w0 + (c01 - lam * b01) * w1
         g1 = (c10 - lam * b10) * w0 + (c11 - lam * b11) * w1
         dl = (g0 * w0 + g1 * w1) / wMw                      # (25)
@@ -269,10 +283,9 @@ def _eigen_derivatives2(M, K, dM, dK, lam, w0, w1):
             r0 = 0.0
         else:
             r1 = 0.0
-        dlam[i] = dl
-        dw[0, i] = (r0 * a11 - a01 * r1) / det
-        dw[1, i] = (a00 * r1 - a10 * r0) / det
-    return dlam, dw
+        dlam.append(dl)
+        dw.append(((r0 * a11 - a01 * r1) / det, (a00 * r1 - a10 * r0) / det))
+    return tuple(dlam), tuple(dw)
 
 
 def wrap_angle(a):

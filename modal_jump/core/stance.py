@@ -25,7 +25,7 @@ import math
 import numpy as np
 
 from .matching import ModeJacobian
-from .modal import _eig2, _eigen_derivatives2
+from .modal import _congruence, _eig2, _eigen_derivatives2_f
 
 __all__ = ['constrained_inertia', 'constrained_stiffness', 'StanceModalModel']
 
@@ -147,16 +147,34 @@ class StanceModalModel:
             raise ValueError(f'leg.stiffness: expected a finite 2x2 matrix (got {K0!r})')
         self._K0 = 0.5 * (K0 + K0.T)
         self._K0_list = self._K0.tolist()
+        # (M, dM, J, dJ) as nested floats for mode(): the legs of ``legs`` offer an unvalidated
+        # float kernel (mode() validates q once itself); other legs (pinocchio, test doubles)
+        # go through their public methods.
+        fast = getattr(leg, '_stance_terms_f', None)
+        self._terms = fast if callable(fast) else self._terms_generic
+
+    def _terms_generic(self, q0, q1):
+        leg, q = self.leg, np.array([q0, q1])
+        return tuple(np.asarray(f(q), dtype=float).tolist() for f in (
+            leg.mass_matrix, leg.mass_matrix_derivative, leg.hip_jacobian,
+            leg.hip_jacobian_derivative))
 
     # -- kinematics ---------------------------------------------------------------------------
     def _q(self, q) -> np.ndarray:
+        q = np.asarray(q, dtype=float)
+        self._q2(q)
+        return q
+
+    @staticmethod
+    def _q2(q) -> tuple[float, float]:
+        """Validated ``q`` as two floats."""
         q = np.asarray(q, dtype=float)
         if q.shape != (2,):
             raise ValueError(f'q: must have shape (2,) (got {q.shape})')
         q0, q1 = q.tolist()
         if not (math.isfinite(q0) and math.isfinite(q1)):
             raise ValueError('q: contains non-finite entries')
-        return q
+        return q0, q1
 
     def hip_position(self, q) -> np.ndarray:
         """Hip relative to the foot [m] (leg kinematics)."""
@@ -245,78 +263,64 @@ class StanceModalModel:
         ValueError
             Non-finite / mis-sized input or a singular leg configuration.
         """
-        q = self._q(q)
+        q0, q1 = self._q2(q)
         if w_des is None:
             d0, d1 = 0.0, 1.0
         else:
             wd = np.asarray(w_des, dtype=float)
-            if wd.shape != (2,) or not np.all(np.isfinite(wd)) or not np.any(wd):
+            if wd.shape != (2,):
                 raise ValueError('w_des: must be a finite non-zero 2-vector')
-            d0, d1 = float(wd[0]), float(wd[1])
-        leg = self.leg
+            d0, d1 = wd.tolist()
+            if not (math.isfinite(d0) and math.isfinite(d1) and (d0 != 0.0 or d1 != 0.0)):
+                raise ValueError('w_des: must be a finite non-zero 2-vector')
         # Plain floats from here on: this runs inside the matching loop at controller rate,
-        # where numpy's per-call overhead on 2x2 arrays dominates.
-        (j00, j01), (j10, j11) = np.asarray(leg.hip_jacobian(q), dtype=float).tolist()
+        # where numpy's per-call overhead on 2x2 arrays dominates.  Every product below is
+        # a written-out 2x2 one.
+        M, dM, ((j00, j01), (j10, j11)), dJ = self._terms(q0, q1)
         det = j00 * j11 - j01 * j10
         if not abs(det) > SINGULAR_TOL * 0.5 * (j00 * j00 + j01 * j01 + j10 * j10 + j11 * j11):
-            raise ValueError(f'singular leg configuration at q = {q.tolist()} '
+            raise ValueError(f'singular leg configuration at q = {[q0, q1]} '
                              f'(hip Jacobian det = {det:.3g}; straight or folded knee)')
-        A = ((j11 / det, -j01 / det), (-j10 / det, j00 / det))           # J^-1
-        M = np.asarray(leg.mass_matrix(q), dtype=float).tolist()
+        a00, a01, a10, a11 = j11 / det, -j01 / det, -j10 / det, j00 / det     # A = J^-1
+        (m11, m12), (_, m22) = _congruence(a00, a01, a10, a11, M[0][0],
+                                           0.5 * (M[0][1] + M[1][0]), M[1][1])
         K = self._K0_list
-        dM = np.asarray(leg.mass_matrix_derivative(q), dtype=float).tolist()
-        dJ = np.asarray(leg.hip_jacobian_derivative(q), dtype=float).tolist()
-        MA = _mm(M, A)
-        KA = _mm(K, A)
-        Mb = _sym(_mtm(A, MA))
-        Kb = _sym(_mtm(A, KA))
-        dMb, dKb = [], []
-        for i in range(2):
-            dA = _mm(A, _mm(dJ[i], A))              # minus sign applied below
-            S = _mtm(dA, MA)
-            T = _mtm(dA, KA)
-            D = _mtm(A, _mm(dM[i], A))
-            dMb.append(((D[0][0] - 2.0 * S[0][0], D[0][1] - S[0][1] - S[1][0]),
-                        (D[1][0] - S[1][0] - S[0][1], D[1][1] - 2.0 * S[1][1])))
-            dKb.append(((-2.0 * T[0][0], -T[0][1] - T[1][0]),
-                        (-T[1][0] - T[0][1], -2.0 * T[1][1])))
-        (m11, m12), (_, m22) = Mb
-        (k11, k12), (_, k22) = Kb
+        (k11, k12), (_, k22) = _congruence(a00, a01, a10, a11, K[0][0], K[0][1], K[1][1])
         if not all(map(math.isfinite, (m11, m12, m22, k11, k12, k22))):
-            raise ValueError(f'non-finite stance inertia or stiffness at q = {q.tolist()}')
+            raise ValueError(f'non-finite stance inertia or stiffness at q = {[q0, q1]}')
         if not (m11 > 0.0 and m11 * m22 - m12 * m12 > 0.0):
-            raise ValueError(f'stance inertia not positive definite at q = {q.tolist()}')
+            raise ValueError(f'stance inertia not positive definite at q = {[q0, q1]}')
+        # d Mbar/dq_i = S + S^T + A^T dM_i A,  d Kbar/dq_i = T + T^T  with P = dJ_i A,
+        # S = -P^T Mbar, T = -P^T Kbar  (from d(J^-1) = -J^-1 dJ J^-1; dK/dq = 0, class doc)
+        dMb, dKb = [], []
+        for ((g00, g01), (g10, g11)), (b0, b1) in zip(dJ, dM):
+            p00, p01 = g00 * a00 + g01 * a10, g00 * a01 + g01 * a11
+            p10, p11 = g10 * a00 + g11 * a10, g10 * a01 + g11 * a11
+            s00, s01 = p00 * m11 + p10 * m12, p00 * m12 + p10 * m22
+            s10, s11 = p01 * m11 + p11 * m12, p01 * m12 + p11 * m22
+            t00, t01 = p00 * k11 + p10 * k12, p00 * k12 + p10 * k22
+            t10, t11 = p01 * k11 + p11 * k12, p01 * k12 + p11 * k22
+            (e00, e01), (_, e11) = _congruence(a00, a01, a10, a11, b0[0],
+                                               0.5 * (b0[1] + b1[0]), b1[1])
+            o = e01 - s01 - s10
+            dMb.append(((e00 - 2.0 * s00, o), (o, e11 - 2.0 * s11)))
+            o = -t01 - t10
+            dKb.append(((-2.0 * t00, o), (o, -2.0 * t11)))
         res = _eig2(m11, m12, m22, k11, k12, k22)
         if res is None:
-            raise ValueError(f'repeated stance eigenvalue at q = {q.tolist()}: '
+            raise ValueError(f'repeated stance eigenvalue at q = {[q0, q1]}: '
                              'the mode direction is not defined')
         lam1, lam2, (wa, wb) = res
         if abs(wa[0] * d0 + wa[1] * d1) >= abs(wb[0] * d0 + wb[1] * d1):   # 001 §IV-B
             lam, (w0, w1) = lam1, wa
         else:
             lam, (w0, w1) = lam2, wb
-        _, dw = _eigen_derivatives2(Mb, Kb, dMb, dKb, lam, w0, w1)
+        Mb, Kb = ((m11, m12), (m12, m22)), ((k11, k12), (k12, k22))
+        _, ((a0, b0), (a1, b1)) = _eigen_derivatives2_f(Mb, Kb, dMb, dKb, lam, w0, w1)
         # dy/dw of y = atan2(w0, w1) for a unit w is (w1, -w0)      (001 eq. 15)
-        (a0, a1), (b0, b1) = dw.tolist()
         dy0, dy1 = w1 * a0 - w0 * b0, w1 * a1 - w0 * b1
         if not (math.isfinite(dy0) and math.isfinite(dy1)):
-            raise ValueError(f'non-finite mode Jacobian at q = {q.tolist()}')
+            raise ValueError(f'non-finite mode Jacobian at q = {[q0, q1]}')
         return ModeJacobian(lam=lam, w=np.array([w0, w1]), y=np.array([math.atan2(w0, w1)]),
                             dy_dq=np.array([[dy0, dy1]]))
 
-
-def _mm(X, Y):
-    """2x2 product of nested sequences."""
-    return ((X[0][0] * Y[0][0] + X[0][1] * Y[1][0], X[0][0] * Y[0][1] + X[0][1] * Y[1][1]),
-            (X[1][0] * Y[0][0] + X[1][1] * Y[1][0], X[1][0] * Y[0][1] + X[1][1] * Y[1][1]))
-
-
-def _mtm(X, Y):
-    """``X^T Y`` for 2x2 nested sequences."""
-    return ((X[0][0] * Y[0][0] + X[1][0] * Y[1][0], X[0][0] * Y[0][1] + X[1][0] * Y[1][1]),
-            (X[0][1] * Y[0][0] + X[1][1] * Y[1][0], X[0][1] * Y[0][1] + X[1][1] * Y[1][1]))
-
-
-def _sym(X):
-    o = 0.5 * (X[0][1] + X[1][0])
-    return ((X[0][0], o), (o, X[1][1]))

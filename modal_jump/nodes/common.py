@@ -416,6 +416,18 @@ class DiagnosticsPublisher:
 
 
 # --------------------------------------------------------------------------- main idiom
+def default_executor():
+    """Executor of the node processes: ``MODAL_JUMP_EXECUTOR=events`` selects rclpy's
+    EventsExecutor (experimental in Jazzy, lower per-callback overhead), default the
+    SingleThreadedExecutor."""
+    import os
+    from rclpy.executors import SingleThreadedExecutor
+    if os.environ.get('MODAL_JUMP_EXECUTOR', '') == 'events':
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor()
+    return SingleThreadedExecutor()
+
+
 def run_node(factory: Callable[[], Any], args=None, executor_factory=None) -> int:
     """Jazzy ``main()``: init, build the node, spin, clean up; returns the exit status.
 
@@ -430,12 +442,9 @@ def run_node(factory: Callable[[], Any], args=None, executor_factory=None) -> in
     status = 0
     try:
         node = factory()
-        if executor_factory is None:
-            rclpy.spin(node)
-        else:
-            ex = executor_factory()
-            ex.add_node(node)
-            ex.spin()
+        ex = (executor_factory or default_executor)()
+        ex.add_node(node)
+        ex.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ParameterError as exc:

@@ -49,6 +49,16 @@ def _leg_model(params, leg: str):
     fn = getattr(params, 'two_segment_leg', None)
     if callable(fn):
         return fn()
+    if getattr(params, 'name', '') == 'quadruped':
+        # Stop-gap until robots.py offers a per-leg stance model: each lumped leg carries
+        # half the trunk; TwoSegmentLeg has one segment mass and length, so the mean of
+        # thigh and shank is used (equal lengths in config/robot_quadruped.yaml).
+        from modal_jump.core.legs import TwoSegmentLeg
+        lp = params.leg
+        return TwoSegmentLeg(m_t=0.5 * params.trunk.mass,
+                             m_l=0.5 * (params.lumped_thigh_mass + params.lumped_shank_mass),
+                             l=0.5 * (lp.thigh_length + lp.shank_length),
+                             k1=params.lump * lp.k1, k2=params.lump * lp.k2, g=params.g)
     raise ConfigError(f'{params.name}: no stance leg model (expected stance_leg(leg) or '
                       'two_segment_leg())')
 

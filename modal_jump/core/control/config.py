@@ -45,10 +45,11 @@ def control_config_from_dict(data: dict, where: str = '') -> ControlConfig:
     check_unknown(data, ('stance', 'state_machine', 'foot_placement', 'limits', 'quadruped'), where)
     s = get_section(data, 'stance', where)
     w = pre + 'stance'
-    check_unknown(s, ('k_y', 'y_des', 'theta_hat'), w)
+    check_unknown(s, ('k_y', 'y_des', 'theta_hat', 'flight_damping'), w)
     stance = StanceLawConfig(k_y=non_negative(s, 'k_y', w),
                              y_des=get_float(s, 'y_des', w, default=0.0, low=-1.5, high=1.5),
-                             theta_hat=non_negative(s, 'theta_hat', w))
+                             theta_hat=non_negative(s, 'theta_hat', w, high=1.0),
+                             flight_damping=non_negative(s, 'flight_damping', w, default=0.0))
     s = get_section(data, 'state_machine', where)
     w = pre + 'state_machine'
     check_unknown(s, ('touchdown_height', 'takeoff_height', 'touchdown_force', 'takeoff_force',
@@ -75,7 +76,7 @@ def control_config_from_dict(data: dict, where: str = '') -> ControlConfig:
     fwd = s.get('forward_speed_des')
     fp = FootPlacementConfig(
         q_nominal=_pair(s, 'q_nominal', w),
-        k_alpha=non_negative(s, 'k_alpha', w, high=2.0),
+        k_alpha=get_float(s, 'k_alpha', w, low=-2.0, high=2.0),
         beta0=get_float(s, 'beta0', w, default=0.0, low=-beta_max, high=beta_max),
         beta_max=beta_max,
         takeoff_angle_des=get_float(s, 'takeoff_angle_des', w, default=0.0, low=-1.2, high=1.2),

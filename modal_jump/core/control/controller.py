@@ -138,6 +138,7 @@ class LegController:
         self._theta0 = None        # q(TD), eq. (19)-(22)
         self._theta_po = None      # eq. (23) command, held in push-off
         self._stance_cmd = None    # last stance-law command (theta(PO))
+        self._Z_ref = None         # previous Z, keeps the orientation of tau_n continuous
         self.n_safe = 0
         self.last_tau_n = 0.0
         self.last_tau_n_prev = 0.0
@@ -196,7 +197,8 @@ class LegController:
             est = self.contact.estimate(m.q, m.tau, m.trunk_z, m.trunk_pitch)
             terms = None
             if self.phase != Phase.FLIGHT and self._theta0 is not None:
-                terms = self.law.evaluate(m.q, self._theta0)
+                terms = self.law.evaluate(m.q, self._theta0, Z_ref=self._Z_ref)
+                self._Z_ref = terms.Z
             tau_n = terms.tau_n if terms is not None else 0.0
             # kept for sub-sample event location in the analysis simulator
             self.last_tau_n_prev, self.last_tau_n = self.last_tau_n, tau_n
@@ -218,6 +220,7 @@ class LegController:
             if ev.event == EVENT_TOUCHDOWN:
                 self._theta0 = m.q.copy()          # theta0 := q_j(TD)
                 self._theta_po = None
+                self._Z_ref = None
                 terms = None
             elif ev.event == EVENT_PUSH_OFF:
                 base = self._stance_cmd if self._stance_cmd is not None else m.theta
@@ -247,7 +250,8 @@ class LegController:
         if phase == Phase.PUSH_OFF:
             return self._theta_po
         if terms is None:
-            terms = self.law.evaluate(m.q, self._theta0)
+            terms = self.law.evaluate(m.q, self._theta0, Z_ref=self._Z_ref)
+            self._Z_ref = terms.Z
         theta = self.law.motor_positions(m.q, terms.tau_des)     # Remark 3
         self._stance_cmd = theta
         return theta

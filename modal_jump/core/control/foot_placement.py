@@ -61,7 +61,7 @@ def touchdown_angle(velocity, dz: float = 0.0, g: float = 9.81) -> float:
 class FootPlacementConfig:
     """Parameters of the foot placement (001 §V-B)."""
     q_nominal: tuple = (0.5, -0.5)   # [rad] configuration kept in the matching nullspace
-    k_alpha: float = 0.3             # [-] gain of the repetitive beta law
+    k_alpha: float = 0.3             # [-] gain of the repetitive beta law (signed, see notes)
     beta0: float = 0.0               # [rad] initial angle of attack
     beta_max: float = 0.5            # [rad] |beta| clamp
     takeoff_angle_des: float = 0.0   # [rad] alpha_v,TO^des
@@ -78,8 +78,8 @@ class FootPlacementConfig:
         for name in ('k_alpha', 'beta0', 'beta_max', 'takeoff_angle_des', 'gravity', 'gamma', 'tol'):
             if not math.isfinite(getattr(self, name)):
                 raise ValueError(f'foot_placement.{name}: must be finite')
-        if self.k_alpha < 0 or self.beta_max <= 0 or abs(self.beta0) > self.beta_max:
-            raise ValueError('foot_placement.k_alpha >= 0, beta_max > 0, |beta0| <= beta_max required')
+        if self.beta_max <= 0 or abs(self.beta0) > self.beta_max:
+            raise ValueError('foot_placement: beta_max > 0 and |beta0| <= beta_max required')
         if abs(self.takeoff_angle_des) >= 0.5 * math.pi:
             raise ValueError('foot_placement.takeoff_angle_des: must satisfy |.| < pi/2')
         if self.forward_speed_des is not None and not math.isfinite(self.forward_speed_des):

@@ -119,25 +119,35 @@ class StanceLaw:
         self.spring = spring if spring is not None else LegSpring(model.leg)
         self._w_sel = mode_from_angle(self.config.y_des)
 
-    def oriented_nullspace(self, q, mj=None):
-        """``(mode, Z)``: ``Z = nullspace_row(dy/dq)`` oriented so ``Z J_hip^{-1} w > 0``."""
+    def oriented_nullspace(self, q, mj=None, Z_ref=None):
+        """``(mode, Z)``: ``Z = nullspace_row(dy/dq)``, oriented so that ``Z Z_ref > 0`` if a
+        reference (the previous sample's ``Z``) is given, else so that ``Z J_hip^{-1} w > 0``.
+
+        Continuity matters: deep in compression ``Z`` can become orthogonal to ``J^{-1} w``
+        and the geometric rule would flip the sign of ``tau_n`` in mid-stance.
+        """
         if mj is None:
             mj = self.model.mode(q, self._w_sel)
         a = np.asarray(mj.dy_dq, dtype=float).reshape(-1)
         Z = nullspace_row(a)
-        d = np.linalg.solve(self.model.hip_jacobian(q), mj.w)
-        if float(Z @ d) < 0.0:
-            Z = -Z
+        if Z_ref is not None:
+            if float(Z @ Z_ref) < 0.0:
+                Z = -Z
+        else:
+            d = np.linalg.solve(self.model.hip_jacobian(q), mj.w)
+            if float(Z @ d) < 0.0:
+                Z = -Z
         return mj, Z
 
-    def evaluate(self, q, theta0, y_des: float | None = None) -> StanceTerms:
+    def evaluate(self, q, theta0, y_des: float | None = None, Z_ref=None) -> StanceTerms:
         """Eq. (20) and (22) at ``q`` with the touchdown motor positions ``theta0``.
 
-        ``tau_des = a^T (-k_y (y - y_des)) + Z^T Z tau_j(theta0, q)`` [N m].
+        ``tau_des = a^T (-k_y (y - y_des)) + Z^T Z tau_j(theta0, q)`` [N m].  ``Z_ref``: see
+        :meth:`oriented_nullspace`.
         """
         q = np.asarray(q, dtype=float)
         y_des = self.config.y_des if y_des is None else float(y_des)
-        mj, Z = self.oriented_nullspace(q)
+        mj, Z = self.oriented_nullspace(q, Z_ref=Z_ref)
         a = np.asarray(mj.dy_dq, dtype=float).reshape(-1)
         y = float(np.asarray(mj.y).reshape(-1)[0])
         tau0 = self.spring.spring_torque(theta0, q)

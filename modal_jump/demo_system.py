@@ -1,0 +1,297 @@
+"""Closed-loop demo: the quadruped bridge in lockstep and the four nodes as separate processes.
+
+``python -m modal_jump.demo_system`` (``make demo`` calls :func:`main` through
+``modal_jump.demo``):
+
+1. starts ``recorder_node``, ``efficiency_node``, ``mode_matching_node``,
+   ``stance_control_node`` and ``sim_bridge_node`` (quadruped, lockstep) as separate
+   processes (``sys.executable -m <module>``), parameters from ``config/nodes.yaml``, DDS
+   confined to this machine (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``) on a demo domain;
+2. lets the robot hop for ``--sim-time`` seconds of simulated time (watching ``/clock``);
+3. stops everything (SIGINT, wait, then SIGTERM, then SIGKILL), the recorder last so the
+   bag is complete;
+4. prints a summary read back from the bag ``runs/<timestamp>/bag``: hops, apex height,
+   forward speed, takeoff-angle error, eta per cycle (median), maximum pitch.
+"""
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+DEMO_DOMAIN_ID = 88
+
+#: (name, module, extra ROS arguments); started in this order, stopped in reverse
+PROCESSES = (
+    ('recorder_node', 'modal_jump.nodes.recorder_node', ()),
+    ('efficiency_node', 'modal_jump.nodes.efficiency_node', ('-p', 'use_sim_time:=true')),
+    ('mode_matching_node', 'modal_jump.nodes.mode_matching_node', ('-p', 'use_sim_time:=true')),
+    ('stance_control_node', 'modal_jump.nodes.stance_control_node',
+     ('-p', 'use_sim_time:=true')),
+    ('sim_bridge_node', 'sim_bridge.bridge_node', ('-p', 'robot:=quadruped', '-p', 'lockstep:=true')),
+)
+
+
+def _params_file() -> str:
+    from modal_jump.nodes.robot_setup import default_config_file
+    return default_config_file('nodes.yaml')
+
+
+def demo_env(domain_id: int) -> dict:
+    env = dict(os.environ)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env['ROS_DOMAIN_ID'] = str(domain_id)
+    env.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
+    # The working tree first, so `python -m modal_jump.demo_system` from a checkout runs it.
+    env['PYTHONPATH'] = os.pathsep.join(p for p in (str(ROOT), env.get('PYTHONPATH', '')) if p)
+    env['PYTHONUNBUFFERED'] = '1'
+    return env
+
+
+def start_processes(run_dir: Path, env: dict, bag_dir: Path, params: str | None = None,
+                    extra: dict | None = None):
+    """Start every process of :data:`PROCESSES`; logs go to ``run_dir/<name>.log``."""
+    params = params or _params_file()
+    procs = []
+    for name, module, args in PROCESSES:
+        cmd = [sys.executable, '-m', module, '--ros-args']
+        if name != 'sim_bridge_node':
+            cmd += ['--params-file', params]
+        cmd += list(args)
+        if name == 'recorder_node':
+            cmd += ['-p', f'output:={bag_dir}']
+        cmd += list((extra or {}).get(name, ()))
+        log = open(run_dir / f'{name}.log', 'wb')
+        procs.append((name, subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT,
+                                             cwd=str(ROOT)), log))
+    return procs
+
+
+def stop_processes(procs, timeout: float = 10.0) -> dict:
+    """SIGINT in reverse start order (bridge first, recorder last), then SIGTERM, SIGKILL."""
+    codes = {}
+    for name, proc, log in reversed(procs):
+        for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, 5.0), (signal.SIGKILL, 5.0)):
+            if proc.poll() is not None:
+                break
+            proc.send_signal(sig)
+            try:
+                proc.wait(timeout=wait)
+            except subprocess.TimeoutExpired:
+                continue
+        codes[name] = proc.poll()
+        log.close()
+    return codes
+
+
+class _Monitor:
+    """Watches /clock and /phase_events from the demo process (its own context)."""
+
+    def __init__(self, domain_id: int):
+        import rclpy
+        from modal_jump_msgs.msg import PhaseEvent
+        from rclpy.executors import SingleThreadedExecutor
+        from rosgraph_msgs.msg import Clock
+        from modal_jump.nodes.common import PHASE_EVENTS_QOS, STATE_SUB_QOS
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx, domain_id=domain_id)
+        self.node = rclpy.create_node('demo_monitor', context=self.ctx)
+        self.ex = SingleThreadedExecutor(context=self.ctx)
+        self.ex.add_node(self.node)
+        self.sim_time = 0.0
+        self.takeoffs = set()
+        self.node.create_subscription(Clock, '/clock', self._clock, STATE_SUB_QOS)
+        self.node.create_subscription(PhaseEvent, '/phase_events', self._event, PHASE_EVENTS_QOS)
+
+    def _clock(self, msg):
+        self.sim_time = msg.clock.sec + 1e-9 * msg.clock.nanosec
+
+    def _event(self, msg):
+        if msg.event == 'takeoff':
+            self.takeoffs.add(msg.hop_index)
+
+    def spin_until(self, sim_time: float, wall_timeout: float, procs, progress=None) -> str:
+        t0 = time.monotonic()
+        last_report = t0
+        while self.sim_time < sim_time:
+            if time.monotonic() - t0 > wall_timeout:
+                return 'wall-clock limit'
+            dead = [name for name, p, _ in procs if p.poll() is not None]
+            if dead:
+                return f'process ended early: {", ".join(dead)}'
+            self.ex.spin_once(timeout_sec=0.1)
+            if progress and time.monotonic() - last_report > 5.0:
+                last_report = time.monotonic()
+                progress(f'  sim time {self.sim_time:6.2f} s, hops {len(self.takeoffs)}, '
+                         f'wall {last_report - t0:5.1f} s')
+        return 'done'
+
+    def close(self):
+        import rclpy
+        self.ex.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.ctx)
+
+
+# --------------------------------------------------------------------------- summary
+def _stamp(msg) -> float:
+    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+
+
+def summarize_bag(bag: str, takeoff_angle_des: float = 0.0) -> dict:
+    """Hopping figures read back from a recorded bag (see module notes)."""
+    from modal_jump.recording import bag_summary, read_messages
+    info = bag_summary(bag)
+    t, x, z, pitch = [], [], [], []
+    events, targets, effs = [], [], []
+    for m in read_messages(bag, ['/odom', '/phase_events', '/touchdown_target', '/efficiency']):
+        msg = m.message
+        if m.topic == '/odom':
+            t.append(_stamp(msg))
+            x.append(msg.pose.pose.position.x)
+            z.append(msg.pose.pose.position.z)
+            o = msg.pose.pose.orientation
+            pitch.append(2.0 * math.atan2(o.y, o.w))
+        elif m.topic == '/phase_events':
+            events.append((_stamp(msg), msg.event, msg.hop_index, msg.header.frame_id))
+        elif m.topic == '/touchdown_target':
+            targets.append(msg)
+        else:
+            effs.append(msg)
+    t, x, z, pitch = map(np.asarray, (t, x, z, pitch))
+    if t.size:
+        # The bridge re-publishes a state when a command is late: keep one odom per stamp.
+        t, idx = np.unique(t, return_index=True)
+        x, z, pitch = x[idx], z[idx], pitch[idx]
+    hops = sorted({h for _, e, h, _ in events if e == 'takeoff'})
+    takeoff_t = sorted({min(tt for tt, e, h, _ in events if e == 'takeoff' and h == hop)
+                        for hop in hops})
+    touchdown_t = sorted(tt for tt, e, _, _ in events if e == 'touchdown')
+    apexes = []
+    for t0 in takeoff_t:
+        later = [tt for tt in touchdown_t if tt > t0]
+        t1 = later[0] if later else (t[-1] if t.size else t0)
+        sel = (t >= t0) & (t <= t1)
+        if np.any(sel):
+            apexes.append(float(np.max(z[sel])))
+    speed = math.nan
+    if len(takeoff_t) >= 2:
+        i0, i1 = np.searchsorted(t, [takeoff_t[0], takeoff_t[-1]])
+        i1 = min(i1, t.size - 1)
+        if t[i1] > t[i0]:
+            speed = float((x[i1] - x[i0]) / (t[i1] - t[i0]))
+    alpha_err = [float(m.takeoff_velocity_angle) - takeoff_angle_des
+                 for m in targets if m.hop_index > 0]
+    cycles = {}
+    for e in effs:
+        if e.cycle_duration > 0:
+            cycles[int(e.cycle_index)] = float(e.eta_cycle)
+    etas = [v for v in cycles.values() if math.isfinite(v)]
+    return {
+        'bag': info.path, 'complete': info.complete, 'messages': info.message_count,
+        'counts': info.counts,
+        'sim_time': float(t[-1]) if t.size else 0.0,
+        'hops': len(hops),
+        'apex_height_median': float(np.median(apexes)) if apexes else math.nan,
+        'forward_speed': speed,
+        'takeoff_angle_error_first': alpha_err[0] if alpha_err else math.nan,
+        'takeoff_angle_error_last5': (float(np.mean(np.abs(alpha_err[-5:])))
+                                      if alpha_err else math.nan),
+        'eta_cycles': len(etas),
+        'eta_median': float(np.median(etas)) if etas else math.nan,
+        'eta_max': float(np.max(etas)) if etas else math.nan,
+        'max_abs_pitch_deg': float(np.degrees(np.max(np.abs(pitch)))) if pitch.size else math.nan,
+        'safe_holds': sum(1 for _, e, _, _ in events if e == 'safe_hold'),
+    }
+
+
+def format_summary(s: dict, wall: float) -> str:
+    return '\n'.join([
+        'modal_jump closed-loop demo (quadruped, lockstep, nodes as separate processes)',
+        f'  simulated time        {s["sim_time"]:.2f} s   (wall {wall:.1f} s)',
+        f'  hops                  {s["hops"]}',
+        f'  apex height (median)  {s["apex_height_median"]:.3f} m   (trunk COM)',
+        f'  forward speed         {s["forward_speed"]:.3f} m/s',
+        f'  takeoff-angle error   first {math.degrees(s["takeoff_angle_error_first"]):.2f} deg, '
+        f'last 5 mean |.| {math.degrees(s["takeoff_angle_error_last5"]):.2f} deg',
+        f'  eta per cycle         median {s["eta_median"]:.3f}, max {s["eta_max"]:.3f} '
+        f'({s["eta_cycles"]} cycles; 000 eq. 25)',
+        f'  max |pitch|           {s["max_abs_pitch_deg"]:.1f} deg',
+        f'  safe holds            {s["safe_holds"]}',
+        f'  bag                   {s["bag"]} ({s["messages"]} messages, '
+        f'complete={s["complete"]})',
+    ])
+
+
+def run_demo(sim_time: float = 20.0, wall_timeout: float = 150.0, runs_dir: str = 'runs',
+             domain_id: int = DEMO_DOMAIN_ID, params_file: str | None = None,
+             quiet: bool = False) -> dict:
+    """Run the demo; returns the summary dict (also written to ``run_dir/summary.json``)."""
+    say = (lambda s: None) if quiet else (lambda s: print(s, flush=True))
+    stamp = datetime.datetime.now().strftime('%Y%m%d-%H%M%S')
+    run_dir = Path(runs_dir) / stamp
+    n = 1
+    while run_dir.exists():
+        run_dir = Path(runs_dir) / f'{stamp}-{n}'
+        n += 1
+    run_dir.mkdir(parents=True)
+    bag_dir = run_dir / 'bag'
+    env = demo_env(domain_id)
+    params_file = params_file or _params_file()
+    takeoff_angle_des = _takeoff_angle_from_params(params_file)
+    say(f'starting {len(PROCESSES)} processes (ROS_DOMAIN_ID={domain_id}), logs in {run_dir}')
+    t_wall = time.monotonic()
+    monitor = _Monitor(domain_id)
+    procs = start_processes(run_dir, env, bag_dir, params_file)
+    try:
+        outcome = monitor.spin_until(sim_time, wall_timeout, procs, say)
+    finally:
+        codes = stop_processes(procs)
+        monitor.close()
+    wall = time.monotonic() - t_wall
+    say(f'run ended: {outcome}; exit codes {codes}')
+    summary = summarize_bag(str(bag_dir), takeoff_angle_des)
+    summary.update({'outcome': outcome, 'exit_codes': codes, 'wall_time': wall,
+                    'run_dir': str(run_dir)})
+    with open(run_dir / 'summary.json', 'w', encoding='utf-8') as fh:
+        json.dump(summary, fh, indent=2, default=str)
+    say(format_summary(summary, wall))
+    return summary
+
+
+def _takeoff_angle_from_params(path: str) -> float:
+    import yaml
+    with open(path, encoding='utf-8') as fh:
+        data = yaml.safe_load(fh)
+    return float(data['mode_matching_node']['ros__parameters'].get('takeoff_angle_des', 0.0))
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog='python -m modal_jump.demo_system', description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument('--sim-time', type=float, default=20.0, help='simulated seconds [s]')
+    p.add_argument('--wall-timeout', type=float, default=150.0, help='wall-clock bound [s]')
+    p.add_argument('--runs-dir', default='runs')
+    p.add_argument('--domain-id', type=int,
+                   default=int(os.environ.get('MODAL_JUMP_DEMO_DOMAIN_ID', DEMO_DOMAIN_ID)))
+    p.add_argument('--params-file', default=None,
+                   help='node parameters (default: config/nodes.yaml)')
+    args = p.parse_args(argv)
+    s = run_demo(args.sim_time, args.wall_timeout, args.runs_dir, args.domain_id,
+                 args.params_file)
+    ok = s['outcome'] == 'done' and s['complete']
+    return 0 if ok else 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())

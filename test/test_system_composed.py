@@ -1,0 +1,132 @@
+"""All four nodes and the bridge (lockstep) composed in ONE process on ONE executor.
+
+A few seconds of simulated hopping; the behaviour is asserted from the messages: phases cycle
+in order, motor commands finite and within limits and answering the state they belong to,
+eta published and > 0, the recorded bag holds what the recorder counted.
+"""
+import math
+import os
+import time
+import zlib
+
+import numpy as np
+import pytest
+
+pytestmark = [pytest.mark.ros, pytest.mark.sim]
+
+SIM_SECONDS = 3.0
+WALL_DEADLINE = 240.0   # [s] bound of the wait; never reached when things work
+
+
+@pytest.fixture
+def system(request, tmp_path):
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+    from sim_bridge.bridge_node import SimBridgeNode
+    from modal_jump.nodes.efficiency_node import EfficiencyNode
+    from modal_jump.nodes.mode_matching_node import ModeMatchingNode
+    from modal_jump.nodes.recorder_node import RecorderNode
+    from modal_jump.nodes.stance_control_node import StanceControlNode
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=160 + zlib.crc32(request.node.nodeid.encode()) % 10)
+    ex = SingleThreadedExecutor(context=ctx)
+    nodes = []
+    ctl = {}
+    if os.environ.get('MJ_CONTROL_CONFIG'):
+        ctl = {'control_config': os.environ['MJ_CONTROL_CONFIG']}
+    sim = [Parameter('use_sim_time', value=True)]
+
+    def make(cls, **params):
+        node = cls(context=ctx, parameter_overrides=[Parameter(k, value=v)
+                                                     for k, v in params.items()] + sim)
+        nodes.append(node)
+        ex.add_node(node)
+        return node
+
+    try:
+        rec = RecorderNode(context=ctx, parameter_overrides=[
+            Parameter('output', value=str(tmp_path / 'bag')),
+            Parameter('topics', value=['/phase_events', '/motor_commands', '/efficiency',
+                                       '/touchdown_target'])])
+        nodes.append(rec)
+        ex.add_node(rec)
+        eff = make(EfficiencyNode)
+        mm = make(ModeMatchingNode, **ctl)
+        sc = make(StanceControlNode, stale_timeout=1.0, **ctl)
+        bridge = make(SimBridgeNode, robot='quadruped', lockstep=True)
+        yield ctx, ex, {'rec': rec, 'eff': eff, 'mm': mm, 'sc': sc, 'bridge': bridge}
+    finally:
+        ex.shutdown()
+        for n in nodes:
+            n.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+
+
+def test_composed_system_hops(system):
+    from modal_jump_msgs.msg import Efficiency, PhaseEvent
+    from sensor_msgs.msg import JointState
+    from modal_jump.nodes.common import COMMAND_QOS, LATCHED_QOS, PHASE_EVENTS_QOS
+    from modal_jump.recording import bag_summary
+    ctx, ex, n = system
+    import rclpy
+    probe = rclpy.create_node('probe', context=ctx)
+    ex.add_node(probe)
+    events, cmds, effs = [], [], []
+    probe.create_subscription(PhaseEvent, '/phase_events', events.append, PHASE_EVENTS_QOS)
+    probe.create_subscription(JointState, '/motor_commands', cmds.append, COMMAND_QOS)
+    probe.create_subscription(Efficiency, '/efficiency', effs.append, LATCHED_QOS)
+    bridge, sc = n['bridge'], n['sc']
+    deadline = time.monotonic() + WALL_DEADLINE
+    while bridge._state.t < SIM_SECONDS:
+        assert time.monotonic() < deadline, f'sim time {bridge._state.t} s at wall deadline'
+        assert not bridge.failed, bridge.failed
+        ex.spin_once(timeout_sec=0.05)
+    # Let the last messages arrive (bounded).
+    for _ in range(200):
+        ex.spin_once(timeout_sec=0.0)
+    ex.remove_node(probe)
+    probe.destroy_node()
+
+    # Lockstep: every bridge step was answered by exactly one fresh command.
+    assert bridge.counters['steps'] >= int(SIM_SECONDS / 1e-3) - 1
+    assert sc.counts['guard_replaced'] == 0
+    lo, hi = sc._lower, sc._upper
+    th = np.array([list(m.position) for m in cmds])
+    assert th.shape[0] > 1000 and np.all(np.isfinite(th))
+    assert np.all(th >= lo) and np.all(th <= hi)
+    stamps = np.array([m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in cmds])
+    assert np.all(np.diff(stamps) >= 0)
+
+    # Phases cycle in order per leg: FLIGHT -> STANCE -> PUSH_OFF -> FLIGHT (the state machine
+    # also lets a stance end in flight directly when the leg unloads before push-off), and
+    # every event starts from the phase the previous one ended in.
+    F, S, P = PhaseEvent.FLIGHT, PhaseEvent.STANCE, PhaseEvent.PUSH_OFF
+    allowed = {(F, S), (S, P), (P, F), (S, F)}
+    per_leg = {}
+    for e in events:
+        if e.event in ('touchdown', 'push_off', 'takeoff'):
+            per_leg.setdefault(e.header.frame_id, []).append(e)
+    assert per_leg, 'no phase events'
+    for leg, seq in per_leg.items():
+        for e in seq:
+            assert (e.previous_phase, e.phase) in allowed, f'{leg}: {e.event} {e.previous_phase}->{e.phase}'
+        for a, b in zip(seq, seq[1:]):
+            assert b.previous_phase == a.phase, f'{leg}: {a.event} then {b.event}'
+        hops = [e.hop_index for e in seq if e.event == 'takeoff']
+        assert len(hops) >= 2, f'{leg}: fewer than 2 hops in {SIM_SECONDS} s'
+        assert hops == sorted(hops)
+
+    # eta published, > 0 for completed cycles.
+    done = [e for e in effs if e.cycle_duration > 0]
+    assert done, 'no completed efficiency cycle'
+    assert all(e.eta_cycle > 0 for e in done if math.isfinite(e.eta_cycle))
+    assert any(math.isfinite(e.eta_cycle) for e in done)
+
+    # The bag holds exactly what the recorder received.
+    rec = n['rec']
+    received = dict(rec.received)
+    rec.close()
+    s = bag_summary(rec.bag.path)
+    assert s.complete and s.counts == received
