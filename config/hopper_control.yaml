@@ -18,7 +18,7 @@ state_machine:
   debounce: 1
 foot_placement:
   q_nominal: [0.4, -0.4]    # [rad] configuration kept in the matching nullspace
-  k_alpha: -0.6             # [-] repetitive beta law gain; NEGATIVE here, see notes (sign of d alpha_TO / d beta)
+  k_alpha: -0.35            # [-] repetitive beta law gain; NEGATIVE here, see notes (sign of d alpha_TO / d beta)
   beta0: 0.0                # [rad]
   beta_max: 0.5             # [rad]
   takeoff_angle_des: 0.0    # [rad] alpha_v,TO^des

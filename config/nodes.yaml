@@ -41,6 +41,7 @@ efficiency_node:
     max_abs_velocity: 500.0
     max_abs_effort: 500.0
     diagnostics_period: 1.0
+    cycle_leg: fore           # touchdowns of this leg bound the hop cycles ('' = any leg)
 
 recorder_node:
   ros__parameters:

@@ -161,7 +161,8 @@ def summarize_bag(bag: str, takeoff_angle_des: float = 0.0) -> dict:
             x.append(msg.pose.pose.position.x)
             z.append(msg.pose.pose.position.z)
             o = msg.pose.pose.orientation
-            pitch.append(2.0 * math.atan2(o.y, o.w))
+            p = 2.0 * math.atan2(o.y, o.w)
+            pitch.append(math.atan2(math.sin(p), math.cos(p)))
         elif m.topic == '/phase_events':
             events.append((_stamp(msg), msg.event, msg.hop_index, msg.header.frame_id))
         elif m.topic == '/touchdown_target':
@@ -173,10 +174,15 @@ def summarize_bag(bag: str, takeoff_angle_des: float = 0.0) -> dict:
         # The bridge re-publishes a state when a command is late: keep one odom per stamp.
         t, idx = np.unique(t, return_index=True)
         x, z, pitch = x[idx], z[idx], pitch[idx]
-    hops = sorted({h for _, e, h, _ in events if e == 'takeoff'})
-    takeoff_t = sorted({min(tt for tt, e, h, _ in events if e == 'takeoff' and h == hop)
-                        for hop in hops})
-    touchdown_t = sorted(tt for tt, e, _, _ in events if e == 'touchdown')
+    # Hops of the robot: takeoffs of the reference leg (the first leg that reported any;
+    # 'fore' for the quadruped); the other legs are counted in hops_per_leg.
+    legs = sorted({leg for _, _, _, leg in events})
+    ref = 'fore' if 'fore' in legs else (legs[0] if legs else '')
+    hops_per_leg = {leg: len({h for _, e, h, lg in events if e == 'takeoff' and lg == leg})
+                    for leg in legs}
+    takeoff_t = sorted(tt for tt, e, _, lg in events if e == 'takeoff' and lg == ref)
+    touchdown_t = sorted(tt for tt, e, _, lg in events if e == 'touchdown' and lg == ref)
+    hops = takeoff_t
     apexes = []
     for t0 in takeoff_t:
         later = [tt for tt in touchdown_t if tt > t0]
@@ -201,7 +207,7 @@ def summarize_bag(bag: str, takeoff_angle_des: float = 0.0) -> dict:
         'bag': info.path, 'complete': info.complete, 'messages': info.message_count,
         'counts': info.counts,
         'sim_time': float(t[-1]) if t.size else 0.0,
-        'hops': len(hops),
+        'hops': len(hops), 'hops_per_leg': hops_per_leg,
         'apex_height_median': float(np.median(apexes)) if apexes else math.nan,
         'forward_speed': speed,
         'takeoff_angle_error_first': alpha_err[0] if alpha_err else math.nan,
@@ -219,7 +225,7 @@ def format_summary(s: dict, wall: float) -> str:
     return '\n'.join([
         'modal_jump closed-loop demo (quadruped, lockstep, nodes as separate processes)',
         f'  simulated time        {s["sim_time"]:.2f} s   (wall {wall:.1f} s)',
-        f'  hops                  {s["hops"]}',
+        f'  hops                  {s["hops"]}   (per leg {s["hops_per_leg"]})',
         f'  apex height (median)  {s["apex_height_median"]:.3f} m   (trunk COM)',
         f'  forward speed         {s["forward_speed"]:.3f} m/s',
         f'  takeoff-angle error   first {math.degrees(s["takeoff_angle_error_first"]):.2f} deg, '

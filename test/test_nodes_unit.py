@@ -32,8 +32,6 @@ def ctx(request):
 
 def _make(ctx, cls, **overrides):
     from rclpy.parameter import Parameter
-    if os.environ.get('MJ_CONTROL_CONFIG') and cls.__name__ != 'EfficiencyNode':
-        overrides.setdefault('control_config', os.environ['MJ_CONTROL_CONFIG'])
     node = cls(context=ctx, parameter_overrides=[Parameter(k, value=v)
                                                  for k, v in overrides.items()])
     ctx.test_nodes.append(node)

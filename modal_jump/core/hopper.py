@@ -46,7 +46,8 @@ from .actuator import SeriesElasticActuator
 from .control.controller import LegMeasurement
 from .control.phases import EVENT_PUSH_OFF, EVENT_TAKEOFF, EVENT_TOUCHDOWN, Phase
 
-__all__ = ['GroundParams', 'SimParams', 'make_hopper_sim', 'drop_state', 'ground_from_robot', 'PlanarChain', 'hopper_chain',
+__all__ = ['GroundParams', 'SimParams', 'make_hopper_sim', 'drop_state', 'ground_from_robot',
+           'quadruped_leg', 'make_quadruped_sim', 'quadruped_drop_state', 'PlanarChain', 'hopper_chain',
            'quadruped_chain', 'HopperState', 'HopRecord', 'HopperSim']
 
 
@@ -299,19 +300,24 @@ class HopperSim:
         for i in range(Fx.shape[0]):
             pen = -Fz[i]
             if pen > 0.0 and gp.k_n * pen - gp.c_n * vfz[i] > 0.0:
+                f = 1.0
                 if math.isnan(st.anchor[i]):
-                    # anchor at the interpolated crossing point, not at the first penetrating
-                    # sample: a sample-quantized anchor preloads the stiff tangential spring by
-                    # k_t v_x dt and makes the return map non-smooth
+                    # first contact sample: the foot crossed the ground a fraction of a step
+                    # ago.  Anchor at the interpolated crossing point and scale the dampers by
+                    # the fraction of the step spent in contact; otherwise a full damper
+                    # impulse c v h (or a quantized anchor) appears as soon as pen > 0, and
+                    # the return map jumps whenever contact onset crosses a step boundary
                     back = pen / -vfz[i] if vfz[i] < 0.0 else 0.0
+                    f = min(back / h, 1.0)
                     st.anchor[i] = Fx[i] - vfx[i] * min(back, h)
+                cn, ct = gp.c_n * f, gp.c_t * f
                 fn_spring = gp.k_n * pen
-                cap = gp.mu * (fn_spring - gp.c_n * vfz[i])
+                cap = gp.mu * (fn_spring - cn * vfz[i])
                 ft_spring = -gp.k_t * (Fx[i] - st.anchor[i])
-                ft = ft_spring - gp.c_t * vfx[i]
+                ft = ft_spring - ct * vfx[i]
                 Q = Q + Jfz[i] * fn_spring
-                Mi = Mi + (h * gp.c_n) * np.outer(Jfz[i], Jfz[i])
-                Q = Q - (gp.c_n * vfz[i]) * Jfz[i]
+                Mi = Mi + (h * cn) * np.outer(Jfz[i], Jfz[i])
+                Q = Q - (cn * vfz[i]) * Jfz[i]
                 if abs(ft) > cap:
                     # sliding: Coulomb force, anchor follows so the spring part equals the cap
                     ft = math.copysign(cap, ft)
@@ -319,8 +325,8 @@ class HopperSim:
                     Q = Q + Jfx[i] * ft
                 else:
                     Q = Q + Jfx[i] * ft_spring
-                    Mi = Mi + (h * gp.c_t) * np.outer(Jfx[i], Jfx[i])
-                    Q = Q - (gp.c_t * vfx[i]) * Jfx[i]
+                    Mi = Mi + (h * ct) * np.outer(Jfx[i], Jfx[i])
+                    Q = Q - (ct * vfx[i]) * Jfx[i]
             elif pen <= 0.0:
                 st.anchor[i] = math.nan
         acc = np.linalg.solve(Mi, Q)
@@ -432,7 +438,7 @@ class HopperSim:
                 if cur[n].t_touchdown != cur[n].t_touchdown:   # in flight: track apex
                     apex[n] = max(apex[n], hp)
                 for ev in new[n].events:
-                    s = self._event_fraction(ev, prev_meas[n], meas[n], k)
+                    s = ev.fraction
                     t_ev = st_prev.t + s * h
                     if located is None or t_ev < located[0]:
                         located = (t_ev, s)
@@ -511,31 +517,6 @@ class HopperSim:
             return False
         return True
 
-    def _event_fraction(self, ev, m0, m1, k):
-        """Where in the last control interval the event's trigger crossed its threshold
-        (linear interpolation of the sampled trigger signal; 1.0 if unknown)."""
-        ctl = self.controller if self.nl == 1 else self.controller.legs[self.leg_names[k]]
-        sm = ctl.machine.config
-        try:
-            if ev.event == EVENT_TOUCHDOWN:
-                f0 = ctl.contact.estimate(m0.q, m0.tau, m0.trunk_z, m0.trunk_pitch).foot_height
-                f1 = ctl.contact.estimate(m1.q, m1.tau, m1.trunk_z, m1.trunk_pitch).foot_height
-                a, b = f0 - sm.touchdown_height, f1 - sm.touchdown_height
-            elif ev.event == EVENT_PUSH_OFF:
-                a = ctl.last_tau_n_prev - sm.eps_tau_n
-                b = ctl.last_tau_n - sm.eps_tau_n
-            elif ev.event == EVENT_TAKEOFF:
-                f0 = ctl.contact.estimate(m0.q, m0.tau, m0.trunk_z, m0.trunk_pitch).normal_force
-                f1 = ctl.contact.estimate(m1.q, m1.tau, m1.trunk_z, m1.trunk_pitch).normal_force
-                a, b = f0 - sm.takeoff_force, f1 - sm.takeoff_force
-            else:
-                return 1.0
-        except (ValueError, AttributeError):
-            return 1.0
-        if not (math.isfinite(a) and math.isfinite(b)) or a == b or a * b > 0:
-            return 1.0
-        return min(max(a / (a - b), 0.0), 1.0)
-
 
 def _deflection_angles(path, y_mode, alpha_td):
     """Angle [rad] between the hip deflection path and the mode ``w_des = (sin y, cos y)``
@@ -593,3 +574,44 @@ def drop_state(leg, q0, drop_height: float, velocity=(0.0, 0.0), n_feet: int = 1
     X = np.array([0.0, float(leg.hip_position(q0)[1]) + drop_height, q0[0], q0[1]])
     V = np.array([velocity[0], velocity[1], 0.0, 0.0])
     return HopperState(0.0, X, V, q0.copy(), np.zeros(2), np.full(n_feet, np.nan))
+
+
+def quadruped_leg(robot):
+    """Analytic model of one lumped planar quadruped leg (``robots.load_robot('quadruped')``).
+
+    ``legs.TwoSegmentLeg`` has equal segment masses, so the lumped thigh and shank masses are
+    replaced by their mean (0.10 kg each instead of 0.12 / 0.08 kg; documented
+    simplification of the analysis model, the pybullet bridge uses the URDF's values).  The
+    trunk point mass of the leg model is half the trunk (the controller's per-leg share)."""
+    from .legs import TwoSegmentLeg
+    L = robot.leg
+    if abs(L.thigh_length - L.shank_length) > 1e-12:
+        raise ValueError('quadruped_leg: the analytic two-segment leg needs thigh = shank length')
+    K = robot.stiffness
+    return TwoSegmentLeg(m_t=0.5 * robot.trunk.mass,
+                         m_l=0.5 * (robot.lumped_thigh_mass + robot.lumped_shank_mass),
+                         l=L.thigh_length, k1=float(K[0, 0]), k2=float(K[1, 1]), g=robot.g)
+
+
+def make_quadruped_sim(robot, controller, params: SimParams | None = None) -> HopperSim:
+    """Planar quadruped (000 Fig. 5, ``robots.load_robot('quadruped')``) with a
+    ``multi_leg.QuadrupedController``: ``X = (x, z, pitch, qf1, qf2, qh1, qh2)``."""
+    leg = quadruped_leg(robot)
+    d = robot.hip_offsets['fore']
+    chain = quadruped_chain(leg, robot.trunk.mass, robot.trunk.pitch_inertia, d)
+    hips = np.zeros((2, 5))
+    hips[0, 0], hips[1, 0] = d, -d
+    if params is None:
+        params = SimParams(ground=ground_from_robot(robot))
+    return HopperSim(chain, ['fore', 'hind'], [leg, leg], [[3, 4], [5, 6]], controller,
+                     robot.make_actuator(), params, hip_points=hips)
+
+
+def quadruped_drop_state(robot, q0_fore, q0_hind, drop_height: float) -> HopperState:
+    """Quadruped at rest, level trunk, both feet ``drop_height`` [m] above the ground."""
+    leg = quadruped_leg(robot)
+    qf, qh = np.asarray(q0_fore, float), np.asarray(q0_hind, float)
+    z = max(leg.hip_position(qf)[1], leg.hip_position(qh)[1]) + drop_height
+    X = np.array([0.0, z, 0.0, qf[0], qf[1], qh[0], qh[1]])
+    return HopperState(0.0, X, np.zeros(7), np.concatenate([qf, qh]), np.zeros(4),
+                       np.full(2, np.nan))

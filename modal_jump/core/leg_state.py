@@ -11,6 +11,11 @@ down, :func:`modal_jump.core.control.pitch_rotation`)::
 
 with ``(r_x, r_z) = R r_i``.  ``nav_msgs/Odometry`` carries the twist in the child (trunk)
 frame, ``v = R v_body``.
+
+Foot radius: the stance models have a point foot; the robot's foot is a sphere of radius
+``r_f`` whose centre is that point.  At contact the point is ``r_f`` above the ground, so the
+height handed to the controller is measured from the plane ``z = r_f`` (``trunk_z = z_hip -
+r_f``): the controller's foot height is then the gap between sphere and ground.
 """
 from __future__ import annotations
 
@@ -76,17 +81,19 @@ def hip_state(pose, twist, hip_offset: float):
 
 
 def leg_measurements(t: float, legs: Sequence[str], q, dq, theta, tau, pose, twist,
-                     hip_offsets: Mapping[str, float]) -> dict:
+                     hip_offsets: Mapping[str, float], foot_radius: float = 0.0) -> dict:
     """One :class:`LegMeasurement` per leg from whole-robot vectors (leg by leg, 2 each).
 
     ``q, dq, theta, tau`` have ``2 len(legs)`` entries ordered ``[<leg>_thigh, <leg>_pulley,
-    ...]``; ``pose``/``twist`` from :func:`planar_trunk_state`.
+    ...]``; ``pose``/``twist`` from :func:`planar_trunk_state`; ``foot_radius`` [m] see
+    module notes.
     """
     out = {}
     for i, leg in enumerate(legs):
         z, v = hip_state(pose, twist, hip_offsets.get(leg, 0.0))
         s = slice(2 * i, 2 * i + 2)
-        out[leg] = LegMeasurement(t=t, q=q[s], dq=dq[s], theta=theta[s], tau=tau[s], trunk_z=z,
+        out[leg] = LegMeasurement(t=t, q=q[s], dq=dq[s], theta=theta[s], tau=tau[s],
+                                  trunk_z=z - foot_radius,
                                   trunk_velocity=v, trunk_pitch=float(pose[2]),
                                   pitch_rate=float(twist[2]))
     return out

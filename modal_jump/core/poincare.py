@@ -33,15 +33,18 @@ from .hopper import HopperState, make_hopper_sim
 from .stance import StanceModalModel
 
 __all__ = ['STATE_NAMES', 'DEFAULT_STEPS', 'HopperReturnMap', 'PoincareResult',
-           'perturbed_model_leg', 'jacobian_central', 'find_fixed_point', 'analyse']
+           'perturbed_model_leg', 'jacobian_central', 'jacobian_regression', 'find_fixed_point', 'analyse']
 
 STATE_NAMES = ('z', 'q1', 'q2', 'vx', 'vz', 'dq1', 'dq2', 'theta1', 'theta2', 'dtheta1',
                'dtheta2', 'cmd1', 'cmd2', 'beta')
-#: central-difference steps per component (units of the component); large enough that the
-#: O(dt^2) remainder of event location stays below the truncation error, small enough for
-#: the linearization (checked by halving them in test_poincare)
-DEFAULT_STEPS = np.array([1e-4, 1e-4, 1e-4, 1e-3, 1e-3, 1e-2, 1e-2, 1e-4, 1e-4, 1e-2, 1e-2,
-                          1e-4, 1e-4, 1e-4])
+#: central-difference steps per component (units of the component).  The sampled hybrid
+#: closed loop is only piecewise smooth: events are located by linear interpolation, but
+#: residual jumps of ~1e-3 (velocities) remain when an event crosses a sample boundary
+#: (docs/notes/control.md).  The steps are therefore chosen ~10x larger than a smooth map
+#: would need, so that this jitter contributes < ~0.03 to each Jacobian entry, while staying
+#: in the linear range (hop-to-hop deviations of the settled cycle are of the same size).
+DEFAULT_STEPS = np.array([2e-3, 5e-3, 5e-3, 2e-2, 2e-2, 0.2, 0.2, 5e-3, 5e-3, 0.2, 0.2,
+                          5e-3, 5e-3, 5e-3])
 
 
 def perturbed_model_leg(leg, fraction: float, sign: int = 1):
@@ -148,6 +151,36 @@ def jacobian_central(P: Callable, s, steps=None, progress: Callable | None = Non
     return J
 
 
+def jacobian_regression(P: Callable, s, steps=None, n_samples: int | None = None,
+                        rng: np.random.Generator | None = None,
+                        progress: Callable | None = None) -> np.ndarray:
+    """Jacobian by least squares over symmetric random perturbations (antithetic pairs).
+
+    ``dP = J ds`` is fitted to ``n_samples`` pairs ``P(s +- d_k)``, ``d_k = steps * u_k`` with
+    ``u_k`` uniform on the unit cube corners (Rademacher signs).  Every pair is a central
+    difference along a random direction, so the fit keeps the second-order accuracy of
+    central differences, while the event-timing jitter of the sampled hybrid loop (module
+    notes) is averaged over ``n_samples >= n`` directions instead of entering each column once.
+    """
+    s = np.asarray(s, dtype=float)
+    h = DEFAULT_STEPS if steps is None else np.asarray(steps, dtype=float)
+    n = s.shape[0]
+    m = 2 * n if n_samples is None else int(n_samples)
+    if m < n:
+        raise ValueError(f'jacobian_regression: need n_samples >= {n}')
+    rng = np.random.default_rng(0) if rng is None else rng
+    U = rng.choice([-1.0, 1.0], size=(m, n))
+    D = U * h
+    Y = np.empty((m, n))
+    for k in range(m):
+        Y[k] = (P(s + D[k]) - P(s - D[k])) / 2.0
+        if progress is not None:
+            progress(k + 1, m)
+    # Y = D J^T  ->  J^T = lstsq(D, Y); columns scaled by h for conditioning
+    Jt_scaled, *_ = np.linalg.lstsq(U, Y, rcond=None)
+    return (Jt_scaled / h[:, None]).T
+
+
 def find_fixed_point(P: Callable, s0, *, tol: float = 1e-6, max_iter: int = 40,
                      scale=None):
     """Fixed-point iteration ``s <- P(s)`` until ``max |P(s) - s| / scale < tol``.
@@ -190,8 +223,9 @@ class PoincareResult:
 
 
 def analyse(robot, config, *, perturb: float = 0.0, sign: int = 1, s0=None, settle_hops: int = 30,
-            fp_tol: float = 1e-5, fp_iter: int = 30, label: str | None = None,
-            progress: Callable | None = None, sim_params=None) -> PoincareResult:
+            fp_tol: float = 0.05, fp_iter: int = 10, label: str | None = None,
+            progress: Callable | None = None, sim_params=None, method: str = 'regression',
+            n_samples: int | None = None) -> PoincareResult:
     """Fixed point, Jacobian and eigenvalue magnitudes of the return map (001 §VI).
 
     ``perturb``/``sign``: controller model error (:func:`perturbed_model_leg`); ``s0``: start of
@@ -202,9 +236,14 @@ def analyse(robot, config, *, perturb: float = 0.0, sign: int = 1, s0=None, sett
     P = HopperReturnMap(robot, config, model_leg, sim_params)
     if s0 is None:
         s0 = P.settle(settle_hops)
-    scale = np.maximum(DEFAULT_STEPS * 10.0, 1e-3)
-    s, res, _ = find_fixed_point(P, s0, tol=fp_tol, max_iter=fp_iter, scale=scale)
-    J = jacobian_central(P, s, progress=progress)
+    # residual in units of the difference steps: the jitter floor is ~0.05-0.1 of a step
+    s, res, _ = find_fixed_point(P, s0, tol=fp_tol, max_iter=fp_iter, scale=DEFAULT_STEPS)
+    if method == 'central':
+        J = jacobian_central(P, s, progress=progress)
+    elif method == 'regression':
+        J = jacobian_regression(P, s, n_samples=n_samples, progress=progress)
+    else:
+        raise ValueError(f"method: 'central' or 'regression' (got {method!r})")
     ev = np.linalg.eigvals(J)
     mags = np.sort(np.abs(ev))[::-1]
     if label is None:

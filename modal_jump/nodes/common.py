@@ -277,6 +277,7 @@ class JointStateReader:
         self.accepted = 0
         self.last: JointSample | None = None
         self._order_cache: tuple | None = None   # (names tuple, permutation array)
+        self._identity_cache = (None, False)      # (id of perm, perm is the identity)
 
     @property
     def rejected(self) -> int:
@@ -307,6 +308,12 @@ class JointStateReader:
         self._order_cache = (key, perm)
         return perm
 
+    def _identity(self, perm) -> bool:
+        key = id(perm)
+        if self._identity_cache[0] != key:
+            self._identity_cache = (key, bool(np.array_equal(perm, np.arange(len(perm)))))
+        return self._identity_cache[1]
+
     def read(self, msg) -> JointSample | None:
         """Validate ``msg``; return a :class:`JointSample` or ``None`` (rejected, counted)."""
         try:
@@ -323,15 +330,18 @@ class JointStateReader:
         if self.require_effort:
             fields.append(('effort', msg.effort, self.limits[2]))
         out = []
+        identity = self._identity(perm)
         for fname, data, lim in fields:
             if len(data) != n:
                 return self._reject('length', f'{fname} has {len(data)} entries for {n} names')
-            a = np.asarray(data, dtype=float)
-            if not np.all(np.isfinite(a)):
-                return self._reject('non_finite', f'{fname} contains NaN/inf')
-            if np.any(np.abs(a) > lim):
+            a = np.array(data, dtype=float)
+            # One comparison catches NaN, inf and out-of-range (NaN <= lim is False); the
+            # reason is sorted out only for a rejected message.
+            if not (np.abs(a) <= lim).all():
+                if not np.isfinite(a).all():
+                    return self._reject('non_finite', f'{fname} contains NaN/inf')
                 return self._reject('range', f'{fname} outside +-{lim}')
-            out.append(a[perm])
+            out.append(a if identity else a[perm])
         if self.last is not None and stamp_ns < self.last.stamp_ns:
             return self._reject('stamp', f'stamp went backwards ({stamp_ns} ns < '
                                 f'{self.last.stamp_ns} ns)')
@@ -417,14 +427,10 @@ class DiagnosticsPublisher:
 
 # --------------------------------------------------------------------------- main idiom
 def default_executor():
-    """Executor of the node processes: ``MODAL_JUMP_EXECUTOR=events`` selects rclpy's
-    EventsExecutor (experimental in Jazzy, lower per-callback overhead), default the
-    SingleThreadedExecutor."""
-    import os
+    """Executor of the node processes.  (rclpy's experimental EventsExecutor was tried on
+    Jazzy 7.1: with sim time and rclpy's signal handlers the nodes neither ran nor ended on
+    SIGINT, so the SingleThreadedExecutor stays.)"""
     from rclpy.executors import SingleThreadedExecutor
-    if os.environ.get('MODAL_JUMP_EXECUTOR', '') == 'events':
-        from rclpy.experimental import EventsExecutor
-        return EventsExecutor()
     return SingleThreadedExecutor()
 
 

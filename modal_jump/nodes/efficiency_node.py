@@ -34,6 +34,7 @@ class EfficiencyConfig:
     max_abs_velocity: float  # [rad/s]
     max_abs_effort: float    # [Nm]
     diagnostics_period: float  # [s]
+    cycle_leg: str           # leg whose touchdowns bound the cycles ('' = any leg)
 
 
 PARAMS = (
@@ -54,6 +55,8 @@ PARAMS = (
           high=1e6, read_only=True),
     Param('diagnostics_period', 1.0, 'period of /diagnostics [s]', low=0.05, high=60.0,
           read_only=True),
+    Param('cycle_leg', '', "leg whose touchdowns bound a hop cycle (PhaseEvent "
+          "header.frame_id); '' = a touchdown of any leg with a new hop index"),
 )
 
 
@@ -134,6 +137,9 @@ class EfficiencyNode(Node):
             self.event_rejections += 1
             return
         if event != 'touchdown':
+            return
+        leg = self.config.cycle_leg
+        if leg and msg.header.frame_id and msg.header.frame_id != leg:
             return
         if not math.isfinite(t) or (self.meter.time is not None and t < self.meter.time - 1.0):
             self.event_rejections += 1

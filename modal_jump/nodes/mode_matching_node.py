@@ -175,7 +175,8 @@ class ModeMatchingNode(Node):
         plans = {}
         for leg, planner in self.planners.items():
             z, v = hip_state(pose, twist, self.setup.hip_offsets.get(leg, 0.0))
-            plan = planner.on_takeoff(stamp * 1e-9, v, hop, takeoff_height=z)
+            plan = planner.on_takeoff(stamp * 1e-9, v, hop,
+                                      takeoff_height=z - self.setup.foot_radius)
             plans[leg] = plan
             self.counts['match_iterations'] += plan.iterations
             if not plan.converged:

@@ -14,7 +14,12 @@ __all__ = ['RobotSetup', 'load_setup', 'default_config_file', 'RobotControl']
 
 
 def default_config_file(filename: str) -> str:
-    """``share/modal_jump/config/<filename>`` if installed there, else the repository file."""
+    """The configuration file ``filename``: the checkout's ``config/`` when this module runs
+    from a source tree (so edits take effect without re-installing), else the installed
+    ``share/modal_jump/config/<filename>`` (ament index)."""
+    repo = Path(__file__).resolve().parents[2] / 'config' / filename
+    if repo.is_file():
+        return str(repo)
     try:
         from ament_index_python.packages import (PackageNotFoundError,
                                                  get_package_share_directory)
@@ -26,7 +31,7 @@ def default_config_file(filename: str) -> str:
             pass
     except ImportError:
         pass
-    return str(Path(__file__).resolve().parents[2] / 'config' / filename)
+    return str(repo)
 
 
 @dataclass
@@ -38,6 +43,7 @@ class RobotSetup:
     hip_offsets: dict              # leg -> hip x in the trunk frame [m]
     control: object                # ControlConfig
     models: dict                   # leg -> StanceModalModel
+    foot_radius: float = 0.0       # [m] sphere foot of the robot (point foot of the models)
 
 
 def _leg_model(params, leg: str):
@@ -85,7 +91,8 @@ def load_setup(robot: str, robot_config: str = '', control_config: str = '') -> 
     control = load_control_config(_control_file(robot, control_config))
     models = {leg: StanceModalModel(_leg_model(params, leg)) for leg in legs}
     names = tuple(f'{leg}_{j}' for leg in legs for j in ('thigh', 'pulley'))
-    return RobotSetup(robot, params, legs, names, offsets, control, models)
+    foot_radius = float(getattr(params.leg, 'foot_radius', 0.0) or 0.0)
+    return RobotSetup(robot, params, legs, names, offsets, control, models, foot_radius)
 
 
 class RobotControl:

@@ -243,7 +243,8 @@ class StanceControlNode(Node):
             theta = self._hold_command()
         else:
             meas = leg_measurements(t_ns * 1e-9, self.setup.legs, j.position, j.velocity,
-                                    m.position, j.effort, o[1], o[2], self.setup.hip_offsets)
+                                    m.position, j.effort, o[1], o[2], self.setup.hip_offsets,
+                                    self.setup.foot_radius)
             cmds = self.control.step(t_ns * 1e-9, meas)
             theta = np.concatenate([cmds[leg].theta_des for leg in self.setup.legs])
             for leg in self.setup.legs:

@@ -139,6 +139,7 @@ class LegController:
         self._theta_po = None      # eq. (23) command, held in push-off
         self._stance_cmd = None    # last stance-law command (theta(PO))
         self._Z_ref = None         # previous Z, keeps the orientation of tau_n continuous
+        self._m_prev = None        # previous valid measurement (event interpolation)
         self.n_safe = 0
         self.last_tau_n = 0.0
         self.last_tau_n_prev = 0.0
@@ -185,8 +186,12 @@ class LegController:
         hold = self._theta_cmd if self._theta_cmd is not None else self.limits.safe_posture
         return self._finish(t, hold, self.phase, (), {'reason_code': 1.0, 'reason': reason}, True)
 
-    def step(self, t: float, meas: LegMeasurement) -> MotorCommand:
-        """One control step (module notes).  Never raises on bad measurements."""
+    def step(self, t: float, meas: LegMeasurement, extra_torque=None) -> MotorCommand:
+        """One control step (module notes).  Never raises on bad measurements.
+
+        ``extra_torque`` (2,) [N m]: added to the stance / push-off joint torque before the
+        spring law is inverted (multi-leg coordination, ``multi_leg.py``); ignored in flight.
+        """
         try:
             m = meas.validate()
             t = float(t)
@@ -205,8 +210,14 @@ class LegController:
             events = self.machine.update(t, est.foot_height, est.normal_force, tau_n)
         except (ValueError, ArithmeticError) as exc:
             return self._safe(t, str(exc))
+        m_prev, self._m_prev = self._m_prev, m
         try:
-            theta = self._command(t, m, events, terms)
+            extra = None
+            if extra_torque is not None:
+                extra = np.asarray(extra_torque, dtype=float).reshape(-1)
+                if extra.shape != (2,) or not np.all(np.isfinite(extra)):
+                    raise ValueError('extra_torque: must be 2 finite values')
+            theta = self._command(t, m, events, terms, m_prev, extra)
         except (ValueError, ArithmeticError) as exc:
             return self._safe(t, str(exc))
         diag = {'tau_n': float(tau_n), 'normal_force': est.normal_force,
@@ -215,10 +226,20 @@ class LegController:
             diag['y'] = terms.y
         return self._finish(t, theta, self.phase, events, diag, False)
 
-    def _command(self, t, m, events, terms):
+    @staticmethod
+    def _at_event(ev, m, m_prev, name):
+        """Measurement field interpolated to the located threshold crossing (removes the
+        dependence on where the sample grid falls relative to the event)."""
+        cur = np.asarray(getattr(m, name), dtype=float)
+        if m_prev is None or ev.fraction >= 1.0:
+            return cur.copy()
+        old = np.asarray(getattr(m_prev, name), dtype=float)
+        return old + ev.fraction * (cur - old)
+
+    def _command(self, t, m, events, terms, m_prev=None, extra=None):
         for ev in events:
             if ev.event == EVENT_TOUCHDOWN:
-                self._theta0 = m.q.copy()          # theta0 := q_j(TD)
+                self._theta0 = self._at_event(ev, m, m_prev, 'q')    # theta0 := q_j(TD)
                 self._theta_po = None
                 self._Z_ref = None
                 terms = None
@@ -230,8 +251,9 @@ class LegController:
                 self._theta_po = None
                 self._stance_cmd = None
                 if self.planner is not None:
-                    plan = self.planner.on_takeoff(t, m.trunk_velocity, self.hop_index,
-                                                   takeoff_height=m.trunk_z)
+                    plan = self.planner.on_takeoff(
+                        t, self._at_event(ev, m, m_prev, 'trunk_velocity'), self.hop_index,
+                        takeoff_height=float(self._at_event(ev, m, m_prev, 'trunk_z')))
                     self.set_touchdown_target(plan)
         phase = self.phase
         if phase == Phase.FLIGHT:
@@ -240,7 +262,9 @@ class LegController:
                     self.set_touchdown_target(self.planner.initial_plan(t))
                 else:
                     return self.limits.safe_posture
-            q_td = np.asarray(self.target.q_td, dtype=float)
+            # q_TD is planned in the world frame; leg angles are relative to the trunk and
+            # the absolute segment angles are q - pitch (contact.py), so add the pitch
+            q_td = np.asarray(self.target.q_td, dtype=float) + m.trunk_pitch
             d = self.config.stance.flight_damping
             if d > 0.0:
                 # damping injection through the springs (not in 001): the light leg rings on
@@ -248,10 +272,14 @@ class LegController:
                 return q_td - self.law.spring.theta_for_torque(d * m.dq, m.q) + m.q
             return q_td
         if phase == Phase.PUSH_OFF:
-            return self._theta_po
+            if extra is None:
+                return self._theta_po
+            tau = self.law.spring.spring_torque(self._theta_po, m.q) + extra
+            return self.law.motor_positions(m.q, tau)
         if terms is None:
             terms = self.law.evaluate(m.q, self._theta0, Z_ref=self._Z_ref)
             self._Z_ref = terms.Z
-        theta = self.law.motor_positions(m.q, terms.tau_des)     # Remark 3
+        tau_des = terms.tau_des if extra is None else terms.tau_des + extra
+        theta = self.law.motor_positions(m.q, tau_des)     # Remark 3
         self._stance_cmd = theta
         return theta

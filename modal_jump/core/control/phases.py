@@ -45,6 +45,10 @@ class PhaseEvent:
         [N m] modal elastic force tau_n of 001 eq. (20) at the event (0 in flight).
     normal_force : float
         [N] estimated ground normal force at the event.
+    fraction : float
+        Where in the last sample interval the trigger crossed its threshold, by linear
+        interpolation of the sampled trigger signal: the crossing time is
+        ``t_prev + fraction (t - t_prev)`` (1.0: at this sample / unknown).
     """
     t: float
     hop_index: int
@@ -53,3 +57,4 @@ class PhaseEvent:
     event: str
     modal_force: float = 0.0
     normal_force: float = 0.0
+    fraction: float = 1.0

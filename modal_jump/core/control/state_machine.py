@@ -69,6 +69,7 @@ class PhaseStateMachine:
         self._t_enter = t            # None: the first update starts the phase clock
         self._t_last = None
         self._count = 0
+        self._prev = None           # (foot_height, normal_force, modal_force) of the last sample
 
     @property
     def time_in_phase_start(self):
@@ -104,18 +105,22 @@ class PhaseStateMachine:
         if self._t_enter is None:
             self._t_enter = t
         c = self.config
+        prev, self._prev = self._prev, (foot_height, normal_force, modal_force)
         dwell = t - self._t_enter
         if self.phase == Phase.FLIGHT:
-            cond = dwell >= c.min_flight_time and (
-                foot_height <= c.touchdown_height or normal_force >= c.touchdown_force)
+            by_height = foot_height <= c.touchdown_height
+            cond = dwell >= c.min_flight_time and (by_height or normal_force >= c.touchdown_force)
             new, name = Phase.STANCE, EVENT_TOUCHDOWN
+            trig = (0, c.touchdown_height) if by_height else (1, c.touchdown_force)
         else:
-            takeoff = dwell >= c.min_stance_time and (
-                normal_force <= c.takeoff_force or foot_height >= c.takeoff_height)
+            by_force = normal_force <= c.takeoff_force
+            takeoff = dwell >= c.min_stance_time and (by_force or foot_height >= c.takeoff_height)
             if takeoff:
                 cond, new, name = True, Phase.FLIGHT, EVENT_TAKEOFF
+                trig = (1, c.takeoff_force) if by_force else (0, c.takeoff_height)
             elif self.phase == Phase.STANCE:
                 cond, new, name = modal_force >= c.eps_tau_n, Phase.PUSH_OFF, EVENT_PUSH_OFF
+                trig = (2, c.eps_tau_n)
             else:
                 cond = False
         if not cond:
@@ -125,10 +130,17 @@ class PhaseStateMachine:
         if self._count < c.debounce:
             return ()
         self._count = 0
-        prev = self.phase
+        frac = 1.0
+        if prev is not None and c.debounce == 1:
+            a = prev[trig[0]] - trig[1]
+            b = self._prev[trig[0]] - trig[1]
+            if a != b and a * b <= 0.0 and math.isfinite(a):
+                frac = min(max(a / (a - b), 0.0), 1.0)
+        old = self.phase
         if new == Phase.FLIGHT:
             self.hop_index += 1
         self.phase = new
         self._t_enter = t
-        return (PhaseEvent(t=t, hop_index=self.hop_index, previous=prev, phase=new, event=name,
-                           modal_force=float(modal_force), normal_force=float(normal_force)),)
+        return (PhaseEvent(t=t, hop_index=self.hop_index, previous=old, phase=new, event=name,
+                           modal_force=float(modal_force), normal_force=float(normal_force),
+                           fraction=frac),)

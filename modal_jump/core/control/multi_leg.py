@@ -1,0 +1,113 @@
+"""Several legs: the planar quadruped pronking with the per-leg controller (001 §V-E).
+
+001 §V-E splits the task coordinates into trunk translation ``x_t``, trunk rotation ``x_r``
+and internal coordinates ``x_d`` (tension between legs in contact) and asks that the stance
+control act on ``x_t`` while ``x_r`` and the tension force ``tau_d`` are regulated to zero; it
+leaves the coupling analysis to future work.  Our simplification:
+
+* **Translation** — each leg runs its own :class:`LegController` (state machine, foot placement,
+  eq. 22, eq. 23) on its own hip: the trunk mass is split equally between the legs in the
+  controller's leg models (``m_t = m_trunk / 2``).  With synchronous legs this is the
+  pronking gait; nothing forces synchrony except the identical controllers.
+* **Rotation** — while a leg is in contact, a PD law on the trunk pitch ``p`` (positive nose
+  down) shifts vertical force from one leg to the other:
+  ``dF_z = +-(k_pitch p + d_pitch p') / (2 d)`` (fore +, hind -, ``d`` = half the hip spacing),
+  so the pitch moment ``d (F_fore - F_hind)`` opposes ``p``.  When only one leg is in contact
+  it takes the whole pitch moment ``(k_pitch p + d_pitch p') / d`` (signed by its side).
+* **Internal tension** — with both feet down, the difference of the estimated horizontal
+  ground forces (``f = J_hip^{-T} tau`` per leg) squeezes or stretches the trunk without
+  moving it; half of it is removed from each leg: ``dF_x = -+(f_x,fore - f_x,hind) / 2``.
+* Both corrections are joint torques ``J_hip^T dF`` (world forces rotated into the trunk frame)
+  passed to the leg controllers as ``extra_torque``; in flight nothing is added (the legs
+  track their touchdown targets, compensated for the pitch).
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from .contact import ground_force_estimate, pitch_rotation
+from .controller import LegController, LegMeasurement, MotorCommand
+from .phases import Phase
+
+__all__ = ['QuadrupedConfig', 'QuadrupedController']
+
+
+@dataclasses.dataclass(frozen=True)
+class QuadrupedConfig:
+    """Coordination gains (module notes)."""
+    hip_offset: float = 0.15        # [m] half the hip spacing d
+    k_pitch: float = 4.0            # [N m/rad]
+    d_pitch: float = 0.2            # [N m s/rad]
+    tension_gain: float = 1.0       # [-] fraction of the horizontal force difference removed
+    max_extra_force: float = 20.0   # [N] clamp of each correction force component
+
+    def __post_init__(self):
+        for name in ('hip_offset', 'k_pitch', 'd_pitch', 'tension_gain', 'max_extra_force'):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f'quadruped.{name}: must be finite and >= 0 (got {v})')
+        if self.hip_offset <= 0:
+            raise ValueError('quadruped.hip_offset: must be > 0')
+
+
+class QuadrupedController:
+    """Fore and hind :class:`LegController` plus pitch and tension regulation.
+
+    ``step(t, meas)`` with ``meas = {'fore': LegMeasurement, 'hind': LegMeasurement}`` returns
+    ``{'fore': MotorCommand, 'hind': MotorCommand}``.  Bad input to one leg gives that leg's
+    safe command (the other leg is not corrected by it).
+    """
+
+    SIDES = {'fore': 1.0, 'hind': -1.0}
+
+    def __init__(self, legs: dict, config: QuadrupedConfig | None = None):
+        if set(legs) != set(self.SIDES):
+            raise ValueError(f'legs: need exactly {sorted(self.SIDES)} (got {sorted(legs)})')
+        self.legs = dict(legs)
+        self.config = config or QuadrupedConfig()
+
+    def _forces(self, name, m: LegMeasurement):
+        ctl = self.legs[name]
+        J = ctl.model.hip_jacobian(m.q)
+        return J, pitch_rotation(m.trunk_pitch) @ ground_force_estimate(J, m.tau)
+
+    def corrections(self, meas: dict) -> dict:
+        """Extra joint torques [N m] per leg (module notes); zero for legs in flight."""
+        c = self.config
+        out = {n: np.zeros(2) for n in self.SIDES}
+        down = [n for n in self.SIDES if self.legs[n].phase != Phase.FLIGHT]
+        if not down:
+            return out
+        try:
+            m0 = meas[down[0]]
+            pitch, rate = float(m0.trunk_pitch), float(m0.pitch_rate)
+            if not (math.isfinite(pitch) and math.isfinite(rate)):
+                return out
+            moment = c.k_pitch * pitch + c.d_pitch * rate          # [N m] nose-up demand
+            share = 2.0 if len(down) == 1 else 1.0
+            forces = {n: self._forces(n, meas[n]) for n in down}
+            dfx = 0.0
+            if len(down) == 2:
+                dfx = c.tension_gain * 0.5 * (forces['fore'][1][0] - forces['hind'][1][0])
+            for n in down:
+                side = self.SIDES[n]
+                dF = np.array([-side * dfx, side * share * moment / (2.0 * c.hip_offset)])
+                dF = np.clip(dF, -c.max_extra_force, c.max_extra_force)
+                J, _ = forces[n]
+                # world force -> trunk frame, then joint torque J^T F
+                R = pitch_rotation(meas[n].trunk_pitch)
+                out[n] = J.T @ (R.T @ dF)
+        except (ValueError, ArithmeticError, AttributeError):
+            return {n: np.zeros(2) for n in self.SIDES}
+        return out
+
+    def step(self, t: float, meas: dict) -> dict:
+        extra = self.corrections(meas)
+        return {n: self.legs[n].step(t, meas[n], extra_torque=extra[n] if np.any(extra[n]) else None)
+                for n in self.SIDES}
+
+    def set_touchdown_target(self, name: str, plan) -> None:
+        self.legs[name].set_touchdown_target(plan)

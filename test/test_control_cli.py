@@ -1,0 +1,44 @@
+"""``modal-jump hop`` / ``poincare`` command line (JSON and human output, bad arguments)."""
+import json
+
+import pytest
+
+from modal_jump import cli
+
+
+def _run(capsys, argv):
+    code = cli.main(argv)
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def test_hop_json(capsys, tmp_path):
+    png = tmp_path / 'hop.png'
+    code, out, err = _run(capsys, ['hop', '--hops', '4', '--json', '--plot', str(png)])
+    assert code == 0, err
+    data = json.loads(out)
+    assert data['summary']['hops'] == 4 and len(data['per_hop']) == 4
+    row = data['per_hop'][-1]
+    for key in ('apex_height', 'takeoff_angle_deg', 'beta_deg', 'stance_duration',
+                'deflection_angle_deg'):
+        assert key in row
+    assert png.exists() and png.stat().st_size > 1000
+
+
+def test_hop_human_and_takeoff_angle(capsys):
+    code, out, _ = _run(capsys, ['hop', '--hops', '2', '--takeoff-angle', '1.0'])
+    assert code == 0 and 'alpha_TO' in out and 'hops: 2/2' in out
+
+
+def test_hop_bad_arguments(capsys):
+    code, _, err = _run(capsys, ['hop', '--hops', '0'])
+    assert code == 2 and '--hops' in err
+    code, _, err = _run(capsys, ['hop', '--takeoff-angle', 'nan'])
+    assert code == 2 and '--takeoff-angle' in err
+    with pytest.raises(SystemExit):
+        cli.main(['hop', '--takeoff-angle', '1', '--forward-speed', '0.1'])
+
+
+def test_poincare_bad_arguments(capsys):
+    code, _, err = _run(capsys, ['poincare', '--perturb', '-0.1'])
+    assert code == 2 and '--perturb' in err

@@ -1,0 +1,303 @@
+"""Control laws of 001 §V against independent computations (issue 3)."""
+import math
+
+import numpy as np
+import pytest
+
+from modal_jump.core.config import ConfigError
+from modal_jump.core.control import (ContactEstimator, FootPlacementPlanner, LegController,
+                                     LegMeasurement, LegSpring, MotorLimits, Phase,
+                                     PhaseStateMachine, StanceLaw, StanceLawConfig,
+                                     StateMachineConfig, control_config_from_dict,
+                                     ground_force_estimate, load_control_config, takeoff_angle,
+                                     touchdown_angle)
+from modal_jump.core.config import load_yaml
+from modal_jump.core.control.config import DEFAULT_CONTROL_CONFIG
+from modal_jump.core.matching import nullspace_row
+from modal_jump.core.robots import load_robot
+from modal_jump.core.stance import StanceModalModel
+
+
+@pytest.fixture(scope='module')
+def leg():
+    return load_robot('hopper').two_segment_leg()
+
+
+@pytest.fixture(scope='module')
+def model(leg):
+    return StanceModalModel(leg)
+
+
+@pytest.fixture(scope='module')
+def config():
+    return load_control_config()
+
+
+Q_SAMPLES = [np.array([0.38, -0.41]), np.array([0.5, -0.6]), np.array([0.3, -0.45])]
+
+
+def _y(model, q):
+    return float(model.mode(q, np.array([0.0, 1.0])).y[0])
+
+
+@pytest.mark.parametrize('q', Q_SAMPLES)
+def test_stance_torque_is_gradient_of_mode_angle_potential(model, q):
+    """eq. (22): tau_des - Z^T Z tau_j(theta0, q) = -d/dq [k_y/2 (y(q) - y_des)^2]."""
+    law = StanceLaw(model, StanceLawConfig(k_y=3.0, y_des=0.05))
+    theta0 = q + np.array([-0.05, 0.08])
+    terms = law.evaluate(q, theta0)
+    h = 1e-6
+    grad = np.empty(2)
+    for i in range(2):
+        e = np.zeros(2)
+        e[i] = h
+        Vp = 1.5 * (_y(model, q + e) - 0.05) ** 2
+        Vm = 1.5 * (_y(model, q - e) - 0.05) ** 2
+        grad[i] = (Vp - Vm) / (2 * h)
+    tau_j = law.spring.spring_torque(theta0, q)
+    Z = terms.Z
+    # central differences of y: O(h^2) ~ 1e-12 relative, plus round-off 1e-16/h ~ 1e-10
+    np.testing.assert_allclose(terms.tau_des - Z * (Z @ tau_j), -grad, rtol=0, atol=1e-8)
+
+
+@pytest.mark.parametrize('q', Q_SAMPLES)
+def test_stance_torque_in_augmented_coordinates(model, q):
+    """eq. (19)-(22) with J_aug = [dy/dq; Z] solved by a general solver."""
+    law = StanceLaw(model, StanceLawConfig(k_y=2.0, y_des=0.0))
+    theta0 = q + np.array([0.03, -0.02])
+    terms = law.evaluate(q, theta0)
+    J_aug = np.vstack([terms.a, terms.Z])
+    tau_j = law.spring.spring_torque(theta0, q)
+    ty_tn = np.linalg.solve(J_aug.T, terms.tau_des)
+    np.testing.assert_allclose(ty_tn, [-2.0 * terms.y, np.linalg.solve(J_aug.T, tau_j)[1]],
+                               rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(terms.tau_n, terms.Z @ tau_j, rtol=1e-14, atol=1e-14)  # eq. (20)
+    # Z spans the nullspace of dy/dq and is a unit row
+    assert abs(terms.a @ terms.Z) < 1e-14 and abs(np.linalg.norm(terms.Z) - 1) < 1e-14
+
+
+def test_modal_force_orientation_and_continuity(model):
+    law = StanceLaw(model)
+    q = Q_SAMPLES[0]
+    mj, Z = law.oriented_nullspace(q)
+    d = np.linalg.solve(model.hip_jacobian(q), mj.w)
+    assert Z @ d > 0
+    # with a reference the sign follows the reference (continuity), not the geometry
+    _, Z2 = law.oriented_nullspace(q, Z_ref=-Z)
+    np.testing.assert_allclose(Z2, -Z, rtol=0, atol=0)
+    np.testing.assert_allclose(np.abs(Z), np.abs(nullspace_row(mj.dy_dq)), rtol=0, atol=0)
+
+
+@pytest.mark.parametrize('q', Q_SAMPLES)
+def test_push_off_direction_moves_hip_along_the_eigenvector(model, leg, q):
+    """eq. (23): J_hip d is parallel to w (the generalized eigenvector of Mbar, Kbar)."""
+    law = StanceLaw(model, StanceLawConfig(theta_hat=0.2))
+    d = law.push_off_direction(q)
+    M, K = model.inertia(q), model.stiffness(q)
+    mj = model.mode(q, np.array([0.0, 1.0]))
+    w = mj.w
+    np.testing.assert_allclose(K @ w, mj.lam * (M @ w), rtol=1e-10, atol=1e-10 * mj.lam)
+    v = leg.hip_jacobian(q) @ d
+    assert abs(v[0] * w[1] - v[1] * w[0]) < 1e-12 * np.linalg.norm(v)
+    assert v @ w > 0 and abs(np.linalg.norm(d) - 1) < 1e-14
+    theta_po = np.array([0.1, -0.2])
+    np.testing.assert_allclose(law.push_off_command(theta_po, q), theta_po + 0.2 * d, rtol=0,
+                               atol=1e-15)
+
+
+def test_remark3_inverts_the_spring_law(model):
+    law = StanceLaw(model)
+    q = Q_SAMPLES[1]
+    tau = np.array([0.3, -0.7])
+    theta = law.motor_positions(q, tau)
+    np.testing.assert_allclose(law.spring.spring_torque(theta, q), tau, rtol=1e-13, atol=1e-14)
+    np.testing.assert_allclose(theta, q + tau / np.array([model.leg.k1, model.leg.k2]),
+                               rtol=1e-14)
+
+
+def test_contact_force_recovers_static_hip_force(model, leg):
+    """Light leg: torques produced by a hip force F (tau = J^T F) give back F (f = J^-T tau)."""
+    q = Q_SAMPLES[0]
+    F = np.array([1.5, 9.0])
+    J = leg.hip_jacobian(q)
+    np.testing.assert_allclose(ground_force_estimate(J, J.T @ F), F, rtol=1e-12)
+    est = ContactEstimator(model).estimate(q, J.T @ F, trunk_z=leg.hip_position(q)[1] + 0.01)
+    assert abs(est.foot_height - 0.01) < 1e-12
+    with pytest.raises(ValueError):
+        ground_force_estimate(np.zeros((2, 2)), F)
+
+
+def test_contact_pitch_rotates_force_and_height(model, leg):
+    q = Q_SAMPLES[0]
+    J = leg.hip_jacobian(q)
+    F = np.array([0.0, 10.0])
+    p = 0.2
+    est = ContactEstimator(model).estimate(q, J.T @ F, trunk_z=0.3, pitch=p)
+    np.testing.assert_allclose(est.force, [10 * math.sin(p), 10 * math.cos(p)], rtol=1e-12)
+    h = leg.hip_position(q)
+    assert abs(est.foot_height - (0.3 - (-math.sin(p) * h[0] + math.cos(p) * h[1]))) < 1e-12
+
+
+def test_ballistic_touchdown_angle():
+    v = np.array([0.3, 1.2])
+    assert abs(touchdown_angle(v, 0.0) + takeoff_angle(v)) < 1e-15
+    dz, g = 0.02, 9.81
+    vz_td = math.sqrt(1.2 ** 2 + 2 * g * dz)       # energy: vz^2 + 2 g dz
+    assert abs(touchdown_angle(v, dz, g) - math.atan2(-0.3, vz_td)) < 1e-15
+
+
+def test_foot_placement_matches_the_target_mode(model, config):
+    planner = FootPlacementPlanner(model, config.foot_placement)
+    planner.beta = 0.02
+    v = np.array([0.1, 1.0])
+    plan = planner.on_takeoff(1.0, v, hop_index=3, update_beta=True)
+    a_to = math.atan2(0.1, 1.0)
+    k = config.foot_placement.k_alpha
+    assert abs(plan.beta - (0.02 - k * (a_to - config.foot_placement.takeoff_angle_des))) < 1e-15
+    assert abs(plan.alpha_td + a_to) < 1e-15
+    assert plan.converged and abs(plan.y - (plan.alpha_td + plan.beta)) < 1e-15
+    # independent check: the mode at q_td has the target angle
+    y_td = float(model.mode(plan.q_td, np.array([math.sin(plan.y), math.cos(plan.y)])).y[0])
+    assert abs(y_td - plan.y) < 1e-8
+    info = planner.current_mode(plan.q_td)
+    assert info.distance < 1e-8 and abs(info.y - plan.y) < 1e-8
+
+
+def test_foot_placement_bad_velocity_keeps_previous_target(model, config):
+    planner = FootPlacementPlanner(model, config.foot_placement)
+    good = planner.on_takeoff(0.0, [0.0, 1.0], 1)
+    bad = planner.on_takeoff(0.5, [math.nan, 1.0], 2)
+    assert not bad.converged and np.all(np.isfinite(bad.q_td))
+    np.testing.assert_array_equal(bad.q_td, good.q_td)
+    with pytest.raises(ValueError):
+        planner.on_takeoff(0.0, [1.0, 2.0, 3.0], 1)
+
+
+def _feed(sm, seq, t0=0.0, dt=1e-3):
+    events = []
+    for k, (h, f, tn) in enumerate(seq):
+        events += [e.event for e in sm.update(t0 + k * dt, h, f, tn)]
+    return events
+
+
+def test_state_machine_cycle_and_event_fraction():
+    sm = PhaseStateMachine(StateMachineConfig(touchdown_height=0.002, takeoff_height=0.01,
+                                              takeoff_force=0.5, eps_tau_n=1.0,
+                                              min_stance_time=0.005, min_flight_time=0.005))
+    seq = [(0.05 - 0.004 * k, 0.0, 0.0) for k in range(13)]           # falling
+    seq += [(0.0, 10.0, 0.1 * k) for k in range(20)]                  # stance, tau_n rising
+    seq += [(0.0, 10.0 - 2.0 * k, 2.0) for k in range(8)]             # unloading
+    seq += [(0.02, 0.0, 0.0)] * 10                                    # flight
+    assert _feed(sm, seq) == ['touchdown', 'push_off', 'takeoff']
+    assert sm.phase == Phase.FLIGHT and sm.hop_index == 1
+    # located crossing: 0.006 -> 0.002 threshold -> ... exact linear interpolation
+    sm2 = PhaseStateMachine(StateMachineConfig(min_flight_time=0.0))
+    sm2.update(0.0, 0.006, 0.0)
+    ev = sm2.update(0.001, 0.0, 0.0)[0]
+    assert ev.event == 'touchdown' and abs(ev.fraction - (0.004 / 0.006)) < 1e-15
+
+
+def test_state_machine_hysteresis_against_noise():
+    rng = np.random.default_rng(3)
+    sm = PhaseStateMachine(StateMachineConfig(min_stance_time=0.0, min_flight_time=0.0),
+                           phase=Phase.STANCE)
+    # foot height noise +-3 mm about the touchdown threshold and force noise above the
+    # takeoff threshold: stays in stance (takeoff needs f <= 0.5 N or h >= 1 cm)
+    seq = [(0.002 + 0.003 * rng.uniform(-1, 1), 5.0 + rng.uniform(-4, 4), 0.0)
+           for _ in range(500)]
+    assert _feed(sm, seq) == []
+    with pytest.raises(ValueError):
+        sm.update(-1.0, 0.0, 0.0)                 # stamp backwards
+    with pytest.raises(ValueError):
+        sm.update(10.0, math.nan, 0.0)
+
+
+def test_state_machine_debounce():
+    sm = PhaseStateMachine(StateMachineConfig(min_flight_time=0.0, debounce=3))
+    assert _feed(sm, [(0.0, 0, 0), (0.05, 0, 0), (0.0, 0, 0), (0.0, 0, 0)]) == []
+    assert _feed(sm, [(0.0, 0, 0)], t0=0.01) == ['touchdown']
+
+
+def test_motor_limits():
+    lim = MotorLimits(lower=np.array([-1.0, -2.0]), upper=np.array([1.0, 0.5]),
+                      max_rate=np.array([10.0, 20.0]), safe_posture=np.array([0.2, -0.2]))
+    out, safe = lim.apply([5.0, -5.0], None, None)
+    np.testing.assert_array_equal(out, [1.0, -2.0]) and not safe
+    out, safe = lim.apply([1.0, 0.5], [0.0, 0.0], 0.01)      # rate 10 and 20 rad/s
+    np.testing.assert_allclose(out, [0.1, 0.2], rtol=1e-15)
+    out, safe = lim.apply([math.nan, 0.0], [0.3, 0.1], 0.01)
+    assert safe and np.array_equal(out, [0.3, 0.1])
+    out, safe = lim.apply([math.inf, 0.0], None, None)
+    assert safe and np.array_equal(out, [0.2, -0.2])
+    with pytest.raises(ValueError, match='limits.upper'):
+        MotorLimits(lower=np.zeros(2), upper=np.zeros(2), max_rate=np.ones(2),
+                    safe_posture=np.zeros(2))
+
+
+def _meas(leg, t, q, z=0.3, v=(0.0, -0.5), theta=None):
+    q = np.asarray(q, float)
+    theta = q if theta is None else np.asarray(theta, float)
+    return LegMeasurement(t=t, q=q, dq=np.zeros(2), theta=theta,
+                          tau=np.array([leg.k1, leg.k2]) * (theta - q), trunk_z=z,
+                          trunk_velocity=np.asarray(v, float))
+
+
+def test_controller_never_emits_nan(model, leg, config):
+    planner = FootPlacementPlanner(model, config.foot_placement)
+    ctl = LegController(model, config, planner)
+    good = ctl.step(0.0, _meas(leg, 0.0, [0.4, -0.4]))
+    assert not good.safe and good.phase == Phase.FLIGHT
+    bad_inputs = [
+        _meas(leg, 0.001, [math.nan, -0.4]),
+        _meas(leg, 0.002, [0.4, -0.4], z=math.inf),
+        LegMeasurement(t=0.003, q=np.zeros(3), dq=np.zeros(2), theta=np.zeros(2),
+                       tau=np.zeros(2), trunk_z=0.3, trunk_velocity=np.zeros(2)),
+        _meas(leg, -5.0, [0.4, -0.4]),                          # stamp backwards
+        _meas(leg, 0.004, [0.0, 0.0]),                          # straight leg: singular
+    ]
+    prev = good.theta_des
+    for m in bad_inputs:
+        cmd = ctl.step(m.t, m)
+        assert cmd.safe and np.all(np.isfinite(cmd.theta_des)), m
+        assert np.all(cmd.theta_des >= config.limits.lower) and np.all(cmd.theta_des <= config.limits.upper)
+        np.testing.assert_array_equal(cmd.theta_des, prev)      # hold
+        assert cmd.phase == Phase.FLIGHT
+    assert ctl.n_safe == len(bad_inputs)
+    # and it resumes
+    assert not ctl.step(0.01, _meas(leg, 0.01, [0.4, -0.4])).safe
+
+
+def test_controller_rejects_bad_target(model, config):
+    ctl = LegController(model, config)
+    with pytest.raises(ValueError):
+        ctl.set_touchdown_target(type('P', (), {'q_td': np.array([math.nan, 0.0])})())
+
+
+def test_control_config_validation():
+    cfg = load_control_config()
+    assert cfg.stance.k_y > 0 and cfg.limits.n == 2
+    data = load_yaml(DEFAULT_CONTROL_CONFIG)
+    data['stance']['k_y'] = -1.0
+    with pytest.raises(ConfigError, match=r'stance\.k_y'):
+        control_config_from_dict(data)
+    data = load_yaml(DEFAULT_CONTROL_CONFIG)
+    data['limits']['max_rate'] = [1.0]
+    with pytest.raises(ConfigError, match=r'limits\.max_rate'):
+        control_config_from_dict(data)
+    data = load_yaml(DEFAULT_CONTROL_CONFIG)
+    data['state_machine']['takeoff_height'] = 0.0
+    with pytest.raises(ConfigError, match=r'state_machine\.takeoff_height'):
+        control_config_from_dict(data)
+    data = load_yaml(DEFAULT_CONTROL_CONFIG)
+    data['foot_placement']['typo'] = 1
+    with pytest.raises(ConfigError, match=r'foot_placement\.typo'):
+        control_config_from_dict(data)
+
+
+def test_leg_spring_newton_matches_linear(leg):
+    spring = LegSpring(leg)
+    spring._linear = False          # force the Newton path
+    q = np.array([0.3, -0.5])
+    tau = np.array([0.2, 0.4])
+    np.testing.assert_allclose(spring.theta_for_torque(tau, q),
+                               q + tau / np.array([leg.k1, leg.k2]), rtol=1e-12)
