@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 import os
+import shutil
 import tempfile
 import time
 from pathlib import Path
@@ -90,9 +91,10 @@ def record_hopper_measurements(sim_time: float = 2.0):
 
 
 def bench_controller_step(n: int = 2000):
-    """One ``LegController.step`` on recorded hopper measurements; target <= 50 us median."""
+    """One ``LegController.step`` on ``n`` recorded hopper measurements (at least 1000, so
+    that every phase occurs); target <= 50 us median."""
     from modal_jump.core.control import LegController, Phase
-    meas, plan, hops = record_hopper_measurements(max(n, 50) * 1e-3)
+    meas, plan, hops = record_hopper_measurements(max(n, 1000) * 1e-3)
     _, _, model, config, _ = _hopper_controller()
     pc = time.perf_counter
     times = np.empty(len(meas))
@@ -340,7 +342,9 @@ def bench_closed_loop(n: int = 20000, warmup_sim: float = 0.3, start_timeout: fl
         figs[key] = val
     bad = {k: v for k, v in codes.items() if v not in (0, None)}
     if bad:
-        figs['nonzero_exit_codes'] = str(bad)
+        figs['nonzero_exit_codes'] = f'{bad} (logs: {run_dir})'
+    else:
+        shutil.rmtree(run_dir, ignore_errors=True)     # logs kept only when something failed
     return figs
 
 
@@ -456,6 +460,7 @@ def bench_efficiency_cpu(n: int = 10000, rate: float = 1000.0, start_timeout: fl
             stop()
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
+    shutil.rmtree(run_dir, ignore_errors=True)
     wall = t_cpu1 - t_cpu0
     share = (cpu1 - cpu0) / tick / wall
     fed = (k - k0) / wall

@@ -196,6 +196,10 @@ def summarize_bag(bag: str, takeoff_angle_des: float = 0.0) -> dict:
         i1 = min(i1, t.size - 1)
         if t[i1] > t[i0]:
             speed = float((x[i1] - x[i0]) / (t[i1] - t[i0]))
+    # Acceptance of issue 4: consecutive hops before the trunk pitch first leaves +-20 deg.
+    fall = np.nonzero(np.abs(pitch) > math.radians(20.0))[0]
+    t_fall = float(t[fall[0]]) if fall.size else math.inf
+    hops_before_fall = sum(1 for tt in takeoff_t if tt < t_fall)
     alpha_err = [float(m.takeoff_velocity_angle) - takeoff_angle_des
                  for m in targets if m.hop_index > 0]
     cycles = {}
@@ -208,6 +212,7 @@ def summarize_bag(bag: str, takeoff_angle_des: float = 0.0) -> dict:
         'counts': info.counts,
         'sim_time': float(t[-1]) if t.size else 0.0,
         'hops': len(hops), 'hops_per_leg': hops_per_leg,
+        'hops_before_fall': hops_before_fall, 'fall_time': t_fall,
         'apex_height_median': float(np.median(apexes)) if apexes else math.nan,
         'forward_speed': speed,
         'takeoff_angle_error_first': alpha_err[0] if alpha_err else math.nan,
@@ -232,14 +237,15 @@ def format_summary(s: dict, wall: float) -> str:
         f'last 5 mean |.| {math.degrees(s["takeoff_angle_error_last5"]):.2f} deg',
         f'  eta per cycle         median {s["eta_median"]:.3f}, max {s["eta_max"]:.3f} '
         f'({s["eta_cycles"]} cycles; 000 eq. 25)',
-        f'  max |pitch|           {s["max_abs_pitch_deg"]:.1f} deg',
+        f'  max |pitch|           {s["max_abs_pitch_deg"]:.1f} deg; hops before |pitch| > 20 deg: '
+        f'{s["hops_before_fall"]} (t = {s["fall_time"]:.2f} s)',
         f'  safe holds            {s["safe_holds"]}',
         f'  bag                   {s["bag"]} ({s["messages"]} messages, '
         f'complete={s["complete"]})',
     ])
 
 
-def run_demo(sim_time: float = 20.0, wall_timeout: float = 150.0, runs_dir: str = 'runs',
+def run_demo(sim_time: float = 20.0, wall_timeout: float = 165.0, runs_dir: str = 'runs',
              domain_id: int = DEMO_DOMAIN_ID, params_file: str | None = None,
              quiet: bool = False) -> dict:
     """Run the demo; returns the summary dict (also written to ``run_dir/summary.json``)."""
@@ -286,7 +292,7 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog='python -m modal_jump.demo_system', description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument('--sim-time', type=float, default=20.0, help='simulated seconds [s]')
-    p.add_argument('--wall-timeout', type=float, default=150.0, help='wall-clock bound [s]')
+    p.add_argument('--wall-timeout', type=float, default=165.0, help='wall-clock bound [s]')
     p.add_argument('--runs-dir', default='runs')
     p.add_argument('--domain-id', type=int,
                    default=int(os.environ.get('MODAL_JUMP_DEMO_DOMAIN_ID', DEMO_DOMAIN_ID)))

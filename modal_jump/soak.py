@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import math
 import os
 import shutil
 import sys
@@ -221,7 +220,8 @@ class SystemMonitor:
         self.ex = SingleThreadedExecutor(context=self.ctx)
         self.ex.add_node(self.node)
         self.sim_time = 0.0
-        self.hops = set()
+        self.hops = set()           # distinct hop_index of takeoffs (the demo's count)
+        self.leg_hops = {}          # leg (header.frame_id) -> distinct hop_index of takeoffs
         self.events = {}
         self.diag = {}
         self.node.create_subscription(Clock, '/clock', self._clock, STATE_SUB_QOS)
@@ -237,6 +237,7 @@ class SystemMonitor:
         self.events[msg.event] = self.events.get(msg.event, 0) + 1
         if msg.event == 'takeoff':
             self.hops.add(int(msg.hop_index))
+            self.leg_hops.setdefault(msg.header.frame_id or '?', set()).add(int(msg.hop_index))
 
     def _diag(self, msg):
         self.diag.update(diagnostic_values(msg))
@@ -261,10 +262,15 @@ def _fmt_mib(b: float) -> str:
     return f'{b / MIB:7.1f}'
 
 
+def _per_leg(mon) -> dict:
+    return {leg: len(h) for leg, h in sorted(mon.leg_hops.items())}
+
+
 def _report(t, names, rss_series, cpu_first, cpu_now, t_cpu0, mon, diag0, warmup, say) -> dict:
     tick = os.sysconf('SC_CLK_TCK')
     lines = [f'[{t:6.0f} s wall] sim time {mon.sim_time:8.2f} s (RTF {mon.sim_time / max(t, 1e-9):.2f}), '
-             f'hops {len(mon.hops)}, events {dict(sorted(mon.events.items()))}']
+             f'hops {len(mon.hops)} (per leg {_per_leg(mon)}), '
+             f'events {dict(sorted(mon.events.items()))}']
     mem = {}
     for name in names:
         ts, rs = rss_series[name]
@@ -286,6 +292,7 @@ def _report(t, names, rss_series, cpu_first, cpu_now, t_cpu0, mon, diag0, warmup
                                    or 'no diagnostics yet'))
     say('\n'.join(lines))
     return {'wall': t, 'sim_time': mon.sim_time, 'hops': len(mon.hops),
+            'hops_per_leg': _per_leg(mon),
             'events': dict(mon.events), 'memory': mem, 'lockstep': miss}
 
 
@@ -343,8 +350,8 @@ def run_soak(duration: float = 600.0, report_every: float = 30.0, warmup: float 
         mon.close()
     report.update({'outcome': outcome, 'exit_codes': codes, 'run_dir': str(run_dir)})
     say(f'soak ended: {outcome}; exit codes {codes}')
-    if not keep:
-        shutil.rmtree(run_dir, ignore_errors=True)
+    if not keep and outcome == 'done':
+        shutil.rmtree(run_dir, ignore_errors=True)     # logs stay when something failed
     return report
 
 

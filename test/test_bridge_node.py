@@ -27,7 +27,7 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from modal_jump_msgs.msg import ContactState  # noqa: E402
 from sim_bridge.bridge_node import (COMMAND_QOS, SimBridgeNode, ns_to_stamp,  # noqa: E402
                                     parse_motor_command, CommandError, stamp_to_ns)
-from sim_bridge.sim import BridgeSim  # noqa: E402
+from sim_bridge.sim import BridgeSim, load_robot_params  # noqa: E402
 
 pytestmark = [pytest.mark.ros, pytest.mark.sim]
 
@@ -117,7 +117,8 @@ def test_lockstep_advances_exactly_one_step_per_command(ros):
     assert set(_stamps(probe.joints)) == {0}
 
     # reference: the same simulation without ROS
-    ref = BridgeSim('quadruped', dt=1e-3, seed=0)
+    ref = BridgeSim('quadruped', load_robot_params('quadruped', bridge.config.robot_config),
+                    dt=1e-3, seed=0)                 # the very config file the node loaded
     ref_state = ref.reset(ref.drop_state(0.02))
     rng = np.random.default_rng(1)
     theta0 = np.array(probe.motors[-1].position)

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from modal_jump.core.control import FootPlacementPlanner, LegController, load_control_config
-from modal_jump.core.hopper import (HopperState, SimParams, drop_state, hopper_chain,
+from modal_jump.core.hopper import (drop_state, hopper_chain,
                                     make_hopper_sim)
 from modal_jump.core.robots import load_robot
 from modal_jump.core.stance import StanceModalModel
@@ -165,3 +165,71 @@ def test_same_run_twice_is_identical(robot):
     b = _run(robot, load_control_config(), t_end=1.2)
     ta = [(n, e, t) for n, e, t in a.events]
     assert ta == [(n, e, t) for n, e, t in b.events] and len(ta) >= 3
+
+
+def test_quadruped_variant_smoke():
+    """Planar quadruped with the per-leg controllers and pitch/tension coordination
+    (multi_leg.py): both legs cycle through the phases, commands finite and within limits.
+    (Sustained pronking is not tuned yet: docs/notes/control.md.)"""
+    from modal_jump.core.control.multi_leg import QuadrupedConfig, QuadrupedController
+    from modal_jump.core.hopper import make_quadruped_sim, quadruped_drop_state, quadruped_leg
+    robot = load_robot('quadruped')
+    leg = quadruped_leg(robot)
+    cfg = load_control_config()
+    model = StanceModalModel(leg)
+    legs = {n: LegController(model, cfg, FootPlacementPlanner(model, cfg.foot_placement))
+            for n in ('fore', 'hind')}
+    qc = QuadrupedController(legs, QuadrupedConfig(hip_offset=robot.hip_offsets['fore'],
+                                                   k_pitch=15.0, d_pitch=6.0))
+    sim = make_quadruped_sim(robot, qc)
+    q0 = legs['fore'].planner.initial_plan().q_td
+    legs['hind'].planner.initial_plan()
+    st = sim.run(quadruped_drop_state(robot, q0, q0, 0.03), t_end=0.8, record_trace=True)
+    assert st.t > 0.79
+    for n in ('fore', 'hind'):
+        assert len(sim.hops[n]) >= 2
+        seq = [e for m, e, _ in sim.events if m == n][:3]
+        assert seq == ['touchdown', 'push_off', 'takeoff']
+    cmds = np.array([r[3] for r in sim.trace])
+    assert np.all(np.isfinite(cmds))
+    lo, hi = np.tile(cfg.limits.lower, 2), np.tile(cfg.limits.upper, 2)
+    assert np.all(cmds >= lo) and np.all(cmds <= hi)
+    pitch = np.array([r[1][2] for r in sim.trace])
+    assert np.max(np.abs(pitch)) < np.radians(20.0)
+
+
+def test_quadruped_corrections_signs():
+    """Nose down (p > 0) asks for more vertical force on the fore leg, less on the hind leg;
+    equal horizontal forces produce no tension correction."""
+    from modal_jump.core.control import Phase
+    from modal_jump.core.control.multi_leg import QuadrupedConfig, QuadrupedController
+    from modal_jump.core.control.controller import LegMeasurement
+    robot = load_robot('quadruped')
+    from modal_jump.core.hopper import quadruped_leg
+    leg = quadruped_leg(robot)
+    model = StanceModalModel(leg)
+    cfg = load_control_config()
+    legs = {n: LegController(model, cfg) for n in ('fore', 'hind')}
+    for c in legs.values():
+        c.machine.phase = Phase.STANCE
+    qc = QuadrupedController(legs, QuadrupedConfig(hip_offset=0.15, k_pitch=10.0, d_pitch=0.0))
+    q = np.array([0.4, -0.4])
+    J = leg.hip_jacobian(q)
+    tau = J.T @ np.array([0.0, 6.0])
+    m = LegMeasurement(t=0.0, q=q, dq=np.zeros(2), theta=q + tau / 4.0, tau=tau, trunk_z=0.2,
+                       trunk_velocity=np.zeros(2), trunk_pitch=0.05, pitch_rate=0.0)
+    extra = qc.corrections({'fore': m, 'hind': m})
+    dF_f = np.linalg.solve(J.T, extra['fore'])
+    dF_h = np.linalg.solve(J.T, extra['hind'])
+    R = np.array([[np.cos(0.05), np.sin(0.05)], [-np.sin(0.05), np.cos(0.05)]])
+    np.testing.assert_allclose(R @ dF_f, [0.0, 10.0 * 0.05 / 0.3], atol=1e-12)
+    np.testing.assert_allclose(R @ dF_h, [0.0, -10.0 * 0.05 / 0.3], atol=1e-12)
+
+
+def test_core_does_not_import_rclpy():
+    import subprocess
+    import sys
+    code = ('import sys, modal_jump.core.control, modal_jump.core.hopper, '
+            'modal_jump.core.poincare, modal_jump.cli_control; '
+            'sys.exit(1 if "rclpy" in sys.modules else 0)')
+    assert subprocess.run([sys.executable, '-c', code]).returncode == 0

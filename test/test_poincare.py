@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from modal_jump.core.control import load_control_config
-from modal_jump.core.poincare import (DEFAULT_STEPS, HopperReturnMap, analyse,
+from modal_jump.core.poincare import (HopperReturnMap, analyse,
                                       jacobian_central, jacobian_regression,
                                       perturbed_model_leg)
 from modal_jump.core.robots import load_robot

@@ -87,6 +87,17 @@ class SeriesElasticActuator:
             raise ValueError('tau_max: must be > 0')
         self.tau_max = tm
         self._K_inv = np.linalg.inv(self.K)
+        # Diagonal B, K_P, K_D, K (the robots' case): the step runs element-wise on per-joint
+        # float arrays instead of 4x4 matrix products and an LU solve.  The matrices above stay
+        # the public parameters; the arrays are private copies, so the attributes must not be
+        # changed after construction (they never were: the class is treated as immutable).
+        mats = (self.B, self.kp, self.kd, self.K)
+        self.is_diagonal = all(np.array_equal(a, np.diag(np.diag(a))) for a in mats)
+        if self.is_diagonal:
+            self._Bd, self._kpd, self._kdd, self._Kd = (np.diag(a).copy() for a in mats)
+        # ``B + dt K_D`` of the implicit damping, cached for the last ``dt`` (fixed-step users)
+        self._damp_dt = None
+        self._damp = None
 
     def _limit(self, name, value, default):
         if value is None:
@@ -111,7 +122,17 @@ class SeriesElasticActuator:
     # ------------------------------------------------------------------ spring
     def spring_torque(self, theta, q) -> np.ndarray:
         """Spring torque on the links ``tau = -dU/dq = K (theta - q)`` [N m] (001 eq. 2)."""
-        return self.K @ (self._vec('theta', theta) - self._vec('q', q))
+        return self.spring_torque_unchecked(self._vec('theta', theta), self._vec('q', q))
+
+    def spring_torque_unchecked(self, theta: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """:meth:`spring_torque` without input validation, for hot loops (001 eq. 2).
+
+        The caller guarantees float arrays of shape ``(n,)`` with finite entries (e.g. the
+        outputs of :meth:`step_unchecked`); anything else gives undefined results.
+        """
+        if self.is_diagonal:
+            return self._Kd * (theta - q)
+        return self.K @ (theta - q)
 
     def spring_potential(self, theta, q) -> float:
         """``U = (theta - q)^T K (theta - q) / 2`` [J]."""
@@ -153,31 +174,61 @@ class SeriesElasticActuator:
         The velocity is updated first (the damping ``K_D`` taken implicitly, so stiff ``K_D / B``
         stays stable), then the position with the new velocity.  A motor that runs into a limit
         stops there (velocity set to zero).  While the torque saturates the step is explicit.
+        ``theta_des`` is clamped to the motor limits first.
 
         Returns
         -------
         theta, dtheta : ndarray
             Motor position [rad] and velocity [rad/s] at ``t + dt``.
+
+        Raises
+        ------
+        ValueError
+            Mis-sized or non-finite vectors, ``dt`` not a finite number > 0.
         """
         if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not (
                 math.isfinite(dt) and dt > 0.0):
             raise ValueError(f'dt: must be a finite number > 0 (got {dt!r})')
-        theta = self._vec('theta', theta)
-        dtheta = self._vec('dtheta', dtheta)
-        q = self._vec('q', q)
-        th_des = np.clip(self._vec('theta_des', theta_des), self.theta_min, self.theta_max)
-        tau = self.K @ (theta - q)
-        # (B + dt K_D) dtheta' = B dtheta + dt (-K_P (theta - theta_des) - tau)
-        f = -self.kp @ (theta - th_des)
-        dtheta_new = np.linalg.solve(self.B + dt * self.kd, self.B @ dtheta + dt * (f - tau))
-        tau_m = f - self.kd @ dtheta_new
-        if np.any(np.abs(tau_m) > self.tau_max):
-            tau_m = np.clip(f - self.kd @ dtheta, -self.tau_max, self.tau_max)
-            dtheta_new = dtheta + dt * np.linalg.solve(self.B, tau_m - tau)
+        return self.step_unchecked(self._vec('theta', theta), self._vec('dtheta', dtheta),
+                                   self._vec('q', q), self._vec('theta_des', theta_des),
+                                   float(dt))
+
+    def step_unchecked(self, theta: np.ndarray, dtheta: np.ndarray, q: np.ndarray,
+                       theta_des: np.ndarray, dt: float):
+        """:meth:`step` without input validation, for loops that call it every physics step.
+
+        The caller guarantees float arrays of shape ``(n,)`` with finite entries and a float
+        ``dt > 0`` (validated once at its own boundary); anything else gives undefined
+        results.  Same update as :meth:`step` (it is the implementation of :meth:`step`); for
+        diagonal ``B, K_P, K_D, K`` it runs element-wise (equal to the matrix form to
+        round-off, ``test_actuator`` checks it).  The input arrays are not modified.
+        """
+        if dt != self._damp_dt:
+            self._damp = (self._Bd + dt * self._kdd) if self.is_diagonal else self.B + dt * self.kd
+            self._damp_dt = dt
+        th_des = np.minimum(np.maximum(theta_des, self.theta_min), self.theta_max)
+        if self.is_diagonal:
+            B, kd = self._Bd, self._kdd
+            tau = self._Kd * (theta - q)
+            # (B + dt K_D) dtheta' = B dtheta + dt (-K_P (theta - theta_des) - tau)
+            f = -self._kpd * (theta - th_des)
+            dtheta_new = (B * dtheta + dt * (f - tau)) / self._damp
+            tau_m = f - kd * dtheta_new
+            if (np.abs(tau_m) > self.tau_max).any():
+                tau_m = np.minimum(np.maximum(f - kd * dtheta, -self.tau_max), self.tau_max)
+                dtheta_new = dtheta + dt * ((tau_m - tau) / B)
+        else:
+            tau = self.K @ (theta - q)
+            f = -self.kp @ (theta - th_des)
+            dtheta_new = np.linalg.solve(self._damp, self.B @ dtheta + dt * (f - tau))
+            tau_m = f - self.kd @ dtheta_new
+            if (np.abs(tau_m) > self.tau_max).any():
+                tau_m = np.clip(f - self.kd @ dtheta, -self.tau_max, self.tau_max)
+                dtheta_new = dtheta + dt * np.linalg.solve(self.B, tau_m - tau)
         theta_new = theta + dt * dtheta_new
         hit = (theta_new < self.theta_min) | (theta_new > self.theta_max)
-        if np.any(hit):
-            theta_new = np.clip(theta_new, self.theta_min, self.theta_max)
+        if hit.any():
+            theta_new = np.minimum(np.maximum(theta_new, self.theta_min), self.theta_max)
             dtheta_new = np.where(hit, 0.0, dtheta_new)
         return theta_new, dtheta_new
 

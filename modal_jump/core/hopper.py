@@ -22,16 +22,16 @@ Model
   normal spring-damper ``f_n = max(0, k_n d + c_n d')`` on the penetration ``d``, and a
   tangential spring-damper anchored at the touchdown point (linearly interpolated between
   steps) with a Coulomb cap ``|f_t| <= mu f_n`` (the anchor slides when the cap is hit).
-* **Integrator**: semi-implicit Euler with fixed step ``dt`` (default 0.2 ms), motors by
-  ``SeriesElasticActuator.step``.  The controller runs at ``control_dt`` (zero-order hold).
+* **Integrator**: semi-implicit Euler with fixed step ``dt`` (default 0.25 ms), motors by
+  the update of ``SeriesElasticActuator.step`` (diagonal fast path, tested equal), contact
+  dampers implicit.  The controller runs at ``control_dt`` (zero-order hold).
 
 Event location
 --------------
 A controller event (touchdown / push-off / takeoff) is detected on the sampled signals; the
 state machine reports where inside the last sample interval the threshold was crossed
-(``PhaseEvent``-independent: the simulator interpolates the same trigger signals).  With
-``locate_events`` the simulator re-integrates that interval with the new command from the
-interpolated crossing time on.  This makes the return map a smooth function of the initial
+(``PhaseEvent.fraction``).  With ``locate_events`` the simulator re-integrates that interval
+with the new command from the interpolated crossing time on.  This makes the return map a smooth function of the initial
 state (central differences in ``poincare.py`` need that); the physical system it models is
 the continuous-time closed loop of 001 §VI.
 """
@@ -44,7 +44,7 @@ import numpy as np
 
 from .actuator import SeriesElasticActuator
 from .control.controller import LegMeasurement
-from .control.phases import EVENT_PUSH_OFF, EVENT_TAKEOFF, EVENT_TOUCHDOWN, Phase
+from .control.phases import EVENT_PUSH_OFF, EVENT_TAKEOFF, EVENT_TOUCHDOWN
 
 __all__ = ['GroundParams', 'SimParams', 'make_hopper_sim', 'drop_state', 'ground_from_robot',
            'quadruped_leg', 'make_quadruped_sim', 'quadruped_drop_state', 'PlanarChain', 'hopper_chain',

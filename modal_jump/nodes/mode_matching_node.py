@@ -22,6 +22,7 @@ from sensor_msgs.msg import JointState
 from modal_jump.core.config import ConfigError
 from modal_jump.core.control import FootPlacementPlanner
 from modal_jump.core.leg_state import hip_state, planar_trunk_state
+from modal_jump.core.matching import MatchingError
 from modal_jump.nodes.common import (
     LATCHED_QOS, MODE_STATE_QOS, PHASE_EVENTS_QOS, STATE_SUB_QOS, DiagnosticsPublisher,
     JointStateReader, Param, ParameterError, declare_config, ns_to_stamp, run_node, stamp_to_ns)
@@ -96,8 +97,15 @@ class ModeMatchingNode(Node):
         self._msg_modes = {leg: ModeState(leg=leg) for leg in s.legs}
         self.diagnostics = DiagnosticsPublisher(self, self._status, c.diagnostics_period)
         # The drop plan: the first touchdown needs a target before any takeoff happened.
-        plans = {leg: p.initial_plan(0.0) for leg, p in self.planners.items()}
-        self._publish_target(plans, 0)
+        try:
+            plans = {leg: p.initial_plan(0.0) for leg, p in self.planners.items()}
+        except (MatchingError, ValueError) as exc:
+            # No drop target: the stance node keeps the safe posture in flight until the
+            # first takeoff plan arrives.
+            self.counts['plan_failures'] += 1
+            self.get_logger().error(f'no drop plan (modal matching failed: {exc})')
+        else:
+            self._publish_target(plans, 0)
 
     def _apply_set_points(self, c: ModeMatchingConfig) -> None:
         for p in self.planners.values():

@@ -11,6 +11,7 @@ from .foot_placement import (FootPlacementConfig, FootPlacementPlanner, ModeInfo
                              takeoff_angle, touchdown_angle)
 from .controller import ControlConfig, LegController, LegMeasurement, MotorCommand
 from .config import control_config_from_dict, load_control_config
+from .multi_leg import QuadrupedConfig, QuadrupedController
 
 __all__ = [
     'Phase', 'PhaseEvent', 'MotorLimits', 'ContactEstimate', 'ContactEstimator',
@@ -18,5 +19,5 @@ __all__ = [
     'LegSpring', 'StanceLaw', 'StanceLawConfig', 'StanceTerms', 'FootPlacementConfig',
     'FootPlacementPlanner', 'ModeInfo', 'TouchdownPlan', 'takeoff_angle', 'touchdown_angle',
     'ControlConfig', 'LegController', 'LegMeasurement', 'MotorCommand',
-    'control_config_from_dict', 'load_control_config',
+    'control_config_from_dict', 'load_control_config', 'QuadrupedConfig', 'QuadrupedController',
 ]

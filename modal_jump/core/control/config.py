@@ -42,7 +42,7 @@ def control_config_from_dict(data: dict, where: str = '') -> ControlConfig:
     """Validate a mapping with sections ``stance``, ``state_machine``, ``foot_placement``,
     ``limits`` and build a :class:`ControlConfig`."""
     pre = f'{where}.' if where else ''
-    check_unknown(data, ('stance', 'state_machine', 'foot_placement', 'limits', 'quadruped'), where)
+    check_unknown(data, ('stance', 'state_machine', 'foot_placement', 'limits'), where)
     s = get_section(data, 'stance', where)
     w = pre + 'stance'
     check_unknown(s, ('k_y', 'y_des', 'theta_hat', 'flight_damping'), w)

@@ -29,7 +29,7 @@ import math
 import numpy as np
 
 from .contact import ground_force_estimate, pitch_rotation
-from .controller import LegController, LegMeasurement, MotorCommand
+from .controller import LegMeasurement
 from .phases import Phase
 
 __all__ = ['QuadrupedConfig', 'QuadrupedController']
