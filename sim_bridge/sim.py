@@ -143,7 +143,7 @@ def validate_command(theta_des, lower: np.ndarray, upper: np.ndarray) -> tuple[n
         raise ValueError(f'motor command: not a numeric vector ({exc})') from None
     if theta.shape != lower.shape:
         raise ValueError(f'motor command: expected {lower.size} values (got {theta.size})')
-    if not np.all(np.isfinite(theta)):
+    if not np.isfinite(theta).all():
         bad = int(np.flatnonzero(~np.isfinite(theta))[0])
         raise ValueError(f'motor command: entry {bad} is not finite ({theta[bad]})')
     clamped = np.minimum(np.maximum(theta, lower), upper)
@@ -616,7 +616,15 @@ class BridgeSim:
         legs = pv[:, nb:] @ self._paper_from_urdf.T
         q, dq = legs[0], legs[1]
         self._q = q
-        tau = np.asarray(self._actuator.spring_torque(self._theta, q), dtype=float)
+        # theta is the bridge's own (checked below as well); q comes from pybullet and is
+        # checked with the rest of the state below, so the unchecked spring law is safe when q
+        # is finite.  A non-finite q still gives the right value (NaN/inf, no warning) and
+        # the check below names q.
+        if math.isfinite(q.sum()):
+            tau = self._actuator.spring_torque_unchecked(self._theta, q)
+        else:
+            with np.errstate(all='ignore'):
+                tau = self._actuator.spring_torque_unchecked(self._theta, q)
         # Planar base: world-aligned prismatic x, z (+ pitch); the base joint coordinates
         # are the trunk pose up to the constant offset of the trunk frame and the sign of
         # the pitch axis (pose pitch is about +y, REP 103).
@@ -706,13 +714,15 @@ class BridgeSim:
         for i in range(self.substeps):
             if i:
                 q = p_from_u @ [s[0] for s in self._get_legs()]
-                tau = act.spring_torque(theta, q)
-            # Motor side and links advance from the same state (explicit coupling).
-            theta, dtheta = act.step(theta, dtheta, q, theta_des, h)
+                tau = act.spring_torque(theta, q)     # checked: q of a sub-step is unchecked
+            # Motor side and links advance from the same state (explicit coupling).  Every
+            # input is already validated (theta_des by accept_command, theta/dtheta/q by the
+            # state check of the previous step, h at construction): the unchecked step.
+            theta, dtheta = act.step_unchecked(theta, dtheta, q, theta_des, h)
             self._set_torques(forces=(tu_from_p @ tau).tolist())
             self._step_physics()
-        self._theta = np.asarray(theta, dtype=float)
-        self._dtheta = np.asarray(dtheta, dtype=float)
+        self._theta = theta
+        self._dtheta = dtheta
         self._k += 1
         self._t = self._k * self.dt        # no accumulated round-off in the stamps
         self._state = self._read_state()
