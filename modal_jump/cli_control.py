@@ -110,12 +110,14 @@ def run_hop(args) -> int:
     payload = {'command': 'hop', 'summary': summary, 'per_hop': rows}
     lines = [f'{"hop":>4} {"apex [m]":>9} {"alpha_TO [deg]":>15} {"beta [deg]":>11} '
              f'{"stance [s]":>10} {"defl [deg]":>10}']
+    def f(v):
+        return math.nan if v is None else v
     for r in rows:
-        lines.append(f'{r["hop"]:4d} {r["apex_height"] or float("nan"):9.4f} '
-                     f'{r["takeoff_angle_deg"] or float("nan"):15.2f} {r["beta_deg"] or float("nan"):11.2f} '
-                     f'{r["stance_duration"] or float("nan"):10.3f} {r["deflection_angle_deg"] or float("nan"):10.2f}')
+        lines.append(f'{r["hop"]:4d} {f(r["apex_height"]):9.4f} '
+                     f'{f(r["takeoff_angle_deg"]):15.2f} {f(r["beta_deg"]):11.2f} '
+                     f'{f(r["stance_duration"]):10.3f} {f(r["deflection_angle_deg"]):10.2f}')
     lines.append(f'hops: {summary["hops"]}/{args.hops}   steady apex {summary["steady_apex_height"]} m, '
-                 f'hop-to-hop variation {100 * (summary["steady_apex_variation"] or math.nan):.2f} %, '
+                 f'hop-to-hop variation {100 * f(summary["steady_apex_variation"]):.2f} %, '
                  f'takeoff angle error {summary["steady_takeoff_angle_error_deg"]} deg')
     if args.plot:
         _plot(args.plot, sim, rows)

@@ -261,6 +261,15 @@ class SimState:
             self.foot_contact.astype(float), self.normal_force, [float(self.body_contact)]])
 
 
+def _new_state(**fields) -> SimState:
+    """``SimState(**fields)`` without the frozen dataclass' per-field ``object.__setattr__``
+    (3 us of a 50 us step).  Every field must be given (``test_sim_bridge`` checks that the
+    result equals the constructor's); ``SimState`` has no ``__post_init__``."""
+    state = object.__new__(SimState)
+    state.__dict__.update(fields)
+    return state
+
+
 @dataclass
 class CommandStats:
     """Counters of :meth:`BridgeSim.step` command handling."""
@@ -591,6 +600,23 @@ class BridgeSim:
         # definition): paper-from-URDF for positions/velocities, URDF-from-paper for torques.
         self._paper_from_urdf = urdf_to_paper_position(np.eye(n)).T
         self._urdf_torque_from_paper = paper_to_urdf_torque(np.eye(n)).T
+        # The whole read-out as one affine map of pybullet's joint states
+        # x = [positions (base, legs), velocities (base, legs)] (URDF order):
+        # [q, dq, pose (x, z, pitch), twist] = R x + r.  Planar base: world-aligned prismatic
+        # x, z (+ pitch); the base joint coordinates are the trunk pose up to the constant
+        # offset of the trunk frame and the sign of the pitch axis (pose pitch is about +y,
+        # REP 103); the hopper's pitch row stays 0.  Each row has one or two unit entries, so
+        # the values are those of the element-wise maps (exact zeros added).
+        nb = len(self._base_idx)
+        nj = nb + n
+        R = np.zeros((2 * n + 6, 2 * nj))
+        R[:n, nb:nj] = self._paper_from_urdf
+        R[n:2 * n, nj + nb:] = self._paper_from_urdf
+        for k in range(nb):
+            R[2 * n + k, k] = self._base_sign[k]
+            R[2 * n + 3 + k, nj + k] = self._base_sign[k]
+        self._readout = R
+        self._readout_offset = np.concatenate([np.zeros(2 * n), self._base_offset, np.zeros(3)])
         # |value| limits of [q, dq, theta, dtheta, tau, x, z, vx, vz, pitch_rate, forces]
         self._limits = np.concatenate([
             np.full(n, np.inf), np.full(n, _MAX_JOINT_SPEED), np.full(n, np.inf),
@@ -611,27 +637,22 @@ class BridgeSim:
 
     def _read_state(self) -> SimState:
         js = self._get_joints()
-        nb = len(self._base_idx)
-        pv = np.array([[s[0] for s in js], [s[1] for s in js]])      # (2, nb + n) URDF
-        legs = pv[:, nb:] @ self._paper_from_urdf.T
-        q, dq = legs[0], legs[1]
+        x = [s[0] for s in js]
+        x += [s[1] for s in js]
+        lin = self._readout @ x + self._readout_offset      # [q, dq, pose, twist]
+        n = self.n
+        q, dq = lin[:n], lin[n:2 * n]
+        pose, twist = lin[2 * n:2 * n + 3], lin[2 * n + 3:]
         self._q = q
         # theta is the bridge's own (checked below as well); q comes from pybullet and is
         # checked with the rest of the state below, so the unchecked spring law is safe when q
         # is finite.  A non-finite q still gives the right value (NaN/inf, no warning) and
-        # the check below names q.
+        # the check below names it.
         if math.isfinite(q.sum()):
             tau = self._actuator.spring_torque_unchecked(self._theta, q)
         else:
             with np.errstate(all='ignore'):
                 tau = self._actuator.spring_torque_unchecked(self._theta, q)
-        # Planar base: world-aligned prismatic x, z (+ pitch); the base joint coordinates
-        # are the trunk pose up to the constant offset of the trunk frame and the sign of
-        # the pitch axis (pose pitch is about +y, REP 103).
-        base = np.zeros((2, 3))
-        base[:, :nb] = pv[:, :nb] * self._base_sign
-        pose = base[0] + self._base_offset
-        twist = base[1]
         m = len(self.legs)
         force = np.zeros(m)
         contact = np.zeros(m, dtype=bool)
@@ -646,7 +667,7 @@ class BridgeSim:
                 force[i] += cp[9]
         theta, dtheta = self._theta.copy(), self._dtheta.copy()
         # One vectorised test: NaN fails "<=" as well, so this also catches non-finite.
-        v = np.concatenate([q, dq, theta, dtheta, tau, pose[:2], twist, force])
+        v = np.concatenate([lin[:2 * n], theta, dtheta, tau, pose[:2], twist, force])
         if not (np.abs(v) <= self._limits).all():
             bad = int(np.flatnonzero(~(np.abs(v) <= self._limits))[0])
             what = ('is not finite' if not math.isfinite(v[bad])
@@ -654,10 +675,10 @@ class BridgeSim:
             raise SimulationError(
                 f'simulation blew up at t = {self._t:.6f} s (step {self._k}): '
                 f'{self._limit_names[bad]} = {v[bad]} {what}')
-        return SimState(t=self._t, k=self._k, q=q, dq=dq, tau=tau, theta=theta,
-                        dtheta=dtheta, theta_des=self._theta_des.copy(), base_pose=pose,
-                        base_twist=twist, foot_contact=contact, normal_force=force,
-                        body_contact=body)
+        return _new_state(t=self._t, k=self._k, q=q, dq=dq, tau=tau, theta=theta,
+                          dtheta=dtheta, theta_des=self._theta_des.copy(), base_pose=pose,
+                          base_twist=twist, foot_contact=contact, normal_force=force,
+                          body_contact=body)
 
     # -- stepping --------------------------------------------------------------------
     def accept_command(self, theta_des) -> bool:

@@ -87,17 +87,24 @@ class SeriesElasticActuator:
             raise ValueError('tau_max: must be > 0')
         self.tau_max = tm
         self._K_inv = np.linalg.inv(self.K)
-        # Diagonal B, K_P, K_D, K (the robots' case): the step runs element-wise on per-joint
-        # float arrays instead of 4x4 matrix products and an LU solve.  The matrices above stay
-        # the public parameters; the arrays are private copies, so the attributes must not be
-        # changed after construction (they never were: the class is treated as immutable).
+        # Diagonal B, K_P, K_D, K (the robots' case): the step runs joint by joint on Python
+        # floats (IEEE doubles, the same roundings as numpy's element-wise ops) instead of
+        # ~20 numpy calls on 4-vectors, 4x4 products and an LU solve (8 -> 4 us for n = 4;
+        # 30 us with the validation of step()).  The matrices above stay the public
+        # parameters; the per-joint copies are private, so the attributes must not be changed
+        # after construction (nothing does: the actuator is treated as immutable).
         mats = (self.B, self.kp, self.kd, self.K)
         self.is_diagonal = all(np.array_equal(a, np.diag(np.diag(a))) for a in mats)
         if self.is_diagonal:
-            self._Bd, self._kpd, self._kdd, self._Kd = (np.diag(a).copy() for a in mats)
-        # ``B + dt K_D`` of the implicit damping, cached for the last ``dt`` (fixed-step users)
-        self._damp_dt = None
-        self._damp = None
+            self._Kd = np.diag(self.K).copy()
+            # per joint: B, -K_P, K_D, K, theta_min, theta_max, tau_max  ((-kp) x == -(kp x))
+            self._joints = tuple(zip(
+                np.diag(self.B).tolist(), (-np.diag(self.kp)).tolist(),
+                np.diag(self.kd).tolist(), self._Kd.tolist(), self.theta_min.tolist(),
+                self.theta_max.tolist(), self.tau_max.tolist()))
+        # ``B + dt K_D`` of the implicit damping, cached per path for the last ``dt``
+        # (fixed-step callers compute it once)
+        self._damp_matrix = self._damp_diagonal = (None, None)
 
     def _limit(self, name, value, default):
         if value is None:
@@ -203,34 +210,64 @@ class SeriesElasticActuator:
         diagonal ``B, K_P, K_D, K`` it runs element-wise (equal to the matrix form to
         round-off, ``test_actuator`` checks it).  The input arrays are not modified.
         """
-        if dt != self._damp_dt:
-            self._damp = (self._Bd + dt * self._kdd) if self.is_diagonal else self.B + dt * self.kd
-            self._damp_dt = dt
-        th_des = np.minimum(np.maximum(theta_des, self.theta_min), self.theta_max)
         if self.is_diagonal:
-            B, kd = self._Bd, self._kdd
-            tau = self._Kd * (theta - q)
-            # (B + dt K_D) dtheta' = B dtheta + dt (-K_P (theta - theta_des) - tau)
-            f = -self._kpd * (theta - th_des)
-            dtheta_new = (B * dtheta + dt * (f - tau)) / self._damp
-            tau_m = f - kd * dtheta_new
-            if (np.abs(tau_m) > self.tau_max).any():
-                tau_m = np.minimum(np.maximum(f - kd * dtheta, -self.tau_max), self.tau_max)
-                dtheta_new = dtheta + dt * ((tau_m - tau) / B)
-        else:
-            tau = self.K @ (theta - q)
-            f = -self.kp @ (theta - th_des)
-            dtheta_new = np.linalg.solve(self._damp, self.B @ dtheta + dt * (f - tau))
-            tau_m = f - self.kd @ dtheta_new
-            if (np.abs(tau_m) > self.tau_max).any():
-                tau_m = np.clip(f - self.kd @ dtheta, -self.tau_max, self.tau_max)
-                dtheta_new = dtheta + dt * np.linalg.solve(self.B, tau_m - tau)
+            return self._step_diagonal(theta, dtheta, q, theta_des, dt)
+        return self._step_matrix(theta, dtheta, q, theta_des, dt)
+
+    def _step_matrix(self, theta, dtheta, q, theta_des, dt):
+        """:meth:`step_unchecked` for general (non-diagonal) parameter matrices."""
+        dt_cached, damp = self._damp_matrix
+        if dt != dt_cached:
+            damp = self.B + dt * self.kd
+            self._damp_matrix = (dt, damp)
+        th_des = np.clip(theta_des, self.theta_min, self.theta_max)
+        tau = self.K @ (theta - q)
+        # (B + dt K_D) dtheta' = B dtheta + dt (-K_P (theta - theta_des) - tau)
+        f = -self.kp @ (theta - th_des)
+        dtheta_new = np.linalg.solve(damp, self.B @ dtheta + dt * (f - tau))
+        tau_m = f - self.kd @ dtheta_new
+        if np.any(np.abs(tau_m) > self.tau_max):
+            tau_m = np.clip(f - self.kd @ dtheta, -self.tau_max, self.tau_max)
+            dtheta_new = dtheta + dt * np.linalg.solve(self.B, tau_m - tau)
         theta_new = theta + dt * dtheta_new
         hit = (theta_new < self.theta_min) | (theta_new > self.theta_max)
-        if hit.any():
-            theta_new = np.minimum(np.maximum(theta_new, self.theta_min), self.theta_max)
+        if np.any(hit):
+            theta_new = np.clip(theta_new, self.theta_min, self.theta_max)
             dtheta_new = np.where(hit, 0.0, dtheta_new)
         return theta_new, dtheta_new
+
+    def _step_diagonal(self, theta, dtheta, q, theta_des, dt):
+        """:meth:`step_unchecked` for diagonal ``B, K_P, K_D, K``: the same update as
+        :meth:`_step_matrix`, joint by joint (the matrix products are then exact products,
+        the solves divisions)."""
+        joints = self._joints
+        dt_cached, damp = self._damp_diagonal
+        if dt != dt_cached:
+            damp = [b + dt * kd for b, _, kd, *_ in joints]
+            self._damp_diagonal = (dt, damp)
+        th, dth, ql, thd = theta.tolist(), dtheta.tolist(), q.tolist(), theta_des.tolist()
+        tau, f, dth_new = [], [], []
+        saturated = False
+        for i, (b, neg_kp, kd, k, lo, hi, tm) in enumerate(joints):
+            tau_i = k * (th[i] - ql[i])
+            f_i = neg_kp * (th[i] - min(max(thd[i], lo), hi))
+            d = (b * dth[i] + dt * (f_i - tau_i)) / damp[i]
+            saturated |= abs(f_i - kd * d) > tm
+            tau.append(tau_i)
+            f.append(f_i)
+            dth_new.append(d)
+        if saturated:               # explicit step with the clipped torque, every joint
+            for i, (b, _, kd, _, _, _, tm) in enumerate(joints):
+                tau_m = min(max(f[i] - kd * dth[i], -tm), tm)
+                dth_new[i] = dth[i] + dt * ((tau_m - tau[i]) / b)
+        th_new = []
+        for i, (*_, lo, hi, _) in enumerate(joints):
+            x = th[i] + dt * dth_new[i]
+            if x < lo or x > hi:    # hard stop: the motor stops at the limit
+                x = min(max(x, lo), hi)
+                dth_new[i] = 0.0
+            th_new.append(x)
+        return np.array(th_new), np.array(dth_new)
 
     def equilibrium(self, q, theta_des) -> np.ndarray:
         """Motor rest position [rad] for fixed ``q``:

@@ -27,7 +27,7 @@ import numpy as np
 from .contact import ContactEstimator
 from .foot_placement import FootPlacementConfig, FootPlacementPlanner, TouchdownPlan
 from .limits import MotorLimits
-from .phases import EVENT_TAKEOFF, EVENT_TOUCHDOWN, EVENT_PUSH_OFF, Phase
+from .phases import EVENT_TAKEOFF, EVENT_TOUCHDOWN, EVENT_PUSH_OFF, Phase, PhaseEvent
 from .stance_law import StanceLaw, StanceLawConfig
 from .state_machine import PhaseStateMachine, StateMachineConfig
 
@@ -225,6 +225,27 @@ class LegController:
         if terms is not None:
             diag['y'] = terms.y
         return self._finish(t, theta, self.phase, events, diag, False)
+
+    def force_push_off(self, t: float, meas: LegMeasurement) -> MotorCommand | None:
+        """Switch a leg that is in stance to push-off now (eq. 23), e.g. to synchronize the
+        legs of a pronk (``multi_leg.py``).  Returns the replacement command of this step, or
+        None if the leg is not in stance."""
+        if self.phase != Phase.STANCE:
+            return None
+        try:
+            m = meas.validate()
+            base = self._stance_cmd if self._stance_cmd is not None else m.theta
+            self._theta_po = self.law.push_off_command(base, m.q)
+        except (ValueError, ArithmeticError) as exc:
+            return self._safe(t, str(exc))
+        ev = PhaseEvent(t=float(t), hop_index=self.hop_index, previous=Phase.STANCE,
+                        phase=Phase.PUSH_OFF, event=EVENT_PUSH_OFF,
+                        modal_force=float(self.last_tau_n), normal_force=0.0, fraction=1.0)
+        self.machine.phase = Phase.PUSH_OFF
+        self.machine._t_enter = float(t)
+        # undo the emitted stance command's memory so the limiter starts from the previous one
+        return self._finish(float(t), self._theta_po, Phase.PUSH_OFF, (ev,),
+                            {'synchronized': 1.0}, False)
 
     @staticmethod
     def _at_event(ev, m, m_prev, name):

@@ -17,6 +17,9 @@ leaves the coupling analysis to future work.  Our simplification:
 * **Internal tension** — with both feet down, the difference of the estimated horizontal
   ground forces (``f = J_hip^{-T} tau`` per leg) squeezes or stretches the trunk without
   moving it; half of it is removed from each leg: ``dF_x = -+(f_x,fore - f_x,hind) / 2``.
+* **Synchrony** — when one leg's push-off fires while the other is still in stance, the other
+  is switched too (``sync_push_off``, off by default: in our quadruped model it made the
+  pitch oscillation worse, see docs/notes/control.md).
 * Both corrections are joint torques ``J_hip^T dF`` (world forces rotated into the trunk frame)
   passed to the leg controllers as ``extra_torque``; in flight nothing is added (the legs
   track their touchdown targets, compensated for the pitch).
@@ -43,6 +46,7 @@ class QuadrupedConfig:
     d_pitch: float = 0.2            # [N m s/rad]
     tension_gain: float = 1.0       # [-] fraction of the horizontal force difference removed
     max_extra_force: float = 20.0   # [N] clamp of each correction force component
+    sync_push_off: bool = False     # push-off of one leg triggers the other's (experimental)
 
     def __post_init__(self):
         for name in ('hip_offset', 'k_pitch', 'd_pitch', 'tension_gain', 'max_extra_force'):
@@ -106,8 +110,16 @@ class QuadrupedController:
 
     def step(self, t: float, meas: dict) -> dict:
         extra = self.corrections(meas)
-        return {n: self.legs[n].step(t, meas[n], extra_torque=extra[n] if np.any(extra[n]) else None)
-                for n in self.SIDES}
+        out = {n: self.legs[n].step(t, meas[n], extra_torque=extra[n] if np.any(extra[n]) else None)
+               for n in self.SIDES}
+        if self.config.sync_push_off:
+            po = [n for n in self.SIDES if self.legs[n].phase == Phase.PUSH_OFF]
+            if len(po) == 1:
+                other = 'hind' if po[0] == 'fore' else 'fore'
+                cmd = self.legs[other].force_push_off(t, meas[other])
+                if cmd is not None:
+                    out[other] = dataclasses.replace(cmd, events=out[other].events + cmd.events)
+        return out
 
     def set_touchdown_target(self, name: str, plan) -> None:
         self.legs[name].set_touchdown_target(plan)
