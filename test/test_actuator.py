@@ -158,3 +158,100 @@ def test_rejects_bad_inputs():
         a.spring_torque([0.0, 0.0], [0.0])
     with pytest.raises(ValueError, match='dt'):
         a.step(np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2), 0.0)
+
+
+# ---------------------------------------------------------------- diagonal fast path
+def _robot_actuators():
+    from modal_jump.core.robots import load_robot
+    return [load_robot(r).make_actuator() for r in ('quadruped', 'hopper')]
+
+
+def _random_trajectories(a, rng, n_traj=20, n_steps=60):
+    """States fed back through the step, with commands and link positions far enough out
+    that the torque saturates and the hard stops are hit (both branches are exercised):
+    every other trajectory starts fast towards a limit, and half use a coarse dt."""
+    n = a.n
+    span = np.where(np.isfinite(a.theta_max), a.theta_max, 3.0)
+    for k in range(n_traj):
+        dt = (1e-3, 1e-2)[k % 4 // 2]
+        th = rng.uniform(-1, 1, n) * span
+        dth = rng.uniform(-50, 50, n)
+        if k % 2:
+            th = np.sign(dth) * (span - 0.01)
+        q = rng.uniform(-1, 1, n)
+        for _ in range(n_steps):
+            thd = rng.uniform(-1.5, 1.5, n) * span
+            yield th, dth, q, thd, dt
+            th, dth = a.step(th, dth, q, thd, dt)
+
+
+@pytest.mark.parametrize('which', ['quadruped', 'hopper', 'test'])
+def test_diagonal_path_equals_matrix_path(which):
+    """The element-wise step for diagonal B, K_P, K_D, K is the matrix step: with diagonal
+    matrices the products are exact products and the LU solve a division (one rounding
+    each way), so the two agree to the last bit (asserted to 1e-15 relative; measured
+    bit-identical).  Saturated-torque and hard-stop steps included."""
+    a = {'quadruped': 0, 'hopper': 1}.get(which)
+    a = _robot_actuators()[a] if a is not None else act(tau_max=[3.0, 2.0])
+    assert a.is_diagonal
+    rng = np.random.default_rng(7)
+    n_sat = n_stop = 0
+    for th, dth, q, thd, dt in _random_trajectories(a, rng):
+        fast = a._step_diagonal(th, dth, q, thd, dt)
+        ref = a._step_matrix(th, dth, q, thd, dt)
+        for x, y in zip(fast, ref):
+            np.testing.assert_allclose(x, y, rtol=1e-15, atol=0.0)
+        pub = a.step(th, dth, q, thd, dt)        # the public method takes the fast path
+        np.testing.assert_array_equal(pub[0], fast[0])
+        np.testing.assert_array_equal(pub[1], fast[1])
+        np.testing.assert_allclose(a.spring_torque_unchecked(th, q), a.K @ (th - q),
+                                   rtol=1e-15, atol=0.0)
+        n_sat += bool(np.any(np.abs(a.motor_torque(th, dth, thd)) >= a.tau_max))
+        n_stop += bool(np.any((fast[0] == a.theta_min) | (fast[0] == a.theta_max)))
+    assert n_sat > 50 and n_stop > 20               # both special branches were taken
+
+
+def test_matrix_parameters_take_the_general_path():
+    for kw in (dict(K=K_FULL), dict(B=[[1e-3, 1e-4], [1e-4, 2e-3]])):
+        a = act(**kw)
+        assert not a.is_diagonal
+        th, dth, q, thd = np.array([0.2, -0.3]), np.array([1.0, -2.0]), np.array([0.1, 0.0]), \
+            np.array([0.5, -0.5])
+        # one explicit-torque, implicit-damping step written out
+        f = -a.kp @ (th - thd)
+        dth1 = np.linalg.solve(a.B + 1e-3 * a.kd, a.B @ dth + 1e-3 * (f - a.K @ (th - q)))
+        th1, dth1_step = a.step(th, dth, q, thd, 1e-3)
+        np.testing.assert_allclose(dth1_step, dth1, rtol=1e-14)
+        np.testing.assert_allclose(th1, th + 1e-3 * dth1, rtol=1e-14)
+
+
+def test_unchecked_step_keeps_inputs_and_follows_dt_changes():
+    """The cached B + dt K_D follows a changing dt; inputs are not modified."""
+    a, b = act(), act()
+    th, dth, q, thd = np.array([0.2, -0.3]), np.array([1.0, -2.0]), np.array([0.1, 0.0]), \
+        np.array([0.5, -0.5])
+    copies = [x.copy() for x in (th, dth, q, thd)]
+    for dt in (1e-3, 5e-4, 1e-3, 2e-3):
+        fresh = act().step(th, dth, q, thd, dt)          # never cached anything else
+        for x, y in zip(a.step_unchecked(th, dth, q, thd, dt), fresh):
+            np.testing.assert_array_equal(x, y)
+        for x, y in zip(b._step_matrix(th, dth, q, thd, dt), fresh):
+            np.testing.assert_allclose(x, y, rtol=1e-15, atol=0.0)
+    for x, y in zip((th, dth, q, thd), copies):
+        np.testing.assert_array_equal(x, y)
+
+
+def test_public_methods_still_validate():
+    a = _robot_actuators()[0]
+    ok = np.zeros(4)
+    for bad in ([np.nan, 0, 0, 0], [0.0] * 3, [[0.0] * 4]):
+        for pos in range(4):
+            args = [ok] * 4
+            args[pos] = bad
+            with pytest.raises(ValueError, match=('theta', 'dtheta', 'q', 'theta_des')[pos]):
+                a.step(*args, 1e-3)
+    for dt in (np.nan, -1e-3, True, '1e-3'):
+        with pytest.raises(ValueError, match='dt'):
+            a.step(ok, ok, ok, ok, dt)
+    with pytest.raises(ValueError, match='q'):
+        a.spring_torque(ok, [0.0, np.inf, 0.0, 0.0])

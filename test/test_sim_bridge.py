@@ -1,6 +1,8 @@
 """pybullet bridge simulation (no ROS): loading, drop, determinism, springs, torque map,
 commands."""
+import dataclasses
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -8,8 +10,8 @@ import pytest
 pybullet = pytest.importorskip('pybullet')
 
 from modal_jump.core.robots import load_robot  # noqa: E402
-from sim_bridge.sim import (BridgeSim, InitialState, SimulationError, motor_names,  # noqa: E402
-                            paper_to_urdf_position, paper_to_urdf_torque,
+from sim_bridge.sim import (BridgeSim, InitialState, SimState, SimulationError,  # noqa: E402
+                            motor_names, paper_to_urdf_position, paper_to_urdf_torque,
                             urdf_to_paper_position, validate_command)
 
 pytestmark = pytest.mark.sim
@@ -244,3 +246,53 @@ def test_gui_without_display_is_refused(monkeypatch):
     monkeypatch.delenv('DISPLAY', raising=False)
     with pytest.raises(ValueError, match='gui'):
         BridgeSim('hopper', gui=True)
+
+
+# ------------------------------------------------------------------ fast paths (issue 5)
+def test_state_readout_equals_the_elementwise_maps(sim):
+    """The one-matrix read-out gives exactly the pulley map, the base pose/twist and the
+    spring law of the element-wise definitions; the fast SimState equals the constructor's."""
+    s = sim.reset(sim.drop_state(0.02))
+    for _ in range(30):
+        s = sim.step(s.theta_des + 0.05)
+    c, r = sim._client, sim._robot
+    js = c.getJointStates(r, sim._base_idx + sim._leg_idx)
+    nb = len(sim._base_idx)
+    pos, vel = np.array([j[0] for j in js]), np.array([j[1] for j in js])
+    np.testing.assert_array_equal(s.q, urdf_to_paper_position(pos[nb:]))
+    np.testing.assert_array_equal(s.dq, urdf_to_paper_position(vel[nb:]))
+    sign = np.array([1.0, 1.0, -1.0])[:nb]          # base_pitch turns about -y
+    np.testing.assert_array_equal(s.base_pose[:nb], pos[:nb] * sign + sim._base_offset[:nb])
+    np.testing.assert_array_equal(s.base_twist[:nb], vel[:nb] * sign)
+    np.testing.assert_array_equal(s.tau, sim._actuator.spring_torque(s.theta, s.q))
+    fields = [f.name for f in dataclasses.fields(SimState)]
+    assert sorted(vars(s)) == sorted(fields)
+    np.testing.assert_array_equal(SimState(**vars(s)).as_vector(), s.as_vector())
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        s.t = 1.0
+
+
+def test_bridge_motor_step_is_the_public_actuator_step():
+    """The bridge's unchecked motor update equals the validated public one, step by step."""
+    with BridgeSim('quadruped') as sim:
+        act = sim.params.make_actuator()
+        s = sim.reset(sim.drop_state(0.03))
+        rng = np.random.default_rng(5)
+        for k in range(200):
+            cmd = s.theta_des + rng.normal(0.0, 0.3, sim.n)      # clamps now and then
+            new = sim.step(cmd)
+            theta, dtheta = act.step(s.theta, s.dtheta, s.q, new.theta_des, sim.dt)
+            np.testing.assert_array_equal(new.theta, theta)
+            np.testing.assert_array_equal(new.dtheta, dtheta)
+            s = new
+        assert sim.stats.clamped > 0
+
+
+def test_non_finite_physics_state_raises_simulation_error():
+    """A NaN from pybullet is named in a SimulationError (no warning, no ValueError)."""
+    with BridgeSim('hopper') as sim, warnings.catch_warnings():
+        warnings.simplefilter('error')
+        sim.reset()
+        sim._client.resetJointState(sim._robot, sim._leg_idx[1], math.nan, 0.0)
+        with pytest.raises(SimulationError, match='not finite'):
+            sim.step()
