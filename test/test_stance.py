@@ -145,3 +145,80 @@ def test_stance_bad_input():
         sm.mode(QS[0], [0.0, 0.0])
     with pytest.raises(TypeError, match='leg has no method'):
         StanceModalModel(object())
+
+
+# --- 001 App. I from the pinocchio floating-base model (the URDF the bridge loads) ---------------
+
+def _hopper_model():
+    from modal_jump.core.pin_model import FloatingBaseModel
+    from modal_jump.core.robots import load_robot
+    params = load_robot('hopper')
+    return params, FloatingBaseModel.from_params(params, min_inertia=0.0)
+
+
+@pytest.mark.parametrize('qj', [(0.5, -0.5), (0.3, -0.8), (0.7, -0.2)])
+def test_contact_stance_matrices_hopper_equal_pinned_leg_model(qj):
+    """App. I with pinocchio's floating-base M and the foot Jacobian equals J^-T M9 J^-1.
+
+    Two independent computations of the same stance inertia: the analytic leg (000 eq. 9) in
+    hip coordinates, and 001 App. I from the URDF model with the contact constraint at the
+    foot.  The base coordinates of the URDF are the trunk position, which differs from the
+    hip by a constant offset, so both matrices are in the same coordinates.
+    """
+    from modal_jump.core.stance import contact_stance_matrices
+    params, fb = _hopper_model()
+    q = np.array([0.0, 0.4, *qj])
+    M = fb.mass_matrix(q, paper=True)
+    Jf = fb.foot_jacobians(q, paper=True)
+    Mbar, Kbar = contact_stance_matrices(M, params.stiffness, Jf, fb.n_b)
+    sm = StanceModalModel(params.two_segment_leg())
+    np.testing.assert_allclose(Mbar, sm.inertia(np.array(qj)), rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(Kbar, sm.stiffness(np.array(qj)), rtol=1e-10, atol=1e-9)
+
+
+def test_contact_stance_matrices_quadruped_kinetic_energy_and_tension():
+    """Quadruped (n_b = 3, n_j = 4, one relaxed row d): x^T Mbar x / 2 is the kinetic energy of
+    every joint motion that keeps both feet on the ground, Kbar likewise the joint spring
+    energy, and the tension coordinate d has positive stiffness."""
+    from modal_jump.core.pin_model import FloatingBaseModel
+    from modal_jump.core.robots import load_robot
+    from modal_jump.core.stance import contact_stance_matrices
+    params = load_robot('quadruped')
+    fb = FloatingBaseModel.from_params(params, min_inertia=0.0)
+    q = np.array([0.0, 0.2, 0.05, 0.5, -0.4, 0.45, -0.55])
+    M = fb.mass_matrix(q, paper=True)
+    Jf = fb.foot_jacobians(q, paper=True)
+    K = np.kron(np.eye(2), params.stiffness)      # fore (q1, q2), hind (q1, q2)
+    Mbar, Kbar = contact_stance_matrices(M, K, Jf, fb.n_b, relaxed=(2,))
+    assert Mbar.shape == (4, 4)
+    np.testing.assert_allclose(Mbar, Mbar.T, rtol=0, atol=1e-15)
+    assert np.all(np.linalg.eigvalsh(Mbar) > 0)
+    rng = np.random.default_rng(3)
+    phi_q = Jf.reshape(-1, fb.nv)
+    n_b = fb.n_b
+    for _ in range(5):
+        xdot = rng.normal(size=4)                  # (q_b dot, d dot)
+        # constraint rows: phi_qb qb_dot + phi_qj qj_dot - D d_dot = 0
+        rhs = -phi_q[:, :n_b] @ xdot[:n_b]
+        rhs[2] += xdot[3]
+        qj_dot = np.linalg.solve(phi_q[:, n_b:], rhs)
+        v = np.concatenate([xdot[:n_b], qj_dot])
+        np.testing.assert_allclose(xdot @ Mbar @ xdot, v @ M @ v, rtol=1e-10)
+        np.testing.assert_allclose(xdot @ Kbar @ xdot, qj_dot @ K @ qj_dot, rtol=1e-10)
+    assert Kbar[3, 3] > 0
+
+
+def test_contact_stance_matrices_bad_input():
+    from modal_jump.core.stance import contact_stance_matrices
+    params, fb = _hopper_model()
+    q = np.array([0.0, 0.4, 0.5, -0.5])
+    M = fb.mass_matrix(q, paper=True)
+    Jf = fb.foot_jacobians(q, paper=True)
+    with pytest.raises(ValueError, match='foot_jacobians'):
+        contact_stance_matrices(M, params.stiffness, Jf[:, :, :3], fb.n_b)
+    with pytest.raises(ValueError, match='relaxed'):
+        contact_stance_matrices(M, params.stiffness, Jf, fb.n_b, relaxed=(0,))
+    straight = np.array([0.0, 0.4, 0.3, 0.3])     # knee straight: singular leg
+    with pytest.raises(ValueError, match='singular'):
+        contact_stance_matrices(fb.mass_matrix(straight, paper=True), params.stiffness,
+                                fb.foot_jacobians(straight, paper=True), fb.n_b)

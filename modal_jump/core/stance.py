@@ -27,7 +27,8 @@ import numpy as np
 from .matching import ModeJacobian
 from .modal import _congruence, _eig2, _eigen_derivatives2_f
 
-__all__ = ['constrained_inertia', 'constrained_stiffness', 'StanceModalModel']
+__all__ = ['constrained_inertia', 'constrained_stiffness', 'contact_stance_matrices',
+           'StanceModalModel']
 
 
 def _mat(name, A, shape=None):
@@ -105,6 +106,79 @@ def constrained_stiffness(K, Phi_jb, Phi_jd=None) -> np.ndarray:
         P = np.hstack([P, P_d])
     out = P.T @ K @ P
     return 0.5 * (out + out.T)
+
+
+def contact_stance_matrices(M, K, foot_jacobians, n_b, relaxed=()):
+    """Stance inertia and stiffness of a floating-base robot with point feet (001 §III-C, App. I).
+
+    The contact constraints (001 eq. 3) hold every foot at its touchdown point,
+    ``phi = p_feet(q_b, q_j) - c - D d = 0``; the rows listed in ``relaxed`` are "relaxed" by
+    the artificial coordinates ``d`` (one per relaxed row, ``dphi/dd = -D``), so that
+    ``dim(q_b) + dim(d) = dim(q_j)`` (001 §III-C).  With ``dphi/dq = J_feet`` this gives
+    ``Phi_jb = (dphi/dq_j)^-1 dphi/dq_b``, ``Phi_jd = (dphi/dq_j)^-1 dphi/dd`` and the matrices
+    of :func:`constrained_inertia` / :func:`constrained_stiffness`.
+
+    Parameters
+    ----------
+    M : (nv, nv)
+        Free-floating inertia matrix (001 eq. 1), base coordinates first.
+    K : (n_j, n_j)
+        Joint stiffness [N m/rad] in the same joint coordinates as ``M``.
+    foot_jacobians : (n_feet, 2, nv)
+        ``d p_foot / dq`` (x, z rows) of the feet in contact.
+    n_b : int
+        Number of base coordinates.
+    relaxed : sequence of int
+        Indices into the stacked constraint rows ``(foot0_x, foot0_z, foot1_x, ...)`` that the
+        coordinates ``d`` relax, e.g. ``(2,)`` for the hind foot's horizontal position of a
+        two-legged planar stance: ``tau_d`` is then the internal tension between the legs.
+
+    Returns
+    -------
+    Mbar, Kbar : ndarray, shape (n_b + len(relaxed),) * 2
+        In task coordinates ``x = (q_b, d)``.
+
+    Raises
+    ------
+    ValueError
+        Mis-sized input, ``2 n_feet != n_j`` or ``n_b + len(relaxed) != n_j`` (the stance is
+        not fully / over-actuated as 001 assumes), or a singular ``dphi/dq_j`` (a leg at a
+        singular configuration).
+    """
+    M = _mat('M', M)
+    nv = M.shape[0]
+    if M.shape != (nv, nv):
+        raise ValueError(f'M: must be square (got {M.shape})')
+    Jf = np.asarray(foot_jacobians, dtype=float)
+    if Jf.ndim != 3 or Jf.shape[1:] != (2, nv):
+        raise ValueError(f'foot_jacobians: expected shape (n_feet, 2, {nv}) (got {Jf.shape})')
+    if not np.all(np.isfinite(Jf)):
+        raise ValueError('foot_jacobians: must be finite')
+    n_b = int(n_b)
+    n_j = nv - n_b
+    phi_q = Jf.reshape(-1, nv)
+    if phi_q.shape[0] != n_j:
+        raise ValueError(f'{Jf.shape[0]} feet give {phi_q.shape[0]} constraints for {n_j} joints: '
+                         'App. I needs square dphi/dq_j')
+    relaxed = tuple(int(r) for r in relaxed)
+    if n_b + len(relaxed) != n_j or len(set(relaxed)) != len(relaxed) \
+            or any(not 0 <= r < n_j for r in relaxed):
+        raise ValueError(f'relaxed: need n_j - n_b = {n_j - n_b} distinct rows in [0, {n_j}) '
+                         f'(got {relaxed})')
+    phi_qb, phi_qj = phi_q[:, :n_b], phi_q[:, n_b:]
+    cond = np.linalg.cond(phi_qj)
+    if not (math.isfinite(cond) and cond < 1e10):
+        raise ValueError(f'singular contact Jacobian dphi/dq_j (condition {cond:.3g})')
+    Phi_jb = np.linalg.solve(phi_qj, phi_qb)
+    Phi_jd = None
+    if relaxed:
+        phi_d = np.zeros((n_j, len(relaxed)))
+        for k, r in enumerate(relaxed):
+            phi_d[r, k] = -1.0
+        Phi_jd = np.linalg.solve(phi_qj, phi_d)
+    Mbar = constrained_inertia(M[:n_b, :n_b], M[:n_b, n_b:], M[n_b:, n_b:], Phi_jb, Phi_jd)
+    Kbar = constrained_stiffness(K, Phi_jb, Phi_jd)
+    return Mbar, Kbar
 
 
 #: |det J| / (|J|_F^2 / 2) below this is treated as a singular leg (straight or folded knee).
