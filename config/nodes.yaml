@@ -29,6 +29,9 @@ stance_control_node:
     max_abs_effort: 500.0     # [Nm]
     max_abs_trunk_speed: 50.0
     diagnostics_period: 1.0
+    target_timeout: 1.0       # [s] wall: wait this long for the touchdown target of a hop
+                              # (deterministic lockstep); 0 = never wait
+    coordination: quadruped   # quadruped (QuadrupedController) | independent (per-leg)
 
 efficiency_node:
   ros__parameters:

@@ -34,8 +34,10 @@ DEMO_DOMAIN_ID = 88
 #: (name, module, extra ROS arguments); started in this order, stopped in reverse
 PROCESSES = (
     ('recorder_node', 'modal_jump.nodes.recorder_node', ()),
-    ('efficiency_node', 'modal_jump.nodes.efficiency_node', ('-p', 'use_sim_time:=true')),
-    ('mode_matching_node', 'modal_jump.nodes.mode_matching_node', ('-p', 'use_sim_time:=true')),
+    # Only the stance node runs on sim time (its stale-input watchdog must not trip while the
+    # lockstep loop waits); the others work from message stamps and need no /clock.
+    ('efficiency_node', 'modal_jump.nodes.efficiency_node', ()),
+    ('mode_matching_node', 'modal_jump.nodes.mode_matching_node', ()),
     ('stance_control_node', 'modal_jump.nodes.stance_control_node',
      ('-p', 'use_sim_time:=true')),
     ('sim_bridge_node', 'sim_bridge.bridge_node', ('-p', 'robot:=quadruped', '-p', 'lockstep:=true')),

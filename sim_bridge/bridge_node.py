@@ -158,6 +158,8 @@ class BridgeConfig:
     command_timeout: float      # [s] wall time before a lockstep state is re-published
     substeps: int               # physics steps per control period (0 = from the config)
     diagnostics_period: float   # [s] wall
+    clock_period: float         # [s] sim time between /clock messages (0 = every step)
+    executor: str               # 'events' | 'single'
 
 
 #: name -> (default, description, float range (lo, hi) or int range or None, read_only)
@@ -178,7 +180,14 @@ PARAMETERS = {
     'substeps': (0, 'physics substeps per control period (0 = from robot_config)',
                  (0, 100), True),
     'diagnostics_period': (1.0, 'wall period of /diagnostics [s]', (0.05, 60.0), True),
+    'clock_period': (0.01, 'simulated time between /clock messages [s]; 0 = every control '
+                           'step (message stamps always carry the exact step time)',
+                     (0.0, 1.0), True),
+    'executor': (os.environ.get('MJ_EXECUTOR', 'events'),
+                 "executor of main(): 'events' (rclpy experimental EventsExecutor) or "
+                 "'single' (SingleThreadedExecutor)", None, True),
 }
+EXECUTORS = ('events', 'single')
 
 
 def _descriptor(name: str) -> ParameterDescriptor:
@@ -196,6 +205,8 @@ def _range_text(name: str) -> str:
     default, _, rng, _ = PARAMETERS[name]
     if name == 'robot':
         return f'one of {sorted(LEGS)}'
+    if name == 'executor':
+        return f'one of {list(EXECUTORS)}'
     if rng is None:
         return f'a {type(default).__name__}'
     return f'in [{rng[0]}, {rng[1]}]'
@@ -216,6 +227,19 @@ def default_robot_config(robot: str) -> str:
     except ImportError:
         pass
     return str(Path(__file__).resolve().parents[1] / 'config' / filename)
+
+
+def make_executor(kind: str):
+    """``'events'``: rclpy's experimental EventsExecutor (less CPU per 1 kHz message), falls
+    back to the ``SingleThreadedExecutor`` (``'single'``) if rclpy lacks it."""
+    from rclpy.executors import SingleThreadedExecutor
+    if kind == 'events':
+        try:
+            from rclpy.experimental import EventsExecutor
+        except ImportError:
+            return SingleThreadedExecutor()
+        return EventsExecutor()
+    return SingleThreadedExecutor()
 
 
 class SimBridgeNode(Node):
@@ -243,6 +267,10 @@ class SimBridgeNode(Node):
             raise
         self.names = self.sim.motor_names
         self._dt_ns = int(round(cfg.control_period * 1e9))
+        # /clock at clock_period (100 Hz default, as simulators publish it): every rclpy node
+        # with use_sim_time pays for each /clock message; the state stamps stay exact.
+        self._clock_ns = max(int(round(cfg.clock_period * 1e9)), 1)
+        self._last_clock_ns = None
         self.counters = {'steps': 0, 'commands_accepted': 0, 'commands_rejected': 0,
                          'commands_clamped': 0, 'republished': 0}
         self.rejections: dict[str, int] = {}
@@ -298,6 +326,9 @@ class SimBridgeNode(Node):
         if values['robot'] not in LEGS:
             raise ValueError(f"parameter 'robot': must be {_range_text('robot')} "
                              f"(got {values['robot']!r})")
+        if values['executor'] not in EXECUTORS:
+            raise ValueError(f"parameter 'executor': must be {_range_text('executor')} "
+                             f"(got {values['executor']!r})")
         if not values['robot_config']:
             values['robot_config'] = default_robot_config(values['robot'])
         if not os.path.isfile(values['robot_config']):
@@ -335,9 +366,13 @@ class SimBridgeNode(Node):
 
     def _publish_state(self) -> None:
         s = self._state
-        stamp = ns_to_stamp(self.stamp_ns)
-        self._msg_clock.clock = stamp
-        self.pub_clock.publish(self._msg_clock)
+        stamp_ns = self.stamp_ns
+        stamp = ns_to_stamp(stamp_ns)
+        last = self._last_clock_ns
+        if last is None or stamp_ns - last >= self._clock_ns or stamp_ns < last:
+            self._last_clock_ns = stamp_ns
+            self._msg_clock.clock = stamp
+            self.pub_clock.publish(self._msg_clock)
         m = self._msg_joints
         m.header.stamp = stamp
         m.position, m.velocity, m.effort = s.q.tolist(), s.dq.tolist(), s.tau.tolist()
@@ -472,7 +507,13 @@ def main(args=None) -> int:
     code = 0
     try:
         node = SimBridgeNode()
-        rclpy.spin(node)
+        ex = make_executor(node.config.executor)
+        ex.add_node(node)
+        ctx = rclpy.get_default_context()
+        # spin_once(timeout) rather than spin(): rclpy 7.1.6's EventsExecutor.spin() never
+        # dispatched and never returned on SIGINT here; spin_once returns every 0.1 s.
+        while ctx.ok():
+            ex.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ValueError as exc:               # start-up parameter / configuration errors

@@ -106,7 +106,8 @@ def _stamps(msgs):
 
 def test_lockstep_advances_exactly_one_step_per_command(ros):
     make_bridge, probe, spin_until, executor = ros
-    bridge = make_bridge(robot='quadruped', lockstep=True, drop_height=0.02)
+    # clock_period 0: /clock at every step, so /clock == state stamp can be checked per step
+    bridge = make_bridge(robot='quadruped', lockstep=True, drop_height=0.02, clock_period=0.0)
     names = bridge.names
     assert names == ('fore_thigh', 'fore_pulley', 'hind_thigh', 'hind_pulley')
     # the probe may join after the first publish: the watchdog re-publishes state 0

@@ -335,3 +335,114 @@ def test_fuzz_malformed_messages(ctx):
         assert r.accepted + r.rejected == N
         assert r.rejected > N // 2
     assert stance.counts['guard_replaced'] == 0
+
+
+# --------------------------------------------------------------------------- deterministic targets
+def _target(node, stamp_ns, hop, q=None):
+    from modal_jump_msgs.msg import TouchdownTarget
+    names = list(node.setup.joint_names)
+    q = [0.3, -0.3] * (len(names) // 2) if q is None else q
+    t = TouchdownTarget(joint_names=names, joint_positions=[float(x) for x in q],
+                        hop_index=int(hop), converged=True)
+    t.header.stamp.sec, t.header.stamp.nanosec = divmod(stamp_ns, 10**9)
+    return t
+
+
+def test_stance_node_waits_for_the_target_of_each_hop(ctx, monkeypatch):
+    """target_timeout > 0: the first state waits for the drop plan, the state after a takeoff
+    (new hop index) waits for the target stamped with the takeoff; a second leg's takeoff of
+    the same hop does not wait; a missing target is given up after target_timeout (wall)."""
+    import dataclasses
+    from modal_jump.core.control import Phase, PhaseEvent
+    from modal_jump.nodes import stance_control_node as scn
+    wall = {'t': 100.0}
+    monkeypatch.setattr(scn.time, 'monotonic', lambda: wall['t'])
+    node = _make(ctx, scn.StanceControlNode, target_timeout=1.0)
+    cap = _Capture(node)
+    real_step = node.control.step
+    takeoffs = {5: ('fore', 3), 8: ('fore', 4), 10: ('hind', 4)}   # step k -> (leg, hop)
+
+    def step(t, meas):
+        cmds = real_step(t, meas)
+        k = int(round(t * 1e3))
+        if k in takeoffs:
+            leg, hop = takeoffs[k]
+            ev = PhaseEvent(t=t, hop_index=hop, previous=Phase.PUSH_OFF, phase=Phase.FLIGHT,
+                            event='takeoff', modal_force=0.0, normal_force=0.0)
+            cmds = dict(cmds)
+            cmds[leg] = dataclasses.replace(cmds[leg], events=(ev,))
+        return cmds
+    node.control.step = step
+    ms = 1_000_000
+    _state(node, 1)
+    assert cap.cmds == [] and node.counts['target_waits'] == 1     # waits for the drop plan
+    node.on_target(_target(node, 0, 0))
+    assert [s for s, _ in cap.cmds] == [1 * ms]
+    for k in range(2, 7):
+        _state(node, k)
+    # takeoff in step 5 (hop 3): state 6 waits for the target stamped 5 ms, hop 3
+    assert [s for s, _ in cap.cmds] == [k * ms for k in range(1, 6)]
+    node.on_target(_target(node, 5 * ms, 2))          # another hop: not it
+    node.on_target(_target(node, 4 * ms, 3))          # another stamp: not it
+    assert cap.cmds[-1][0] == 5 * ms
+    node.on_target(_target(node, 5 * ms, 3))
+    assert cap.cmds[-1][0] == 6 * ms
+    for k in (7, 8, 9):
+        _state(node, k)
+    assert cap.cmds[-1][0] == 8 * ms                  # takeoff in 8 (hop 4): 9 waits
+    wall['t'] += 0.999
+    node._check_target_wait()
+    assert cap.cmds[-1][0] == 8 * ms and node.counts['target_timeouts'] == 0
+    wall['t'] += 0.002
+    node._check_target_wait()                         # gave up: previous target, counted
+    assert cap.cmds[-1][0] == 9 * ms and node.counts['target_timeouts'] == 1
+    for k in (10, 11):
+        _state(node, k)                               # hind takeoff of hop 4: no new plan
+    assert [s for s, _ in cap.cmds][-2:] == [10 * ms, 11 * ms]
+    assert node.counts['target_waits'] == 3
+    _assert_commands_ok(node, cap.cmds)
+
+
+def _odom(k_ms, vx, vz, z=0.3):
+    from nav_msgs.msg import Odometry
+    o = Odometry()
+    o.header.stamp.sec, o.header.stamp.nanosec = divmod(k_ms * 1_000_000, 10**9)
+    o.pose.pose.position.z = z
+    o.pose.pose.orientation.w = 1.0
+    o.twist.twist.linear.x, o.twist.twist.linear.z = vx, vz
+    return o
+
+
+def test_mode_matching_plans_from_the_takeoff_stamp_whatever_the_arrival_order(ctx):
+    """The takeoff event may arrive before the odometry of its stamp (other publisher): the
+    plan waits for it, and equals the plan of a node that got the odometry first."""
+    from modal_jump_msgs.msg import PhaseEvent
+    from modal_jump.nodes.mode_matching_node import ModeMatchingNode
+    nodes = [_make(ctx, ModeMatchingNode), _make(ctx, ModeMatchingNode)]
+    got = []
+    for n in nodes:
+        out = []
+        n.pub_target.publish = out.append
+        got.append(out)
+    ev = PhaseEvent(event='takeoff', hop_index=1)
+    ev.header.stamp.nanosec = 7_000_000
+    vel = {k: (0.05 * k, 0.8 - 0.01 * k) for k in range(1, 10)}
+    early, late = nodes
+    for k in range(1, 7):
+        early.on_odom(_odom(k, *vel[k]))
+        late.on_odom(_odom(k, *vel[k]))
+    early.on_phase_event(ev)                  # event first: pending
+    assert got[0] == []
+    early.on_odom(_odom(7, *vel[7]))          # its odometry: planned now
+    late.on_odom(_odom(7, *vel[7]))
+    late.on_phase_event(ev)                   # odometry first
+    for n in nodes:
+        n.on_odom(_odom(8, *vel[8]))
+    assert len(got[0]) == len(got[1]) == 1
+    a, b = got[0][0], got[1][0]
+    assert a.header.stamp.nanosec == b.header.stamp.nanosec == 7_000_000
+    assert a.hop_index == b.hop_index == 1
+    assert list(a.joint_positions) == list(b.joint_positions)
+    assert a.takeoff_velocity_angle == b.takeoff_velocity_angle
+    assert math.isclose(a.takeoff_velocity_angle, math.atan2(*vel[7]), abs_tol=1e-12)
+    assert early.counts['inexact_plans'] == late.counts['inexact_plans'] == 0

@@ -21,8 +21,8 @@ WALL_DEADLINE = 240.0   # [s] bound of the wait; never reached when things work
 @pytest.fixture
 def system(request, tmp_path):
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
+    from modal_jump.nodes.common import make_executor
     from sim_bridge.bridge_node import SimBridgeNode
     from modal_jump.nodes.efficiency_node import EfficiencyNode
     from modal_jump.nodes.mode_matching_node import ModeMatchingNode
@@ -31,7 +31,8 @@ def system(request, tmp_path):
 
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=160 + zlib.crc32(request.node.nodeid.encode()) % 10)
-    ex = SingleThreadedExecutor(context=ctx)
+    # The node processes' default executor (EventsExecutor; MJ_EXECUTOR=single for the other).
+    ex = make_executor(context=ctx)
     nodes = []
     ctl = {}
     if os.environ.get('MJ_CONTROL_CONFIG'):
@@ -54,7 +55,9 @@ def system(request, tmp_path):
         ex.add_node(rec)
         eff = make(EfficiencyNode)
         mm = make(ModeMatchingNode, **ctl)
-        sc = make(StanceControlNode, stale_timeout=1.0, **ctl)
+        # target_timeout: the stance node waits for each hop's touchdown target (as in
+        # config/nodes.yaml), so the waiting path runs here too.
+        sc = make(StanceControlNode, stale_timeout=1.0, target_timeout=5.0, **ctl)
         bridge = make(SimBridgeNode, robot='quadruped', lockstep=True)
         yield ctx, ex, {'rec': rec, 'eff': eff, 'mm': mm, 'sc': sc, 'bridge': bridge}
     finally:

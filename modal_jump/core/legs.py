@@ -236,9 +236,14 @@ class _TwoAngleLeg:
     def hip_position(self, q) -> np.ndarray:
         """Hip (trunk point mass) relative to the pinned foot [m]:
         ``-(c_a e(phi_a) + c_b e(phi_b))``."""
-        phi = self._phi(_vec('q', q))
-        ca, cb = self._hip_c
-        return -(ca * segment_direction(phi[0]) + cb * segment_direction(phi[1]))
+        return np.array(self._hip_position_f(*_q2('q', q)))
+
+    def _hip_position_f(self, q0, q1, trig=None):
+        """:meth:`hip_position` as two floats, unvalidated ``q`` (``e(a) = (sin a, -cos a)``;
+        the controller's contact estimate needs it every control step)."""
+        ka, sa, kb, sb = trig or self._segment_trig(q0, q1)
+        ca, cb = self._hcf
+        return -(ca * sa + cb * sb), ca * ka + cb * kb
 
     def hip_jacobian(self, q) -> np.ndarray:
         """``d hip / dq``, shape ``(2, n)`` [m/rad]."""

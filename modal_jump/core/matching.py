@@ -89,7 +89,7 @@ def nullspace_row(a) -> np.ndarray:
     r, m = a.shape
     if r != m - 1:
         raise MatchingInputError(f'nullspace_row: a must have shape (m-1, m) (got {a.shape})')
-    if not np.all(np.isfinite(a)):
+    if not _all_finite(a):        # (the stance law calls this every control step)
         raise MatchingInputError('nullspace_row: a contains non-finite entries')
     if m == 2:
         z0, z1 = -float(a[0, 1]), float(a[0, 0])

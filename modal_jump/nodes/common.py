@@ -33,7 +33,8 @@ __all__ = [
     'STATE_PUB_QOS', 'STATE_SUB_QOS', 'COMMAND_QOS', 'PHASE_EVENTS_QOS', 'LATCHED_QOS',
     'MODE_STATE_QOS', 'DIAGNOSTICS_QOS', 'ParameterError', 'Param', 'declare_config',
     'JointSample', 'JointStateReader', 'StaleWatchdog', 'DiagnosticsPublisher', 'run_node',
-    'stamp_to_ns', 'ns_to_stamp',
+    'stamp_to_ns', 'ns_to_stamp', 'EXECUTORS', 'QUIET_PUB', 'QUIET_SUB', 'make_executor',
+    'spin_until_shutdown', 'default_executor_kind', 'STATE_BUFFER_SUB_QOS',
 ]
 
 # --------------------------------------------------------------------------- QoS
@@ -45,6 +46,11 @@ STATE_PUB_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
 STATE_SUB_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                            reliability=ReliabilityPolicy.BEST_EFFORT,
                            durability=DurabilityPolicy.VOLATILE)
+#: State streams a node buffers by stamp (mode matching's odometry for the takeoff plan):
+#: still best effort, but deep enough that a burst never overwrites the takeoff stamp.
+STATE_BUFFER_SUB_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                                  reliability=ReliabilityPolicy.BEST_EFFORT,
+                                  durability=DurabilityPolicy.VOLATILE)
 #: /motor_commands, /stance_control/commands
 COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                          reliability=ReliabilityPolicy.RELIABLE,
@@ -425,32 +431,93 @@ class DiagnosticsPublisher:
         self.pub.publish(arr)
 
 
-# --------------------------------------------------------------------------- main idiom
-def default_executor():
-    """Executor of the node processes.  (rclpy's experimental EventsExecutor was tried on
-    Jazzy 7.1: with sim time and rclpy's signal handlers the nodes neither ran nor ended on
-    SIGINT, so the SingleThreadedExecutor stays.)"""
+# --------------------------------------------------------------------------- executors
+#: executor kinds for :func:`make_executor` (node parameter / ``--executor`` / ``MJ_EXECUTOR``)
+EXECUTORS = ('events', 'single')
+#: rclpy's default QoS-event handlers (incompatible-QoS / liveliness warnings) add waitables
+#: to every executor wait; the 1 kHz endpoints go without them (pass as ``event_callbacks=``).
+try:
+    from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
+    QUIET_PUB = PublisherEventCallbacks(use_default_callbacks=False)
+    QUIET_SUB = SubscriptionEventCallbacks(use_default_callbacks=False)
+except ImportError:   # pragma: no cover - older rclpy
+    QUIET_PUB = QUIET_SUB = None
+
+
+def default_executor_kind() -> str:
+    """``MJ_EXECUTOR`` if set to one of :data:`EXECUTORS`, else ``'events'``."""
+    import os
+    kind = os.environ.get('MJ_EXECUTOR', 'events').strip().lower()
+    return kind if kind in EXECUTORS else 'events'
+
+
+def make_executor(kind: str | None = None, context=None):
+    """``'events'``: rclpy's ``experimental.EventsExecutor`` (C++ event queue: ~3x less CPU per
+    1 kHz message than the ``SingleThreadedExecutor`` here, fewer lost samples);
+    ``'single'``: ``SingleThreadedExecutor``.  Falls back to ``'single'`` if the events
+    executor is not available.  Spin either with :func:`spin_until_shutdown`."""
     from rclpy.executors import SingleThreadedExecutor
-    return SingleThreadedExecutor()
+    kind = kind or default_executor_kind()
+    if kind not in EXECUTORS:
+        raise ParameterError(f'executor: must be one of {", ".join(EXECUTORS)} (got {kind!r})')
+    if kind == 'events':
+        try:
+            from rclpy.experimental import EventsExecutor
+        except ImportError:
+            kind = 'single'
+        else:
+            return EventsExecutor(context=context)
+    return SingleThreadedExecutor(context=context)
+
+
+def spin_until_shutdown(executor, context=None, period: float = 0.1) -> None:
+    """Spin until the context shuts down (SIGINT/SIGTERM via rclpy's signal handlers).
+
+    Why not ``executor.spin()``: rclpy 7.1.6's EventsExecutor ``spin()`` (no timeout)
+    dispatched nothing and did not return on SIGINT here (timers never fired, SIGKILL needed;
+    measured in a two-process experiment, see docs/notes/bench.md).  ``spin_once(timeout)``
+    dispatches normally and returns at least every ``period`` s, so shutdown is seen.
+    """
+    import rclpy as _rclpy
+    ctx = context or _rclpy.get_default_context()
+    while ctx.ok():
+        executor.spin_once(timeout_sec=period)
+
+
+# --------------------------------------------------------------------------- main idiom
+def _executor_parameter(node) -> str:
+    """Declare ``executor`` on ``node`` (read-only, default :func:`default_executor_kind`)."""
+    spec = Param('executor', default_executor_kind(), 'executor of this process: '
+                 "'events' (rclpy experimental EventsExecutor) or 'single' "
+                 '(SingleThreadedExecutor)', choices=EXECUTORS, read_only=True)
+    if node.has_parameter('executor'):
+        return spec.check(node.get_parameter('executor').value)
+    return spec.check(node.declare_parameter('executor', spec.default,
+                                             spec.descriptor()).value)
 
 
 def run_node(factory: Callable[[], Any], args=None, executor_factory=None) -> int:
     """Jazzy ``main()``: init, build the node, spin, clean up; returns the exit status.
 
     ``rclpy.init()`` returns None on Jazzy (no context manager).  SIGINT/SIGTERM shut the
-    context down (rclpy's signal handlers), which ends the spin with
-    ``ExternalShutdownException`` (or ``KeyboardInterrupt``); ``destroy_node`` runs in
+    context down (rclpy's signal handlers), which ends :func:`spin_until_shutdown` (or raises
+    ``ExternalShutdownException`` / ``KeyboardInterrupt``); ``destroy_node`` runs in
     ``finally`` so nodes can close files.  An invalid parameter ends the process with
-    status 2 and a message naming the parameter and its allowed range.
+    status 2 and a message naming the parameter and its allowed range.  The executor is the
+    node parameter ``executor`` ('events' default, 'single'; env ``MJ_EXECUTOR`` changes
+    the default).
     """
     rclpy.init(args=args)
     node = None
     status = 0
     try:
         node = factory()
-        ex = (executor_factory or default_executor)()
+        if executor_factory is not None:
+            ex = executor_factory()
+        else:
+            ex = make_executor(_executor_parameter(node))
         ex.add_node(node)
-        ex.spin()
+        spin_until_shutdown(ex)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ParameterError as exc:

@@ -5,9 +5,12 @@ Subscribes ``/joint_states`` (link velocity qdot, spring torque tau = effort),
 boundary); publishes ``/efficiency`` (``modal_jump_msgs/Efficiency``, latched) after each
 completed cycle and at ``publish_rate`` with the window figures, and logs each cycle.
 Joint and motor states are paired by stamp (the bridge stamps both with the same sim time).
+The node needs no sim time (``use_sim_time`` false in the demo): it integrates with message
+stamps; only its 10 Hz window updates and diagnostics run on the wall clock.
 """
 from __future__ import annotations
 
+import collections
 import math
 from dataclasses import dataclass
 
@@ -17,7 +20,8 @@ from sensor_msgs.msg import JointState
 
 from modal_jump.core.efficiency import EfficiencyMeter
 from modal_jump.nodes.common import (
-    LATCHED_QOS, PHASE_EVENTS_QOS, STATE_SUB_QOS, DiagnosticsPublisher, JointStateReader,
+    LATCHED_QOS, PHASE_EVENTS_QOS, QUIET_SUB, STATE_BUFFER_SUB_QOS, DiagnosticsPublisher,
+    JointStateReader,
     Param, declare_config, ns_to_stamp, run_node, stamp_to_ns)
 
 DEFAULT_JOINTS = ('fore_thigh', 'fore_pulley', 'hind_thigh', 'hind_pulley')
@@ -77,14 +81,19 @@ class EfficiencyNode(Node):
             max_abs_velocity=c.max_abs_velocity, logger=log, label='/motor_states')
         self._joint = None
         self._motor = None
+        self._joints = collections.deque(maxlen=32)   # recent samples, for pairing by stamp
+        self._motors = collections.deque(maxlen=32)
         self._last_paired_ns = None
         self._last_boundary_hop = None
         self.meter_errors = 0
         self.event_rejections = 0
         self.published = 0
         self.pub = self.create_publisher(Efficiency, '/efficiency', LATCHED_QOS)
-        self.create_subscription(JointState, '/joint_states', self.on_joint_state, STATE_SUB_QOS)
-        self.create_subscription(JointState, '/motor_states', self.on_motor_state, STATE_SUB_QOS)
+        # Deep best-effort buffers: a busy moment must not drop samples of the integral.
+        self.create_subscription(JointState, '/joint_states', self.on_joint_state,
+                                 STATE_BUFFER_SUB_QOS, event_callbacks=QUIET_SUB)
+        self.create_subscription(JointState, '/motor_states', self.on_motor_state,
+                                 STATE_BUFFER_SUB_QOS, event_callbacks=QUIET_SUB)
         self.create_subscription(PhaseEvent, '/phase_events', self.on_phase_event,
                                  PHASE_EVENTS_QOS)
         self.timer = self.create_timer(1.0 / c.publish_rate, self.publish_window)
@@ -102,20 +111,33 @@ class EfficiencyNode(Node):
         s = self.joint_reader.read(msg)
         if s is not None:
             self._joint = s
-            self._try_pair()
+            self._try_pair(s, self._motors)
+            self._joints.append(s)
 
     def on_motor_state(self, msg: JointState) -> None:
         s = self.motor_reader.read(msg)
         if s is not None:
             self._motor = s
-            self._try_pair()
+            self._try_pair(s, self._joints)
+            self._motors.append(s)
 
-    def _try_pair(self) -> None:
-        j, m = self._joint, self._motor
-        if j is None or m is None:
+    def _try_pair(self, new, others) -> None:
+        """Pair ``new`` with the other stream's sample of the same stamp (within
+        ``pair_tolerance``; the exact stamp preferred).  The last few unpaired samples of each
+        stream are kept, so the pairing does not depend on the order the two streams arrive
+        in (deterministic integral)."""
+        tol = self.config.pair_tolerance * 1e9
+        match = None
+        for o in reversed(others):
+            d = abs(o.stamp_ns - new.stamp_ns)
+            if d == 0:
+                match = o
+                break
+            if d <= tol and match is None:
+                match = o
+        if match is None:
             return
-        if abs(j.stamp_ns - m.stamp_ns) > self.config.pair_tolerance * 1e9:
-            return
+        j, m = (new, match) if new.effort is not None else (match, new)
         t_ns = max(j.stamp_ns, m.stamp_ns)
         if self._last_paired_ns is not None and t_ns <= self._last_paired_ns:
             return  # a re-published state: already integrated

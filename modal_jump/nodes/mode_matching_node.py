@@ -6,6 +6,12 @@
 * ``/touchdown_target`` (latched): at start-up the drop plan, and at each ``takeoff`` on
   ``/phase_events`` the plan of 001 §V-B for every leg (modal matching eq. 18 + repetitive
   beta law) from the hip velocity at the takeoff stamp.  One plan per hop index.
+
+Determinism: the plan uses the odometry whose stamp equals the takeoff event's stamp.  The
+event (from the stance node) and that odometry (from the bridge) come from different
+publishers, so either may arrive first: an event whose odometry is not in yet is kept
+pending and planned when it arrives (or, if it was lost, from the latest earlier stamp,
+counted as ``inexact_plans``).
 """
 from __future__ import annotations
 
@@ -24,7 +30,8 @@ from modal_jump.core.control import FootPlacementPlanner
 from modal_jump.core.leg_state import hip_state, planar_trunk_state
 from modal_jump.core.matching import MatchingError
 from modal_jump.nodes.common import (
-    LATCHED_QOS, MODE_STATE_QOS, PHASE_EVENTS_QOS, STATE_SUB_QOS, DiagnosticsPublisher,
+    LATCHED_QOS, MODE_STATE_QOS, PHASE_EVENTS_QOS, QUIET_SUB, STATE_BUFFER_SUB_QOS,
+    STATE_SUB_QOS, DiagnosticsPublisher,
     JointStateReader, Param, ParameterError, declare_config, ns_to_stamp, run_node, stamp_to_ns)
 from modal_jump.nodes.robot_setup import load_setup
 
@@ -85,13 +92,17 @@ class ModeMatchingNode(Node):
         self._odom_keep = 64
         self._last_mode_ns = None
         self._planned_hop = None
+        self._pending = None          # (stamp_ns, hop) of a takeoff waiting for its odometry
         self.counts = {'plans': 0, 'plan_failures': 0, 'match_iterations': 0,
+                       'inexact_plans': 0,
                        'rejected_odom': 0, 'rejected_events': 0, 'mode_errors': 0,
                        'mode_states': 0}
         self.pub_mode = self.create_publisher(ModeState, '/mode_state', MODE_STATE_QOS)
         self.pub_target = self.create_publisher(TouchdownTarget, '/touchdown_target', LATCHED_QOS)
-        self.create_subscription(JointState, '/joint_states', self.on_joint_state, STATE_SUB_QOS)
-        self.create_subscription(Odometry, '/odom', self.on_odom, STATE_SUB_QOS)
+        self.create_subscription(JointState, '/joint_states', self.on_joint_state, STATE_SUB_QOS,
+                                 event_callbacks=QUIET_SUB)
+        self.create_subscription(Odometry, '/odom', self.on_odom, STATE_BUFFER_SUB_QOS,
+                                 event_callbacks=QUIET_SUB)
         self.create_subscription(PhaseEvent, '/phase_events', self.on_phase_event,
                                  PHASE_EVENTS_QOS)
         self._msg_modes = {leg: ModeState(leg=leg) for leg in s.legs}
@@ -135,6 +146,10 @@ class ModeMatchingNode(Node):
         self._odom[stamp] = (pose, twist)
         while len(self._odom) > self._odom_keep:
             self._odom.popitem(last=False)
+        if self._pending is not None and stamp >= self._pending[0]:
+            t_ns, hop = self._pending
+            self._pending = None
+            self._plan(t_ns, hop)
 
     def on_joint_state(self, msg: JointState) -> None:
         s = self.reader.read(msg)
@@ -171,14 +186,30 @@ class ModeMatchingNode(Node):
             return
         if event != 'takeoff' or hop == self._planned_hop:
             return
+        if self._pending is not None:        # its odometry never came: plan it now
+            t_ns, h = self._pending
+            self._pending = None
+            self._plan(t_ns, h)
+        self._planned_hop = hop
+        if stamp in self._odom:
+            self._plan(stamp, hop)
+        elif self._odom and next(reversed(self._odom)) > stamp:
+            self._plan(stamp, hop)           # lost (later stamps are in): nearest earlier
+        else:
+            self._pending = (stamp, hop)     # not arrived yet: planned in on_odom
+
+    def _plan(self, stamp: int, hop: int) -> None:
+        """Plan hop ``hop`` from the odometry of ``stamp`` (or the latest earlier one)."""
         odom = self._odom.get(stamp)
         if odom is None:
-            if not self._odom:
+            earlier = [k for k in self._odom if k <= stamp]
+            if not earlier:
                 self.counts['rejected_events'] += 1
-                self.get_logger().error('takeoff before any odometry: no plan',
-                                        throttle_duration_sec=1.0)
+                self.get_logger().error(f'takeoff at {stamp} ns: no odometry of that time, '
+                                        'no plan', throttle_duration_sec=1.0)
                 return
-            odom = next(reversed(self._odom.values()))   # nearest we have: the latest
+            self.counts['inexact_plans'] += 1
+            odom = self._odom[earlier[-1]]
         pose, twist = odom
         plans = {}
         for leg, planner in self.planners.items():
@@ -192,7 +223,6 @@ class ModeMatchingNode(Node):
                 self.get_logger().warn(f'{leg}: modal matching did not converge for hop {hop} '
                                        f'(residual {plan.residual:.3g}); keeping the previous '
                                        'touchdown configuration')
-        self._planned_hop = hop
         self._publish_target(plans, stamp)
 
     # ------------------------------------------------------------------ output

@@ -27,8 +27,8 @@ def default_config_file(filename: str) -> str:
             path = Path(get_package_share_directory('modal_jump')) / 'config' / filename
             if path.is_file():
                 return str(path)
-        except PackageNotFoundError:
-            pass
+        except (PackageNotFoundError, LookupError, OSError, ValueError):
+            pass    # not installed / AMENT_PREFIX_PATH unset: the repository file
     except ImportError:
         pass
     return str(repo)
@@ -98,20 +98,29 @@ def load_setup(robot: str, robot_config: str = '', control_config: str = '') -> 
 class RobotControl:
     """All legs' controllers behind one ``step(t, meas_by_leg) -> {leg: MotorCommand}``.
 
-    Uses :class:`modal_jump.core.control.QuadrupedController` (001 §V-E) for two legs when the
-    core provides it, else one independent :class:`LegController` per leg.
+    ``coordination='quadruped'`` (default for two legs): H4's
+    :class:`modal_jump.core.control.QuadrupedController` (001 §V-E: pitch PD and internal
+    tension as extra joint torques), gains from the control file's ``quadruped:`` section when
+    the core's loader provides one (``ControlConfig.quadruped``), else
+    :class:`QuadrupedConfig` defaults with ``hip_offset`` = half the robot's hip spacing.
+    ``'independent'``: one :class:`LegController` per leg, nothing coupling them (fallback).
     """
 
-    def __init__(self, setup: RobotSetup):
+    def __init__(self, setup: RobotSetup, coordination: str = 'quadruped'):
         from modal_jump.core import control
+        if coordination not in ('quadruped', 'independent'):
+            raise ConfigError(f"coordination: must be 'quadruped' or 'independent' "
+                              f'(got {coordination!r})')
         self.legs = setup.legs
         self.leg_controllers = {leg: control.LegController(setup.models[leg], setup.control)
                                 for leg in setup.legs}
-        multi = getattr(control, 'QuadrupedController', None)
         self._multi = None
-        if multi is not None and len(setup.legs) == 2:
-            c = self.leg_controllers
-            self._multi = multi(c['fore'], c['hind'], setup.control)
+        self.coordination = 'independent'
+        multi = getattr(control, 'QuadrupedController', None)
+        if (coordination == 'quadruped' and multi is not None
+                and set(setup.legs) == {'fore', 'hind'}):
+            self._multi = multi(dict(self.leg_controllers), quadruped_config(setup))
+            self.coordination = 'quadruped'
         self.limits = setup.control.limits
 
     def step(self, t: float, meas: dict) -> dict:
@@ -124,3 +133,16 @@ class RobotControl:
 
     def phases(self) -> dict:
         return {leg: c.phase for leg, c in self.leg_controllers.items()}
+
+
+def quadruped_config(setup: RobotSetup):
+    """Coordination gains: the control file's (if the core loads a ``quadruped`` section),
+    else the core defaults with the robot's half hip spacing."""
+    import dataclasses as _dc
+    from modal_jump.core.control import QuadrupedConfig
+    given = getattr(setup.control, 'quadruped', None)
+    if isinstance(given, QuadrupedConfig):
+        return given
+    half = max(abs(float(v)) for v in setup.hip_offsets.values()) if setup.hip_offsets else 0.0
+    cfg = QuadrupedConfig()
+    return _dc.replace(cfg, hip_offset=half) if half > 0 else cfg

@@ -17,15 +17,26 @@ configured safe posture) and publishes ``resume`` when all streams are fresh aga
 
 Phase events go to ``/phase_events``; ``header.frame_id`` carries the leg name (the message
 has no leg field).
+
+Deterministic targets (``target_timeout`` > 0, set in ``config/nodes.yaml``): the touchdown
+target of hop h is computed by the mode-matching node from the state of the takeoff step.
+After publishing a ``takeoff`` event with a new hop index (the same rule the mode-matching
+node uses to plan) the node does not answer the next state until the ``/touchdown_target``
+with the takeoff's stamp has arrived; likewise the first state waits for the drop plan.  In
+lockstep the bridge waits with it, so every run applies the target at the same step.  If the
+target does not come within ``target_timeout`` seconds of wall time the node continues with
+the previous target and counts ``target_timeouts`` (error logged).
 """
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 
 import numpy as np
 from modal_jump_msgs.msg import PhaseEvent, TouchdownTarget
 from nav_msgs.msg import Odometry
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
@@ -34,7 +45,8 @@ from modal_jump.core.config import ConfigError
 from modal_jump.core.control import Phase, TouchdownPlan
 from modal_jump.core.leg_state import leg_measurements, planar_trunk_state
 from modal_jump.nodes.common import (
-    COMMAND_QOS, LATCHED_QOS, PHASE_EVENTS_QOS, STATE_SUB_QOS, DiagnosticsPublisher,
+    COMMAND_QOS, LATCHED_QOS, PHASE_EVENTS_QOS, QUIET_PUB, QUIET_SUB, STATE_SUB_QOS,
+    DiagnosticsPublisher,
     JointStateReader, Param, ParameterError, StaleWatchdog, declare_config, ns_to_stamp,
     run_node, stamp_to_ns)
 from modal_jump.nodes.robot_setup import RobotControl, load_setup
@@ -52,6 +64,8 @@ class StanceControlConfig:
     max_abs_effort: float       # [Nm]
     max_abs_trunk_speed: float  # [m/s]
     diagnostics_period: float   # [s]
+    target_timeout: float       # [s] wall; 0 = never wait for the touchdown target
+    coordination: str           # 'quadruped' (QuadrupedController) | 'independent'
 
 
 PARAMS = (
@@ -74,6 +88,12 @@ PARAMS = (
           low=0.1, high=1e3, read_only=True),
     Param('diagnostics_period', 1.0, 'period of /diagnostics [s]', low=0.05, high=60.0,
           read_only=True),
+    Param('target_timeout', 0.0, 'after a takeoff (and before the first step) wait up to this '
+          'wall time for the touchdown target of the hop before answering the next state '
+          '[s]; 0 = do not wait (deterministic lockstep needs > 0)', low=0.0, high=60.0),
+    Param('coordination', 'quadruped', "two legs: 'quadruped' = QuadrupedController (001 "
+          "V-E, pitch + tension), 'independent' = one LegController per leg",
+          choices=('quadruped', 'independent'), read_only=True),
 )
 
 
@@ -85,7 +105,10 @@ class StanceControlNode(Node):
             self.setup = load_setup(c.robot, c.robot_config, c.control_config)
         except (ConfigError, OSError) as exc:
             raise ParameterError(f'robot_config/control_config: {exc}') from None
-        self.control = RobotControl(self.setup)
+        try:
+            self.control = RobotControl(self.setup, c.coordination)
+        except (ConfigError, ValueError) as exc:
+            raise ParameterError(f'coordination/control_config: {exc}') from None
         names = self.setup.joint_names
         log = self.get_logger()
         self.joint_reader = JointStateReader(
@@ -110,16 +133,26 @@ class StanceControlNode(Node):
         self.safe_hold = False
         self.counts = {'commands': 0, 'republished_answers': 0, 'safe_commands': 0,
                        'rejected_odom': 0, 'rejected_targets': 0, 'guard_replaced': 0,
-                       'controller_safe': 0, 'stale_trips': 0}
+                       'controller_safe': 0, 'stale_trips': 0, 'target_waits': 0,
+                       'target_timeouts': 0}
+        # Awaited touchdown target: None, or [stamp_ns of the takeoff (None = any target,
+        # the drop plan), wall deadline (set at the first state that has to wait), hop].
+        self._await = [None, None, None] if c.target_timeout > 0 else None
+        self._last_takeoff_hop = None
         self._now_ns = lambda: self.get_clock().now().nanoseconds
 
-        self.pub_cmd = self.create_publisher(JointState, '/motor_commands', COMMAND_QOS)
+        # 1 kHz endpoints without rclpy's default QoS-event handlers (common.QUIET_*).
+        self.pub_cmd = self.create_publisher(JointState, '/motor_commands', COMMAND_QOS,
+                                             event_callbacks=QUIET_PUB)
         self.pub_array = self.create_publisher(Float64MultiArray, '/stance_control/commands',
-                                               COMMAND_QOS)
+                                               COMMAND_QOS, event_callbacks=QUIET_PUB)
         self.pub_events = self.create_publisher(PhaseEvent, '/phase_events', PHASE_EVENTS_QOS)
-        self.create_subscription(JointState, '/joint_states', self.on_joint_state, STATE_SUB_QOS)
-        self.create_subscription(JointState, '/motor_states', self.on_motor_state, STATE_SUB_QOS)
-        self.create_subscription(Odometry, '/odom', self.on_odom, STATE_SUB_QOS)
+        self.create_subscription(JointState, '/joint_states', self.on_joint_state, STATE_SUB_QOS,
+                                 event_callbacks=QUIET_SUB)
+        self.create_subscription(JointState, '/motor_states', self.on_motor_state, STATE_SUB_QOS,
+                                 event_callbacks=QUIET_SUB)
+        self.create_subscription(Odometry, '/odom', self.on_odom, STATE_SUB_QOS,
+                                 event_callbacks=QUIET_SUB)
         self.create_subscription(TouchdownTarget, '/touchdown_target', self.on_target,
                                  LATCHED_QOS)
         self._cmd_msg = JointState(name=list(names))
@@ -127,6 +160,10 @@ class StanceControlNode(Node):
         self._array_msg.layout.dim = [MultiArrayDimension(label='joints', size=len(names),
                                                           stride=len(names))]
         self.watchdog_timer = self.create_timer(c.watchdog_period, self.check_stale)
+        # Wall (steady) timer: the awaited-target deadline must pass even while sim time
+        # stands still (lockstep: the bridge waits for us).
+        self.target_timer = self.create_timer(0.01, self._check_target_wait,
+                                              clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.diagnostics = DiagnosticsPublisher(self, self._status, c.diagnostics_period)
 
     def _on_config(self, c: StanceControlConfig) -> None:
@@ -195,6 +232,20 @@ class StanceControlNode(Node):
             self.counts['rejected_targets'] += 1
             self.get_logger().error(f'/touchdown_target: rejected message: {exc}',
                                     throttle_duration_sec=1.0)
+            return
+        w = self._await
+        if (w is not None and w[0] is not None and stamp_to_ns(msg.header.stamp) == w[0]
+                and int(msg.hop_index) == w[2]):
+            self._await = None
+            self._maybe_step()          # answer the state that waited for this target
+        elif w is not None and w[0] is None:
+            self._await = None          # the drop plan (any first target)
+            self._maybe_step()
+
+    def _check_target_wait(self) -> None:
+        w = self._await
+        if w is not None and w[1] is not None and time.monotonic() >= w[1]:
+            self._maybe_step()
 
     # ------------------------------------------------------------------ watchdog
     def _fed(self, stream: str) -> None:
@@ -238,6 +289,19 @@ class StanceControlNode(Node):
                 self.counts['republished_answers'] += 1
                 self._publish_command(self._last_cmd, t_ns)
             return
+        if self._await is not None and not self.safe_hold:
+            w = self._await
+            if w[1] is None:
+                w[1] = time.monotonic() + self.config.target_timeout
+                self.counts['target_waits'] += 1
+            if time.monotonic() < w[1]:
+                return                  # answered when the target arrives (on_target)
+            self._await = None
+            self.counts['target_timeouts'] += 1
+            self.get_logger().error(
+                f'no touchdown target for the takeoff at {w[0]} ns within '
+                f'{self.config.target_timeout} s: continuing with the previous target',
+                throttle_duration_sec=1.0)
         if self.safe_hold:
             self.counts['safe_commands'] += 1
             theta = self._hold_command()
@@ -253,6 +317,11 @@ class StanceControlNode(Node):
                     self.counts['controller_safe'] += 1
                 for ev in cmd.events:
                     self._publish_event(ev.event, t_ns, leg, ev)
+                    if ev.event == 'takeoff' and ev.hop_index != self._last_takeoff_hop:
+                        # The mode-matching node plans on exactly these events.
+                        self._last_takeoff_hop = ev.hop_index
+                        if self.config.target_timeout > 0:
+                            self._await = [t_ns, None, int(ev.hop_index)]
         self._answered_ns = t_ns
         self._publish_command(theta, t_ns)
 

@@ -45,11 +45,13 @@ def control_config_from_dict(data: dict, where: str = '') -> ControlConfig:
     check_unknown(data, ('stance', 'state_machine', 'foot_placement', 'limits'), where)
     s = get_section(data, 'stance', where)
     w = pre + 'stance'
-    check_unknown(s, ('k_y', 'y_des', 'theta_hat', 'flight_damping'), w)
+    check_unknown(s, ('k_y', 'y_des', 'theta_hat', 'flight_damping', 'flight_shaping'), w)
     stance = StanceLawConfig(k_y=non_negative(s, 'k_y', w),
                              y_des=get_float(s, 'y_des', w, default=0.0, low=-1.5, high=1.5),
                              theta_hat=non_negative(s, 'theta_hat', w, high=1.0),
-                             flight_damping=non_negative(s, 'flight_damping', w, default=0.0))
+                             flight_damping=non_negative(s, 'flight_damping', w, default=0.0),
+                             flight_shaping=non_negative(s, 'flight_shaping', w, default=0.0,
+                                                         high=1.0))
     s = get_section(data, 'state_machine', where)
     w = pre + 'state_machine'
     check_unknown(s, ('touchdown_height', 'takeoff_height', 'touchdown_force', 'takeoff_force',

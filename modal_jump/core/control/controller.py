@@ -38,7 +38,10 @@ def _vec2(name, v):
     a = np.asarray(v, dtype=float).reshape(-1)
     if a.shape != (2,):
         raise ValueError(f'{name}: must have 2 entries (got {a.shape[0]})')
-    if not np.all(np.isfinite(a)):
+    # math.isfinite on floats: ~10x cheaper than np.all(np.isfinite(.)) on a (2,) array,
+    # and this runs 5x per control step (LegMeasurement.validate)
+    a0, a1 = a.tolist()
+    if not (math.isfinite(a0) and math.isfinite(a1)):
         raise ValueError(f'{name}: contains non-finite entries')
     return a
 
@@ -125,6 +128,7 @@ class LegController:
         self.machine = PhaseStateMachine(config.state_machine)
         self.limits = config.limits
         self.target: TouchdownPlan | None = None
+        self.record_nominal = False   # multi_leg.py sets it: keep last_nominal_torque in push-off
         self.reset()
 
     # -- state -------------------------------------------------------------------------------
@@ -141,6 +145,12 @@ class LegController:
         self._Z_ref = None         # previous Z, keeps the orientation of tau_n continuous
         self._m_prev = None        # previous valid measurement (event interpolation)
         self.n_safe = 0
+        self._flight_offset = None
+        self._shape_from = None
+        # joint torque [N m] the phase law asked for in the last step *before* any
+        # extra_torque (eq. 22 in stance, the eq. 23 springs in push-off; None in flight):
+        # the multi-leg coordination corrects this nominal wrench (multi_leg.py)
+        self.last_nominal_torque = None
         self.last_tau_n = 0.0
         self.last_tau_n_prev = 0.0
 
@@ -186,12 +196,20 @@ class LegController:
         hold = self._theta_cmd if self._theta_cmd is not None else self.limits.safe_posture
         return self._finish(t, hold, self.phase, (), {'reason_code': 1.0, 'reason': reason}, True)
 
-    def step(self, t: float, meas: LegMeasurement, extra_torque=None) -> MotorCommand:
+    def step(self, t: float, meas: LegMeasurement, extra_torque=None,
+             flight_offset=None) -> MotorCommand:
         """One control step (module notes).  Never raises on bad measurements.
 
         ``extra_torque`` (2,) [N m]: added to the stance / push-off joint torque before the
         spring law is inverted (multi-leg coordination, ``multi_leg.py``); ignored in flight.
+        ``flight_offset`` (2,) [rad]: added to the flight target ``q_TD`` (multi-leg touchdown
+        synchronisation); ignored in stance and push-off.
         """
+        self._flight_offset = None
+        if flight_offset is not None:
+            off = np.asarray(flight_offset, dtype=float).reshape(-1)
+            if off.shape == (2,) and np.all(np.isfinite(off)):
+                self._flight_offset = off
         try:
             m = meas.validate()
             t = float(t)
@@ -202,7 +220,8 @@ class LegController:
             est = self.contact.estimate(m.q, m.tau, m.trunk_z, m.trunk_pitch)
             terms = None
             if self.phase != Phase.FLIGHT and self._theta0 is not None:
-                terms = self.law.evaluate(m.q, self._theta0, Z_ref=self._Z_ref)
+                terms = self.law.evaluate(m.q, self._theta0, y_des=self._y_des(m),
+                                          Z_ref=self._Z_ref)
                 self._Z_ref = terms.Z
             tau_n = terms.tau_n if terms is not None else 0.0
             # kept for sub-sample event location in the analysis simulator
@@ -247,6 +266,15 @@ class LegController:
         return self._finish(float(t), self._theta_po, Phase.PUSH_OFF, (ev,),
                             {'synchronized': 1.0}, False)
 
+    def _y_des(self, m) -> float:
+        """Equilibrium of the mode-angle potential (eq. 21) in the trunk frame [rad].
+
+        ``y_des`` is meant in the world (the hip should move symmetric to the vertical); the
+        leg angles are relative to the trunk, and a mode at angle ``y`` in the trunk frame
+        points at ``y + pitch`` in the world (pitch about +y turns the trunk's up axis
+        forward), so the trunk-frame set point is ``y_des - pitch`` (0 for the hopper)."""
+        return self.config.stance.y_des - m.trunk_pitch
+
     @staticmethod
     def _at_event(ev, m, m_prev, name):
         """Measurement field interpolated to the located threshold crossing (removes the
@@ -268,6 +296,8 @@ class LegController:
                 base = self._stance_cmd if self._stance_cmd is not None else m.theta
                 self._theta_po = self.law.push_off_command(base, m.q)   # eq. (23)
             elif ev.event == EVENT_TAKEOFF:
+                # flight input shaping starts from the last stance/push-off command
+                self._shape_from = (t, None if self._theta_cmd is None else self._theta_cmd.copy())
                 self._theta0 = None
                 self._theta_po = None
                 self._stance_cmd = None
@@ -277,6 +307,7 @@ class LegController:
                         takeoff_height=float(self._at_event(ev, m, m_prev, 'trunk_z')))
                     self.set_touchdown_target(plan)
         phase = self.phase
+        self.last_nominal_torque = None
         if phase == Phase.FLIGHT:
             if self.target is None:
                 if self.planner is not None:
@@ -286,6 +317,16 @@ class LegController:
             # q_TD is planned in the world frame; leg angles are relative to the trunk and
             # the absolute segment angles are q - pitch (contact.py), so add the pitch
             q_td = np.asarray(self.target.q_td, dtype=float) + m.trunk_pitch
+            if self._flight_offset is not None:
+                q_td = q_td + self._flight_offset
+            T = self.config.stance.flight_shaping
+            if T > 0.0 and self._shape_from is not None and self._shape_from[1] is not None:
+                # zero-vibration shaper (not in 001): half of the step at takeoff, the other
+                # half T later; T = half a period of the leg's slow flight mode cancels the
+                # ringing that the step from theta(PO) to q_TD would leave at touchdown
+                t0, th0 = self._shape_from
+                if t - t0 < T:
+                    q_td = 0.5 * (q_td + th0)
             d = self.config.stance.flight_damping
             if d > 0.0:
                 # damping injection through the springs (not in 001): the light leg rings on
@@ -293,13 +334,17 @@ class LegController:
                 return q_td - self.law.spring.theta_for_torque(d * m.dq, m.q) + m.q
             return q_td
         if phase == Phase.PUSH_OFF:
+            if extra is None and not self.record_nominal:
+                return self._theta_po
+            tau = self.law.spring.spring_torque(self._theta_po, m.q)
+            self.last_nominal_torque = tau
             if extra is None:
                 return self._theta_po
-            tau = self.law.spring.spring_torque(self._theta_po, m.q) + extra
-            return self.law.motor_positions(m.q, tau)
+            return self.law.motor_positions(m.q, tau + extra)
         if terms is None:
-            terms = self.law.evaluate(m.q, self._theta0, Z_ref=self._Z_ref)
+            terms = self.law.evaluate(m.q, self._theta0, y_des=self._y_des(m), Z_ref=self._Z_ref)
             self._Z_ref = terms.Z
+        self.last_nominal_torque = terms.tau_des
         tau_des = terms.tau_des if extra is None else terms.tau_des + extra
         theta = self.law.motor_positions(m.q, tau_des)     # Remark 3
         self._stance_cmd = theta

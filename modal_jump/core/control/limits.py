@@ -8,6 +8,7 @@ none), so the output is always finite and inside the box.
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 
@@ -21,6 +22,15 @@ def _vec(name, v, n=None):
     if not np.all(np.isfinite(a)):
         raise ValueError(f'{name}: must be finite')
     return a
+
+
+
+def _floats(v) -> list:
+    """``np.asarray(v, dtype=float).reshape(-1).tolist()``, without the conversions for a 1-D
+    float64 array (the per-step case)."""
+    if type(v) is np.ndarray and v.ndim == 1 and v.dtype.char == 'd':
+        return v.tolist()
+    return np.asarray(v, dtype=float).reshape(-1).tolist()
 
 
 @dataclasses.dataclass(frozen=True)
@@ -50,6 +60,9 @@ class MotorLimits:
                           ('safe_posture', safe)):
             val.setflags(write=False)
             object.__setattr__(self, name, val)
+        # the same values as float tuples for apply(), which runs once per control step:
+        # numpy's per-call overhead on (2,) arrays (clip, isfinite) dominated it
+        object.__setattr__(self, '_f', tuple(tuple(v.tolist()) for v in (lo, hi, rate, safe)))
 
     @property
     def n(self) -> int:
@@ -77,20 +90,34 @@ class MotorLimits:
             True if ``theta_des`` was not usable (non-finite or mis-sized) and the safe
             command was returned.
         """
-        prev = None
-        if theta_prev is not None:
-            prev = np.asarray(theta_prev, dtype=float).reshape(-1)
-            if prev.shape != (self.n,) or not np.all(np.isfinite(prev)):
-                prev = None
-        req = np.asarray(theta_des, dtype=float).reshape(-1)
-        safe = req.shape != (self.n,) or not np.all(np.isfinite(req))
+        lo, hi, rate, safe_posture = self._f
+        n = len(lo)
+        prev = None if theta_prev is None else _floats(theta_prev)
+        if prev is not None and (len(prev) != n or not all(map(math.isfinite, prev))):
+            prev = None
+        req = _floats(theta_des)
+        safe = len(req) != n or not all(map(math.isfinite, req))
         if safe:
-            req = self.safe_posture if prev is None else prev
-        out = np.clip(req, self.lower, self.upper)
-        if prev is not None:
-            span = self.max_rate * (float(dt) if dt is not None and np.isfinite(dt) and dt > 0
-                                    else 0.0)
-            out = np.clip(out, prev - span, prev + span)
+            req = safe_posture if prev is None else prev
+        # interval over which the rate limit allows motion [s] (None: no rate limit)
+        if prev is None:
+            span_t = None
+        elif dt is not None and math.isfinite(dt) and dt > 0.0:
+            span_t = float(dt)
+        else:
+            span_t = 0.0
+        # np.clip(x, a, b) = min(max(x, a), b) elementwise, in floats (runs once per step)
+        if n == 2:
+            (x0, x1), (l0, l1), (h0, h1) = req, lo, hi
+            x0, x1 = min(max(x0, l0), h0), min(max(x1, l1), h1)
+            if span_t is not None:
+                (p0, p1), (r0, r1) = prev, rate
+                x0 = min(max(min(max(x0, p0 - r0 * span_t), p0 + r0 * span_t), l0), h0)
+                x1 = min(max(min(max(x1, p1 - r1 * span_t), p1 + r1 * span_t), l1), h1)
+            return np.array([x0, x1]), bool(safe)
+        out = [min(max(x, a), b) for x, a, b in zip(req, lo, hi)]
+        if span_t is not None:
+            out = [min(max(x, p - r * span_t), p + r * span_t) for x, p, r in zip(out, prev, rate)]
             # prev may lie outside a box that was changed at runtime; keep the box binding
-            out = np.clip(out, self.lower, self.upper)
-        return out, bool(safe)
+            out = [min(max(x, a), b) for x, a, b in zip(out, lo, hi)]
+        return np.array(out), bool(safe)

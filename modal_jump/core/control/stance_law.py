@@ -38,13 +38,16 @@ class StanceLawConfig:
     y_des: float = 0.0       # [rad] equilibrium of the mode angle (eq. 21)
     theta_hat: float = 0.3   # [rad] push-off switching amplitude (eq. 23)
     flight_damping: float = 0.0  # [N m s/rad] flight-phase damping injection (not in 001)
+    flight_shaping: float = 0.0  # [s] ZV input-shaper delay of the flight command (0: off)
 
     def __post_init__(self):
-        for name in ('k_y', 'y_des', 'theta_hat', 'flight_damping'):
+        for name in ('k_y', 'y_des', 'theta_hat', 'flight_damping', 'flight_shaping'):
             if not math.isfinite(getattr(self, name)):
                 raise ValueError(f'stance.{name}: must be finite')
         if self.k_y < 0:
             raise ValueError(f'stance.k_y: must be >= 0 (got {self.k_y})')
+        if self.flight_shaping < 0:
+            raise ValueError(f'stance.flight_shaping: must be >= 0 (got {self.flight_shaping})')
         if self.flight_damping < 0:
             raise ValueError(f'stance.flight_damping: must be >= 0 (got {self.flight_damping})')
         if not self.theta_hat >= 0:
@@ -65,6 +68,13 @@ class LegSpring:
     def __init__(self, leg, tol: float = 1e-12, max_iter: int = 20):
         self.leg = leg
         self._linear = hasattr(leg, 'stiffness_matrix')
+        # constant K as floats for the closed-form 2x2 solve in theta_for_torque (per step)
+        self._K2 = None
+        if self._linear:
+            K = np.asarray(leg.stiffness_matrix, dtype=float)
+            if (K.shape == (2, 2) and np.all(np.isfinite(K))
+                    and K[0, 0] * K[1, 1] - K[0, 1] * K[1, 0] != 0.0):
+                self._K2 = K.tolist()
         self._tol = tol
         self._max_iter = max_iter
 
@@ -77,6 +87,17 @@ class LegSpring:
         q = np.asarray(q, dtype=float)
         tau = np.asarray(tau, dtype=float)
         if self._linear:
+            if self._K2 is not None and q.shape == (2,) and tau.shape == (2,):
+                # closed-form 2x2 solve in floats (np.linalg.solve: ~5 us per step)
+                (k00, k01), (k10, k11) = self._K2
+                t0, t1 = tau.tolist()
+                if k01 == 0.0 and k10 == 0.0:
+                    x0, x1 = t0 / k00, t1 / k11
+                else:
+                    det = k00 * k11 - k01 * k10
+                    x0, x1 = (k11 * t0 - k01 * t1) / det, (k00 * t1 - k10 * t0) / det
+                q0, q1 = q.tolist()
+                return np.array([q0 + x0, q1 + x1])
             K = self.leg.stiffness_matrix
             return q + np.linalg.solve(K, tau)
         theta = q.copy()
@@ -150,9 +171,12 @@ class StanceLaw:
         mj, Z = self.oriented_nullspace(q, Z_ref=Z_ref)
         a = np.asarray(mj.dy_dq, dtype=float).reshape(-1)
         y = float(np.asarray(mj.y).reshape(-1)[0])
-        tau0 = self.spring.spring_torque(theta0, q)
-        tau_n = float(Z @ tau0)                                 # eq. (20)
-        tau_des = a * (-self.config.k_y * (y - y_des)) + Z * tau_n   # eq. (22)
+        # plain floats below: this runs every stance / push-off control step
+        t0, t1 = np.asarray(self.spring.spring_torque(theta0, q), dtype=float).tolist()
+        (z0, z1), (a0, a1) = Z.tolist(), a.tolist()
+        tau_n = z0 * t0 + z1 * t1                               # eq. (20)
+        g = -self.config.k_y * (y - y_des)
+        tau_des = np.array([a0 * g + z0 * tau_n, a1 * g + z1 * tau_n])   # eq. (22)
         return StanceTerms(y=y, a=a, Z=Z, w=np.asarray(mj.w, dtype=float), lam=float(mj.lam),
                            tau_n=tau_n, tau_des=tau_des)
 
