@@ -44,6 +44,33 @@ PROCESSES = (
 )
 
 
+#: who subscribes to what (for the start gates below)
+SUBSCRIPTIONS = {
+    'recorder_node': ('/joint_states', '/motor_states', '/odom', '/phase_events',
+                      '/motor_commands'),
+    'efficiency_node': ('/joint_states', '/motor_states', '/phase_events'),
+    'mode_matching_node': ('/joint_states', '/odom', '/phase_events'),
+    'stance_control_node': ('/joint_states', '/motor_states', '/odom'),
+    'sim_bridge_node': ('/motor_commands',),
+}
+GATED = {'sim_bridge_node': ('/joint_states', '/motor_states', '/odom'),
+         'stance_control_node': ('/phase_events', '/motor_commands')}
+
+
+def start_gates(names) -> dict:
+    """``{process: ('-p', 'start_when:=/topic:N,...')}``: the bridge publishes its first
+    state, and the stance node answers it, only when every started process subscribes (DDS
+    discovery then cannot decide which early messages a late node misses: determinism)."""
+    out = {}
+    for gated, topics in GATED.items():
+        if gated not in names:
+            continue
+        spec = ','.join(f'{t}:{sum(1 for n in names if t in SUBSCRIPTIONS.get(n, ()))}'
+                        for t in topics)
+        out[gated] = ('-p', f'start_when:={spec}')
+    return out
+
+
 def _params_file() -> str:
     from modal_jump.nodes.robot_setup import default_config_file
     return default_config_file('nodes.yaml')
@@ -65,11 +92,13 @@ def start_processes(run_dir: Path, env: dict, bag_dir: Path, params: str | None 
     """Start every process of :data:`PROCESSES`; logs go to ``run_dir/<name>.log``."""
     params = params or _params_file()
     procs = []
+    gates = start_gates([name for name, _, _ in PROCESSES])
     for name, module, args in PROCESSES:
         cmd = [sys.executable, '-m', module, '--ros-args']
         if name != 'sim_bridge_node':
             cmd += ['--params-file', params]
         cmd += list(args)
+        cmd += list(gates.get(name, ()))
         if name == 'recorder_node':
             cmd += ['-p', f'output:={bag_dir}']
         cmd += list((extra or {}).get(name, ()))
@@ -226,6 +255,50 @@ def summarize_bag(bag: str, takeoff_angle_des: float = 0.0) -> dict:
         'max_abs_pitch_deg': float(np.degrees(np.max(np.abs(pitch)))) if pitch.size else math.nan,
         'safe_holds': sum(1 for _, e, _, _ in events if e == 'safe_hold'),
     }
+
+
+#: topics whose content depends on wall-clock timers, left out of :func:`deterministic_content`
+WALL_CLOCK_TOPICS = ('/diagnostics',)
+
+
+def deterministic_content(bag: str, until_ns: int) -> dict:
+    """Per topic, the recorded messages with stamp <= ``until_ns`` as a sorted list of
+    distinct ``(stamp_ns, payload)`` — the content two lockstep runs with the same seed must
+    share (issue 5).
+
+    * payload = the raw CDR bytes as recorded;  duplicates removed because the bridge's
+      wall-clock watchdog may re-publish a state (and the stance node re-answers it) with
+      identical content.
+    * ``/efficiency``: only the per-cycle fields ``(cycle_index, cycle_start, cycle_duration,
+      eta_cycle, W_j+, W_m+)``, one entry per cycle — the window updates are published by a
+      10 Hz wall timer.
+    * :data:`WALL_CLOCK_TOPICS` left out (rates, wall-clock RTF), and unstamped messages
+      (``/stance_control/commands`` carries the values of the stamped ``/motor_commands``).
+    """
+    from modal_jump.recording import read_messages
+    out: dict = {}
+    for m in read_messages(bag):
+        if m.topic in WALL_CLOCK_TOPICS:
+            continue
+        msg = m.message
+        if not hasattr(msg, 'header') and m.topic != '/clock':
+            continue        # /stance_control/commands: no stamp; = /motor_commands values
+        stamp = msg.clock if m.topic == '/clock' else msg.header.stamp
+        t_ns = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+        if t_ns > until_ns and m.topic != '/efficiency':
+            continue
+        if m.topic == '/efficiency':        # cut by the cycle's end, not the header stamp
+            if msg.cycle_duration <= 0:
+                continue
+            if msg.cycle_start + msg.cycle_duration > until_ns * 1e-9:
+                continue
+            payload = (int(msg.cycle_index), msg.cycle_start, msg.cycle_duration,
+                       repr(msg.eta_cycle), msg.positive_joint_work_cycle,
+                       msg.positive_motor_work_cycle)
+            out.setdefault(m.topic, set()).add((int(msg.cycle_index), payload))
+            continue
+        out.setdefault(m.topic, set()).add((t_ns, bytes(m.data)))
+    return {k: sorted(v) for k, v in out.items()}
 
 
 def format_summary(s: dict, wall: float) -> str:

@@ -160,6 +160,7 @@ class BridgeConfig:
     diagnostics_period: float   # [s] wall
     clock_period: float         # [s] sim time between /clock messages (0 = every step)
     executor: str               # 'events' | 'single'
+    start_when: str             # '/topic:N,...' subscriptions before the first state
 
 
 #: name -> (default, description, float range (lo, hi) or int range or None, read_only)
@@ -186,6 +187,10 @@ PARAMETERS = {
     'executor': (os.environ.get('MJ_EXECUTOR', 'events'),
                  "executor of main(): 'events' (rclpy experimental EventsExecutor) or "
                  "'single' (SingleThreadedExecutor)", None, True),
+    'start_when': ('', "publish the first state only once each listed state topic has this "
+                       "many subscriptions, e.g. '/joint_states:4,/odom:3' (lockstep "
+                       'determinism must not depend on DDS discovery); empty: at once',
+                   None, True),
 }
 EXECUTORS = ('events', 'single')
 
@@ -308,7 +313,13 @@ class SimBridgeNode(Node):
         else:
             self._timer = self.create_timer(cfg.control_period, self._on_free_running_tick)
         self._diag_timer = self.create_timer(cfg.diagnostics_period, self._publish_diagnostics)
-        self._publish_state()
+        pubs = {'/joint_states': self.pub_joints, '/motor_states': self.pub_motors,
+                '/odom': self.pub_odom, '/clock': self.pub_clock,
+                '/ground_truth/contacts': self.pub_contacts}
+        self._gate = [(pubs[t], n) for t, n in self._start_when.items()]
+        self._last_publish_wall = time.monotonic()
+        if not self._gate:
+            self._publish_state()
         self.get_logger().info(
             f'{cfg.robot} bridge up: lockstep={cfg.lockstep}, dt={cfg.control_period} s, '
             f'substeps={self.sim.substeps}, joints={list(self.names)}')
@@ -329,6 +340,17 @@ class SimBridgeNode(Node):
         if values['executor'] not in EXECUTORS:
             raise ValueError(f"parameter 'executor': must be {_range_text('executor')} "
                              f"(got {values['executor']!r})")
+        values['start_when'] = str(values['start_when'])
+        self._start_when = {}
+        for item in (x.strip() for x in values['start_when'].split(',')):
+            if not item:
+                continue
+            topic, sep, count = item.rpartition(':')
+            if not sep or not count.isdigit() or topic not in (
+                    '/joint_states', '/motor_states', '/odom', '/clock', '/ground_truth/contacts'):
+                raise ValueError(f"parameter 'start_when': entries must be '/topic:N' with a "
+                                 f'state topic of the bridge and N >= 0 (got {item!r})')
+            self._start_when[topic] = int(count)
         if not values['robot_config']:
             values['robot_config'] = default_robot_config(values['robot'])
         if not os.path.isfile(values['robot_config']):
@@ -454,6 +476,13 @@ class SimBridgeNode(Node):
 
     def _on_watchdog(self) -> None:
         if self.failed:
+            return
+        if self._gate:
+            if all(pub.get_subscription_count() >= n for pub, n in self._gate):
+                self._gate = []
+                self.get_logger().info(f'subscribers present ({self.config.start_when}): '
+                                       'publishing the first state')
+                self._publish_state()
             return
         if time.monotonic() - self._last_publish_wall >= self.config.command_timeout:
             self.counters['republished'] += 1

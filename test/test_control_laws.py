@@ -301,3 +301,15 @@ def test_leg_spring_newton_matches_linear(leg):
     tau = np.array([0.2, 0.4])
     np.testing.assert_allclose(spring.theta_for_torque(tau, q),
                                q + tau / np.array([leg.k1, leg.k2]), rtol=1e-12)
+
+
+def test_spring_inversion_with_cubic_springs_is_exact():
+    """Remark 3 for a nonlinear spring law: theta_for_torque inverts the full (cubic) law."""
+    from modal_jump.core.control.stance_law import LegSpring
+    from modal_jump.core.legs import paper_pantograph
+    leg = paper_pantograph().with_params(k_cub=0.5)
+    spring = LegSpring(leg)
+    q = np.array([0.2, 0.6])
+    tau = np.array([0.3, -0.2])
+    theta = spring.theta_for_torque(tau, q)
+    np.testing.assert_allclose(spring.spring_torque(theta, q), tau, rtol=0, atol=1e-12)

@@ -1,4 +1,5 @@
-"""Replay of recorded measurements through ``LegController.step`` against stored commands.
+"""Replay of recorded measurements through ``LegController.step`` against stored commands,
+and the float fast paths of the controller step against the numpy formulas they replaced.
 
 The controller step was made faster (issue 5, docs/notes/performance.md "Controller step")
 without changing what it computes.  ``test/data/controller_replay.npz`` holds
@@ -7,20 +8,25 @@ without changing what it computes.  ``test/data/controller_replay.npz`` holds
   flight, the second touchdown and push-off) recorded from the analysis hopper
   (``modal_jump.bench_system.record_hopper_measurements``), and
 * ``<variant>_*``: every output of the controller (command, phase, safe flag, events,
-  diagnostics, ``last_tau_n``) for five replays of them, computed with the controller as it was
-  **before** the optimization (commit 52f630c), by ``python test/test_controller_replay.py
-  --write``.
+  diagnostics, ``last_tau_n``, ``n_safe``) for five replays of them, computed by
+  ``python test/test_controller_replay.py --write`` with the controller **before** the
+  optimization (the numpy code of commit 52f630c, plus the quadruped engineer's work in
+  progress of 2026-12-14 18:15, e.g. ``y_des - pitch``, which only the ``pitch_extra`` variant
+  sees).
 
 The replays are open loop (the measurements do not depend on the commands), so a difference
 cannot be amplified by the plant: the commands must agree to rounding.  Tolerance: 1e-13
-absolute on angles/torques/forces of order 1 (the closed-form 2x2 solves replace LAPACK and
-``np.clip``; measured differences are <= a few ulp, see the notes), phases, event names, safe
-flags and reason strings exactly.
+absolute on angles/torques/forces/heights of order 1 (closed-form 2x2 solves replace LAPACK;
+the measured maximum difference is 2.2e-16 = 1 ulp), phases, event names, safe flags and
+reason strings exactly.
 
 Variants: the plain replay (ROS split, target from outside); trunk pitch, pitch rate and a
 multi-leg ``extra_torque`` added, fields given as lists/tuples; faults injected (NaN/inf,
 wrong sizes, stamps going backwards, singular leg, bad ``extra_torque``); ``force_push_off``
 and ``reset`` in mid-stance; no touchdown target at all.
+
+If the controller's behaviour is changed **on purpose**, regenerate the reference with
+``--write`` (and say so in the commit): this test pins behaviour, it does not define it.
 """
 import dataclasses
 import math
@@ -177,6 +183,111 @@ def test_reference_covers_all_phases_and_faults(data):
     assert len(set(data['faults_reason'])) == 15      # 14 distinct messages and ''
     # without a target the flight command is the safe posture (not flagged safe)
     assert set(data['no_target_phase']) >= {0, 1}
+
+
+
+# -- the float fast paths against the numpy formulas they replaced -------------------------------
+def _clip_reference(lim, req, prev, dt):
+    """MotorLimits.apply as it was written with np.clip (for the comparison below)."""
+    out = np.clip(req, lim.lower, lim.upper)
+    if prev is not None:
+        span = lim.max_rate * (float(dt) if dt is not None and np.isfinite(dt) and dt > 0 else 0.0)
+        out = np.clip(np.clip(out, prev - span, prev + span), lim.lower, lim.upper)
+    return out
+
+
+@pytest.mark.parametrize('n', [2, 3])
+def test_limits_apply_equals_clip_formula(n):
+    from modal_jump.core.control import MotorLimits
+    rng = np.random.default_rng(5)
+    lim = MotorLimits(lower=-rng.uniform(0.5, 2, n), upper=rng.uniform(0.5, 2, n),
+                      max_rate=rng.uniform(1, 50, n), safe_posture=np.zeros(n))
+    for _ in range(300):
+        req = rng.uniform(-3, 3, n)
+        prev = None if rng.random() < 0.2 else rng.uniform(-2.5, 2.5, n)
+        dt = [None, 0.0, -1e-3, math.nan, 1e-3, 0.05, np.float64(2e-3)][rng.integers(7)]
+        out, safe = lim.apply(req, prev, dt)
+        assert not safe and out.shape == (n,) and out.dtype == np.float64
+        # min/max only select values and r * dt is the same product: exactly equal
+        np.testing.assert_array_equal(out, _clip_reference(lim, req, prev, dt))
+    # unusable request: hold prev (rate-limited), or the safe posture without one
+    prev = np.full(n, 0.3)
+    for bad in (np.full(n, math.nan), np.zeros(n + 1), [math.inf] * n):
+        out, safe = lim.apply(bad, prev, 1e-3)
+        assert safe
+        np.testing.assert_array_equal(out, _clip_reference(lim, prev, prev, 1e-3))
+        out, safe = lim.apply(bad, None, 1e-3)
+        assert safe
+        np.testing.assert_array_equal(out, lim.safe_posture)
+    # unusable prev is ignored (no rate limit), lists accepted
+    out, safe = lim.apply(list(np.full(n, 0.1)), [math.nan] * n, 1e-3)
+    np.testing.assert_array_equal(out, np.full(n, 0.1))
+    assert not safe
+
+
+def test_contact_estimate_fast_path_equals_generic_path():
+    """The leg-kernel path of ContactEstimator (StanceModalModel of a ``core.legs`` leg) against
+    the public-method path and the rotation formula of the module notes."""
+    from modal_jump.core.control import ContactEstimator, ground_force_estimate, pitch_rotation
+    from modal_jump.core.legs import segment_direction
+    model, _, _ = _controller()
+
+    class Wrapped:           # not a StanceModalModel: the generic path
+        def hip_position(self, q):
+            return model.hip_position(q)
+
+        def hip_jacobian(self, q):
+            return model.hip_jacobian(q)
+
+    fast, generic = ContactEstimator(model), ContactEstimator(Wrapped())
+    assert fast._leg is model.leg and generic._leg is None
+    leg = model.leg
+    ca, cb = leg.hip_coefficients
+    rng = np.random.default_rng(2)
+    for _ in range(200):
+        q = np.array([rng.uniform(0.1, 0.9), rng.uniform(-1.2, -0.1)])
+        tau, z, p = rng.normal(size=2), rng.uniform(0.1, 0.4), rng.uniform(-0.3, 0.3)
+        a, b = fast.estimate(q, tau, z, p), generic.estimate(q, tau, z, p)
+        np.testing.assert_array_equal(a.force, b.force)
+        assert (a.normal_force, a.foot_height) == (b.normal_force, b.foot_height)
+        # independent: numpy rotation, hip from segment_direction (the former hip_position)
+        phi = leg.angle_map @ q
+        hip = -(ca * segment_direction(phi[0]) + cb * segment_direction(phi[1]))
+        np.testing.assert_allclose(leg.hip_position(q), hip, rtol=0, atol=1e-16)
+        R = pitch_rotation(p)
+        f = R @ ground_force_estimate(model.hip_jacobian(q), tau)
+        np.testing.assert_allclose(a.force, f, rtol=0, atol=1e-13)
+        np.testing.assert_allclose(a.foot_height, z - (R @ hip)[1], rtol=0, atol=1e-15)
+    with pytest.raises(ValueError, match='q: contains non-finite'):
+        fast.estimate([math.nan, 0.1], [0.0, 0.0], 0.3)
+    with pytest.raises(ValueError, match='tau: must have shape'):
+        fast.estimate(q, [0.0, 0.0, 1.0], 0.3)
+    with pytest.raises(ValueError, match='J_hip must be'):
+        ground_force_estimate(np.eye(3), [0.0, 0.0])
+    with pytest.raises(ValueError, match='non-finite'):
+        ground_force_estimate(np.eye(2), [math.nan, 0.0])
+
+
+def test_theta_for_torque_closed_form_equals_solve():
+    from modal_jump.core.control import LegSpring
+
+    class FullK:             # linear spring with coupling (non-diagonal K)
+        stiffness_matrix = np.array([[4.0, 0.7], [0.3, 5.0]])
+
+        def elastic_force(self, q, theta=None):
+            return self.stiffness_matrix @ (np.asarray(q) - np.asarray(theta))
+
+    model, _, _ = _controller()
+    rng = np.random.default_rng(3)
+    for leg in (model.leg, FullK()):
+        spring = LegSpring(leg)
+        assert spring._K2 is not None
+        K = np.asarray(leg.stiffness_matrix)
+        for _ in range(100):
+            q, tau = rng.uniform(-1, 1, 2), rng.normal(size=2)
+            theta = spring.theta_for_torque(tau, q)
+            np.testing.assert_allclose(theta, q + np.linalg.solve(K, tau), rtol=0, atol=1e-15)
+            np.testing.assert_allclose(spring.spring_torque(theta, q), tau, rtol=0, atol=1e-14)
 
 
 def _write():

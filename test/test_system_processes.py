@@ -29,3 +29,35 @@ def test_processes_hop_record_and_stop_cleanly(tmp_path, request):
     assert s['hops'] >= 1
     assert s['safe_holds'] == 0
     assert math.isfinite(s['apex_height_median'])
+
+
+def test_lockstep_runs_with_the_same_seed_record_identical_messages(tmp_path, request):
+    """Issue 5: bridge in lockstep, same seed -> identical recorded messages per topic.
+
+    Two runs of the demo's processes (separate processes over DDS, recorder included); per
+    topic the distinct (stamp, CDR payload) pairs up to 1.2 s of simulated time are compared
+    (``demo_system.deterministic_content``: /diagnostics left out, /efficiency compared by its
+    per-cycle fields — both carry wall-clock-timer content)."""
+    from modal_jump import demo_system
+    domain = 180 + zlib.crc32(request.node.nodeid.encode()) % 10
+    contents = []
+    for run in range(2):
+        s = demo_system.run_demo(sim_time=1.3, wall_timeout=200.0,
+                                 runs_dir=str(tmp_path / f'run{run}'), domain_id=domain,
+                                 quiet=True)
+        assert s['outcome'] == 'done', s
+        assert s['complete']
+        contents.append(demo_system.deterministic_content(s['bag'], until_ns=1_200_000_000))
+    a, b = contents
+    assert set(a) == set(b)
+    for topic in ('/joint_states', '/motor_states', '/odom', '/motor_commands',
+                  '/phase_events', '/touchdown_target', '/clock'):
+        assert topic in a, topic
+    assert len(a['/motor_commands']) >= 1100 and len(a['/touchdown_target']) >= 2
+    for topic in sorted(a):
+        if a[topic] != b[topic]:
+            first = next((i for i, (x, y) in enumerate(zip(a[topic], b[topic])) if x != y),
+                         min(len(a[topic]), len(b[topic])))
+            pytest.fail(f'{topic}: runs differ ({len(a[topic])} vs {len(b[topic])} messages, '
+                        f'first difference at #{first}: '
+                        f'{a[topic][first][0] if first < len(a[topic]) else None} ns)')

@@ -34,7 +34,7 @@ __all__ = [
     'MODE_STATE_QOS', 'DIAGNOSTICS_QOS', 'ParameterError', 'Param', 'declare_config',
     'JointSample', 'JointStateReader', 'StaleWatchdog', 'DiagnosticsPublisher', 'run_node',
     'stamp_to_ns', 'ns_to_stamp', 'EXECUTORS', 'QUIET_PUB', 'QUIET_SUB', 'make_executor',
-    'spin_until_shutdown', 'default_executor_kind', 'STATE_BUFFER_SUB_QOS',
+    'spin_until_shutdown', 'default_executor_kind', 'STATE_BUFFER_SUB_QOS', 'parse_start_when',
 ]
 
 # --------------------------------------------------------------------------- QoS
@@ -429,6 +429,27 @@ class DiagnosticsPublisher:
         arr.header.stamp = self._node.get_clock().now().to_msg()
         arr.status = [st]
         self.pub.publish(arr)
+
+
+# --------------------------------------------------------------------------- start gate
+def parse_start_when(text: str, name: str = 'start_when') -> dict:
+    """``"/topic:N,/other:M"`` -> ``{'/topic': N, ...}`` (minimum matched subscriptions per
+    own publisher before a node starts the loop); ``''`` -> ``{}``.  :class:`ParameterError`
+    names the bad entry."""
+    out = {}
+    for item in (x.strip() for x in str(text).split(',')):
+        if not item:
+            continue
+        topic, sep, count = item.rpartition(':')
+        try:
+            n = int(count)
+        except ValueError:
+            n = -1
+        if not sep or not topic.startswith('/') or n < 0:
+            raise ParameterError(f"{name}: entries must look like '/topic:N' with N >= 0 "
+                                 f'(got {item!r})')
+        out[topic] = n
+    return out
 
 
 # --------------------------------------------------------------------------- executors

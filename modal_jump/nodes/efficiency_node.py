@@ -10,6 +10,7 @@ stamps; only its 10 Hz window updates and diagnostics run on the wall clock.
 """
 from __future__ import annotations
 
+import bisect
 import collections
 import math
 from dataclasses import dataclass
@@ -39,6 +40,7 @@ class EfficiencyConfig:
     max_abs_effort: float    # [Nm]
     diagnostics_period: float  # [s]
     cycle_leg: str           # leg whose touchdowns bound the cycles ('' = any leg)
+    event_delay: float       # [s] of stamps: samples wait this long for a cycle boundary
 
 
 PARAMS = (
@@ -61,6 +63,9 @@ PARAMS = (
           read_only=True),
     Param('cycle_leg', '', "leg whose touchdowns bound a hop cycle (PhaseEvent "
           "header.frame_id); '' = a touchdown of any leg with a new hop index"),
+    Param('event_delay', 0.02, 'paired samples are integrated this much stamp time late, so '
+          'a touchdown event arriving after later samples still splits the cycles exactly at '
+          'its stamp (deterministic per-cycle eta) [s]', low=0.0, high=1.0, read_only=True),
 )
 
 
@@ -84,6 +89,9 @@ class EfficiencyNode(Node):
         self._joints = collections.deque(maxlen=32)   # recent samples, for pairing by stamp
         self._motors = collections.deque(maxlen=32)
         self._last_paired_ns = None
+        self._held = collections.deque()      # paired samples not integrated yet
+        self._boundaries = []                 # touchdown stamps [ns] not applied yet, sorted
+        self.late_boundaries = 0
         self._last_boundary_hop = None
         self.meter_errors = 0
         self.event_rejections = 0
@@ -141,14 +149,24 @@ class EfficiencyNode(Node):
         t_ns = max(j.stamp_ns, m.stamp_ns)
         if self._last_paired_ns is not None and t_ns <= self._last_paired_ns:
             return  # a re-published state: already integrated
-        try:
-            self.meter.add_sample(t_ns * 1e-9, j.velocity, m.velocity, j.effort)
-        except ValueError as exc:
-            self.meter_errors += 1
-            self.get_logger().error(f'efficiency sample refused: {exc}',
-                                    throttle_duration_sec=1.0)
-            return
         self._last_paired_ns = t_ns
+        self._held.append((t_ns, j.velocity, m.velocity, j.effort))
+        self._integrate(t_ns - int(round(self.config.event_delay * 1e9)))
+
+    def _integrate(self, upto_ns: int) -> None:
+        """Integrate the held samples with stamps <= ``upto_ns``; a pending cycle boundary
+        t_b closes the cycle before the first sample later than t_b."""
+        held, marks = self._held, self._boundaries
+        while held and held[0][0] <= upto_ns:
+            t_ns, qd, thd, tau = held.popleft()
+            while marks and marks[0] < t_ns:
+                self._close_cycle(marks.pop(0))
+            try:
+                self.meter.add_sample(t_ns * 1e-9, qd, thd, tau)
+            except ValueError as exc:
+                self.meter_errors += 1
+                self.get_logger().error(f'efficiency sample refused: {exc}',
+                                        throttle_duration_sec=1.0)
 
     def on_phase_event(self, msg: PhaseEvent) -> None:
         try:
@@ -170,7 +188,18 @@ class EfficiencyNode(Node):
         if hop == self._last_boundary_hop:
             return
         self._last_boundary_hop = hop
-        cycle = self.meter.mark_cycle(t)
+        t_ns = stamp_to_ns(msg.header.stamp)
+        if self.meter.time is not None and t_ns < int(round(self.meter.time * 1e9)):
+            self.late_boundaries += 1      # later samples integrated already: split now
+            self._close_cycle(t_ns)
+        else:
+            bisect.insort(self._boundaries, t_ns)
+            if self._last_paired_ns is not None:
+                self._integrate(self._last_paired_ns
+                                - int(round(self.config.event_delay * 1e9)))
+
+    def _close_cycle(self, t_ns: int) -> None:
+        cycle = self.meter.mark_cycle(t_ns * 1e-9)
         if cycle is not None:
             self.get_logger().info(
                 f'cycle {cycle.index}: eta = {cycle.eta:.3f}  W_j+ = '
@@ -217,6 +246,7 @@ class EfficiencyNode(Node):
             'rejected_motor_states': self.motor_reader.rejected,
             'rejected_phase_events': self.event_rejections,
             'sample_gaps': self.meter.gaps, 'meter_errors': self.meter_errors,
+            'late_boundaries': self.late_boundaries, 'held_samples': len(self._held),
         }
         level = DiagnosticsPublisher.WARN if rej or self.meter_errors else DiagnosticsPublisher.OK
         return level, 'rejecting input' if rej else 'ok', values

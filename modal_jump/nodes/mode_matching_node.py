@@ -31,7 +31,7 @@ from modal_jump.core.leg_state import hip_state, planar_trunk_state
 from modal_jump.core.matching import MatchingError
 from modal_jump.nodes.common import (
     LATCHED_QOS, MODE_STATE_QOS, PHASE_EVENTS_QOS, QUIET_SUB, STATE_BUFFER_SUB_QOS,
-    STATE_SUB_QOS, DiagnosticsPublisher,
+    DiagnosticsPublisher,
     JointStateReader, Param, ParameterError, declare_config, ns_to_stamp, run_node, stamp_to_ns)
 from modal_jump.nodes.robot_setup import load_setup
 
@@ -99,8 +99,10 @@ class ModeMatchingNode(Node):
                        'mode_states': 0}
         self.pub_mode = self.create_publisher(ModeState, '/mode_state', MODE_STATE_QOS)
         self.pub_target = self.create_publisher(TouchdownTarget, '/touchdown_target', LATCHED_QOS)
-        self.create_subscription(JointState, '/joint_states', self.on_joint_state, STATE_SUB_QOS,
-                                 event_callbacks=QUIET_SUB)
+        # Deep best-effort buffers: the mode decimation and the takeoff plan work by stamp,
+        # a dropped sample would shift them (determinism).
+        self.create_subscription(JointState, '/joint_states', self.on_joint_state,
+                                 STATE_BUFFER_SUB_QOS, event_callbacks=QUIET_SUB)
         self.create_subscription(Odometry, '/odom', self.on_odom, STATE_BUFFER_SUB_QOS,
                                  event_callbacks=QUIET_SUB)
         self.create_subscription(PhaseEvent, '/phase_events', self.on_phase_event,

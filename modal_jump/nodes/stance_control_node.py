@@ -48,7 +48,7 @@ from modal_jump.nodes.common import (
     COMMAND_QOS, LATCHED_QOS, PHASE_EVENTS_QOS, QUIET_PUB, QUIET_SUB, STATE_SUB_QOS,
     DiagnosticsPublisher,
     JointStateReader, Param, ParameterError, StaleWatchdog, declare_config, ns_to_stamp,
-    run_node, stamp_to_ns)
+    parse_start_when, run_node, stamp_to_ns)
 from modal_jump.nodes.robot_setup import RobotControl, load_setup
 
 
@@ -66,6 +66,7 @@ class StanceControlConfig:
     diagnostics_period: float   # [s]
     target_timeout: float       # [s] wall; 0 = never wait for the touchdown target
     coordination: str           # 'quadruped' (QuadrupedController) | 'independent'
+    start_when: str             # '/topic:N,...' subscribers before the first answer
 
 
 PARAMS = (
@@ -94,6 +95,10 @@ PARAMS = (
     Param('coordination', 'quadruped', "two legs: 'quadruped' = QuadrupedController (001 "
           "V-E, pitch + tension), 'independent' = one LegController per leg",
           choices=('quadruped', 'independent'), read_only=True),
+    Param('start_when', '', "before answering the first state, wait until each listed own "
+          "publisher has this many subscriptions, e.g. '/phase_events:3,/motor_commands:2' "
+          '(DDS discovery must not decide which messages a late node misses); empty: no wait',
+          read_only=True),
 )
 
 
@@ -105,6 +110,7 @@ class StanceControlNode(Node):
             self.setup = load_setup(c.robot, c.robot_config, c.control_config)
         except (ConfigError, OSError) as exc:
             raise ParameterError(f'robot_config/control_config: {exc}') from None
+        self._start_when = parse_start_when(c.start_when)
         try:
             self.control = RobotControl(self.setup, c.coordination)
         except (ConfigError, ValueError) as exc:
@@ -155,6 +161,13 @@ class StanceControlNode(Node):
                                  event_callbacks=QUIET_SUB)
         self.create_subscription(TouchdownTarget, '/touchdown_target', self.on_target,
                                  LATCHED_QOS)
+        pubs = {'/motor_commands': self.pub_cmd, '/stance_control/commands': self.pub_array,
+                 '/phase_events': self.pub_events}
+        unknown = sorted(set(self._start_when) - set(pubs))
+        if unknown:
+            raise ParameterError(f'start_when: {unknown[0]!r} is not published by this node '
+                                 f'(one of {sorted(pubs)})')
+        self._gate = [(pubs[t], n) for t, n in self._start_when.items()]
         self._cmd_msg = JointState(name=list(names))
         self._array_msg = Float64MultiArray()
         self._array_msg.layout.dim = [MultiArrayDimension(label='joints', size=len(names),
@@ -244,8 +257,14 @@ class StanceControlNode(Node):
 
     def _check_target_wait(self) -> None:
         w = self._await
-        if w is not None and w[1] is not None and time.monotonic() >= w[1]:
+        if self._gate or (w is not None and w[1] is not None and time.monotonic() >= w[1]):
             self._maybe_step()
+
+    def _gate_open(self) -> bool:
+        if self._gate and all(pub.get_subscription_count() >= n for pub, n in self._gate):
+            self.get_logger().info(f'subscribers present ({self.config.start_when}): starting')
+            self._gate = []
+        return not self._gate
 
     # ------------------------------------------------------------------ watchdog
     def _fed(self, stream: str) -> None:
@@ -289,6 +308,8 @@ class StanceControlNode(Node):
                 self.counts['republished_answers'] += 1
                 self._publish_command(self._last_cmd, t_ns)
             return
+        if self._gate and not self._gate_open():
+            return                      # retried by the steady timer
         if self._await is not None and not self.safe_hold:
             w = self._await
             if w[1] is None:

@@ -54,6 +54,7 @@ class QuadrupedConfig:
     sync_push_off: bool = False     # push-off of one leg triggers the other's (experimental)
     moment_feedforward: bool = False  # cancel the legs' own pitch moment (double stance)
     common_velocity: bool = False   # planners see the trunk-centre velocity, not the hip's
+    com_velocity: bool = False      # ... or the whole-body centre-of-mass velocity
     pitch_ref: float = 0.0          # [rad] pitch set point of the stance PD
     single_leg_gain: float = 1.0    # [-] fraction of the PD moment one leg takes alone
     momentum_gain: float = 0.0      # [1/s] k_L: damp the whole-body angular momentum (0: trunk rate)
@@ -65,6 +66,7 @@ class QuadrupedConfig:
     rate_gain: float = 0.0          # [-] repetitive law: rate_ref -= gain * L_flight / I_flight
     max_rate_ref: float = 5.0       # [rad/s] clamp of that set point
     pitch_gain: float = 0.0         # [-] repetitive law: pitch_set -= gain * pitch(TD)
+    pitch_learning: float = 0.0     # [rad s/(kg m^2)] repetitive law: pitch_set += it * L_flight
     max_pitch_set: float = 0.2      # [rad] clamp of the learned pitch set point  # k_L only while the trunk rises (decompression)
     moment_observer: float = 0.0    # [s] time constant of the moment-disturbance observer (0: off)
     sync_touchdown: bool = False    # flight: leg lengths -+ d sin(pitch) so both feet land together
@@ -74,7 +76,7 @@ class QuadrupedConfig:
         for name in ('hip_offset', 'k_pitch', 'd_pitch', 'tension_gain', 'max_extra_force',
                      'single_leg_gain', 'momentum_gain', 'trunk_mass', 'trunk_inertia',
                      'max_length_offset', 'moment_observer', 'max_force_ratio', 'rate_gain',
-                     'max_rate_ref', 'pitch_gain', 'max_pitch_set'):
+                     'max_rate_ref', 'pitch_gain', 'max_pitch_set', 'pitch_learning'):
             v = getattr(self, name)
             if not (v >= 0 and (math.isfinite(v) or name == 'max_force_ratio')):
                 raise ValueError(f'quadruped.{name}: must be finite and >= 0 (got {v})')
@@ -92,9 +94,26 @@ def _cross_y(r, v) -> float:
     return float(r[1] * v[0] - r[0] * v[1])
 
 
+@dataclasses.dataclass(frozen=True)
+class Centroid:
+    """Whole-body quantities of the planar quadruped (:func:`centroidal_state`).
+
+    ``com`` (2,) [m] centre of mass and ``com_velocity`` (2,) [m/s] its velocity, both
+    relative to the trunk centre (mid-hip point) in world axes; ``momentum`` [kg m^2/s] angular
+    momentum about the centre of mass about +y (REP 103: positive turns the nose down), constant
+    in flight; ``inertia`` [kg m^2] composite pitch inertia about the centre of mass (joints
+    frozen); ``feet`` name -> (2,) [m] foot positions relative to the trunk centre.
+    """
+    com: np.ndarray
+    com_velocity: np.ndarray
+    momentum: float
+    inertia: float
+    feet: dict
+
+
 def centroidal_state(models: dict, meas: dict, hip_offset: float, trunk_mass: float,
-                     trunk_inertia: float):
-    """Whole-body centre of mass and angular momentum of the planar quadruped.
+                     trunk_inertia: float) -> Centroid:
+    """Centre of mass, its velocity and the angular momentum of the planar quadruped.
 
     Parameters
     ----------
@@ -111,15 +130,7 @@ def centroidal_state(models: dict, meas: dict, hip_offset: float, trunk_mass: fl
 
     Returns
     -------
-    com : ndarray (2,)
-        [m] centre of mass relative to the trunk centre, world axes.
-    L : float
-        [kg m^2/s] angular momentum about the centre of mass, about +y (REP 103: positive turns
-        the nose down); constant in flight.
-    feet : dict name -> ndarray (2,)
-        [m] foot positions relative to the trunk centre, world axes.
-    inertia : float
-        [kg m^2] composite pitch inertia about the centre of mass (frozen joints).
+    Centroid
 
     Notes
     -----
@@ -134,16 +145,14 @@ def centroidal_state(models: dict, meas: dict, hip_offset: float, trunk_mass: fl
     R = pitch_rotation(p)
     sides = QuadrupedController.SIDES
     masses, pos, vel = [trunk_mass], [np.zeros(2)], [np.zeros(2)]
-    spin = -trunk_inertia * (-w)      # trunk angle is -pitch
+    spin = trunk_inertia * w          # the trunk angle is -pitch: -I_t (-w)
     rot = trunk_inertia
     feet = {}
     for n in names:
         leg, m = models[n], meas[n]
-        q = np.asarray(m.q, dtype=float)
-        dq = np.asarray(m.dq, dtype=float)
         A = np.asarray(leg.angle_map, dtype=float)
-        phi = A @ q - p
-        dphi = A @ dq - w
+        phi = A @ np.asarray(m.q, dtype=float) - p
+        dphi = A @ np.asarray(m.dq, dtype=float) - w
         e = np.array([[math.sin(a), -math.cos(a)] for a in phi])
         nn = np.array([[math.cos(a), math.sin(a)] for a in phi])
         hip = R @ np.array([sides[n] * hip_offset, 0.0])
@@ -155,7 +164,7 @@ def centroidal_state(models: dict, meas: dict, hip_offset: float, trunk_mass: fl
             pos.append(hip + a * e[0] + b * e[1])
             vel.append(v_hip + a * nn[0] * dphi[0] + b * nn[1] * dphi[1])
         Ia, Ib = leg.segment_inertias
-        spin += -(Ia * dphi[0] + Ib * dphi[1])
+        spin -= Ia * dphi[0] + Ib * dphi[1]
         rot += Ia + Ib
         feet[n] = hip + ca_h * e[0] + cb_h * e[1]
     mm = np.asarray(masses)
@@ -165,7 +174,7 @@ def centroidal_state(models: dict, meas: dict, hip_offset: float, trunk_mass: fl
     vc = mm @ V / M
     L = spin + sum(mi * _cross_y(r - com, v - vc) for mi, r, v in zip(mm, P, V))
     I = rot + float(np.sum(mm * np.sum((P - com) ** 2, axis=1)))
-    return com, float(L), feet, I
+    return Centroid(com=com, com_velocity=vc, momentum=float(L), inertia=I, feet=feet)
 
 
 class QuadrupedController:
@@ -208,7 +217,7 @@ class QuadrupedController:
         ``rate_ref -= rate_gain * L_flight / I_flight`` (L is conserved in flight; a positive
         L turns the nose down, so the trunk must leave the next stance turning nose-up)."""
         c = self.config
-        if self._flight_seen or c.rate_gain <= 0.0 or self._t_rise is None:
+        if self._flight_seen or (c.rate_gain <= 0.0 and c.pitch_learning <= 0.0):
             return
         try:
             t = float(meas['fore'].t)
@@ -216,12 +225,15 @@ class QuadrupedController:
                 self._t_flight = t
             if t - self._t_flight < 0.005:
                 return
-            _, L, _, I = centroidal_state({n: self.legs[n].model.leg for n in self.SIDES},
-                                          meas, c.hip_offset, c.trunk_mass, c.trunk_inertia)
+            cs = centroidal_state({n: self.legs[n].model.leg for n in self.SIDES}, meas,
+                                  c.hip_offset, c.trunk_mass, c.trunk_inertia)
+            L, I = cs.momentum, cs.inertia
         except (ValueError, ArithmeticError, AttributeError, KeyError, TypeError):
             return
         self.rate_ref = float(np.clip(self.rate_ref - c.rate_gain * L / I,
                                       -c.max_rate_ref, c.max_rate_ref))
+        self.pitch_set = float(np.clip(self.pitch_set + c.pitch_learning * L,
+                                       -c.max_pitch_set, c.max_pitch_set))
         self.last_flight_momentum = float(L)
         self._flight_seen = True
         self._t_rise = None
@@ -322,7 +334,7 @@ class QuadrupedController:
                     self._t_rise = float(m0.t)
                 w_ref = self.rate_ref
                 p_ref = self.pitch_set + w_ref * (float(m0.t) - self._t_rise)
-            damp = c.momentum_gain * centroid[1] if use_L else c.d_pitch * (rate - w_ref)
+            damp = c.momentum_gain * centroid.momentum if use_L else c.d_pitch * (rate - w_ref)
             moment = c.k_pitch * (pitch - p_ref) + damp
             if c.moment_feedforward:
                 forces = {n: self._nominal_forces(n, meas[n]) for n in down}
@@ -336,8 +348,8 @@ class QuadrupedController:
                     # laws), remove the tension, and replace the legs' own moment about the
                     # whole-body centre of mass by the PD moment.  Equal and opposite changes
                     # (-dfx, dz) / (dfx, -dz) change it by D x (-dfx, dz), D = r_fore - r_hind.
-                    com, L, feet, _ = centroid
-                    r = {n: feet[n] - com for n in down}
+                    L = centroid.momentum
+                    r = {n: centroid.feet[n] - centroid.com for n in down}
                     m_legs = sum(self.pitch_moment(r[n], forces[n][1]) for n in down)
                     m_legs += self._observe(m0.t, L, r, meas)
                     D = r['fore'] - r['hind']
@@ -371,14 +383,21 @@ class QuadrupedController:
         """Measurements handed to the legs: with ``common_velocity`` every leg sees the
         trunk-centre velocity (mean of the two hip velocities, exact for a rigid trunk with
         hips at +-d), so both planners predict the same ballistic flight of the pronk."""
-        if not self.config.common_velocity:
+        c = self.config
+        if not (c.common_velocity or c.com_velocity):
             return meas
         try:
             v = 0.5 * (np.asarray(meas['fore'].trunk_velocity, dtype=float)
                        + np.asarray(meas['hind'].trunk_velocity, dtype=float))
+            if c.com_velocity:
+                # heavy legs: at takeoff the knees still swing back, so the trunk and the
+                # centre of mass leave with different velocities; the flight is the COM's
+                v = v + centroidal_state({n: self.legs[n].model.leg for n in self.SIDES}, meas,
+                                         c.hip_offset, c.trunk_mass,
+                                         c.trunk_inertia).com_velocity
             if v.shape != (2,) or not np.all(np.isfinite(v)):
                 return meas
-        except (ValueError, TypeError, AttributeError, KeyError):
+        except (ValueError, TypeError, AttributeError, KeyError, ArithmeticError):
             return meas
         return {n: dataclasses.replace(m, trunk_velocity=v) for n, m in meas.items()}
 

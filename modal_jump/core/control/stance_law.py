@@ -67,7 +67,10 @@ class LegSpring:
 
     def __init__(self, leg, tol: float = 1e-12, max_iter: int = 20):
         self.leg = leg
-        self._linear = hasattr(leg, 'stiffness_matrix')
+        # Linear springs only: a pantograph with cubic springs (k_cub != 0) also exposes
+        # stiffness_matrix (its linear part), but needs the Newton inversion below.
+        self._linear = (hasattr(leg, 'stiffness_matrix')
+                        and float(getattr(leg, 'k_cub', 0.0)) == 0.0)
         # constant K as floats for the closed-form 2x2 solve in theta_for_torque (per step)
         self._K2 = None
         if self._linear:
