@@ -47,14 +47,19 @@ PROCESSES = (
 #: who subscribes to what (for the start gates below)
 SUBSCRIPTIONS = {
     'recorder_node': ('/joint_states', '/motor_states', '/odom', '/phase_events',
-                      '/motor_commands'),
+                      '/motor_commands', '/clock', '/ground_truth/contacts', '/mode_state',
+                      '/touchdown_target'),
     'efficiency_node': ('/joint_states', '/motor_states', '/phase_events'),
     'mode_matching_node': ('/joint_states', '/odom', '/phase_events'),
-    'stance_control_node': ('/joint_states', '/motor_states', '/odom'),
+    'stance_control_node': ('/joint_states', '/motor_states', '/odom', '/clock',
+                            '/touchdown_target'),
     'sim_bridge_node': ('/motor_commands',),
 }
-GATED = {'sim_bridge_node': ('/joint_states', '/motor_states', '/odom'),
-         'stance_control_node': ('/phase_events', '/motor_commands')}
+#: process -> its publishers that must be matched before it starts (``start_when``)
+GATED = {'sim_bridge_node': ('/joint_states', '/motor_states', '/odom', '/clock',
+                             '/ground_truth/contacts'),
+         'stance_control_node': ('/phase_events', '/motor_commands'),
+         'mode_matching_node': ('/mode_state', '/touchdown_target')}
 
 
 def start_gates(names) -> dict:
@@ -266,7 +271,7 @@ def deterministic_content(bag: str, until_ns: int) -> dict:
     distinct ``(stamp_ns, payload)`` — the content two lockstep runs with the same seed must
     share (issue 5).
 
-    * payload = the raw CDR bytes as recorded;  duplicates removed because the bridge's
+    * payload = the decoded message (``repr``, floats exact);  duplicates removed as the bridge's
       wall-clock watchdog may re-publish a state (and the stance node re-answers it) with
       identical content.
     * ``/efficiency``: only the per-cycle fields ``(cycle_index, cycle_start, cycle_duration,
@@ -297,7 +302,9 @@ def deterministic_content(bag: str, until_ns: int) -> dict:
                        msg.positive_motor_work_cycle)
             out.setdefault(m.topic, set()).add((int(msg.cycle_index), payload))
             continue
-        out.setdefault(m.topic, set()).add((t_ns, bytes(m.data)))
+        # The decoded content, not the CDR bytes: rmw leaves alignment padding uninitialised
+        # (two equal PhaseEvents differed in the 6 padding bytes before a float64).
+        out.setdefault(m.topic, set()).add((t_ns, repr(msg)))
     return {k: sorted(v) for k, v in out.items()}
 
 

@@ -360,7 +360,7 @@ def test_stance_node_waits_for_the_target_of_each_hop(ctx, monkeypatch):
     node = _make(ctx, scn.StanceControlNode, target_timeout=1.0)
     cap = _Capture(node)
     real_step = node.control.step
-    takeoffs = {5: ('fore', 3), 8: ('fore', 4), 10: ('hind', 4)}   # step k -> (leg, hop)
+    takeoffs = {5: ('fore', 3), 8: ('fore', 4), 10: ('hind', 4), 12: ('fore', 5)}  # k: leg, hop
 
     def step(t, meas):
         cmds = real_step(t, meas)
@@ -387,19 +387,27 @@ def test_stance_node_waits_for_the_target_of_each_hop(ctx, monkeypatch):
     assert cap.cmds[-1][0] == 5 * ms
     node.on_target(_target(node, 5 * ms, 3))
     assert cap.cmds[-1][0] == 6 * ms
-    for k in (7, 8, 9):
+    for k in (7, 8):
         _state(node, k)
-    assert cap.cmds[-1][0] == 8 * ms                  # takeoff in 8 (hop 4): 9 waits
-    wall['t'] += 0.999
-    node._check_target_wait()
-    assert cap.cmds[-1][0] == 8 * ms and node.counts['target_timeouts'] == 0
-    wall['t'] += 0.002
-    node._check_target_wait()                         # gave up: previous target, counted
-    assert cap.cmds[-1][0] == 9 * ms and node.counts['target_timeouts'] == 1
+    n8 = len(cap.cmds)                                # takeoff in 8 (hop 4)
+    node.on_target(_target(node, 8 * ms, 4))          # its target before state 9 is in:
+    assert len(cap.cmds) == n8                        # state 8 is not answered again
+    _state(node, 9)
+    assert cap.cmds[-1][0] == 9 * ms                  # 9 answered at once
     for k in (10, 11):
         _state(node, k)                               # hind takeoff of hop 4: no new plan
     assert [s for s, _ in cap.cmds][-2:] == [10 * ms, 11 * ms]
-    assert node.counts['target_waits'] == 3
+    for k in (12, 13):
+        _state(node, k)
+    assert cap.cmds[-1][0] == 12 * ms                 # takeoff in 12 (hop 5): 13 waits
+    wall['t'] += 0.999
+    node._check_target_wait()
+    assert cap.cmds[-1][0] == 12 * ms and node.counts['target_timeouts'] == 0
+    wall['t'] += 0.002
+    node._check_target_wait()                         # gave up: previous target, counted
+    assert cap.cmds[-1][0] == 13 * ms and node.counts['target_timeouts'] == 1
+    assert [s for s, _ in cap.cmds] == [k * ms for k in range(1, 14)]
+    assert node.counts['target_waits'] == 3            # drop plan, hop 3, hop 5
     _assert_commands_ok(node, cap.cmds)
 
 

@@ -35,7 +35,7 @@ def test_lockstep_runs_with_the_same_seed_record_identical_messages(tmp_path, re
     """Issue 5: bridge in lockstep, same seed -> identical recorded messages per topic.
 
     Two runs of the demo's processes (separate processes over DDS, recorder included); per
-    topic the distinct (stamp, CDR payload) pairs up to 1.2 s of simulated time are compared
+    topic the distinct (stamp, decoded payload) pairs up to 1.2 s of simulated time are compared
     (``demo_system.deterministic_content``: /diagnostics left out, /efficiency compared by its
     per-cycle fields — both carry wall-clock-timer content)."""
     from modal_jump import demo_system

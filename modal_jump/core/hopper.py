@@ -47,8 +47,9 @@ from .control.controller import LegMeasurement
 from .control.phases import EVENT_PUSH_OFF, EVENT_TAKEOFF, EVENT_TOUCHDOWN
 
 __all__ = ['GroundParams', 'SimParams', 'make_hopper_sim', 'drop_state', 'ground_from_robot',
-           'quadruped_leg', 'make_quadruped_sim', 'quadruped_drop_state', 'PlanarChain', 'hopper_chain',
-           'quadruped_chain', 'HopperState', 'HopRecord', 'HopperSim']
+           'quadruped_leg', 'make_quadruped_sim', 'make_quadruped_controller',
+           'quadruped_drop_state', 'PlanarChain', 'hopper_chain', 'quadruped_chain',
+           'HopperState', 'HopRecord', 'HopperSim']
 
 
 # ----------------------------------------------------------------------------- parameters
@@ -605,6 +606,29 @@ def make_quadruped_sim(robot, controller, params: SimParams | None = None) -> Ho
         params = SimParams(ground=ground_from_robot(robot))
     return HopperSim(chain, ['fore', 'hind'], [leg, leg], [[3, 4], [5, 6]], controller,
                      robot.make_actuator(), params, hip_points=hips)
+
+
+def make_quadruped_controller(robot, config=None, planners: bool = True):
+    """``multi_leg.QuadrupedController`` for ``robots.load_robot('quadruped')`` with the gains of
+    ``config`` (default ``config/quadruped_control.yaml``, its ``quadruped:`` section).
+
+    The controller's leg model is :func:`quadruped_leg` (trunk share ``m_trunk / 2``);
+    ``planners`` gives each leg its own ``FootPlacementPlanner`` with the initial (drop) plan
+    set, as the analysis simulations need (the ROS split plans in the mode-matching node)."""
+    from .control import (FootPlacementPlanner, LegController, QuadrupedConfig,
+                          QuadrupedController, load_quadruped_control_config)
+    from .stance import StanceModalModel
+    cfg = config if config is not None else load_quadruped_control_config()
+    model = StanceModalModel(quadruped_leg(robot))
+    legs = {}
+    for name in ('fore', 'hind'):
+        planner = FootPlacementPlanner(model, cfg.foot_placement) if planners else None
+        legs[name] = LegController(model, cfg, planner)
+        if planner is not None:
+            legs[name].set_touchdown_target(planner.initial_plan())
+    qcfg = cfg.quadruped if cfg.quadruped is not None else QuadrupedConfig(
+        hip_offset=robot.hip_offsets['fore'])
+    return QuadrupedController(legs, qcfg)
 
 
 def quadruped_drop_state(robot, q0_fore, q0_hind, drop_height: float) -> HopperState:

@@ -32,7 +32,8 @@ from modal_jump.core.matching import MatchingError
 from modal_jump.nodes.common import (
     LATCHED_QOS, MODE_STATE_QOS, PHASE_EVENTS_QOS, QUIET_SUB, STATE_BUFFER_SUB_QOS,
     DiagnosticsPublisher,
-    JointStateReader, Param, ParameterError, declare_config, ns_to_stamp, run_node, stamp_to_ns)
+    JointStateReader, Param, ParameterError, declare_config, ns_to_stamp, parse_start_when,
+    run_node, stamp_to_ns)
 from modal_jump.nodes.robot_setup import load_setup
 
 
@@ -48,6 +49,7 @@ class ModeMatchingConfig:
     max_abs_velocity: float       # [rad/s]
     max_abs_trunk_speed: float    # [m/s]
     diagnostics_period: float     # [s]
+    start_when: str               # '/topic:N,...' subscribers before the first output
 
 
 PARAMS = (
@@ -69,6 +71,10 @@ PARAMS = (
           low=0.1, high=1e3, read_only=True),
     Param('diagnostics_period', 1.0, 'period of /diagnostics [s]', low=0.05, high=60.0,
           read_only=True),
+    Param('start_when', '', "publish the drop plan and the first mode states only once each "
+          "listed own publisher has this many subscriptions, e.g. '/mode_state:1,"
+          "/touchdown_target:2' (the stance node waits for the drop plan, so the loop starts "
+          'when everybody listens); empty: at once', read_only=True),
 )
 
 
@@ -109,6 +115,33 @@ class ModeMatchingNode(Node):
                                  PHASE_EVENTS_QOS)
         self._msg_modes = {leg: ModeState(leg=leg) for leg in s.legs}
         self.diagnostics = DiagnosticsPublisher(self, self._status, c.diagnostics_period)
+        pubs = {'/mode_state': self.pub_mode, '/touchdown_target': self.pub_target}
+        gate = parse_start_when(c.start_when)
+        unknown = sorted(set(gate) - set(pubs))
+        if unknown:
+            raise ParameterError(f'start_when: {unknown[0]!r} is not published by this node '
+                                 f'(one of {sorted(pubs)})')
+        self._gate = [(pubs[t], n) for t, n in gate.items()]
+        self._gated_sample = None
+        if self._gate:
+            from rclpy.clock import Clock, ClockType
+            self._gate_timer = self.create_timer(
+                0.01, self._check_gate, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        else:
+            self._publish_drop_plan()
+
+    def _check_gate(self) -> None:
+        if self._gate and all(p.get_subscription_count() >= n for p, n in self._gate):
+            self._gate = []
+            self._gate_timer.cancel()
+            self.get_logger().info(f'subscribers present ({self.config.start_when}): starting')
+            # The loop cannot have gone past state 0 (the stance node waits for the drop
+            # plan): its mode is the first one, as in a run where nobody had to wait.
+            if self._gated_sample is not None:
+                self._mode_state(self._gated_sample)
+            self._publish_drop_plan()
+
+    def _publish_drop_plan(self) -> None:
         # The drop plan: the first touchdown needs a target before any takeoff happened.
         try:
             plans = {leg: p.initial_plan(0.0) for leg, p in self.planners.items()}
@@ -157,6 +190,12 @@ class ModeMatchingNode(Node):
         s = self.reader.read(msg)
         if s is None:
             return
+        if self._gate:
+            self._gated_sample = s      # published when the gate opens (state 0)
+            return
+        self._mode_state(s)
+
+    def _mode_state(self, s) -> None:
         period_ns = 1e9 / self.config.mode_rate
         if self._last_mode_ns is not None and s.stamp_ns - self._last_mode_ns < period_ns - 1:
             return

@@ -250,15 +250,15 @@ class StanceControlNode(Node):
         if (w is not None and w[0] is not None and stamp_to_ns(msg.header.stamp) == w[0]
                 and int(msg.hop_index) == w[2]):
             self._await = None
-            self._maybe_step()          # answer the state that waited for this target
+            self._maybe_step(new_input=False)   # answer the state that waited for it
         elif w is not None and w[0] is None:
             self._await = None          # the drop plan (any first target)
-            self._maybe_step()
+            self._maybe_step(new_input=False)
 
     def _check_target_wait(self) -> None:
         w = self._await
         if self._gate or (w is not None and w[1] is not None and time.monotonic() >= w[1]):
-            self._maybe_step()
+            self._maybe_step(new_input=False)
 
     def _gate_open(self) -> bool:
         if self._gate and all(pub.get_subscription_count() >= n for pub, n in self._gate):
@@ -296,7 +296,9 @@ class StanceControlNode(Node):
         return self._last_cmd if self._last_cmd is not None else self._hold
 
     # ------------------------------------------------------------------ control step
-    def _maybe_step(self) -> None:
+    def _maybe_step(self, new_input: bool = True) -> None:
+        """Step on a complete state.  ``new_input`` False (target arrived, timers): only a
+        state still waiting is answered, an answered one is not re-answered."""
         j, m, o = self._joint, self._motor, self._odom
         if j is None or m is None or o is None:
             return
@@ -304,7 +306,7 @@ class StanceControlNode(Node):
         if m.stamp_ns != t_ns or o[0] != t_ns:
             return
         if self._answered_ns is not None and t_ns <= self._answered_ns:
-            if t_ns == self._answered_ns and self._last_cmd is not None:
+            if (new_input and t_ns == self._answered_ns and self._last_cmd is not None):
                 self.counts['republished_answers'] += 1
                 self._publish_command(self._last_cmd, t_ns)
             return

@@ -10,8 +10,10 @@ from .stance_law import LegSpring, StanceLaw, StanceLawConfig, StanceTerms
 from .foot_placement import (FootPlacementConfig, FootPlacementPlanner, ModeInfo, TouchdownPlan,
                              takeoff_angle, touchdown_angle)
 from .controller import ControlConfig, LegController, LegMeasurement, MotorCommand
-from .config import control_config_from_dict, load_control_config
-from .multi_leg import QuadrupedConfig, QuadrupedController
+from .config import (control_config_from_dict, load_control_config,
+                     load_quadruped_control_config)
+from .multi_leg import (Centroid, QuadrupedConfig, QuadrupedController, centroidal_state,
+                        trunk_centre_velocity)
 
 __all__ = [
     'Phase', 'PhaseEvent', 'MotorLimits', 'ContactEstimate', 'ContactEstimator',
@@ -20,4 +22,5 @@ __all__ = [
     'FootPlacementPlanner', 'ModeInfo', 'TouchdownPlan', 'takeoff_angle', 'touchdown_angle',
     'ControlConfig', 'LegController', 'LegMeasurement', 'MotorCommand',
     'control_config_from_dict', 'load_control_config', 'QuadrupedConfig', 'QuadrupedController',
+    'load_quadruped_control_config', 'Centroid', 'centroidal_state', 'trunk_centre_velocity',
 ]

@@ -18,11 +18,16 @@ from .limits import MotorLimits
 from .stance_law import StanceLawConfig
 from .state_machine import StateMachineConfig
 
-__all__ = ['load_control_config', 'control_config_from_dict', 'DEFAULT_CONTROL_CONFIG']
+__all__ = ['load_control_config', 'control_config_from_dict', 'DEFAULT_CONTROL_CONFIG',
+           'load_quadruped_control_config', 'quadruped_config_from_dict',
+           'DEFAULT_QUADRUPED_CONTROL_CONFIG']
 
 #: the repository's gains for the analysis hopper
 DEFAULT_CONTROL_CONFIG = os.path.join(os.path.dirname(__file__), '..', '..', '..', 'config',
                                       'hopper_control.yaml')
+#: the repository's gains for the planar quadruped (pronk)
+DEFAULT_QUADRUPED_CONTROL_CONFIG = os.path.join(os.path.dirname(__file__), '..', '..', '..',
+                                                'config', 'quadruped_control.yaml')
 
 
 def _pair(data, key, where):
@@ -38,20 +43,42 @@ def _pair(data, key, where):
     return tuple(out)
 
 
+def _flag(data, key, where, default):
+    v = data.get(key, default)
+    if not isinstance(v, bool):
+        raise ConfigError(f'{where}.{key}: must be true or false (got {v!r})')
+    return v
+
+
+def quadruped_config_from_dict(s: dict, where: str = 'quadruped'):
+    """Validate the ``quadruped:`` section (coordination of 001 §V-E, ``multi_leg.py``)."""
+    from .multi_leg import _FLAGS, _NONNEG, QuadrupedConfig
+    check_unknown(s, _NONNEG + _FLAGS + ('pitch_ref',), where)
+    d = QuadrupedConfig()
+    kw = {k: non_negative(s, k, where, default=getattr(d, k)) for k in _NONNEG if k in s}
+    kw.update({k: _flag(s, k, where, getattr(d, k)) for k in _FLAGS if k in s})
+    if 'pitch_ref' in s:
+        kw['pitch_ref'] = get_float(s, 'pitch_ref', where, low=-0.5, high=0.5, low_open=True,
+                                    high_open=True)
+    try:
+        return QuadrupedConfig(**kw)
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from exc
+
+
 def control_config_from_dict(data: dict, where: str = '') -> ControlConfig:
     """Validate a mapping with sections ``stance``, ``state_machine``, ``foot_placement``,
-    ``limits`` and build a :class:`ControlConfig`."""
+    ``limits`` (and an optional ``quadruped``) and build a :class:`ControlConfig`."""
     pre = f'{where}.' if where else ''
-    check_unknown(data, ('stance', 'state_machine', 'foot_placement', 'limits'), where)
+    check_unknown(data, ('stance', 'state_machine', 'foot_placement', 'limits', 'quadruped'),
+                  where)
     s = get_section(data, 'stance', where)
     w = pre + 'stance'
-    check_unknown(s, ('k_y', 'y_des', 'theta_hat', 'flight_damping', 'flight_shaping'), w)
+    check_unknown(s, ('k_y', 'y_des', 'theta_hat', 'flight_damping'), w)
     stance = StanceLawConfig(k_y=non_negative(s, 'k_y', w),
                              y_des=get_float(s, 'y_des', w, default=0.0, low=-1.5, high=1.5),
                              theta_hat=non_negative(s, 'theta_hat', w, high=1.0),
-                             flight_damping=non_negative(s, 'flight_damping', w, default=0.0),
-                             flight_shaping=non_negative(s, 'flight_shaping', w, default=0.0,
-                                                         high=1.0))
+                             flight_damping=non_negative(s, 'flight_damping', w, default=0.0))
     s = get_section(data, 'state_machine', where)
     w = pre + 'state_machine'
     check_unknown(s, ('touchdown_height', 'takeoff_height', 'touchdown_force', 'takeoff_force',
@@ -96,9 +123,22 @@ def control_config_from_dict(data: dict, where: str = '') -> ControlConfig:
         limits = MotorLimits(lower=lo, upper=hi, max_rate=rate, safe_posture=safe)
     except ValueError as exc:
         raise ConfigError(str(exc)) from exc
-    return ControlConfig(stance=stance, state_machine=machine, foot_placement=fp, limits=limits)
+    quad = None
+    if 'quadruped' in data:
+        quad = quadruped_config_from_dict(get_section(data, 'quadruped', where), pre + 'quadruped')
+    return ControlConfig(stance=stance, state_machine=machine, foot_placement=fp, limits=limits,
+                         quadruped=quad)
 
 
 def load_control_config(path: str | os.PathLike | None = None) -> ControlConfig:
     """Load and validate ``config/hopper_control.yaml`` (or ``path``)."""
     return control_config_from_dict(load_yaml(path or DEFAULT_CONTROL_CONFIG))
+
+
+def load_quadruped_control_config(path: str | os.PathLike | None = None) -> ControlConfig:
+    """Load ``config/quadruped_control.yaml`` (or ``path``): the per-leg gains plus the
+    ``quadruped:`` coordination section (``ControlConfig.quadruped``, required here)."""
+    cfg = control_config_from_dict(load_yaml(path or DEFAULT_QUADRUPED_CONTROL_CONFIG))
+    if cfg.quadruped is None:
+        raise ConfigError('quadruped: missing section')
+    return cfg

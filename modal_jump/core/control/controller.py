@@ -101,6 +101,8 @@ class ControlConfig:
     state_machine: StateMachineConfig
     foot_placement: FootPlacementConfig
     limits: MotorLimits
+    #: ``multi_leg.QuadrupedConfig`` from an optional ``quadruped:`` section, else None
+    quadruped: object = None
 
 
 class LegController:
@@ -129,6 +131,7 @@ class LegController:
         self.limits = config.limits
         self.target: TouchdownPlan | None = None
         self.record_nominal = False   # multi_leg.py sets it: keep last_nominal_torque in push-off
+        self.pitch_compensation = False  # stance y_des in the world frame (multi_leg.py)
         self.reset()
 
     # -- state -------------------------------------------------------------------------------
@@ -146,7 +149,6 @@ class LegController:
         self._m_prev = None        # previous valid measurement (event interpolation)
         self.n_safe = 0
         self._flight_offset = None
-        self._shape_from = None
         # joint torque [N m] the phase law asked for in the last step *before* any
         # extra_torque (eq. 22 in stance, the eq. 23 springs in push-off; None in flight):
         # the multi-leg coordination corrects this nominal wrench (multi_leg.py)
@@ -272,7 +274,11 @@ class LegController:
         ``y_des`` is meant in the world (the hip should move symmetric to the vertical); the
         leg angles are relative to the trunk, and a mode at angle ``y`` in the trunk frame
         points at ``y + pitch`` in the world (pitch about +y turns the trunk's up axis
-        forward), so the trunk-frame set point is ``y_des - pitch`` (0 for the hopper)."""
+        forward), so the trunk-frame set point is ``y_des - pitch`` (0 for the hopper).
+        Opt-in (``pitch_compensation``, set by ``multi_leg.QuadrupedController``) so that the
+        behaviour of the first quadruped version is kept by default."""
+        if not self.pitch_compensation:
+            return self.config.stance.y_des
         return self.config.stance.y_des - m.trunk_pitch
 
     @staticmethod
@@ -296,8 +302,6 @@ class LegController:
                 base = self._stance_cmd if self._stance_cmd is not None else m.theta
                 self._theta_po = self.law.push_off_command(base, m.q)   # eq. (23)
             elif ev.event == EVENT_TAKEOFF:
-                # flight input shaping starts from the last stance/push-off command
-                self._shape_from = (t, None if self._theta_cmd is None else self._theta_cmd.copy())
                 self._theta0 = None
                 self._theta_po = None
                 self._stance_cmd = None
@@ -319,14 +323,6 @@ class LegController:
             q_td = np.asarray(self.target.q_td, dtype=float) + m.trunk_pitch
             if self._flight_offset is not None:
                 q_td = q_td + self._flight_offset
-            T = self.config.stance.flight_shaping
-            if T > 0.0 and self._shape_from is not None and self._shape_from[1] is not None:
-                # zero-vibration shaper (not in 001): half of the step at takeoff, the other
-                # half T later; T = half a period of the leg's slow flight mode cancels the
-                # ringing that the step from theta(PO) to q_TD would leave at touchdown
-                t0, th0 = self._shape_from
-                if t - t0 < T:
-                    q_td = 0.5 * (q_td + th0)
             d = self.config.stance.flight_damping
             if d > 0.0:
                 # damping injection through the springs (not in 001): the light leg rings on

@@ -3,26 +3,38 @@
 001 §V-E splits the task coordinates into trunk translation ``x_t``, trunk rotation ``x_r``
 and internal coordinates ``x_d`` (tension between legs in contact) and asks that the stance
 control act on ``x_t`` while ``x_r`` and the tension force ``tau_d`` are regulated to zero; it
-leaves the coupling analysis to future work.  Our simplification:
+leaves the coupling analysis to future work.  What we do (docs/notes/quadruped.md):
 
-* **Translation** — each leg runs its own :class:`LegController` (state machine, foot placement,
-  eq. 22, eq. 23) on its own hip: the trunk mass is split equally between the legs in the
-  controller's leg models (``m_t = m_trunk / 2``).  With synchronous legs this is the
-  pronking gait; nothing forces synchrony except the identical controllers.
-* **Rotation** — while a leg is in contact, a PD law on the trunk pitch ``p`` (positive nose
-  down) shifts vertical force from one leg to the other:
-  ``dF_z = +-(k_pitch p + d_pitch p') / (2 d)`` (fore +, hind -, ``d`` = half the hip spacing),
-  so the pitch moment ``d (F_fore - F_hind)`` opposes ``p``.  When only one leg is in contact
-  it takes the whole pitch moment ``(k_pitch p + d_pitch p') / d`` (signed by its side).
-* **Internal tension** — with both feet down, the difference of the estimated horizontal
-  ground forces (``f = J_hip^{-T} tau`` per leg) squeezes or stretches the trunk without
-  moving it; half of it is removed from each leg: ``dF_x = -+(f_x,fore - f_x,hind) / 2``.
-* **Synchrony** — when one leg's push-off fires while the other is still in stance, the other
-  is switched too (``sync_push_off``, off by default: in our quadruped model it made the
-  pitch oscillation worse, see docs/notes/control.md).
-* Both corrections are joint torques ``J_hip^T dF`` (world forces rotated into the trunk frame)
-  passed to the leg controllers as ``extra_torque``; in flight nothing is added (the legs
-  track their touchdown targets, compensated for the pitch).
+* **Translation** — each leg runs its own :class:`LegController` (state machine, foot
+  placement by per-leg modal matching, eq. 22, eq. 23) on its own hip; the trunk mass is split
+  equally between the controller's leg models (``m_t = m_trunk / 2``).
+* **Rotation and tension as a wrench distribution** (``moment_feedforward``, double stance):
+  the ground forces the two legs' own laws ask for (their *nominal* torques, ``f = J^-T tau``)
+  are changed by equal and opposite amounts ``(-dfx, dz)`` / ``(dfx, -dz)``, so their sum —
+  the translation, left to the modal laws — is untouched; ``dfx`` removes the horizontal force
+  difference (tension), ``dz`` replaces the legs' moment about the whole-body centre of mass by
+  the regulation moment ``-(k_pitch (p - pitch_ref) + k_L L)``.  ``L`` is the whole-body
+  angular momentum (:func:`centroidal_state`): it is what the flight conserves, and with legs
+  of 25 % of the mass most of it sits in the legs during stance, not in the trunk rate.
+  Without ``moment_feedforward`` (first version, default): a PD on the pitch only,
+  ``dF_z = +-(k_pitch p + d_pitch p') / (2 d)`` and ``dF_x = -+(f_x,fore - f_x,hind) / 2``
+  from the measured forces.  One leg alone takes ``single_leg_gain`` of the PD moment.
+* **Pitch in the legs' frames** — leg angles are relative to the trunk.  Flight targets are
+  planned in the world and get ``+pitch`` (controller.py); with
+  ``stance_pitch_compensation`` the eq. (21) set point becomes ``y_des - pitch`` in the trunk
+  frame (a trunk-frame mode angle ``y`` points at ``y + pitch`` in the world).
+* **Synchronous touchdown** (``sync_touchdown``): in flight the leg of the lower hip is
+  shortened and the other lengthened by ``d sin(pitch)`` along the matching nullspace ``Z^T``
+  of eq. (18) (keeps the mode angle to first order), so both feet land together (pronk).
+* **Common flight** (``common_velocity``): the planners see the trunk-centre velocity (mean
+  of the hips), so both legs predict the same ballistic flight and run the same beta law.
+* **Synchrony of push-off** (``sync_push_off``, H4's, off: made the pitch worse).
+* All corrections are joint torques ``J_hip^T dF`` (world forces rotated into the trunk frame)
+  passed to the leg controllers as ``extra_torque``; in flight nothing is added.
+
+Sign conventions: pitch ``p`` about +y (REP 103, positive nose down, = ``/odom`` pitch,
+``SimState.base_pose[2]``, ``-q_base_pitch`` of the URDF); moments about +y,
+``M = r_z f_x - r_x f_z``.
 """
 from __future__ import annotations
 
@@ -35,58 +47,54 @@ from .contact import ground_force_estimate, pitch_rotation
 from .controller import LegMeasurement
 from .phases import Phase
 
-__all__ = ['QuadrupedConfig', 'QuadrupedController']
+__all__ = ['QuadrupedConfig', 'QuadrupedController', 'Centroid', 'centroidal_state',
+           'trunk_centre_velocity']
+
+_NONNEG = ('hip_offset', 'k_pitch', 'd_pitch', 'tension_gain', 'max_extra_force',
+           'single_leg_gain', 'momentum_gain', 'trunk_mass', 'trunk_inertia',
+           'max_length_offset')
+_FLAGS = ('sync_push_off', 'moment_feedforward', 'common_velocity', 'stance_pitch_compensation',
+          'sync_touchdown')
 
 
 @dataclasses.dataclass(frozen=True)
 class QuadrupedConfig:
-    """Coordination gains (module notes).
-
-    The defaults reproduce the first version (pitch PD only); ``config/quadruped_control.yaml``
-    switches on the 001 §V-E wrench regulation (``moment_feedforward``) and the common
-    trunk-centre velocity (``common_velocity``) that the sustained pronk needs.
-    """
+    """Coordination gains (module notes; ``quadruped:`` section of
+    ``config/quadruped_control.yaml``).  The defaults reproduce the first version (pitch PD
+    from measured forces, nothing else)."""
     hip_offset: float = 0.15        # [m] half the hip spacing d
     k_pitch: float = 4.0            # [N m/rad]
-    d_pitch: float = 0.2            # [N m s/rad]
+    d_pitch: float = 0.2            # [N m s/rad] on the trunk pitch rate (if momentum_gain = 0)
     tension_gain: float = 1.0       # [-] fraction of the horizontal force difference removed
     max_extra_force: float = 20.0   # [N] clamp of each correction force component
     sync_push_off: bool = False     # push-off of one leg triggers the other's (experimental)
-    moment_feedforward: bool = False  # cancel the legs' own pitch moment (double stance)
-    common_velocity: bool = False   # planners see the trunk-centre velocity, not the hip's
-    com_velocity: bool = False      # ... or the whole-body centre-of-mass velocity
-    pitch_ref: float = 0.0          # [rad] pitch set point of the stance PD
+    moment_feedforward: bool = False  # 001 §V-E wrench distribution about the COM (double stance)
+    momentum_gain: float = 0.0      # [1/s] k_L on the whole-body angular momentum (0: d_pitch)
+    pitch_ref: float = 0.0          # [rad] pitch set point
     single_leg_gain: float = 1.0    # [-] fraction of the PD moment one leg takes alone
-    momentum_gain: float = 0.0      # [1/s] k_L: damp the whole-body angular momentum (0: trunk rate)
     trunk_mass: float = 1.2         # [kg] controller model of the trunk (centroidal terms)
     trunk_inertia: float = 1.25e-2  # [kg m^2] trunk pitch inertia about its centre
-    max_force_ratio: float = math.inf  # [-] |dz| <= ratio * smaller nominal normal force
-    momentum_rising_only: bool = False
-    rate_ref0: float = 0.0          # [rad/s] initial pitch-rate set point of the decompression
-    rate_gain: float = 0.0          # [-] repetitive law: rate_ref -= gain * L_flight / I_flight
-    max_rate_ref: float = 5.0       # [rad/s] clamp of that set point
-    pitch_gain: float = 0.0         # [-] repetitive law: pitch_set -= gain * pitch(TD)
-    pitch_learning: float = 0.0     # [rad s/(kg m^2)] repetitive law: pitch_set += it * L_flight
-    max_pitch_set: float = 0.2      # [rad] clamp of the learned pitch set point  # k_L only while the trunk rises (decompression)
-    moment_observer: float = 0.0    # [s] time constant of the moment-disturbance observer (0: off)
-    sync_touchdown: bool = False    # flight: leg lengths -+ d sin(pitch) so both feet land together
+    common_velocity: bool = False   # planners see the trunk-centre velocity, not the hip's
+    stance_pitch_compensation: bool = False  # eq. (21) y_des meant in the world frame
+    sync_touchdown: bool = False    # flight: leg lengths -+ d sin(pitch), both feet land together
     max_length_offset: float = 0.03  # [m] clamp of that leg-length change
 
     def __post_init__(self):
-        for name in ('hip_offset', 'k_pitch', 'd_pitch', 'tension_gain', 'max_extra_force',
-                     'single_leg_gain', 'momentum_gain', 'trunk_mass', 'trunk_inertia',
-                     'max_length_offset', 'moment_observer', 'max_force_ratio', 'rate_gain',
-                     'max_rate_ref', 'pitch_gain', 'max_pitch_set', 'pitch_learning'):
+        for name in _NONNEG:
             v = getattr(self, name)
-            if not (v >= 0 and (math.isfinite(v) or name == 'max_force_ratio')):
-                raise ValueError(f'quadruped.{name}: must be finite and >= 0 (got {v})')
-        if self.hip_offset <= 0:
-            raise ValueError('quadruped.hip_offset: must be > 0')
-        if not (math.isfinite(self.rate_ref0) and abs(self.rate_ref0) <= self.max_rate_ref):
-            raise ValueError('quadruped.rate_ref0: must be finite with |.| <= max_rate_ref')
-        if not (math.isfinite(self.pitch_ref) and abs(self.pitch_ref) < 0.5):
+            if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v)
+                                           and v >= 0):
+                raise ValueError(f'quadruped.{name}: must be finite and >= 0 (got {v!r})')
+        for name in ('hip_offset', 'trunk_mass', 'trunk_inertia'):
+            if not getattr(self, name) > 0:
+                raise ValueError(f'quadruped.{name}: must be > 0')
+        for name in _FLAGS:
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f'quadruped.{name}: must be true or false')
+        if not (isinstance(self.pitch_ref, (int, float)) and math.isfinite(self.pitch_ref)
+                and abs(self.pitch_ref) < 0.5):
             raise ValueError(f'quadruped.pitch_ref: must be finite with |.| < 0.5 rad '
-                             f'(got {self.pitch_ref})')
+                             f'(got {self.pitch_ref!r})')
 
 
 def _cross_y(r, v) -> float:
@@ -100,8 +108,8 @@ class Centroid:
 
     ``com`` (2,) [m] centre of mass and ``com_velocity`` (2,) [m/s] its velocity, both
     relative to the trunk centre (mid-hip point) in world axes; ``momentum`` [kg m^2/s] angular
-    momentum about the centre of mass about +y (REP 103: positive turns the nose down), constant
-    in flight; ``inertia`` [kg m^2] composite pitch inertia about the centre of mass (joints
+    momentum about the centre of mass about +y (positive turns the nose down), constant in
+    flight; ``inertia`` [kg m^2] composite pitch inertia about the centre of mass (joints
     frozen); ``feet`` name -> (2,) [m] foot positions relative to the trunk centre.
     """
     com: np.ndarray
@@ -122,7 +130,7 @@ def centroidal_state(models: dict, meas: dict, hip_offset: float, trunk_mass: fl
         ``hip_coefficients``, ``segment_inertias``, ``angle_map``); the first body (the
         per-leg trunk share of the stance model) is skipped, the trunk is ``trunk_mass``.
     meas : dict name -> LegMeasurement
-        ``q``, ``dq`` (relative to the trunk), ``trunk_pitch``, ``pitch_rate``.
+        ``q``, ``dq`` (relative to the trunk), ``trunk_pitch``, ``pitch_rate`` [rad, rad/s].
     hip_offset : float
         [m] fore hip at ``+hip_offset``, hind at ``-hip_offset`` along the trunk.
     trunk_mass, trunk_inertia : float
@@ -134,8 +142,8 @@ def centroidal_state(models: dict, meas: dict, hip_offset: float, trunk_mass: fl
 
     Notes
     -----
-    Absolute segment angles are ``phi = A q - pitch`` (pitch about +y); a point of the trunk at
-    ``r`` moves with ``pitch_rate (r_z, -r_x)`` relative to the trunk centre; a segment point
+    Absolute segment angles are ``phi = A q - pitch`` (pitch about +y); a trunk point at ``r``
+    moves with ``pitch_rate (r_z, -r_x)`` relative to the trunk centre; a segment point
     ``hip + a e(phi_a) + b e(phi_b)`` adds ``a n(phi_a) phi_a' + b n(phi_b) phi_b'``,
     ``n(a) = (cos a, sin a)``; a body turning with ``phi`` contributes ``-I phi'`` about +y.
     """
@@ -143,10 +151,9 @@ def centroidal_state(models: dict, meas: dict, hip_offset: float, trunk_mass: fl
     m0 = meas[names[0]]
     p, w = float(m0.trunk_pitch), float(m0.pitch_rate)
     R = pitch_rotation(p)
-    sides = QuadrupedController.SIDES
-    masses, pos, vel = [trunk_mass], [np.zeros(2)], [np.zeros(2)]
+    masses, pos, vel = [float(trunk_mass)], [np.zeros(2)], [np.zeros(2)]
     spin = trunk_inertia * w          # the trunk angle is -pitch: -I_t (-w)
-    rot = trunk_inertia
+    rot = float(trunk_inertia)
     feet = {}
     for n in names:
         leg, m = models[n], meas[n]
@@ -155,7 +162,7 @@ def centroidal_state(models: dict, meas: dict, hip_offset: float, trunk_mass: fl
         dphi = A @ np.asarray(m.dq, dtype=float) - w
         e = np.array([[math.sin(a), -math.cos(a)] for a in phi])
         nn = np.array([[math.cos(a), math.sin(a)] for a in phi])
-        hip = R @ np.array([sides[n] * hip_offset, 0.0])
+        hip = R @ np.array([QuadrupedController.SIDES[n] * hip_offset, 0.0])
         v_hip = w * np.array([hip[1], -hip[0]])
         ca_h, cb_h = leg.hip_coefficients
         for mass, ca, cb in leg.bodies[1:]:
@@ -173,16 +180,27 @@ def centroidal_state(models: dict, meas: dict, hip_offset: float, trunk_mass: fl
     com = mm @ P / M
     vc = mm @ V / M
     L = spin + sum(mi * _cross_y(r - com, v - vc) for mi, r, v in zip(mm, P, V))
-    I = rot + float(np.sum(mm * np.sum((P - com) ** 2, axis=1)))
-    return Centroid(com=com, com_velocity=vc, momentum=float(L), inertia=I, feet=feet)
+    inertia = rot + float(np.sum(mm * np.sum((P - com) ** 2, axis=1)))
+    return Centroid(com=com, com_velocity=vc, momentum=float(L), inertia=inertia, feet=feet)
+
+
+def trunk_centre_velocity(meas: dict) -> np.ndarray:
+    """Velocity (vx, vz) [m/s] of the trunk centre: the mean of the fore and hind hip
+    velocities (exact for a rigid trunk with the hips at +-d).  What the mode-matching node
+    should hand to ``FootPlacementPlanner.on_takeoff`` for a pronk (``common_velocity``)."""
+    v = 0.5 * (np.asarray(meas['fore'].trunk_velocity, dtype=float).reshape(-1)
+               + np.asarray(meas['hind'].trunk_velocity, dtype=float).reshape(-1))
+    if v.shape != (2,) or not np.all(np.isfinite(v)):
+        raise ValueError('trunk_velocity: need 2 finite values per leg')
+    return v
 
 
 class QuadrupedController:
-    """Fore and hind :class:`LegController` plus pitch and tension regulation.
+    """Fore and hind :class:`LegController` plus rotation / tension regulation (module notes).
 
     ``step(t, meas)`` with ``meas = {'fore': LegMeasurement, 'hind': LegMeasurement}`` returns
     ``{'fore': MotorCommand, 'hind': MotorCommand}``.  Bad input to one leg gives that leg's
-    safe command (the other leg is not corrected by it).
+    safe command (the coordination then adds nothing).
     """
 
     SIDES = {'fore': 1.0, 'hind': -1.0}
@@ -192,80 +210,26 @@ class QuadrupedController:
             raise ValueError(f'legs: need exactly {sorted(self.SIDES)} (got {sorted(legs)})')
         self.legs = dict(legs)
         self.config = config or QuadrupedConfig()
-        self.last_centroid = None
+        self.last_centroid: Centroid | None = None
         self._len_dir = {}
-        self._obs = None
-        self.rate_ref = float(self.config.rate_ref0)   # [rad/s], repetitive law
-        self.pitch_set = float(self.config.pitch_ref)  # [rad], repetitive law
-        self.last_touchdown_pitch = math.nan
-        self._airborne = False
-        self.last_flight_momentum = math.nan
-        self._flight_seen = False
-        self._t_rise = None
-        self._t_flight = None
-        if self.config.moment_feedforward:
-            for ctl in self.legs.values():
-                ctl.record_nominal = True
+        for ctl in self.legs.values():
+            # the wrench distribution corrects the legs' nominal torques (controller.py)
+            ctl.record_nominal = bool(self.config.moment_feedforward)
+            ctl.pitch_compensation = bool(self.config.stance_pitch_compensation)
 
+    # -- forces ---------------------------------------------------------------------------
     def _forces(self, name, m: LegMeasurement):
+        """``(J_hip, f)``: measured ground force [N] (world) of one leg, ``f = J^-T tau``."""
         ctl = self.legs[name]
         J = ctl.model.hip_jacobian(m.q)
         return J, pitch_rotation(m.trunk_pitch) @ ground_force_estimate(J, m.tau)
 
-    def _flight_update(self, meas) -> None:
-        """Once per flight (both feet off for ``5 ms``): the repetitive law
-        ``rate_ref -= rate_gain * L_flight / I_flight`` (L is conserved in flight; a positive
-        L turns the nose down, so the trunk must leave the next stance turning nose-up)."""
-        c = self.config
-        if self._flight_seen or (c.rate_gain <= 0.0 and c.pitch_learning <= 0.0):
-            return
-        try:
-            t = float(meas['fore'].t)
-            if self._t_flight is None:
-                self._t_flight = t
-            if t - self._t_flight < 0.005:
-                return
-            cs = centroidal_state({n: self.legs[n].model.leg for n in self.SIDES}, meas,
-                                  c.hip_offset, c.trunk_mass, c.trunk_inertia)
-            L, I = cs.momentum, cs.inertia
-        except (ValueError, ArithmeticError, AttributeError, KeyError, TypeError):
-            return
-        self.rate_ref = float(np.clip(self.rate_ref - c.rate_gain * L / I,
-                                      -c.max_rate_ref, c.max_rate_ref))
-        self.pitch_set = float(np.clip(self.pitch_set + c.pitch_learning * L,
-                                       -c.max_pitch_set, c.max_pitch_set))
-        self.last_flight_momentum = float(L)
-        self._flight_seen = True
-        self._t_rise = None
-        self._t_flight = None
-
-    def _observe(self, t, L, r, meas) -> float:
-        """Moment disturbance [N m] about the centre of mass: low-pass of ``dL/dt`` minus the
-        moment of the *measured* ground-force estimates (leg inertia and motor lag make the
-        light-leg estimate ``J^-T tau`` miss part of the real moment at the end of stance).
-        First-order filter with time constant ``moment_observer``; restarts with each double
-        stance."""
-        c = self.config
-        m_meas = 0.0
-        for n in r:
-            m_meas += self.pitch_moment(r[n], self._forces(n, meas[n])[1])
-        prev, self._obs = self._obs, None
-        d_hat = 0.0
-        if prev is not None:
-            t0, L0, m0, d_hat = prev
-            h = float(t) - t0
-            if h > 0.0 and c.moment_observer > 0.0:
-                raw = (L - L0) / h - m0
-                d_hat += min(h / c.moment_observer, 1.0) * (raw - d_hat)
-        self._obs = (float(t), float(L), m_meas, d_hat)
-        return d_hat if c.moment_observer > 0.0 else 0.0
-
     def _nominal_forces(self, name, m: LegMeasurement):
-        """``(J_hip, f)``: the ground force [N] (world) the leg's own law asks for, from its
-        last nominal torque (before coordination), or the measured one if there is none yet.
+        """``(J_hip, f)``: the ground force [N] (world) the leg's own law asked for (its last
+        nominal torque, before coordination), or the measured one if there is none yet.
 
-        Using the measured spring torques here would feed the previous correction back into
-        the moment it is meant to cancel."""
+        The measured spring torques would feed the previous correction back into the moment
+        it is meant to cancel (the correction then alternates and cancels nothing)."""
         ctl = self.legs[name]
         tau = ctl.last_nominal_torque
         if tau is None:
@@ -275,9 +239,15 @@ class QuadrupedController:
 
     @staticmethod
     def pitch_moment(r, f) -> float:
-        """Moment [N m] about +y (REP 103, positive noses down) of the force ``f`` (x, z) [N]
+        """Moment [N m] about +y (positive turns the nose down) of the force ``f`` (x, z) [N]
         acting at ``r`` (x, z) [m]: ``r_z f_x - r_x f_z``."""
-        return float(r[1] * f[0] - r[0] * f[1])
+        return _cross_y(r, f)
+
+    def centroid(self, meas: dict) -> Centroid:
+        """:func:`centroidal_state` with the controller's leg models and trunk model."""
+        c = self.config
+        return centroidal_state({n: self.legs[n].model.leg for n in self.SIDES}, meas,
+                                c.hip_offset, c.trunk_mass, c.trunk_inertia)
 
     def corrections(self, meas: dict) -> dict:
         """Extra joint torques [N m] per leg (module notes); zero for legs in flight."""
@@ -285,133 +255,72 @@ class QuadrupedController:
         out = {n: np.zeros(2) for n in self.SIDES}
         down = [n for n in self.SIDES if self.legs[n].phase != Phase.FLIGHT]
         if not down:
-            self._obs = None
-            self._airborne = True
-            self._flight_update(meas)
             return out
-        if self._airborne:
-            # first contact after a flight: repetitive law on the pitch set point, so that
-            # the trunk arrives level and both feet land together
-            try:
-                p_td = float(meas[down[0]].trunk_pitch)
-                if math.isfinite(p_td) and c.pitch_gain > 0.0:
-                    self.pitch_set = float(np.clip(self.pitch_set - c.pitch_gain * p_td,
-                                                   -c.max_pitch_set, c.max_pitch_set))
-                self.last_touchdown_pitch = p_td
-            except (TypeError, ValueError, AttributeError):
-                pass
-        self._airborne = False
-        self._flight_seen = False
-        self._t_flight = None
         try:
             m0 = meas[down[0]]
             pitch, rate = float(m0.trunk_pitch), float(m0.pitch_rate)
             if not (math.isfinite(pitch) and math.isfinite(rate)):
                 return out
-            centroid = None
+            cen = None
             if c.moment_feedforward or c.momentum_gain > 0.0:
-                centroid = centroidal_state({n: self.legs[n].model.leg for n in self.SIDES},
-                                            meas, c.hip_offset, c.trunk_mass, c.trunk_inertia)
-                self.last_centroid = centroid
-            # [N m] nose-up demand of the PD: the desired moment about +y is -moment.  With
-            # momentum_gain the damping acts on the whole-body angular momentum (what the
-            # flight conserves), not on the trunk rate (most of it sits in the legs in stance)
-            use_L = c.momentum_gain > 0.0
-            if use_L and c.momentum_rising_only:
-                # during compression the angular momentum sits in the legs (both knees swing
-                # forward together) and returns in the decompression; only what is left at
-                # takeoff turns the trunk in flight, so act on it while the trunk rises
-                vz = 0.5 * (float(meas['fore'].trunk_velocity[1])
-                            + float(meas['hind'].trunk_velocity[1]))
-                use_L = vz > 0.0
-            p_ref, w_ref = self.pitch_set, 0.0
-            vz = 0.5 * (float(meas['fore'].trunk_velocity[1]) + float(meas['hind'].trunk_velocity[1]))
-            if len(down) == 2 and vz > 0.0:
-                # decompression of a double stance: track the pitch-rate set point of the
-                # repetitive law (the trunk has to turn against the legs' angular momentum
-                # that takeoff hands to it), the pitch reference ramps along
-                if self._t_rise is None:
-                    self._t_rise = float(m0.t)
-                w_ref = self.rate_ref
-                p_ref = self.pitch_set + w_ref * (float(m0.t) - self._t_rise)
-            damp = c.momentum_gain * centroid.momentum if use_L else c.d_pitch * (rate - w_ref)
-            moment = c.k_pitch * (pitch - p_ref) + damp
+                cen = self.centroid(meas)
+                self.last_centroid = cen
+            # [N m] nose-up demand; the desired moment about +y is -moment
+            damp = c.momentum_gain * cen.momentum if c.momentum_gain > 0.0 else c.d_pitch * rate
+            moment = c.k_pitch * (pitch - c.pitch_ref) + damp
             if c.moment_feedforward:
                 forces = {n: self._nominal_forces(n, meas[n]) for n in down}
             else:
                 forces = {n: self._forces(n, meas[n]) for n in down}
             if len(down) == 2:
-                fx_f, fx_h = forces['fore'][1][0], forces['hind'][1][0]
-                dfx = c.tension_gain * 0.5 * (fx_f - fx_h)
+                dfx = c.tension_gain * 0.5 * (forces['fore'][1][0] - forces['hind'][1][0])
                 if c.moment_feedforward:
-                    # 001 §V-E: keep the sum of the ground forces (translation, the per-leg modal
-                    # laws), remove the tension, and replace the legs' own moment about the
-                    # whole-body centre of mass by the PD moment.  Equal and opposite changes
-                    # (-dfx, dz) / (dfx, -dz) change it by D x (-dfx, dz), D = r_fore - r_hind.
-                    L = centroid.momentum
-                    r = {n: centroid.feet[n] - centroid.com for n in down}
+                    # total moment about the COM: m_legs + D x (-dfx, dz) = -moment with
+                    # D = r_fore - r_hind; the sum of the forces (translation) is unchanged
+                    r = {n: cen.feet[n] - cen.com for n in down}
                     m_legs = sum(self.pitch_moment(r[n], forces[n][1]) for n in down)
-                    m_legs += self._observe(m0.t, L, r, meas)
                     D = r['fore'] - r['hind']
                     if not abs(D[0]) > 1e-6:
                         raise ValueError('feet above each other: no pitch lever')
                     dz = (-D[1] * dfx + moment + m_legs) / D[0]
-                    if math.isfinite(c.max_force_ratio):
-                        # the shift must fade with the load, else the less loaded foot
-                        # leaves the ground first at the end of stance (asymmetric takeoff)
-                        lim = max(0.0, c.max_force_ratio * min(forces['fore'][1][1],
-                                                               forces['hind'][1][1]))
-                        dz = min(max(dz, -lim), lim)
                 else:
                     dz = moment / (2.0 * c.hip_offset)
                 dF = {'fore': np.array([-dfx, dz]), 'hind': np.array([dfx, -dz])}
             else:
-                self._obs = None
                 n = down[0]
                 dF = {n: np.array([0.0, self.SIDES[n] * c.single_leg_gain * moment / c.hip_offset])}
             for n in down:
                 d = np.clip(dF[n], -c.max_extra_force, c.max_extra_force)
                 J, _ = forces[n]
                 # world force -> trunk frame, then joint torque J^T F
-                R = pitch_rotation(meas[n].trunk_pitch)
-                out[n] = J.T @ (R.T @ d)
-        except (ValueError, ArithmeticError, AttributeError):
+                out[n] = J.T @ (pitch_rotation(meas[n].trunk_pitch).T @ d)
+        except (ValueError, ArithmeticError, AttributeError, TypeError, KeyError):
             return {n: np.zeros(2) for n in self.SIDES}
         return out
 
+    # -- flight ---------------------------------------------------------------------------
     def _leg_inputs(self, meas: dict) -> dict:
-        """Measurements handed to the legs: with ``common_velocity`` every leg sees the
-        trunk-centre velocity (mean of the two hip velocities, exact for a rigid trunk with
-        hips at +-d), so both planners predict the same ballistic flight of the pronk."""
-        c = self.config
-        if not (c.common_velocity or c.com_velocity):
+        """Measurements handed to the legs: with ``common_velocity`` every leg sees
+        :func:`trunk_centre_velocity`, so both planners predict the same ballistic flight."""
+        if not self.config.common_velocity:
             return meas
         try:
-            v = 0.5 * (np.asarray(meas['fore'].trunk_velocity, dtype=float)
-                       + np.asarray(meas['hind'].trunk_velocity, dtype=float))
-            if c.com_velocity:
-                # heavy legs: at takeoff the knees still swing back, so the trunk and the
-                # centre of mass leave with different velocities; the flight is the COM's
-                v = v + centroidal_state({n: self.legs[n].model.leg for n in self.SIDES}, meas,
-                                         c.hip_offset, c.trunk_mass,
-                                         c.trunk_inertia).com_velocity
-            if v.shape != (2,) or not np.all(np.isfinite(v)):
-                return meas
-        except (ValueError, TypeError, AttributeError, KeyError, ArithmeticError):
+            v = trunk_centre_velocity(meas)
+        except (ValueError, TypeError, AttributeError, KeyError):
             return meas
         return {n: dataclasses.replace(m, trunk_velocity=v) for n, m in meas.items()}
 
     def length_direction(self, name: str):
         """Joint change [rad/m] that lengthens the leg at its touchdown target by 1 m while
-        keeping the mode angle (to first order): along ``Z^T`` of eq. (18), scaled by the
-        leg-length derivative.  Cached per target; None if the target is missing/degenerate."""
+        keeping the mode angle to first order: along ``Z^T`` of eq. (18) (``dy/dq Z^T = 0``),
+        scaled by the leg-length derivative.  Cached per target; None if the target is
+        missing or degenerate."""
         ctl = self.legs[name]
         plan = ctl.target
         if plan is None:
             return None
-        key = id(plan)
         hit = self._len_dir.get(name)
-        if hit is not None and hit[0] == key:
+        if hit is not None and hit[0] is plan:
             return hit[1]
         u = None
         try:
@@ -422,12 +331,12 @@ class QuadrupedController:
                 u = Z / dl
         except (ValueError, ArithmeticError):
             u = None
-        self._len_dir[name] = (key, u)
+        self._len_dir[name] = (plan, u)
         return u
 
     def flight_offsets(self, meas: dict) -> dict:
         """Per leg in flight: ``q`` offset [rad] that shortens the lower hip's leg and lengthens
-        the other by ``d sin(pitch)`` so that both feet reach the ground together (pronk)."""
+        the other by ``d sin(pitch)`` so that both feet reach the ground together."""
         c = self.config
         out = {n: None for n in self.SIDES}
         if not c.sync_touchdown:
@@ -439,22 +348,22 @@ class QuadrupedController:
                 p = float(meas[n].trunk_pitch)
             except (TypeError, ValueError, AttributeError, KeyError):
                 continue
-            if not math.isfinite(p):
-                continue
             u = self.length_direction(n)
-            if u is None:
+            if u is None or not math.isfinite(p):
                 continue
-            # fore hip is d sin(p) lower for p > 0 (nose down): shorter fore leg
+            # the fore hip is d sin(p) lower for p > 0 (nose down): shorter fore leg
             dl = float(np.clip(-self.SIDES[n] * c.hip_offset * math.sin(p),
                                -c.max_length_offset, c.max_length_offset))
             out[n] = u * dl
         return out
 
+    # -- one step ---------------------------------------------------------------------------
     def step(self, t: float, meas: dict) -> dict:
         meas = self._leg_inputs(meas)
         extra = self.corrections(meas)
         offs = self.flight_offsets(meas)
-        out = {n: self.legs[n].step(t, meas[n], extra_torque=extra[n] if np.any(extra[n]) else None,
+        out = {n: self.legs[n].step(t, meas[n],
+                                    extra_torque=extra[n] if np.any(extra[n]) else None,
                                     flight_offset=offs[n])
                for n in self.SIDES}
         if self.config.sync_push_off:

@@ -38,16 +38,13 @@ class StanceLawConfig:
     y_des: float = 0.0       # [rad] equilibrium of the mode angle (eq. 21)
     theta_hat: float = 0.3   # [rad] push-off switching amplitude (eq. 23)
     flight_damping: float = 0.0  # [N m s/rad] flight-phase damping injection (not in 001)
-    flight_shaping: float = 0.0  # [s] ZV input-shaper delay of the flight command (0: off)
 
     def __post_init__(self):
-        for name in ('k_y', 'y_des', 'theta_hat', 'flight_damping', 'flight_shaping'):
+        for name in ('k_y', 'y_des', 'theta_hat', 'flight_damping'):
             if not math.isfinite(getattr(self, name)):
                 raise ValueError(f'stance.{name}: must be finite')
         if self.k_y < 0:
             raise ValueError(f'stance.k_y: must be >= 0 (got {self.k_y})')
-        if self.flight_shaping < 0:
-            raise ValueError(f'stance.flight_shaping: must be >= 0 (got {self.flight_shaping})')
         if self.flight_damping < 0:
             raise ValueError(f'stance.flight_damping: must be >= 0 (got {self.flight_damping})')
         if not self.theta_hat >= 0:

@@ -1,0 +1,53 @@
+# Gains of the modal-matching jumping controller (001 §V) for the planar quadruped
+# (config/robot_quadruped.yaml), pronking with both lumped legs.  Loaded by
+# modal_jump.core.control.load_quadruped_control_config(); every value is validated and a bad
+# one raises ConfigError naming the field.  Sections stance .. limits are per leg (as in
+# hopper_control.yaml); quadruped: is the coordination of 001 §V-E (multi_leg.py).
+# How these numbers were found, what they do and what does not work yet: docs/notes/quadruped.md.
+stance:
+  k_y: 5.0            # [N m/rad] mode-angle potential, 001 eq. (21)
+  y_des: 0.0          # [rad] in the world frame (quadruped.stance_pitch_compensation)
+  theta_hat: 0.15     # [rad] push-off amplitude, 001 eq. (23)
+  flight_damping: 0.01  # [N m s/rad] flight damping injection; 0.03 excites the 170 rad/s leg mode
+state_machine:
+  touchdown_height: 0.002
+  takeoff_height: 0.01
+  touchdown_force: null
+  takeoff_force: 0.5
+  eps_tau_n: 0.3
+  min_stance_time: 0.02
+  min_flight_time: 0.02
+  debounce: 1
+foot_placement:
+  q_nominal: [0.4, -0.4]    # [rad] matched touchdown q_TD = (0.539, -0.281) for a vertical mode
+  k_alpha: -0.35            # [-] beta law; negative (d alpha_TO / d beta = -1.1 here, as for the hopper)
+  beta0: 0.0
+  beta_max: 0.5
+  takeoff_angle_des: 0.0
+  forward_speed_des: null
+  gravity: 9.81
+  gamma: 1.0
+  tol: 1.0e-9
+  max_iter: 50
+limits:
+  lower: [-1.5, -2.0]
+  upper: [2.0, 1.5]
+  max_rate: [40.0, 40.0]
+  safe_posture: [0.4, -0.4]
+quadruped:
+  hip_offset: 0.15            # [m] half the hip spacing (robot_quadruped.yaml)
+  trunk_mass: 1.2             # [kg] controller model, centroidal terms
+  trunk_inertia: 0.0125       # [kg m^2]
+  moment_feedforward: true    # 001 §V-E wrench distribution about the whole-body COM
+  momentum_gain: 60.0         # [1/s] k_L on the whole-body angular momentum
+  k_pitch: 2.0                # [N m/rad] weak pitch stiffness (stronger made it worse, notes)
+  d_pitch: 0.0                # [N m s/rad] unused with momentum_gain > 0
+  pitch_ref: 0.0              # [rad]
+  tension_gain: 1.0           # [-]
+  max_extra_force: 20.0       # [N]
+  single_leg_gain: 1.0        # [-]
+  common_velocity: true       # planners: trunk-centre velocity (same flight for both legs)
+  stance_pitch_compensation: true
+  sync_touchdown: true        # leg lengths -+ d sin(pitch) along the matching nullspace
+  max_length_offset: 0.03     # [m]
+  sync_push_off: false

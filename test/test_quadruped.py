@@ -1,0 +1,293 @@
+"""Planar quadruped pronk (001 §V-E): centroidal terms, wrench distribution, touchdown
+synchronisation, gains file, closed loop in the analysis simulation and in the pybullet bridge.
+
+The closed-loop tests are *regression bounds of the current, not yet sustained pronk*
+(docs/notes/quadruped.md): issue 4's >= 20 hops in the bridge are not reached yet.
+"""
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from modal_jump.core.config import ConfigError
+from modal_jump.core.control import (LegMeasurement, Phase, QuadrupedController,
+                                     centroidal_state, control_config_from_dict,
+                                     load_control_config, load_quadruped_control_config,
+                                     pitch_rotation, trunk_centre_velocity)
+from modal_jump.core.config import load_yaml
+from modal_jump.core.control.config import DEFAULT_QUADRUPED_CONTROL_CONFIG
+from modal_jump.core.hopper import (HopperState, make_quadruped_controller, make_quadruped_sim,
+                                    quadruped_drop_state, quadruped_leg)
+from modal_jump.core.leg_state import hip_state
+from modal_jump.core.modal import mode_from_angle
+from modal_jump.core.robots import load_robot
+
+SIDES = ('fore', 'hind')
+
+
+@pytest.fixture(scope='module')
+def robot():
+    return load_robot('quadruped')
+
+
+@pytest.fixture(scope='module')
+def cfg():
+    return load_quadruped_control_config()
+
+
+def _chain_momentum(chain, X, V):
+    """Independent whole-body COM and angular momentum about it from the simulator's planar
+    chain (body points p = (x, z) + A e(phi), velocities J V, spins -I phi' about +y)."""
+    s, c = chain.kinematics(X)
+    px, pz = X[0] + chain.A @ s, X[1] - chain.A @ c
+    Jx = chain._Bx + chain.A @ (c[:, None] * chain.G)
+    Jz = chain._Bz + chain.A @ (s[:, None] * chain.G)
+    vx, vz = Jx @ V, Jz @ V
+    m = chain.m
+    M = m.sum()
+    cx, cz, cvx, cvz = m @ px / M, m @ pz / M, m @ vx / M, m @ vz / M
+    L = np.sum(m * ((pz - cz) * (vx - cvx) - (px - cx) * (vz - cvz))) - np.sum(chain.I * (chain.G @ V))
+    return np.array([cx, cz]) - X[:2], np.array([cvx, cvz]) - V[:2], L
+
+
+def _random_state(rng):
+    X = np.array([0.1, 0.3, rng.uniform(-0.2, 0.2), *rng.uniform(0.2, 0.8, 1),
+                  *rng.uniform(-0.8, -0.1, 1), *rng.uniform(0.2, 0.8, 1), *rng.uniform(-0.8, -0.1, 1)])
+    V = rng.normal(0.0, 1.0, 7)
+    return HopperState(0.0, X, V, X[3:].copy(), np.zeros(4), np.full(2, np.nan))
+
+
+def test_centroidal_state_matches_the_simulators_chain(robot, cfg):
+    """COM, its velocity and the angular momentum from the controller's leg description agree
+    with the planar chain of the analysis simulator (an independent assembly) to round-off."""
+    qc = make_quadruped_controller(robot, cfg, planners=False)
+    sim = make_quadruped_sim(robot, qc)
+    rng = np.random.default_rng(4)
+    leg = quadruped_leg(robot)
+    for _ in range(5):
+        st = _random_state(rng)
+        meas = sim.measurements(st)
+        cen = centroidal_state({n: leg for n in SIDES}, meas, 0.15, robot.trunk.mass,
+                               robot.trunk.pitch_inertia)
+        com, vcom, L = _chain_momentum(sim.chain, st.X, st.V)
+        np.testing.assert_allclose(cen.com, com, atol=1e-12)
+        np.testing.assert_allclose(cen.com_velocity, vcom, atol=1e-12)
+        np.testing.assert_allclose(cen.momentum, L, rtol=1e-10, atol=1e-12)
+        _, _, Fx, Fz, _, _ = sim.chain.dynamics_terms(st.X, st.V)
+        for k, n in enumerate(SIDES):
+            np.testing.assert_allclose(cen.feet[n], [Fx[k] - st.X[0], Fz[k] - st.X[1]], atol=1e-12)
+
+
+def test_angular_momentum_is_conserved_in_flight(robot, cfg):
+    """In a free flight with the legs swinging on their springs, L about the COM stays constant
+    (physics check of the momentum used by the coordination; the trunk pitch rate does not)."""
+    qc = make_quadruped_controller(robot, cfg, planners=False)
+    sim = make_quadruped_sim(robot, qc)
+    st = _random_state(np.random.default_rng(1))
+    st.X[1] = 2.0                                 # far above the ground
+    st.theta = st.X[3:] + np.array([0.2, -0.1, -0.15, 0.1])  # springs deflected: legs swing
+    leg = quadruped_leg(robot)
+
+    def L(s):
+        return centroidal_state({n: leg for n in SIDES}, sim.measurements(s), 0.15,
+                                robot.trunk.mass, robot.trunk.pitch_inertia).momentum
+    L0, w0 = L(st), st.V[2]
+    st2 = sim.integrate(st, st.theta, 0.1)
+    # semi-implicit Euler at 0.25 ms: L drifts at O(dt); the trunk rate changes at O(1)
+    assert abs(L(st2) - L0) < 2e-3 * max(abs(L0), 0.01)
+    assert abs(st2.V[2] - w0) > 0.1
+
+
+def _stance_controller(robot, cfg, pitch, tau_nominal):
+    qc = make_quadruped_controller(robot, cfg, planners=False)
+    for n in SIDES:
+        qc.legs[n].machine.phase = Phase.STANCE
+        qc.legs[n].last_nominal_torque = np.asarray(tau_nominal[n], float)
+    return qc
+
+
+def _meas(q, pitch=0.0, rate=0.0, tau=(0.0, 0.0), dq=(0.0, 0.0)):
+    return LegMeasurement(t=0.0, q=np.asarray(q, float), dq=np.asarray(dq, float),
+                          theta=np.asarray(q, float), tau=np.asarray(tau, float), trunk_z=0.15,
+                          trunk_velocity=np.zeros(2), trunk_pitch=pitch, pitch_rate=rate)
+
+
+def test_wrench_distribution_keeps_translation_removes_tension_sets_moment(robot, cfg):
+    """001 §V-E in double stance: the corrections change the legs' nominal ground forces by
+    equal and opposite amounts (sum = translation unchanged), equalise the horizontal forces
+    (no internal tension) and make the moment about the whole-body COM the regulation moment
+    -(k_pitch (p - p_ref) + k_L L)."""
+    leg = quadruped_leg(robot)
+    qf, qh = np.array([0.55, -0.30]), np.array([0.50, -0.35])
+    p = 0.04
+    tau_nom = {'fore': leg.hip_jacobian(qf).T @ np.array([1.5, 9.0]),
+               'hind': leg.hip_jacobian(qh).T @ np.array([-0.5, 11.0])}
+    qc = _stance_controller(robot, cfg, p, tau_nom)
+    meas = {'fore': _meas(qf, p, 0.3, dq=(1.0, -2.0)), 'hind': _meas(qh, p, 0.3, dq=(-0.5, 1.0))}
+    extra = qc.corrections(meas)
+    R = pitch_rotation(p)
+    f, dF = {}, {}
+    for n, q in (('fore', qf), ('hind', qh)):
+        J = leg.hip_jacobian(q)
+        f[n] = R @ np.linalg.solve(J.T, tau_nom[n])
+        dF[n] = R @ np.linalg.solve(J.T, extra[n])
+    np.testing.assert_allclose(dF['fore'] + dF['hind'], 0.0, atol=1e-12)
+    np.testing.assert_allclose((f['fore'] + dF['fore'])[0], (f['hind'] + dF['hind'])[0], atol=1e-12)
+    cen = centroidal_state({n: leg for n in SIDES}, meas, 0.15, robot.trunk.mass,
+                           robot.trunk.pitch_inertia)
+    total = sum(QuadrupedController.pitch_moment(cen.feet[n] - cen.com, f[n] + dF[n]) for n in SIDES)
+    c = cfg.quadruped
+    np.testing.assert_allclose(total, -(c.k_pitch * (p - c.pitch_ref) + c.momentum_gain * cen.momentum),
+                               rtol=1e-10, atol=1e-12)
+    assert np.all(np.abs(dF['fore']) < c.max_extra_force)      # clamp not active here
+
+
+def test_no_corrections_in_flight_and_safe_on_bad_input(robot, cfg):
+    qc = make_quadruped_controller(robot, cfg, planners=False)
+    m = _meas([0.5, -0.3])
+    assert all(np.all(v == 0) for v in qc.corrections({'fore': m, 'hind': m}).values())
+    for n in SIDES:
+        qc.legs[n].machine.phase = Phase.STANCE
+    bad = dataclasses.replace(m, trunk_pitch=math.nan)
+    out = qc.corrections({'fore': bad, 'hind': bad})
+    assert all(np.all(v == 0) for v in out.values())
+    cmds = qc.step(0.0, {'fore': bad, 'hind': bad})
+    for n in SIDES:
+        assert cmds[n].safe and np.all(np.isfinite(cmds[n].theta_des))
+
+
+def test_length_direction_keeps_the_mode_angle(robot, cfg):
+    """The touchdown-synchronisation offset moves along the nullspace Z^T of eq. (18): leg
+    length changes by 1 m per m, mode angle unchanged to first order (central differences)."""
+    qc = make_quadruped_controller(robot, cfg)
+    ctl = qc.legs['fore']
+    q = np.asarray(ctl.target.q_td, float)
+    u = qc.length_direction('fore')
+    h = 1e-5
+    leg = ctl.model.leg
+    dl = (leg.task_coordinates(q + h * u)[1] - leg.task_coordinates(q - h * u)[1]) / (2 * h)
+    w_sel = mode_from_angle(cfg.stance.y_des)
+
+    def y(qq):
+        return float(np.asarray(ctl.model.mode(qq, w_sel).y).reshape(-1)[0])
+    dy = (y(q + h * u) - y(q - h * u)) / (2 * h)
+    np.testing.assert_allclose(dl, 1.0, rtol=1e-6)
+    assert abs(dy) < 1e-6                     # [rad/m]; dy/dq is O(1) rad/rad
+    assert qc.length_direction('fore') is u   # cached per target
+
+
+def test_flight_offsets_land_both_feet_together(robot, cfg):
+    """Nose down (p > 0) lowers the fore hip by d sin p: the fore leg is shortened and the hind
+    leg lengthened by that amount (to first order: at p = 0.01 the second-order rest is < 3 %,
+    at 0.05 it is 10 %); legs in stance get no offset."""
+    qc = make_quadruped_controller(robot, cfg)
+    p = 0.01
+    q = np.asarray(qc.legs['fore'].target.q_td, float)
+    offs = qc.flight_offsets({n: _meas(q, p) for n in SIDES})
+    leg = quadruped_leg(robot)
+    l0 = leg.task_coordinates(q)[1]
+    target = 0.15 * math.sin(p)
+    np.testing.assert_allclose(leg.task_coordinates(q + offs['fore'])[1] - l0, -target, rtol=0.03)
+    np.testing.assert_allclose(leg.task_coordinates(q + offs['hind'])[1] - l0, target, rtol=0.03)
+    qc.legs['hind'].machine.phase = Phase.STANCE
+    assert qc.flight_offsets({n: _meas(q, p) for n in SIDES})['hind'] is None
+
+
+def test_stance_set_point_in_the_world_frame(robot, cfg):
+    """A trunk-frame mode angle y points at y + pitch in the world (pitch about +y), so the
+    compensated eq. (21) set point is y_des - pitch; off by default (the hopper's behaviour)."""
+    for y, p in ((0.1, 0.05), (-0.2, 0.3)):
+        np.testing.assert_allclose(pitch_rotation(p) @ mode_from_angle(y), mode_from_angle(y + p),
+                                   atol=1e-15)
+    qc = make_quadruped_controller(robot, cfg, planners=False)
+    m = _meas([0.5, -0.3], pitch=0.07)
+    assert qc.legs['fore']._y_des(m) == pytest.approx(cfg.stance.y_des - 0.07, abs=1e-15)
+    from modal_jump.core.control import LegController
+    plain = LegController(qc.legs['fore'].model, cfg)
+    assert plain._y_des(m) == cfg.stance.y_des
+
+
+def test_trunk_centre_velocity_is_the_mean_of_the_hips():
+    pose, twist = np.array([0.0, 0.2, 0.1]), np.array([0.3, -0.4, 1.7])
+    meas = {}
+    for n, d in (('fore', 0.15), ('hind', -0.15)):
+        z, v = hip_state(pose, twist, d)
+        meas[n] = dataclasses.replace(_meas([0.5, -0.3]), trunk_velocity=v)
+    np.testing.assert_allclose(trunk_centre_velocity(meas), twist[:2], atol=1e-15)
+    with pytest.raises(ValueError, match='trunk_velocity'):
+        trunk_centre_velocity({'fore': dataclasses.replace(meas['fore'], trunk_velocity=[math.nan, 0]),
+                               'hind': meas['hind']})
+
+
+def test_gains_file_and_errors():
+    cfg = load_quadruped_control_config()
+    q = cfg.quadruped
+    assert q.moment_feedforward and q.sync_touchdown and q.common_velocity
+    assert q.hip_offset == pytest.approx(0.15) and q.momentum_gain > 0
+    assert load_control_config().quadruped is None          # the hopper file has none
+    data = load_yaml(DEFAULT_QUADRUPED_CONTROL_CONFIG)
+    for key, value, match in (('momentum_gain', -1.0, 'quadruped.momentum_gain'),
+                              ('sync_touchdown', 1, 'quadruped.sync_touchdown'),
+                              ('pitch_ref', 0.7, 'quadruped.pitch_ref'),
+                              ('hip_offset', 0.0, 'quadruped.hip_offset'),
+                              ('typo_gain', 1.0, 'quadruped.typo_gain')):
+        bad = {**data, 'quadruped': {**data['quadruped'], key: value}}
+        with pytest.raises(ConfigError, match=match):
+            control_config_from_dict(bad)
+    with pytest.raises(ConfigError, match='quadruped: missing section'):
+        from modal_jump.core.control.config import DEFAULT_CONTROL_CONFIG
+        load_quadruped_control_config(DEFAULT_CONTROL_CONFIG)
+
+
+def test_core_pronk_regression(robot, cfg):
+    """Analysis simulation, 3 cm drop, quadruped gains: both legs pronk through >= 12 hops in
+    3 s with |pitch| < 15 deg (measured 13 hops, 11.5 deg), commands finite and in the limits.
+    Regression bound of the current version; it falls after ~3.5-4 s (notes)."""
+    qc = make_quadruped_controller(robot, cfg)
+    sim = make_quadruped_sim(robot, qc)
+    q0 = qc.legs['fore'].target.q_td
+    st = sim.run(quadruped_drop_state(robot, q0, q0, 0.03), t_end=3.0, record_trace=True)
+    assert st.t > 2.999
+    for n in SIDES:
+        assert len(sim.hops[n]) >= 12
+    pitch = np.array([r[1][2] for r in sim.trace])
+    assert np.max(np.abs(pitch)) < math.radians(15.0)
+    cmds = np.array([r[3] for r in sim.trace])
+    lo, hi = np.tile(cfg.limits.lower, 2), np.tile(cfg.limits.upper, 2)
+    assert np.all(np.isfinite(cmds)) and np.all(cmds >= lo) and np.all(cmds <= hi)
+    # touchdowns of the two legs together (sync_touchdown): measured median 8 ms, max 23 ms
+    # (stance ~100 ms)
+    dtd = [abs(a.t_touchdown - b.t_touchdown) for a, b in zip(sim.hops['fore'], sim.hops['hind'])]
+    assert np.median(dtd) < 0.010 and max(dtd) < 0.025
+
+
+@pytest.mark.slow
+@pytest.mark.sim
+def test_bridge_pronk_regression(robot, cfg):
+    """The same controller on the pybullet bridge (URDF masses 0.12/0.08 kg), plain loop at
+    1 kHz, measurements as the nodes build them (leg_state): 4 pronking hops per leg in 1 s
+    with |pitch| < 12 deg (measured 9.4 deg, touchdowns <= 14 ms apart); the acceptance of
+    issue 4 (>= 20 hops) is NOT reached yet: the pitch grows after 1 s and the run falls at
+    ~1.7 s (docs/notes/quadruped.md)."""
+    pytest.importorskip('pybullet')
+    from modal_jump.core.leg_state import leg_measurements
+    from sim_bridge.sim import BridgeSim
+    qc = make_quadruped_controller(robot, cfg)
+    q0 = qc.legs['fore'].target.q_td
+    takeoffs = {n: 0 for n in SIDES}
+    pitch = []
+    with BridgeSim('quadruped') as sim:
+        st = sim.reset(sim.drop_state(0.03, q=np.tile(q0, 2)))
+        while st.t < 1.0 - 1e-9:
+            meas = leg_measurements(st.t, SIDES, st.q, st.dq, st.theta, st.tau, st.base_pose,
+                                    st.base_twist, robot.hip_offsets, robot.leg.foot_radius)
+            cmds = qc.step(st.t, meas)
+            for n in SIDES:
+                takeoffs[n] += sum(1 for e in cmds[n].events if e.event == 'takeoff')
+                assert np.all(np.isfinite(cmds[n].theta_des)) and not cmds[n].safe
+            st = sim.step(np.concatenate([cmds[n].theta_des for n in SIDES]))
+            assert not st.body_contact
+            pitch.append(st.base_pose[2])
+    assert min(takeoffs.values()) >= 4
+    assert np.max(np.abs(pitch)) < math.radians(12.0)
