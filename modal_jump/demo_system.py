@@ -62,6 +62,10 @@ GATED = {'sim_bridge_node': ('/joint_states', '/motor_states', '/odom', '/clock'
          'mode_matching_node': ('/mode_state', '/touchdown_target')}
 
 
+#: [s] wall: the stance node's extra wait after its start gate (reader-side matching)
+START_DELAY = 0.3
+
+
 def start_gates(names) -> dict:
     """``{process: ('-p', 'start_when:=/topic:N,...')}``: the bridge publishes its first
     state, and the stance node answers it, only when every started process subscribes (DDS
@@ -73,6 +77,8 @@ def start_gates(names) -> dict:
         spec = ','.join(f'{t}:{sum(1 for n in names if t in SUBSCRIPTIONS.get(n, ()))}'
                         for t in topics)
         out[gated] = ('-p', f'start_when:={spec}')
+        if gated == 'stance_control_node':
+            out[gated] += ('-p', f'start_delay:={START_DELAY}')
     return out
 
 

@@ -196,16 +196,20 @@ def test_flight_offsets_land_both_feet_together(robot, cfg):
 
 def test_stance_set_point_in_the_world_frame(robot, cfg):
     """A trunk-frame mode angle y points at y + pitch in the world (pitch about +y), so the
-    compensated eq. (21) set point is y_des - pitch; off by default (the hopper's behaviour)."""
+    compensated eq. (21) set point is y_des - pitch (a lone LegController; the quadruped
+    controller switches it by ``stance_pitch_compensation``, off in its first-version defaults)."""
     for y, p in ((0.1, 0.05), (-0.2, 0.3)):
         np.testing.assert_allclose(pitch_rotation(p) @ mode_from_angle(y), mode_from_angle(y + p),
                                    atol=1e-15)
     qc = make_quadruped_controller(robot, cfg, planners=False)
     m = _meas([0.5, -0.3], pitch=0.07)
     assert qc.legs['fore']._y_des(m) == pytest.approx(cfg.stance.y_des - 0.07, abs=1e-15)
-    from modal_jump.core.control import LegController
-    plain = LegController(qc.legs['fore'].model, cfg)
-    assert plain._y_des(m) == cfg.stance.y_des
+    from modal_jump.core.control import LegController, QuadrupedConfig
+    alone = LegController(qc.legs['fore'].model, cfg)
+    assert alone._y_des(m) == pytest.approx(cfg.stance.y_des - 0.07, abs=1e-15)
+    first = QuadrupedController({n: LegController(qc.legs[n].model, cfg) for n in SIDES},
+                                QuadrupedConfig())
+    assert first.legs['fore']._y_des(m) == cfg.stance.y_des
 
 
 def test_trunk_centre_velocity_is_the_mean_of_the_hips():

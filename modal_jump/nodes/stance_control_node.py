@@ -67,6 +67,7 @@ class StanceControlConfig:
     target_timeout: float       # [s] wall; 0 = never wait for the touchdown target
     coordination: str           # 'quadruped' (QuadrupedController) | 'independent'
     start_when: str             # '/topic:N,...' subscribers before the first answer
+    start_delay: float          # [s] wall, after start_when is met, before the first answer
 
 
 PARAMS = (
@@ -99,6 +100,10 @@ PARAMS = (
           "publisher has this many subscriptions, e.g. '/phase_events:3,/motor_commands:2' "
           '(DDS discovery must not decide which messages a late node misses); empty: no wait',
           read_only=True),
+    Param('start_delay', 0.0, 'after start_when is met, wait this wall time more before '
+          'answering the first state [s]: a subscription matched on the publisher side may '
+          'not be matched on the reader side yet; the lockstep bridge re-publishes state 0 '
+          'meanwhile, so every node gets it', low=0.0, high=10.0, read_only=True),
 )
 
 
@@ -168,6 +173,9 @@ class StanceControlNode(Node):
             raise ParameterError(f'start_when: {unknown[0]!r} is not published by this node '
                                  f'(one of {sorted(pubs)})')
         self._gate = [(pubs[t], n) for t, n in self._start_when.items()]
+        self._gate_met_at = None
+        if not self._gate and c.start_delay > 0:
+            self._gate = [(self.pub_cmd, 0)]
         self._cmd_msg = JointState(name=list(names))
         self._array_msg = Float64MultiArray()
         self._array_msg.layout.dim = [MultiArrayDimension(label='joints', size=len(names),
@@ -262,8 +270,13 @@ class StanceControlNode(Node):
 
     def _gate_open(self) -> bool:
         if self._gate and all(pub.get_subscription_count() >= n for pub, n in self._gate):
-            self.get_logger().info(f'subscribers present ({self.config.start_when}): starting')
-            self._gate = []
+            now = time.monotonic()
+            if self._gate_met_at is None:
+                self._gate_met_at = now
+            if now - self._gate_met_at >= self.config.start_delay:
+                self.get_logger().info(f'subscribers present ({self.config.start_when}): '
+                                       'starting')
+                self._gate = []
         return not self._gate
 
     # ------------------------------------------------------------------ watchdog

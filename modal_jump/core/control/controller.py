@@ -131,7 +131,9 @@ class LegController:
         self.limits = config.limits
         self.target: TouchdownPlan | None = None
         self.record_nominal = False   # multi_leg.py sets it: keep last_nominal_torque in push-off
-        self.pitch_compensation = False  # stance y_des in the world frame (multi_leg.py)
+        # eq. (21) set point meant in the world frame (y_des - pitch in the trunk frame); the
+        # QuadrupedController sets it from its config (off in its first-version defaults)
+        self.pitch_compensation = True
         self.reset()
 
     # -- state -------------------------------------------------------------------------------
@@ -275,8 +277,8 @@ class LegController:
         leg angles are relative to the trunk, and a mode at angle ``y`` in the trunk frame
         points at ``y + pitch`` in the world (pitch about +y turns the trunk's up axis
         forward), so the trunk-frame set point is ``y_des - pitch`` (0 for the hopper).
-        Opt-in (``pitch_compensation``, set by ``multi_leg.QuadrupedController``) so that the
-        behaviour of the first quadruped version is kept by default."""
+        ``pitch_compensation = False`` keeps the trunk-frame ``y_des`` (the first quadruped
+        version; ``multi_leg.QuadrupedConfig.stance_pitch_compensation``)."""
         if not self.pitch_compensation:
             return self.config.stance.y_des
         return self.config.stance.y_des - m.trunk_pitch
