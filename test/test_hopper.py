@@ -85,17 +85,19 @@ def test_flight_conserves_energy_without_springs_and_ground(leg):
     assert 0.4 < d2 / d1 < 0.6
 
 
-def test_motor_fast_path_equals_actuator_step(robot, leg):
+def test_hopper_uses_the_actuator_law_of_the_core(robot, leg):
+    """One actuator law for the analysis hopper and the bridge: the hopper steps its motors
+    with ``SeriesElasticActuator.step_unchecked`` (test_actuator checks it equals ``step``)."""
     sim = make_hopper_sim(robot, controller=None)
     act = robot.make_actuator()
     rng = np.random.default_rng(0)
     for _ in range(20):
         th, dth, q = rng.normal(size=2), rng.normal(size=2) * 5, rng.normal(size=2)
         th_des = rng.normal(size=2) * 3
-        a = sim._motor_step(th, dth, q, th_des, 2.5e-4)
+        a = sim.actuator.step_unchecked(th, dth, q, th_des, 2.5e-4)
         b = act.step(th, dth, q, th_des, 2.5e-4)
-        np.testing.assert_allclose(a[0], b[0], rtol=1e-12, atol=1e-14)
-        np.testing.assert_allclose(a[1], b[1], rtol=1e-12, atol=1e-12)
+        np.testing.assert_array_equal(a[0], b[0])
+        np.testing.assert_array_equal(a[1], b[1])
 
 
 def test_standing_contact_force_estimate(robot, leg):

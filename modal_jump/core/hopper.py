@@ -270,9 +270,6 @@ class HopperSim:
                 raise ValueError(f'actuator.{name}: the simulator needs diagonal matrices')
         self.actuator = actuator
         self.K = K
-        self._B = np.diag(self.actuator.B).copy()
-        self._kp = np.diag(self.actuator.kp).copy()
-        self._kd = np.diag(self.actuator.kd).copy()
         self._qidx = self.jidx.reshape(-1)
         # hip points as chain "feet" rows with foot coefficient 0: hip position & velocity
         self.hip_points = hip_points     # (nl, na) or None (hopper: hip = (x, z))
@@ -333,28 +330,9 @@ class HopperSim:
         acc = np.linalg.solve(Mi, Q)
         V = V + h * acc
         X = X + h * V
-        th, dth = self._motor_step(st.theta, st.dtheta, q, theta_des, h)
+        # the one actuator law of the core (also used by the pybullet bridge)
+        th, dth = self.actuator.step_unchecked(st.theta, st.dtheta, q, theta_des, h)
         return HopperState(st.t + h, X, V, th, dth, st.anchor)
-
-    def _motor_step(self, theta, dtheta, q, theta_des, h):
-        """``SeriesElasticActuator.step`` specialised to diagonal ``B, K_P, K_D``
-        (same update: implicit damping, then position; ``test_hopper`` checks the agreement).
-        Called every physics step, so the per-call validation of the general method is skipped."""
-        act = self.actuator
-        th_des = np.minimum(np.maximum(theta_des, act.theta_min), act.theta_max)
-        tau = self.K * (theta - q)
-        f = -self._kp * (theta - th_des)
-        dth = (self._B * dtheta + h * (f - tau)) / (self._B + h * self._kd)
-        tau_m = f - self._kd * dth
-        if np.any(np.abs(tau_m) > act.tau_max):
-            tau_m = np.clip(f - self._kd * dtheta, -act.tau_max, act.tau_max)
-            dth = dtheta + h * (tau_m - tau) / self._B
-        th = theta + h * dth
-        hit = (th < act.theta_min) | (th > act.theta_max)
-        if np.any(hit):
-            th = np.clip(th, act.theta_min, act.theta_max)
-            dth = np.where(hit, 0.0, dth)
-        return th, dth
 
     def integrate(self, st: HopperState, theta_des, duration: float) -> HopperState:
         """Integrate ``duration`` [s] with a constant command (fixed steps, last one partial)."""
