@@ -145,13 +145,12 @@ def _leg_bodies(leg):
     """Bodies of an analytic leg relative to its hip: ``[(m, a, b)]`` with
     ``p - hip = a e(phi_a) + b e(phi_b)``, plus the foot coefficients and rotational inertias.
 
-    Reads the constants of ``legs._TwoAngleLeg`` (``_bodies``, ``_hip_c``, ``_Ma``, ``_Mb``).
+    Uses the public constants of the analytic legs (``bodies``, ``hip_coefficients``,
+    ``segment_inertias``, ``angle_map``): the same leg, not a second copy of it.
     """
-    ca_h, cb_h = (float(v) for v in leg._hip_c)
-    bodies = [(float(m), ca_h - ca, cb_h - cb) for (m, ca, cb) in leg._bodies]
-    # segment rotational inertias folded into Ma, Mb by _set_constants
-    Ia = leg._Ma - sum(m * ca * ca for m, ca, _ in leg._bodies)
-    Ib = leg._Mb - sum(m * cb * cb for m, _, cb in leg._bodies)
+    ca_h, cb_h = leg.hip_coefficients
+    bodies = [(float(m), ca_h - ca, cb_h - cb) for (m, ca, cb) in leg.bodies]
+    Ia, Ib = leg.segment_inertias
     return bodies[1:], (ca_h, cb_h), (Ia, Ib), np.asarray(leg.angle_map, float), bodies[0][0]
 
 
