@@ -7,7 +7,7 @@
 stance:
   k_y: 5.0            # [N m/rad] mode-angle potential, 001 eq. (21)
   y_des: 0.0          # [rad] in the world frame (quadruped.stance_pitch_compensation)
-  theta_hat: 0.15     # [rad] push-off amplitude, 001 eq. (23)
+  theta_hat: 0.08     # [rad] push-off amplitude, 001 eq. (23); 0.15 falls in the bridge after 4 hops (notes)
   flight_damping: 0.01  # [N m s/rad] flight damping injection; 0.03 excites the 170 rad/s leg mode
 state_machine:
   touchdown_height: 0.002
@@ -51,3 +51,4 @@ quadruped:
   sync_touchdown: true        # leg lengths -+ d sin(pitch) along the matching nullspace
   max_length_offset: 0.03     # [m]
   sync_push_off: false
+  common_plan: true           # one beta / one q_TD for both legs, planned when the last foot leaves

@@ -352,7 +352,8 @@ def bench_closed_loop(n: int = 20000, warmup_sim: float = 0.3, start_timeout: fl
 def bench_efficiency_cpu(n: int = 10000, rate: float = 1000.0, start_timeout: float = 20.0,
                          publish_clock: bool = True):
     """``efficiency_node`` process fed 1 kHz ``/joint_states`` + ``/motor_states`` (+ ``/clock``,
-    it runs on sim time as in the demo, and a touchdown every 0.4 s); CPU share of one core
+    which the node no longer subscribes: wall clock as in the demo, and a touchdown every
+    0.4 s); CPU share of one core
     from ``/proc/<pid>/stat`` over ``n`` state pairs (at least 2000, at most 15 s).
     Target < 5 %."""
     import rclpy

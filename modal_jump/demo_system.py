@@ -66,16 +66,23 @@ GATED = {'sim_bridge_node': ('/joint_states', '/motor_states', '/odom', '/clock'
 START_DELAY = 0.3
 
 
-def start_gates(names) -> dict:
+#: the demo's own monitor (:class:`_Monitor`) subscribes these too; it counts for the gates
+MONITOR_SUBSCRIPTIONS = ('/clock', '/phase_events')
+
+
+def start_gates(names, extra_subscriptions=()) -> dict:
     """``{process: ('-p', 'start_when:=/topic:N,...')}``: the bridge publishes its first
     state, and the stance node answers it, only when every started process subscribes (DDS
-    discovery then cannot decide which early messages a late node misses: determinism)."""
+    discovery then cannot decide which early messages a late node misses: determinism).
+    ``extra_subscriptions``: topics subscribed once more by a non-node (the demo monitor) —
+    without them that subscriber could stand in for a node that has not started yet."""
     out = {}
     for gated, topics in GATED.items():
         if gated not in names:
             continue
-        spec = ','.join(f'{t}:{sum(1 for n in names if t in SUBSCRIPTIONS.get(n, ()))}'
-                        for t in topics)
+        counts = {t: sum(1 for n in names if t in SUBSCRIPTIONS.get(n, ()))
+                  + list(extra_subscriptions).count(t) for t in topics}
+        spec = ','.join(f'{t}:{n}' for t, n in counts.items())
         out[gated] = ('-p', f'start_when:={spec}')
         if gated == 'stance_control_node':
             out[gated] += ('-p', f'start_delay:={START_DELAY}')
@@ -99,11 +106,11 @@ def demo_env(domain_id: int) -> dict:
 
 
 def start_processes(run_dir: Path, env: dict, bag_dir: Path, params: str | None = None,
-                    extra: dict | None = None):
+                    extra: dict | None = None, extra_subscriptions=()):
     """Start every process of :data:`PROCESSES`; logs go to ``run_dir/<name>.log``."""
     params = params or _params_file()
     procs = []
-    gates = start_gates([name for name, _, _ in PROCESSES])
+    gates = start_gates([name for name, _, _ in PROCESSES], extra_subscriptions)
     for name, module, args in PROCESSES:
         cmd = [sys.executable, '-m', module, '--ros-args']
         if name != 'sim_bridge_node':
@@ -352,7 +359,8 @@ def run_demo(sim_time: float = 20.0, wall_timeout: float = 165.0, runs_dir: str 
     say(f'starting {len(PROCESSES)} processes (ROS_DOMAIN_ID={domain_id}), logs in {run_dir}')
     t_wall = time.monotonic()
     monitor = _Monitor(domain_id)
-    procs = start_processes(run_dir, env, bag_dir, params_file)
+    procs = start_processes(run_dir, env, bag_dir, params_file,
+                            extra_subscriptions=MONITOR_SUBSCRIPTIONS)
     try:
         outcome = monitor.spin_until(sim_time, wall_timeout, procs, say)
     finally:

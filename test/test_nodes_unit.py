@@ -454,3 +454,20 @@ def test_mode_matching_plans_from_the_takeoff_stamp_whatever_the_arrival_order(c
     assert a.takeoff_velocity_angle == b.takeoff_velocity_angle
     assert math.isclose(a.takeoff_velocity_angle, math.atan2(*vel[7]), abs_tol=1e-12)
     assert early.counts['inexact_plans'] == late.counts['inexact_plans'] == 0
+
+
+def test_start_gates_count_every_subscriber_and_bad_specs_name_the_entry():
+    from modal_jump import demo_system as ds
+    from modal_jump.nodes.common import ParameterError, parse_start_when
+    assert parse_start_when('') == {}
+    assert parse_start_when('/a:2, /b/c:0') == {'/a': 2, '/b/c': 0}
+    for bad in ('a:1', '/a', '/a:x', '/a:-1'):
+        with pytest.raises(ParameterError, match='start_when'):
+            parse_start_when(bad)
+    names = [n for n, _, _ in ds.PROCESSES]
+    g = ds.start_gates(names, ds.MONITOR_SUBSCRIPTIONS)
+    spec = {k: parse_start_when(v[v.index('-p') + 1].split(':=', 1)[1]) for k, v in g.items()}
+    # /phase_events: mode matching, efficiency, recorder + the demo monitor
+    assert spec['stance_control_node'] == {'/phase_events': 4, '/motor_commands': 2}
+    assert spec['sim_bridge_node']['/joint_states'] == 4 and spec['sim_bridge_node']['/odom'] == 3
+    assert 'start_delay:=0.3' in g['stance_control_node']

@@ -1,8 +1,8 @@
 """Planar quadruped pronk (001 §V-E): centroidal terms, wrench distribution, touchdown
 synchronisation, gains file, closed loop in the analysis simulation and in the pybullet bridge.
 
-The closed-loop tests are *regression bounds of the current, not yet sustained pronk*
-(docs/notes/quadruped.md): issue 4's >= 20 hops in the bridge are not reached yet.
+The bridge test is issue 4's acceptance (>= 20 consecutive hops, |pitch| < 20 deg); the
+translation still drifts backward (docs/notes/quadruped.md), which the tests record, not hide.
 """
 import dataclasses
 import math
@@ -244,54 +244,73 @@ def test_gains_file_and_errors():
         load_quadruped_control_config(DEFAULT_CONTROL_CONFIG)
 
 
-def test_core_pronk_regression(robot, cfg):
-    """Analysis simulation, 3 cm drop, quadruped gains: both legs pronk through >= 12 hops in
-    3 s with |pitch| < 15 deg (measured 13 hops, 11.5 deg), commands finite and in the limits.
-    Regression bound of the current version; it falls after ~3.5-4 s (notes)."""
+def test_core_pronk(robot, cfg):
+    """Analysis simulation, 3 cm drop, quadruped gains: both legs pronk through >= 20 hops in
+    6 s without falling, |pitch| < 12 deg (measured 27 hops, 5.9 deg over 8 s), commands finite
+    and in the limits, touchdowns together (sync_touchdown)."""
     qc = make_quadruped_controller(robot, cfg)
     sim = make_quadruped_sim(robot, qc)
     q0 = qc.legs['fore'].target.q_td
-    st = sim.run(quadruped_drop_state(robot, q0, q0, 0.03), t_end=3.0, record_trace=True)
-    assert st.t > 2.999
+    st = sim.run(quadruped_drop_state(robot, q0, q0, 0.03), t_end=6.0, record_trace=True)
+    assert st.t > 5.999
     for n in SIDES:
-        assert len(sim.hops[n]) >= 12
+        assert len(sim.hops[n]) >= 20
     pitch = np.array([r[1][2] for r in sim.trace])
-    assert np.max(np.abs(pitch)) < math.radians(15.0)
+    assert np.max(np.abs(pitch)) < math.radians(12.0)
     cmds = np.array([r[3] for r in sim.trace])
     lo, hi = np.tile(cfg.limits.lower, 2), np.tile(cfg.limits.upper, 2)
     assert np.all(np.isfinite(cmds)) and np.all(cmds >= lo) and np.all(cmds <= hi)
-    # touchdowns of the two legs together (sync_touchdown): measured median 8 ms, max 23 ms
-    # (stance ~100 ms)
     dtd = [abs(a.t_touchdown - b.t_touchdown) for a, b in zip(sim.hops['fore'], sim.hops['hind'])]
     assert np.median(dtd) < 0.010 and max(dtd) < 0.025
 
 
-@pytest.mark.slow
-@pytest.mark.sim
-def test_bridge_pronk_regression(robot, cfg):
-    """The same controller on the pybullet bridge (URDF masses 0.12/0.08 kg), plain loop at
-    1 kHz, measurements as the nodes build them (leg_state): 4 pronking hops per leg in 1 s
-    with |pitch| < 12 deg (measured 9.4 deg, touchdowns <= 14 ms apart); the acceptance of
-    issue 4 (>= 20 hops) is NOT reached yet: the pitch grows after 1 s and the run falls at
-    ~1.7 s (docs/notes/quadruped.md)."""
-    pytest.importorskip('pybullet')
+def _bridge_pronk(robot, cfg, drop, t_end):
+    """Plain 1 kHz loop on the pybullet bridge, measurements as the nodes build them
+    (leg_state).  Returns per-leg takeoff records (t, pitch, trunk-centre velocity), the pitch
+    trace and the final state; stops at a body contact or |pitch| > 20 deg (a fall)."""
     from modal_jump.core.leg_state import leg_measurements
     from sim_bridge.sim import BridgeSim
     qc = make_quadruped_controller(robot, cfg)
     q0 = qc.legs['fore'].target.q_td
-    takeoffs = {n: 0 for n in SIDES}
+    takeoffs = {n: [] for n in SIDES}
     pitch = []
     with BridgeSim('quadruped') as sim:
-        st = sim.reset(sim.drop_state(0.03, q=np.tile(q0, 2)))
-        while st.t < 1.0 - 1e-9:
+        st = sim.reset(sim.drop_state(drop, q=np.tile(q0, 2)))
+        while st.t < t_end - 1e-9:
             meas = leg_measurements(st.t, SIDES, st.q, st.dq, st.theta, st.tau, st.base_pose,
                                     st.base_twist, robot.hip_offsets, robot.leg.foot_radius)
             cmds = qc.step(st.t, meas)
             for n in SIDES:
-                takeoffs[n] += sum(1 for e in cmds[n].events if e.event == 'takeoff')
+                if any(e.event == 'takeoff' for e in cmds[n].events):
+                    takeoffs[n].append((st.t, st.base_pose[2], trunk_centre_velocity(meas)))
                 assert np.all(np.isfinite(cmds[n].theta_des)) and not cmds[n].safe
             st = sim.step(np.concatenate([cmds[n].theta_des for n in SIDES]))
-            assert not st.body_contact
             pitch.append(st.base_pose[2])
-    assert min(takeoffs.values()) >= 4
-    assert np.max(np.abs(pitch)) < math.radians(12.0)
+            if st.body_contact or abs(st.base_pose[2]) > math.radians(20.0):
+                break
+    return takeoffs, np.asarray(pitch), st
+
+
+@pytest.mark.slow
+@pytest.mark.sim
+@pytest.mark.parametrize('drop', [0.02, 0.03, 0.05])
+def test_bridge_pronk_twenty_hops(robot, cfg, drop):
+    """Issue 4 acceptance in the pybullet bridge (URDF masses 0.12/0.08 kg): from 2, 3 and 5 cm
+    drops both legs pronk >= 20 consecutive hops in 6 s with |pitch| < 20 deg (measured 24-27
+    hops, 2.6 / 5.6 / 8.0 deg; 83-90 hops in 20 s, < 8.0 deg), feet leaving together (median
+    3 ms, max 12 ms, stance ~100 ms).  Takeoff angle (trunk centre, the beta law's variable):
+    mean over hops 3.. within 3 deg of its target 0 (measured -1.0 .. -0.1 deg); it oscillates
+    about it (RMS 5-8 deg) instead of settling, and the COM leaves at ~-11 deg: the run drifts
+    backward at ~-0.09 m/s (notes, open)."""
+    pytest.importorskip('pybullet')
+    takeoffs, pitch, st = _bridge_pronk(robot, cfg, drop, 6.0)
+    assert st.t > 5.999 and not st.body_contact          # no fall
+    assert np.max(np.abs(pitch)) < math.radians(20.0)
+    for n in SIDES:
+        assert len(takeoffs[n]) >= 20
+    dto = [abs(a[0] - b[0]) for a, b in zip(takeoffs['fore'], takeoffs['hind'])]
+    assert np.median(dto) < 0.006 and max(dto) < 0.020
+    alpha = np.array([math.atan2(v[0], v[1]) for _, _, v in takeoffs['fore'][3:]])
+    target = cfg.foot_placement.takeoff_angle_des
+    assert abs(np.mean(alpha) - target) < math.radians(3.0)
+    assert np.sqrt(np.mean((alpha - target) ** 2)) < math.radians(12.0)

@@ -28,6 +28,9 @@ leaves the coupling analysis to future work.  What we do (docs/notes/quadruped.m
   of eq. (18) (keeps the mode angle to first order), so both feet land together (pronk).
 * **Common flight** (``common_velocity``): the planners see the trunk-centre velocity (mean
   of the hips), so both legs predict the same ballistic flight and run the same beta law.
+* **Common plan** (``common_plan``): when the last foot leaves, both legs are re-planned from
+  the same trunk-centre velocity and hip height with one beta (one step of the 001 §V-B law
+  per hop), so the two repetitive laws cannot drift apart; both legs get the same ``q_TD``.
 * **Synchrony of push-off** (``sync_push_off``, H4's, off: made the pitch worse).
 * All corrections are joint torques ``J_hip^T dF`` (world forces rotated into the trunk frame)
   passed to the leg controllers as ``extra_torque``; in flight nothing is added.
@@ -54,7 +57,7 @@ _NONNEG = ('hip_offset', 'k_pitch', 'd_pitch', 'tension_gain', 'max_extra_force'
            'single_leg_gain', 'momentum_gain', 'trunk_mass', 'trunk_inertia',
            'max_length_offset')
 _FLAGS = ('sync_push_off', 'moment_feedforward', 'common_velocity', 'stance_pitch_compensation',
-          'sync_touchdown')
+          'sync_touchdown', 'common_plan')
 
 
 @dataclasses.dataclass(frozen=True)
@@ -78,6 +81,7 @@ class QuadrupedConfig:
     stance_pitch_compensation: bool = False  # eq. (21) y_des meant in the world frame
     sync_touchdown: bool = False    # flight: leg lengths -+ d sin(pitch), both feet land together
     max_length_offset: float = 0.03  # [m] clamp of that leg-length change
+    common_plan: bool = False       # one beta and one touchdown plan for both legs (pronk)
 
     def __post_init__(self):
         for name in _NONNEG:
@@ -212,6 +216,7 @@ class QuadrupedController:
         self.config = config or QuadrupedConfig()
         self.last_centroid: Centroid | None = None
         self._len_dir = {}
+        self._beta = None               # common beta before the last common plan
         for ctl in self.legs.values():
             # the wrench distribution corrects the legs' nominal torques (controller.py)
             ctl.record_nominal = bool(self.config.moment_feedforward)
@@ -373,7 +378,39 @@ class QuadrupedController:
                 cmd = self.legs[other].force_push_off(t, meas[other])
                 if cmd is not None:
                     out[other] = dataclasses.replace(cmd, events=out[other].events + cmd.events)
+        if self.config.common_plan:
+            self._common_plan(t, meas, out)
         return out
+
+    def _common_plan(self, t: float, meas: dict, out: dict) -> None:
+        """``common_plan``: when the last foot leaves the ground, re-plan both legs from the
+        same state — the trunk-centre velocity and hip height at that instant (the flight's
+        start) and one beta (the common value before this takeoff, one step of the 001 §V-B
+        law).  Each leg's own plan at its own takeoff used a velocity a few ms apart; the two
+        repetitive laws integrated the difference and their betas drifted apart (by 10 deg in
+        20 s, docs/notes/quadruped.md)."""
+        if not any(e.event == 'takeoff' for n in self.SIDES for e in out[n].events):
+            return
+        if any(self.legs[n].phase != Phase.FLIGHT for n in self.SIDES):
+            return
+        planners = [self.legs[n].planner for n in self.SIDES]
+        if any(p is None for p in planners):
+            return
+        try:
+            v = trunk_centre_velocity(meas)
+            z = 0.5 * sum(float(meas[n].trunk_z) for n in self.SIDES)
+        except (ValueError, TypeError, AttributeError, KeyError):
+            return
+        if self._beta is None:
+            self._beta = float(np.mean([p.beta for p in planners]))
+        plans = {}
+        for n in self.SIDES:
+            pl = self.legs[n].planner
+            pl.beta = self._beta
+            plans[n] = pl.on_takeoff(t, v, self.legs[n].hop_index, takeoff_height=z)
+        self._beta = float(planners[0].beta)
+        for n in self.SIDES:
+            self.set_touchdown_target(n, plans[n])
 
     def set_touchdown_target(self, name: str, plan) -> None:
         self.legs[name].set_touchdown_target(plan)
