@@ -1,8 +1,13 @@
-"""``make demo`` / ``python -m modal_jump.demo``.
+"""``make demo`` / ``python -m modal_jump.demo``: the main job.
 
-For now: the invariance simulation of 000 §V-A (both cases) and its Fig. 4-like figure under
-``runs/<UTC timestamp>/invariance.png``.  The closed-loop ROS demo will be added here and call
-:func:`run_invariance_demo` as its first part.
+1. The closed loop (001): the pybullet quadruped bridge in lockstep, the mode-matching,
+   stance-control and efficiency nodes and the recorder as separate processes, hopping forward
+   for 20 s of simulated time, recorded to ``runs/<stamp>/bag`` and summarised from the bag
+   (:mod:`modal_jump.demo_system`).
+2. The invariance simulation of 000 §V-A (both cases) and its Fig. 4-like figure
+   ``runs/<stamp>/invariance.png`` in the same run folder.
+
+``--invariance-only`` skips the ROS part.
 """
 from __future__ import annotations
 
@@ -41,15 +46,7 @@ def _timestamped_dir(root: str) -> str:
     return os.path.join(root, stamp)
 
 
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog='python -m modal_jump.demo',
-                                     description='modal_jump demo (000 §V-A invariance)')
-    parser.add_argument('--runs', default='runs', help='root directory of the run folders')
-    parser.add_argument('--duration', type=float, default=2.0, help='simulated time [s]')
-    args = parser.parse_args(argv)
-    if not args.duration > 0.0:
-        parser.error('--duration: must be > 0')
-    out = run_invariance_demo(_timestamped_dir(args.runs), duration=args.duration)
+def _print_invariance(out: dict) -> None:
     print('invariance of the radial mode, pantograph leg (000 §V-A, Fig. 4):')
     for case, s in out['cases'].items():
         print(f'  {case:10s} alpha = {s["alpha"]:.4g}: max off-mode deviation '
@@ -57,7 +54,38 @@ def main(argv=None) -> int:
               f'({s["max_off_mode_deviation_deg"]:.3g} deg), '
               f'energy error {s["relative_energy_error"]:.1e} (relative)')
     print(f'figure: {out["figure"]}')
-    return 0
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog='python -m modal_jump.demo',
+                                     description='modal_jump demo: closed-loop hopping (001) '
+                                                 'and the invariance figure (000 §V-A)')
+    parser.add_argument('--runs', default='runs', help='root directory of the run folders')
+    parser.add_argument('--duration', type=float, default=2.0,
+                        help='simulated time of each invariance case [s]')
+    parser.add_argument('--sim-time', type=float, default=20.0,
+                        help='simulated time of the closed-loop run [s]')
+    parser.add_argument('--wall-timeout', type=float, default=150.0,
+                        help='wall-clock bound of the closed-loop run [s]')
+    parser.add_argument('--invariance-only', action='store_true',
+                        help='skip the ROS closed loop')
+    args = parser.parse_args(argv)
+    if not args.duration > 0.0:
+        parser.error('--duration: must be > 0')
+    if not args.sim_time > 0.0 or not args.wall_timeout > 0.0:
+        parser.error('--sim-time, --wall-timeout: must be > 0')
+    status = 0
+    if args.invariance_only:
+        run_dir = _timestamped_dir(args.runs)
+    else:
+        from modal_jump import demo_system
+        summary = demo_system.run_demo(sim_time=args.sim_time, wall_timeout=args.wall_timeout,
+                                       runs_dir=args.runs)
+        run_dir = summary['run_dir']
+        if not (summary.get('outcome') == 'done' and summary.get('complete')):
+            status = 1
+    _print_invariance(run_invariance_demo(run_dir, duration=args.duration))
+    return status
 
 
 if __name__ == '__main__':

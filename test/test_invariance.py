@@ -124,7 +124,8 @@ def test_demo_writes_figure_under_timestamped_run(tmp_path, capsys):
     out = demo.run_invariance_demo(tmp_path / 'a' / 'b', duration=0.3)
     assert os.path.isfile(out['figure']) and set(out['cases']) == set(I.CASES)
     assert out['cases']['matched']['max_off_mode_deviation_rad'] < ON_MODE
-    assert demo.main(['--runs', str(tmp_path / 'runs'), '--duration', '0.3']) == 0
+    assert demo.main(['--runs', str(tmp_path / 'runs'), '--duration', '0.3',
+                      '--invariance-only']) == 0
     (stamp,) = os.listdir(tmp_path / 'runs')
     assert os.path.isfile(tmp_path / 'runs' / stamp / 'invariance.png')
     assert 'figure:' in capsys.readouterr().out

@@ -212,6 +212,39 @@ def test_stance_set_point_in_the_world_frame(robot, cfg):
     assert first.legs['fore']._y_des(m) == cfg.stance.y_des
 
 
+def test_common_plan_one_beta_one_target(robot, cfg):
+    """``common_plan``: when the last foot leaves, both legs get the plan of ONE step of the
+    001 §V-B law, beta = beta0 - k_alpha (alpha_TO - alpha_des), from the trunk-centre velocity
+    and the mean hip height (an independent planner computes the same plan); nothing is
+    re-planned while a leg is still on the ground."""
+    from types import SimpleNamespace
+    from modal_jump.core.control import FootPlacementPlanner
+    qc = make_quadruped_controller(robot, cfg)
+    for n, b in (('fore', 0.02), ('hind', -0.06)):       # betas that drifted apart
+        qc.legs[n].planner.beta = b
+    v = np.array([0.08, 0.7])
+    q = np.asarray(qc.legs['fore'].target.q_td, float)
+    meas = {n: dataclasses.replace(_meas(q), trunk_velocity=v, trunk_z=0.16 + 0.01 * s)
+            for n, s in (('fore', 1), ('hind', -1))}
+    out = {n: SimpleNamespace(events=[SimpleNamespace(event='takeoff')] if n == 'hind' else [])
+           for n in SIDES}
+    qc.legs['hind'].machine.phase = Phase.STANCE
+    before = qc.legs['hind'].target
+    qc._common_plan(1.0, meas, out)
+    assert qc.legs['hind'].target is before             # a foot still down: no common plan
+    qc.legs['hind'].machine.phase = Phase.FLIGHT
+    qc._common_plan(1.0, meas, out)
+    fp = cfg.foot_placement
+    beta = -0.02 - fp.k_alpha * (math.atan2(v[0], v[1]) - fp.takeoff_angle_des)
+    ref = FootPlacementPlanner(qc.legs['fore'].model, fp)
+    ref.beta = -0.02                                      # the mean of the two betas
+    plan = ref.on_takeoff(1.0, v, qc.legs['fore'].hop_index, takeoff_height=0.16)
+    for n in SIDES:
+        assert qc.legs[n].planner.beta == pytest.approx(beta, abs=1e-12)
+        np.testing.assert_allclose(qc.legs[n].target.q_td, plan.q_td, atol=1e-12)
+    assert qc._beta == pytest.approx(beta, abs=1e-12)
+
+
 def test_trunk_centre_velocity_is_the_mean_of_the_hips():
     pose, twist = np.array([0.0, 0.2, 0.1]), np.array([0.3, -0.4, 1.7])
     meas = {}
@@ -227,7 +260,7 @@ def test_trunk_centre_velocity_is_the_mean_of_the_hips():
 def test_gains_file_and_errors():
     cfg = load_quadruped_control_config()
     q = cfg.quadruped
-    assert q.moment_feedforward and q.sync_touchdown and q.common_velocity
+    assert q.moment_feedforward and q.sync_touchdown and q.common_velocity and q.common_plan
     assert q.hip_offset == pytest.approx(0.15) and q.momentum_gain > 0
     assert load_control_config().quadruped is None          # the hopper file has none
     data = load_yaml(DEFAULT_QUADRUPED_CONTROL_CONFIG)
@@ -246,7 +279,7 @@ def test_gains_file_and_errors():
 
 def test_core_pronk(robot, cfg):
     """Analysis simulation, 3 cm drop, quadruped gains: both legs pronk through >= 20 hops in
-    6 s without falling, |pitch| < 12 deg (measured 27 hops, 5.9 deg over 8 s), commands finite
+    6 s without falling, |pitch| < 12 deg (measured 37 hops and 4.2 deg in 8 s), commands finite
     and in the limits, touchdowns together (sync_touchdown)."""
     qc = make_quadruped_controller(robot, cfg)
     sim = make_quadruped_sim(robot, qc)
@@ -296,12 +329,12 @@ def _bridge_pronk(robot, cfg, drop, t_end):
 @pytest.mark.parametrize('drop', [0.02, 0.03, 0.05])
 def test_bridge_pronk_twenty_hops(robot, cfg, drop):
     """Issue 4 acceptance in the pybullet bridge (URDF masses 0.12/0.08 kg): from 2, 3 and 5 cm
-    drops both legs pronk >= 20 consecutive hops in 6 s with |pitch| < 20 deg (measured 24-27
-    hops, 2.6 / 5.6 / 8.0 deg; 83-90 hops in 20 s, < 8.0 deg), feet leaving together (median
-    3 ms, max 12 ms, stance ~100 ms).  Takeoff angle (trunk centre, the beta law's variable):
-    mean over hops 3.. within 3 deg of its target 0 (measured -1.0 .. -0.1 deg); it oscillates
-    about it (RMS 5-8 deg) instead of settling, and the COM leaves at ~-11 deg: the run drifts
-    backward at ~-0.09 m/s (notes, open)."""
+    drops both legs pronk >= 20 consecutive hops in 6 s with |pitch| < 20 deg (measured 26-28
+    hops, 2.4 / 4.4 / 7.7 deg; 92-94 hops in 20 s, same maxima), feet leaving together (median
+    2-3 ms, max 7 ms, stance ~100 ms).  Takeoff angle (trunk centre, the beta law's variable):
+    mean over hops 3.. within 3 deg of its target 0 (measured -1.5 .. 0.0 deg); it stays in a
+    band about it (RMS 4.6-6.4 deg) instead of settling, and the COM leaves at ~-12 deg: the
+    run drifts backward at ~-0.09 m/s (notes, open)."""
     pytest.importorskip('pybullet')
     takeoffs, pitch, st = _bridge_pronk(robot, cfg, drop, 6.0)
     assert st.t > 5.999 and not st.body_contact          # no fall
@@ -309,8 +342,8 @@ def test_bridge_pronk_twenty_hops(robot, cfg, drop):
     for n in SIDES:
         assert len(takeoffs[n]) >= 20
     dto = [abs(a[0] - b[0]) for a, b in zip(takeoffs['fore'], takeoffs['hind'])]
-    assert np.median(dto) < 0.006 and max(dto) < 0.020
+    assert np.median(dto) < 0.006 and max(dto) < 0.015
     alpha = np.array([math.atan2(v[0], v[1]) for _, _, v in takeoffs['fore'][3:]])
     target = cfg.foot_placement.takeoff_angle_des
     assert abs(np.mean(alpha) - target) < math.radians(3.0)
-    assert np.sqrt(np.mean((alpha - target) ** 2)) < math.radians(12.0)
+    assert np.sqrt(np.mean((alpha - target) ** 2)) < math.radians(10.0)
