@@ -3,7 +3,8 @@
 # modal_jump.core.control.load_quadruped_control_config(); every value is validated and a bad
 # one raises ConfigError naming the field.  Sections stance .. limits are per leg (as in
 # hopper_control.yaml); quadruped: is the coordination of 001 §V-E (multi_leg.py).
-# How these numbers were found, what they do and what does not work yet: docs/notes/quadruped.md.
+# How these numbers were found, what they do and what does not work yet: docs/notes/quadruped.md
+# (bridge: 92-94 pronking hops in 20 s, |pitch| < 8 deg; drifts backward at -0.09 m/s).
 stance:
   k_y: 5.0            # [N m/rad] mode-angle potential, 001 eq. (21)
   y_des: 0.0          # [rad] in the world frame (quadruped.stance_pitch_compensation)

@@ -241,7 +241,10 @@ def test_common_plan_one_beta_one_target(robot, cfg):
     plan = ref.on_takeoff(1.0, v, qc.legs['fore'].hop_index, takeoff_height=0.16)
     for n in SIDES:
         assert qc.legs[n].planner.beta == pytest.approx(beta, abs=1e-12)
-        np.testing.assert_allclose(qc.legs[n].target.q_td, plan.q_td, atol=1e-12)
+        # the matching iterates from each planner's previous q_TD (here the drop plan): the
+        # nullspace part of the solution converges to ~1e-7 rad, the mode angle to 1e-9
+        np.testing.assert_allclose(qc.legs[n].target.q_td, plan.q_td, atol=1e-6)
+    np.testing.assert_allclose(qc.legs['fore'].target.q_td, qc.legs['hind'].target.q_td, atol=1e-15)
     assert qc._beta == pytest.approx(beta, abs=1e-12)
 
 

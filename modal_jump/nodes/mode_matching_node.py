@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import collections
 import math
+from types import SimpleNamespace
 from dataclasses import dataclass
 
 import numpy as np
@@ -27,6 +28,7 @@ from sensor_msgs.msg import JointState
 
 from modal_jump.core.config import ConfigError
 from modal_jump.core.control import FootPlacementPlanner
+from modal_jump.core.control.multi_leg import trunk_centre_velocity
 from modal_jump.core.leg_state import hip_state, planar_trunk_state
 from modal_jump.core.matching import MatchingError
 from modal_jump.nodes.common import (
@@ -90,6 +92,9 @@ class ModeMatchingNode(Node):
         self.planners = {leg: FootPlacementPlanner(s.models[leg], s.control.foot_placement)
                          for leg in s.legs}
         self._apply_set_points(c)
+        quad = getattr(s.control, 'quadruped', None)
+        self._common_velocity = (bool(getattr(quad, 'common_velocity', False))
+                                 and set(s.legs) == {'fore', 'hind'})
         self.reader = JointStateReader(s.joint_names, max_abs_position=c.max_abs_position,
                                        max_abs_velocity=c.max_abs_velocity,
                                        logger=self.get_logger(), label='/joint_states')
@@ -253,8 +258,15 @@ class ModeMatchingNode(Node):
             odom = self._odom[earlier[-1]]
         pose, twist = odom
         plans = {}
+        hips = {leg: hip_state(pose, twist, self.setup.hip_offsets.get(leg, 0.0))
+                for leg in self.planners}
+        if self._common_velocity:
+            # pronk (QuadrupedConfig.common_velocity): both planners see the trunk centre
+            vc = trunk_centre_velocity({leg: SimpleNamespace(trunk_velocity=v)
+                                        for leg, (_, v) in hips.items()})
+            hips = {leg: (z, vc) for leg, (z, _) in hips.items()}
         for leg, planner in self.planners.items():
-            z, v = hip_state(pose, twist, self.setup.hip_offsets.get(leg, 0.0))
+            z, v = hips[leg]
             plan = planner.on_takeoff(stamp * 1e-9, v, hop,
                                       takeoff_height=z - self.setup.foot_radius)
             plans[leg] = plan
