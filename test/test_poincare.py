@@ -58,3 +58,4 @@ def test_fixed_point_exponentially_stable_nominal_and_with_model_error():
         assert r.stable, (r.label, r.magnitudes)
         # the fixed point moves but stays a hopping cycle (vz > 0 at takeoff)
         assert r.fixed_point[4] > 0.3
+        assert r.residual < 2.0

@@ -222,11 +222,39 @@ class PoincareResult:
                 'map_evaluations': self.evaluations}
 
 
+def _newton_refine(P, s, J, res, scale, steps):
+    """Newton steps on ``P(s) - s = 0`` with a fixed Jacobian estimate; keeps the best point."""
+    A = J - np.eye(J.shape[0])
+    best_s, best_res = s, res
+    for _ in range(int(steps)):
+        r = P(best_s) - best_s
+        cur = float(np.max(np.abs(r) / scale))
+        if cur < best_res:
+            best_res = cur
+        try:
+            cand = best_s - np.linalg.solve(A, r)
+        except np.linalg.LinAlgError:
+            break
+        if not np.all(np.isfinite(cand)):
+            break
+        r_c = P(cand) - cand
+        res_c = float(np.max(np.abs(r_c) / scale))
+        if res_c >= best_res:
+            break
+        best_s, best_res = cand, res_c
+    return best_s, best_res
+
+
 def analyse(robot, config, *, perturb: float = 0.0, sign: int = 1, s0=None, settle_hops: int = 30,
             fp_tol: float = 0.05, fp_iter: int = 10, label: str | None = None,
             progress: Callable | None = None, sim_params=None, method: str = 'regression',
-            n_samples: int | None = None) -> PoincareResult:
+            n_samples: int | None = None, newton_steps: int = 3) -> PoincareResult:
     """Fixed point, Jacobian and eigenvalue magnitudes of the return map (001 §VI).
+
+    The fixed point comes from ``fp_iter`` plain iterations ``s <- P(s)`` (contracting, but
+    slowly when the largest eigenvalue is near 1), then up to ``newton_steps`` Newton steps
+    ``s <- s - (J - I)^-1 (P(s) - s)`` with the estimated Jacobian ``J``; the residual reported
+    is that of the final point.
 
     ``perturb``/``sign``: controller model error (:func:`perturbed_model_leg`); ``s0``: start of
     the fixed-point iteration (default: the state after ``settle_hops`` hops from a drop).
@@ -244,6 +272,7 @@ def analyse(robot, config, *, perturb: float = 0.0, sign: int = 1, s0=None, sett
         J = jacobian_regression(P, s, n_samples=n_samples, progress=progress)
     else:
         raise ValueError(f"method: 'central' or 'regression' (got {method!r})")
+    s, res = _newton_refine(P, s, J, res, DEFAULT_STEPS, newton_steps)
     ev = np.linalg.eigvals(J)
     mags = np.sort(np.abs(ev))[::-1]
     if label is None:
