@@ -4,10 +4,12 @@
 # one raises ConfigError naming the field.  Sections stance .. limits are per leg (as in
 # hopper_control.yaml); quadruped: is the coordination of 001 §V-E (multi_leg.py).
 # How these numbers were found, what they do and what does not work yet: docs/notes/quadruped.md
-# (bridge: 92-94 pronking hops in 20 s, |pitch| < 8 deg; drifts backward at -0.09 m/s).
+# (bridge, 1-5 cm drops: 79-80 pronking hops in 20 s forward at +0.06-0.07 m/s, |pitch| < 4 deg,
+# trunk takeoff angle within ~1 deg RMS of its 0.22 rad target after the ramp).
 stance:
   k_y: 5.0            # [N m/rad] mode-angle potential, 001 eq. (21)
-  y_des: 0.0          # [rad] in the world frame (quadruped.stance_pitch_compensation)
+  y_des: 0.12         # [rad] in the world frame (quadruped.stance_pitch_compensation); leans the
+                      # stance forward (forward gait, with takeoff_angle_des; reached over quadruped.ramp_hops)
   theta_hat: 0.08     # [rad] push-off amplitude, 001 eq. (23); 0.15 falls in the bridge after 4 hops (notes)
   flight_damping: 0.01  # [N m s/rad] flight damping injection; 0.03 excites the 170 rad/s leg mode
 state_machine:
@@ -24,7 +26,7 @@ foot_placement:
   k_alpha: -0.35            # [-] beta law; negative (d alpha_TO / d beta = -1.1 here, as for the hopper)
   beta0: 0.0
   beta_max: 0.5
-  takeoff_angle_des: 0.0
+  takeoff_angle_des: 0.22   # [rad] trunk-centre takeoff angle (the COM leaves ~9 deg lower: +3.5 deg)
   forward_speed_des: null
   gravity: 9.81
   gamma: 1.0
@@ -53,3 +55,5 @@ quadruped:
   max_length_offset: 0.03     # [m]
   sync_push_off: false
   common_plan: true           # one beta / one q_TD for both legs, planned when the last foot leaves
+  ramp_hops: 10               # [hops] y_des and takeoff_angle_des grow from 0 over the first 10 hops
+                              # (both at once from a drop falls in the first hop; notes)

@@ -227,8 +227,8 @@ def default_robot_config(robot: str) -> str:
             path = Path(get_package_share_directory('modal_jump')) / 'config' / filename
             if path.is_file():
                 return str(path)
-        except PackageNotFoundError:
-            pass
+        except (PackageNotFoundError, LookupError, OSError, ValueError):
+            pass    # not installed / AMENT_PREFIX_PATH unset: the repository file
     except ImportError:
         pass
     return str(Path(__file__).resolve().parents[1] / 'config' / filename)

@@ -349,15 +349,18 @@ def _target(node, stamp_ns, hop, q=None):
 
 
 def test_stance_node_waits_for_the_target_of_each_hop(ctx, monkeypatch):
-    """target_timeout > 0: the first state waits for the drop plan, the state after a takeoff
-    (new hop index) waits for the target stamped with the takeoff; a second leg's takeoff of
-    the same hop does not wait; a missing target is given up after target_timeout (wall)."""
+    """Per-leg rule (hopper; common_plan off): target_timeout > 0: the first state waits for
+    the drop plan, the state after a takeoff (new hop index) waits for the target stamped with
+    the takeoff; a second leg's takeoff of the same hop does not wait; a missing target is
+    given up after target_timeout (wall)."""
     import dataclasses
     from modal_jump.core.control import Phase, PhaseEvent
     from modal_jump.nodes import stance_control_node as scn
+    from modal_jump.nodes.robot_setup import TakeoffPlanRule
     wall = {'t': 100.0}
     monkeypatch.setattr(scn.time, 'monotonic', lambda: wall['t'])
     node = _make(ctx, scn.StanceControlNode, target_timeout=1.0)
+    node.plan_rule = TakeoffPlanRule(node.setup.legs, common=False)
     cap = _Capture(node)
     real_step = node.control.step
     takeoffs = {5: ('fore', 3), 8: ('fore', 4), 10: ('hind', 4), 12: ('fore', 5)}  # k: leg, hop
@@ -411,6 +414,42 @@ def test_stance_node_waits_for_the_target_of_each_hop(ctx, monkeypatch):
     _assert_commands_ok(node, cap.cmds)
 
 
+def test_stance_node_common_plan_waits_after_the_last_takeoff_only(ctx, monkeypatch):
+    """common_plan (quadruped default): the first foot's takeoff does not wait; the state after
+    the last foot's takeoff waits for the target stamped with that takeoff (same rule as the
+    mode-matching node, robot_setup.TakeoffPlanRule)."""
+    import dataclasses
+    from modal_jump.core.control import Phase, PhaseEvent
+    from modal_jump.nodes import stance_control_node as scn
+    monkeypatch.setattr(scn.time, 'monotonic', lambda: 100.0)
+    node = _make(ctx, scn.StanceControlNode, target_timeout=1.0)
+    assert node.plan_rule.common
+    cap = _Capture(node)
+    real_step = node.control.step
+    F, S, P = Phase.FLIGHT, Phase.STANCE, Phase.PUSH_OFF
+    events = {2: [('fore', F, S, 'touchdown', 0), ('hind', F, S, 'touchdown', 0)],
+              5: [('fore', P, F, 'takeoff', 1)], 7: [('hind', P, F, 'takeoff', 1)]}
+
+    def step(t, meas):
+        cmds = dict(real_step(t, meas))
+        for leg, prev, ph, name, hop in events.get(int(round(t * 1e3)), ()):
+            ev = PhaseEvent(t=t, hop_index=hop, previous=prev, phase=ph, event=name,
+                            modal_force=0.0, normal_force=0.0)
+            cmds[leg] = dataclasses.replace(cmds[leg], events=(ev,))
+        return cmds
+    node.control.step = step
+    node.on_target(_target(node, 0, 0))               # the drop plan
+    ms = 1_000_000
+    for k in range(1, 9):
+        _state(node, k)
+    assert [s for s, _ in cap.cmds] == [k * ms for k in range(1, 8)]   # 8 waits, 6 did not
+    node.on_target(_target(node, 5 * ms, 1))          # stamp of the first takeoff: not it
+    assert cap.cmds[-1][0] == 7 * ms
+    node.on_target(_target(node, 7 * ms, 1))
+    assert cap.cmds[-1][0] == 8 * ms
+    assert node.counts['target_waits'] == 1 and node.counts['target_timeouts'] == 0
+
+
 def _odom(k_ms, vx, vz, z=0.3):
     from nav_msgs.msg import Odometry
     o = Odometry()
@@ -426,9 +465,11 @@ def test_mode_matching_plans_from_the_takeoff_stamp_whatever_the_arrival_order(c
     plan waits for it, and equals the plan of a node that got the odometry first."""
     from modal_jump_msgs.msg import PhaseEvent
     from modal_jump.nodes.mode_matching_node import ModeMatchingNode
+    from modal_jump.nodes.robot_setup import TakeoffPlanRule
     nodes = [_make(ctx, ModeMatchingNode), _make(ctx, ModeMatchingNode)]
     got = []
     for n in nodes:
+        n.plan_rule = TakeoffPlanRule(n.setup.legs, common=False)     # per-leg (hopper) rule
         out = []
         n.pub_target.publish = out.append
         got.append(out)
@@ -454,6 +495,97 @@ def test_mode_matching_plans_from_the_takeoff_stamp_whatever_the_arrival_order(c
     assert a.takeoff_velocity_angle == b.takeoff_velocity_angle
     assert math.isclose(a.takeoff_velocity_angle, math.atan2(*vel[7]), abs_tol=1e-12)
     assert early.counts['inexact_plans'] == late.counts['inexact_plans'] == 0
+
+
+def test_takeoff_plan_rule_common_waits_for_the_last_foot_per_leg_for_a_new_hop():
+    from modal_jump.core.control import Phase
+    from modal_jump.nodes.robot_setup import TakeoffPlanRule, load_setup, uses_common_plan
+    F, S = int(Phase.FLIGHT), int(Phase.STANCE)
+    common = TakeoffPlanRule(('fore', 'hind'), common=True)
+    per_leg = TakeoffPlanRule(('fore', 'hind'), common=False)
+    seq = [('fore', 'touchdown', S, 0), ('hind', 'touchdown', S, 0),
+           ('fore', 'takeoff', F, 1), ('hind', 'takeoff', F, 1),     # hop 1: last = hind
+           ('hind', 'touchdown', S, 1), ('fore', 'touchdown', S, 1),
+           ('hind', 'takeoff', F, 2), ('fore', 'takeoff', F, 2)]     # hop 2: last = fore
+    assert [common.feed(*e) for e in seq] == [None] * 3 + [1] + [None] * 3 + [2]
+    assert [per_leg.feed(*e) for e in seq] == [None] * 2 + [1] + [None] * 3 + [2, None]
+    # a lone leg never waits for another one
+    assert not TakeoffPlanRule(('leg',), common=True).common
+    assert uses_common_plan(load_setup('quadruped'))      # config/quadruped_control.yaml
+    assert not uses_common_plan(load_setup('hopper'))
+
+
+def _leg_event(leg, event, phase, hop, k_ms):
+    from modal_jump_msgs.msg import PhaseEvent
+    ev = PhaseEvent(event=event, hop_index=hop, phase=int(phase))
+    ev.header.frame_id = leg
+    ev.header.stamp.sec, ev.header.stamp.nanosec = divmod(k_ms * 1_000_000, 10**9)
+    return ev
+
+
+def test_mode_matching_common_plan_once_per_hop_from_the_last_takeoff(ctx):
+    """Quadruped, common_plan: no target at the first foot's takeoff; at the last one, one
+    target for both legs from the trunk-centre velocity and the mean hip height at that stamp
+    with one beta — equal to independent planners driven by hand (same beta law)."""
+    import dataclasses
+    from modal_jump.core.control import FootPlacementPlanner, Phase
+    from modal_jump.core.leg_state import hip_state, planar_trunk_state
+    from modal_jump.nodes.mode_matching_node import ModeMatchingNode
+    node = _make(ctx, ModeMatchingNode, takeoff_angle_des=0.0)
+    assert node.plan_rule.common
+    out = []
+    node.pub_target.publish = out.append
+    s = node.setup
+    ref = {leg: FootPlacementPlanner(s.models[leg], s.control.foot_placement) for leg in s.legs}
+    for p in ref.values():
+        p.set_desired_takeoff_angle(0.0)
+        p.initial_plan(0.0)          # as the node (drop plan): matching starts from the same q
+    beta = 0.0
+    F, S = Phase.FLIGHT, Phase.STANCE
+    for hop, (k1, k2, vx) in enumerate([(10, 12, 0.05), (30, 33, -0.08)], start=1):
+        for k in range(k1 - 3, k2 + 2):
+            node.on_odom(_odom(k, vx + 1e-3 * k, 0.6 - 1e-3 * k, z=0.25 + 1e-4 * k))
+        for leg in s.legs:
+            node.on_phase_event(_leg_event(leg, 'touchdown', S, hop - 1, k1 - 5))
+        node.on_phase_event(_leg_event('hind', 'takeoff', F, hop, k1))
+        assert len(out) == hop - 1                      # first foot left: no plan yet
+        node.on_phase_event(_leg_event('fore', 'takeoff', F, hop, k2))
+        assert len(out) == hop
+        msg = out[-1]
+        assert msg.header.stamp.nanosec == k2 * 1_000_000 and msg.hop_index == hop
+        # independent: trunk state of stamp k2 -> hips -> centre velocity, mean hip height
+        pose, twist = planar_trunk_state((0.0, 0.25 + 1e-4 * k2), (0.0, 0.0, 0.0, 1.0),
+                                         (vx + 1e-3 * k2, 0.6 - 1e-3 * k2), 0.0)
+        hips = [hip_state(pose, twist, s.hip_offsets[leg]) for leg in s.legs]
+        v = 0.5 * (np.asarray(hips[0][1]) + np.asarray(hips[1][1]))
+        z = 0.5 * (hips[0][0] + hips[1][0]) - s.foot_radius
+        q = []
+        for leg in s.legs:
+            ref[leg].beta = beta
+            q.extend(ref[leg].on_takeoff(k2 * 1e-3, v, hop, takeoff_height=z).q_td)
+        beta = ref[s.legs[0]].beta
+        np.testing.assert_allclose(msg.joint_positions, q, rtol=0, atol=1e-12)  # same iteration
+        np.testing.assert_allclose(msg.angle_of_attack, beta, rtol=0, atol=1e-15)
+        assert math.isclose(msg.takeoff_velocity_angle, math.atan2(*v), abs_tol=1e-12)
+        assert {p.beta for p in node.planners.values()} == {beta}
+    assert beta != 0.0                                   # the law stepped (alpha_TO != 0)
+    assert node.counts['inexact_plans'] == 0
+
+
+def test_common_plan_rejects_bad_input_by_name():
+    from modal_jump.core.control import FootPlacementPlanner
+    from modal_jump.core.control.common_plan import common_plan
+    from modal_jump.nodes.robot_setup import load_setup
+    s = load_setup('quadruped')
+    pl = {leg: FootPlacementPlanner(s.models[leg], s.control.foot_placement) for leg in s.legs}
+    with pytest.raises(ValueError, match='planners'):
+        common_plan({}, 0.0, (0.0, 0.5), 0.2, 1)
+    with pytest.raises(ValueError, match='beta'):
+        common_plan(pl, 0.0, (0.0, 0.5), 0.2, 1, beta=float('nan'))
+    with pytest.raises(ValueError, match='velocity'):
+        common_plan(pl, 0.0, (0.0, 0.5, 1.0), 0.2, 1)
+    with pytest.raises(ValueError, match='t:'):
+        common_plan(pl, float('inf'), (0.0, 0.5), 0.2, 1)
 
 
 def test_start_gates_count_every_subscriber_and_bad_specs_name_the_entry():

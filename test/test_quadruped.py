@@ -203,7 +203,8 @@ def test_stance_set_point_in_the_world_frame(robot, cfg):
                                    atol=1e-15)
     qc = make_quadruped_controller(robot, cfg, planners=False)
     m = _meas([0.5, -0.3], pitch=0.07)
-    assert qc.legs['fore']._y_des(m) == pytest.approx(cfg.stance.y_des - 0.07, abs=1e-15)
+    # the gains file ramps y_des from 0 (ramp_hops, test_forward_ramp)
+    assert qc.legs['fore']._y_des(m) == pytest.approx(-0.07, abs=1e-15)
     from modal_jump.core.control import LegController, QuadrupedConfig
     alone = LegController(qc.legs['fore'].model, cfg)
     assert alone._y_des(m) == pytest.approx(cfg.stance.y_des - 0.07, abs=1e-15)
@@ -235,8 +236,10 @@ def test_common_plan_one_beta_one_target(robot, cfg):
     qc.legs['hind'].machine.phase = Phase.FLIGHT
     qc._common_plan(1.0, meas, out)
     fp = cfg.foot_placement
-    beta = -0.02 - fp.k_alpha * (math.atan2(v[0], v[1]) - fp.takeoff_angle_des)
+    # first common takeoff: the ramp (ramp_hops) still has the target at 0
+    beta = -0.02 - fp.k_alpha * (math.atan2(v[0], v[1]) - 0.0)
     ref = FootPlacementPlanner(qc.legs['fore'].model, fp)
+    ref.set_desired_takeoff_angle(0.0)
     ref.beta = -0.02                                      # the mean of the two betas
     plan = ref.on_takeoff(1.0, v, qc.legs['fore'].hop_index, takeoff_height=0.16)
     for n in SIDES:
@@ -246,6 +249,33 @@ def test_common_plan_one_beta_one_target(robot, cfg):
         np.testing.assert_allclose(qc.legs[n].target.q_td, plan.q_td, atol=1e-6)
     np.testing.assert_allclose(qc.legs['fore'].target.q_td, qc.legs['hind'].target.q_td, atol=1e-15)
     assert qc._beta == pytest.approx(beta, abs=1e-12)
+
+
+def test_forward_ramp(robot, cfg):
+    """``ramp_hops``: y_des (eq. 21) and the beta law's takeoff-angle target start at 0 and reach
+    the gains-file values linearly after ``ramp_hops`` common takeoffs, then stay there."""
+    from types import SimpleNamespace
+    R = cfg.quadruped.ramp_hops
+    assert R > 0 and cfg.stance.y_des > 0 and cfg.foot_placement.takeoff_angle_des > 0
+    qc = make_quadruped_controller(robot, cfg)
+    q = np.asarray(qc.legs['fore'].target.q_td, float)
+    v = np.array([0.05, 0.6])
+    meas = {n: dataclasses.replace(_meas(q), trunk_velocity=v, trunk_z=0.16) for n in SIDES}
+    out = {n: SimpleNamespace(events=[SimpleNamespace(event='takeoff')]) for n in SIDES}
+    for k in range(int(R) + 3):
+        f = min(1.0, k / R)
+        for n in SIDES:
+            leg = qc.legs[n]
+            assert leg.config.stance.y_des == pytest.approx(f * cfg.stance.y_des, abs=1e-15)
+            assert leg.planner.desired_takeoff_angle(v) == pytest.approx(
+                f * cfg.foot_placement.takeoff_angle_des, abs=1e-15)
+            assert leg._y_des(meas[n]) == pytest.approx(f * cfg.stance.y_des, abs=1e-15)
+        qc._common_plan(1.0 + k, meas, out)
+    with pytest.raises(ValueError, match='ramp_hops'):
+        dataclasses.replace(cfg.quadruped, ramp_hops=-1.0)
+    for bad in (-0.1, 1.5, math.nan):
+        with pytest.raises(ValueError, match='ramp fraction'):
+            qc.set_ramp_fraction(bad)
 
 
 def test_trunk_centre_velocity_is_the_mean_of_the_hips():
@@ -302,8 +332,8 @@ def test_core_pronk(robot, cfg):
 
 def _bridge_pronk(robot, cfg, drop, t_end):
     """Plain 1 kHz loop on the pybullet bridge, measurements as the nodes build them
-    (leg_state).  Returns per-leg takeoff records (t, pitch, trunk-centre velocity), the pitch
-    trace and the final state; stops at a body contact or |pitch| > 20 deg (a fall)."""
+    (leg_state).  Returns per-leg takeoff records (t, pitch, trunk-centre velocity, trunk x),
+    the pitch trace and the final state; stops at a body contact or |pitch| > 20 deg (a fall)."""
     from modal_jump.core.leg_state import leg_measurements
     from sim_bridge.sim import BridgeSim
     qc = make_quadruped_controller(robot, cfg)
@@ -318,7 +348,8 @@ def _bridge_pronk(robot, cfg, drop, t_end):
             cmds = qc.step(st.t, meas)
             for n in SIDES:
                 if any(e.event == 'takeoff' for e in cmds[n].events):
-                    takeoffs[n].append((st.t, st.base_pose[2], trunk_centre_velocity(meas)))
+                    takeoffs[n].append((st.t, st.base_pose[2], trunk_centre_velocity(meas),
+                                        st.base_pose[0]))
                 assert np.all(np.isfinite(cmds[n].theta_des)) and not cmds[n].safe
             st = sim.step(np.concatenate([cmds[n].theta_des for n in SIDES]))
             pitch.append(st.base_pose[2])
@@ -332,21 +363,30 @@ def _bridge_pronk(robot, cfg, drop, t_end):
 @pytest.mark.parametrize('drop', [0.02, 0.03, 0.05])
 def test_bridge_pronk_twenty_hops(robot, cfg, drop):
     """Issue 4 acceptance in the pybullet bridge (URDF masses 0.12/0.08 kg): from 2, 3 and 5 cm
-    drops both legs pronk >= 20 consecutive hops in 6 s with |pitch| < 20 deg (measured 26-28
-    hops, 2.4 / 4.4 / 7.7 deg; 92-94 hops in 20 s, same maxima), feet leaving together (median
-    2-3 ms, max 7 ms, stance ~100 ms).  Takeoff angle (trunk centre, the beta law's variable):
-    mean over hops 3.. within 3 deg of its target 0 (measured -1.5 .. 0.0 deg); it stays in a
-    band about it (RMS 4.6-6.4 deg) instead of settling, and the COM leaves at ~-12 deg: the
-    run drifts backward at ~-0.09 m/s (notes, open)."""
+    drops both legs pronk FORWARD for 10 s, >= 20 consecutive hops with |pitch| < 20 deg
+    (measured 39-40 hops, max 5.0 / 4.4 / 7.7 deg in the landing transient, < 2 deg at the
+    takeoffs from hop 20; 79-80 hops in 20 s), feet leaving together (median 6 ms, max 9-12
+    ms).  Takeoff angle (trunk centre, the beta law's variable) with its target ramped to
+    0.22 rad over 10 hops (and y_des to 0.12 rad): RMS error of the last 10 hops below that of
+    hops 0-9 and below 2.5 deg (measured 4.7-5.8 -> 1.0-1.6 deg), mean of hops 20.. within
+    1.5 deg of the target (+0.6 / +0.1 / +0.05 deg); trunk forward speed over hops 20..
+    >= 0.05 m/s (measured 0.084 / 0.069 / 0.068 m/s; notes)."""
     pytest.importorskip('pybullet')
-    takeoffs, pitch, st = _bridge_pronk(robot, cfg, drop, 6.0)
-    assert st.t > 5.999 and not st.body_contact          # no fall
+    takeoffs, pitch, st = _bridge_pronk(robot, cfg, drop, 10.0)
+    assert st.t > 9.999 and not st.body_contact          # no fall
     assert np.max(np.abs(pitch)) < math.radians(20.0)
     for n in SIDES:
-        assert len(takeoffs[n]) >= 20
+        assert len(takeoffs[n]) >= 35
     dto = [abs(a[0] - b[0]) for a, b in zip(takeoffs['fore'], takeoffs['hind'])]
-    assert np.median(dto) < 0.006 and max(dto) < 0.015
-    alpha = np.array([math.atan2(v[0], v[1]) for _, _, v in takeoffs['fore'][3:]])
+    assert np.median(dto) < 0.010 and max(dto) < 0.015
+    alpha = np.array([math.atan2(v[0], v[1]) for _, _, v, _ in takeoffs['fore']])
     target = cfg.foot_placement.takeoff_angle_des
-    assert abs(np.mean(alpha) - target) < math.radians(3.0)
-    assert np.sqrt(np.mean((alpha - target) ** 2)) < math.radians(10.0)
+    R = int(cfg.quadruped.ramp_hops)
+    ramp = target * np.minimum(1.0, np.arange(len(alpha)) / R)   # target used at each takeoff
+    err = alpha - ramp
+    rms = [np.sqrt(np.mean(e ** 2)) for e in (err[:10], err[-10:])]
+    assert rms[1] < rms[0] and rms[1] < math.radians(2.5)
+    assert abs(np.mean(err[20:])) < math.radians(1.5)
+    t0, x0 = takeoffs['fore'][20][0], takeoffs['fore'][20][3]
+    t1, x1 = takeoffs['fore'][-1][0], takeoffs['fore'][-1][3]
+    assert (x1 - x0) / (t1 - t0) >= 0.05

@@ -6,6 +6,10 @@
 * ``/touchdown_target`` (latched): at start-up the drop plan, and at each ``takeoff`` on
   ``/phase_events`` the plan of 001 §V-B for every leg (modal matching eq. 18 + repetitive
   beta law) from the hip velocity at the takeoff stamp.  One plan per hop index.
+  Quadruped with ``quadruped.common_plan``: one plan per hop for both legs, when the LAST foot
+  has left (:class:`robot_setup.TakeoffPlanRule`, the stance node waits by the same rule),
+  from the trunk-centre velocity and the mean hip height at that stamp with one shared beta
+  (core :func:`modal_jump.core.control.common_plan.common_plan`, as ``QuadrupedController``).
 
 Determinism: the plan uses the odometry whose stamp equals the takeoff event's stamp.  The
 event (from the stance node) and that odometry (from the bridge) come from different
@@ -28,6 +32,7 @@ from sensor_msgs.msg import JointState
 
 from modal_jump.core.config import ConfigError
 from modal_jump.core.control import FootPlacementPlanner
+from modal_jump.core.control.common_plan import common_plan
 from modal_jump.core.control.multi_leg import trunk_centre_velocity
 from modal_jump.core.leg_state import hip_state, planar_trunk_state
 from modal_jump.core.matching import MatchingError
@@ -36,7 +41,7 @@ from modal_jump.nodes.common import (
     DiagnosticsPublisher,
     JointStateReader, Param, ParameterError, declare_config, ns_to_stamp, parse_start_when,
     run_node, stamp_to_ns)
-from modal_jump.nodes.robot_setup import load_setup
+from modal_jump.nodes.robot_setup import TakeoffPlanRule, load_setup
 
 
 @dataclass(frozen=True)
@@ -95,6 +100,8 @@ class ModeMatchingNode(Node):
         quad = getattr(s.control, 'quadruped', None)
         self._common_velocity = (bool(getattr(quad, 'common_velocity', False))
                                  and set(s.legs) == {'fore', 'hind'})
+        self.plan_rule = TakeoffPlanRule.for_setup(s)
+        self._common_beta = None      # common plan: shared beta before the next hop's plan
         self.reader = JointStateReader(s.joint_names, max_abs_position=c.max_abs_position,
                                        max_abs_velocity=c.max_abs_velocity,
                                        logger=self.get_logger(), label='/joint_states')
@@ -102,7 +109,6 @@ class ModeMatchingNode(Node):
         self._odom = collections.OrderedDict()
         self._odom_keep = 64
         self._last_mode_ns = None
-        self._planned_hop = None
         self._pending = None          # (stamp_ns, hop) of a takeoff waiting for its odometry
         self.counts = {'plans': 0, 'plan_failures': 0, 'match_iterations': 0,
                        'inexact_plans': 0,
@@ -227,16 +233,17 @@ class ModeMatchingNode(Node):
             event = str(msg.event)
             stamp = stamp_to_ns(msg.header.stamp)
             hop = int(msg.hop_index)
+            phase = int(msg.phase)
+            leg = str(msg.header.frame_id)
         except (AttributeError, TypeError, ValueError):
             self.counts['rejected_events'] += 1
             return
-        if event != 'takeoff' or hop == self._planned_hop:
+        if self.plan_rule.feed(leg, event, phase, hop) is None:
             return
         if self._pending is not None:        # its odometry never came: plan it now
             t_ns, h = self._pending
             self._pending = None
             self._plan(t_ns, h)
-        self._planned_hop = hop
         if stamp in self._odom:
             self._plan(stamp, hop)
         elif self._odom and next(reversed(self._odom)) > stamp:
@@ -260,6 +267,17 @@ class ModeMatchingNode(Node):
         plans = {}
         hips = {leg: hip_state(pose, twist, self.setup.hip_offsets.get(leg, 0.0))
                 for leg in self.planners}
+        if self.plan_rule.common:
+            meas = {leg: SimpleNamespace(trunk_velocity=v) for leg, (_, v) in hips.items()}
+            z = float(np.mean([zl for zl, _ in hips.values()]))
+            common = common_plan(self.planners, stamp * 1e-9, trunk_centre_velocity(meas),
+                                 z - self.setup.foot_radius, hop, beta=self._common_beta)
+            self._common_beta = common.beta
+            plans = common.plans
+            for leg, plan in plans.items():
+                self._count_plan(leg, plan, hop)
+            self._publish_target(plans, stamp)
+            return
         if self._common_velocity:
             # pronk (QuadrupedConfig.common_velocity): both planners see the trunk centre
             vc = trunk_centre_velocity({leg: SimpleNamespace(trunk_velocity=v)
@@ -270,13 +288,16 @@ class ModeMatchingNode(Node):
             plan = planner.on_takeoff(stamp * 1e-9, v, hop,
                                       takeoff_height=z - self.setup.foot_radius)
             plans[leg] = plan
-            self.counts['match_iterations'] += plan.iterations
-            if not plan.converged:
-                self.counts['plan_failures'] += 1
-                self.get_logger().warn(f'{leg}: modal matching did not converge for hop {hop} '
-                                       f'(residual {plan.residual:.3g}); keeping the previous '
-                                       'touchdown configuration')
+            self._count_plan(leg, plan, hop)
         self._publish_target(plans, stamp)
+
+    def _count_plan(self, leg: str, plan, hop: int) -> None:
+        self.counts['match_iterations'] += plan.iterations
+        if not plan.converged:
+            self.counts['plan_failures'] += 1
+            self.get_logger().warn(f'{leg}: modal matching did not converge for hop {hop} '
+                                   f'(residual {plan.residual:.3g}); keeping the previous '
+                                   'touchdown configuration')
 
     # ------------------------------------------------------------------ output
     def _publish_target(self, plans: dict, stamp_ns: int) -> None:

@@ -10,7 +10,8 @@ from pathlib import Path
 
 from modal_jump.core.config import ConfigError
 
-__all__ = ['RobotSetup', 'load_setup', 'default_config_file', 'RobotControl']
+__all__ = ['RobotSetup', 'load_setup', 'default_config_file', 'RobotControl', 'TakeoffPlanRule',
+           'uses_common_plan']
 
 
 def default_config_file(filename: str) -> str:
@@ -146,3 +147,52 @@ def quadruped_config(setup: RobotSetup):
     half = max(abs(float(v)) for v in setup.hip_offsets.values()) if setup.hip_offsets else 0.0
     cfg = QuadrupedConfig()
     return _dc.replace(cfg, hip_offset=half) if half > 0 else cfg
+
+
+def uses_common_plan(setup: RobotSetup) -> bool:
+    """True for a fore/hind robot whose control file asks for ``quadruped.common_plan``: one
+    touchdown plan per hop, made when the last foot leaves (core ``common_plan.py``)."""
+    quad = getattr(setup.control, 'quadruped', None)
+    return bool(getattr(quad, 'common_plan', False)) and set(setup.legs) == {'fore', 'hind'}
+
+
+class TakeoffPlanRule:
+    """Which takeoff event asks for a touchdown plan: the one rule shared by the stance node
+    (which waits for the plan of that event before answering the next state) and the
+    mode-matching node (which computes it), fed with the same events in the same order.
+
+    * per leg (hopper, ``common=False``): a ``takeoff`` whose hop index differs from the last
+      planned one;
+    * ``common=True`` (pronk): a ``takeoff`` after which every leg is in flight (the last foot
+      left) -- one plan for all legs.
+
+    :meth:`feed` returns the hop index to plan, or None.
+    """
+
+    def __init__(self, legs, common: bool = False):
+        from modal_jump.core.control import Phase
+        self._flight = int(Phase.FLIGHT)
+        self.common = bool(common) and len(tuple(legs)) > 1
+        self._phase = {leg: None for leg in legs}
+        self._last_hop = None
+
+    @classmethod
+    def for_setup(cls, setup: RobotSetup) -> 'TakeoffPlanRule':
+        return cls(setup.legs, uses_common_plan(setup))
+
+    def feed(self, leg: str, event: str, phase: int, hop_index: int):
+        """One phase event (``leg`` as in ``PhaseEvent.header.frame_id``, ``phase`` the phase
+        entered).  Events without a known leg only count in per-leg mode."""
+        if leg in self._phase:
+            self._phase[leg] = int(phase)
+        if event != 'takeoff':
+            return None
+        if self.common:
+            if leg in self._phase and all(p == self._flight for p in self._phase.values()):
+                self._last_hop = int(hop_index)
+                return int(hop_index)
+            return None
+        if hop_index == self._last_hop:
+            return None
+        self._last_hop = int(hop_index)
+        return int(hop_index)

@@ -49,7 +49,7 @@ from modal_jump.nodes.common import (
     DiagnosticsPublisher,
     JointStateReader, Param, ParameterError, StaleWatchdog, declare_config, ns_to_stamp,
     parse_start_when, run_node, stamp_to_ns)
-from modal_jump.nodes.robot_setup import RobotControl, load_setup
+from modal_jump.nodes.robot_setup import RobotControl, TakeoffPlanRule, load_setup
 
 
 @dataclass(frozen=True)
@@ -149,7 +149,7 @@ class StanceControlNode(Node):
         # Awaited touchdown target: None, or [stamp_ns of the takeoff (None = any target,
         # the drop plan), wall deadline (set at the first state that has to wait), hop].
         self._await = [None, None, None] if c.target_timeout > 0 else None
-        self._last_takeoff_hop = None
+        self.plan_rule = TakeoffPlanRule.for_setup(self.setup)
         self._now_ns = lambda: self.get_clock().now().nanoseconds
 
         # 1 kHz endpoints without rclpy's default QoS-event handlers (common.QUIET_*).
@@ -353,9 +353,9 @@ class StanceControlNode(Node):
                     self.counts['controller_safe'] += 1
                 for ev in cmd.events:
                     self._publish_event(ev.event, t_ns, leg, ev)
-                    if ev.event == 'takeoff' and ev.hop_index != self._last_takeoff_hop:
-                        # The mode-matching node plans on exactly these events.
-                        self._last_takeoff_hop = ev.hop_index
+                    if self.plan_rule.feed(leg, ev.event, int(ev.phase),
+                                           int(ev.hop_index)) is not None:
+                        # The mode-matching node plans on exactly these events (same rule).
                         if self.config.target_timeout > 0:
                             self._await = [t_ns, None, int(ev.hop_index)]
         self._answered_ns = t_ns

@@ -31,6 +31,13 @@ leaves the coupling analysis to future work.  What we do (docs/notes/quadruped.m
 * **Common plan** (``common_plan``): when the last foot leaves, both legs are re-planned from
   the same trunk-centre velocity and hip height with one beta (one step of the 001 §V-B law
   per hop), so the two repetitive laws cannot drift apart; both legs get the same ``q_TD``.
+* **Forward-gait ramp** (``ramp_hops``, with ``common_plan``): the stance set point ``y_des``
+  (eq. 21) and the takeoff-angle target of the beta law (001 §V-B) start at 0 and grow
+  linearly to the gains-file values over the first ``ramp_hops`` common takeoffs.  Forward
+  pronking needs both: the target alone sends beta to its clamp (the k_y potential pulls the
+  stance towards ``y_des``), and stepping both at once from a drop falls in the first hop
+  (docs/notes/quadruped.md, "Forward speed").  It advances in the common plan (planners in
+  the controller); otherwise it stays at 0 (:meth:`QuadrupedController.set_ramp_fraction`).
 * **Synchrony of push-off** (``sync_push_off``, H4's, off: made the pitch worse).
 * All corrections are joint torques ``J_hip^T dF`` (world forces rotated into the trunk frame)
   passed to the leg controllers as ``extra_torque``; in flight nothing is added.
@@ -55,7 +62,7 @@ __all__ = ['QuadrupedConfig', 'QuadrupedController', 'Centroid', 'centroidal_sta
 
 _NONNEG = ('hip_offset', 'k_pitch', 'd_pitch', 'tension_gain', 'max_extra_force',
            'single_leg_gain', 'momentum_gain', 'trunk_mass', 'trunk_inertia',
-           'max_length_offset')
+           'max_length_offset', 'ramp_hops')
 _FLAGS = ('sync_push_off', 'moment_feedforward', 'common_velocity', 'stance_pitch_compensation',
           'sync_touchdown', 'common_plan')
 
@@ -82,6 +89,7 @@ class QuadrupedConfig:
     sync_touchdown: bool = False    # flight: leg lengths -+ d sin(pitch), both feet land together
     max_length_offset: float = 0.03  # [m] clamp of that leg-length change
     common_plan: bool = False       # one beta and one touchdown plan for both legs (pronk)
+    ramp_hops: float = 0.0          # [hops] forward-gait ramp of y_des and alpha_des (0: off)
 
     def __post_init__(self):
         for name in _NONNEG:
@@ -217,10 +225,18 @@ class QuadrupedController:
         self.last_centroid: Centroid | None = None
         self._len_dir = {}
         self._beta = None               # common beta before the last common plan
+        self._common_hops = 0           # common takeoffs so far (ramp_hops)
+        # gains-file y_des and takeoff-angle target: the end points of the ramp
+        self._ramp_ends = {n: (ctl.config.stance.y_des,
+                               None if ctl.planner is None
+                               else ctl.planner.config.takeoff_angle_des)
+                           for n, ctl in self.legs.items()}
         for ctl in self.legs.values():
             # the wrench distribution corrects the legs' nominal torques (controller.py)
             ctl.record_nominal = bool(self.config.moment_feedforward)
             ctl.pitch_compensation = bool(self.config.stance_pitch_compensation)
+        if self.config.ramp_hops > 0:
+            self.set_ramp_fraction(0.0)
 
     # -- forces ---------------------------------------------------------------------------
     def _forces(self, name, m: LegMeasurement):
@@ -411,6 +427,28 @@ class QuadrupedController:
         self._beta = float(planners[0].beta)
         for n in self.SIDES:
             self.set_touchdown_target(n, plans[n])
+        self._common_hops += 1
+        if self.config.ramp_hops > 0:
+            self.set_ramp_fraction(min(1.0, self._common_hops / self.config.ramp_hops))
+
+    def set_ramp_fraction(self, fraction: float) -> None:
+        """``ramp_hops``: set each leg's eq. (21) set point to ``fraction`` of its gains-file
+        ``y_des`` [rad] and its planner's takeoff-angle target to ``fraction`` of the file's
+        ``takeoff_angle_des`` [rad] (used from the next takeoff on).  Called by the common plan;
+        without planners in the controller (ROS split) the ramp stays at 0 — the caller that
+        plans (mode-matching node) must advance it and ramp its own target alike."""
+        fraction = float(fraction)
+        if not (math.isfinite(fraction) and 0.0 <= fraction <= 1.0):
+            raise ValueError(f'ramp fraction: must be in [0, 1] (got {fraction!r})')
+        for n, ctl in self.legs.items():
+            y_end, a_end = self._ramp_ends[n]
+            c = ctl.config
+            if c.stance.y_des != fraction * y_end:
+                # LegController reads config.stance.y_des at every stance step (_y_des)
+                ctl.config = dataclasses.replace(
+                    c, stance=dataclasses.replace(c.stance, y_des=fraction * y_end))
+            if a_end is not None:
+                ctl.planner.set_desired_takeoff_angle(fraction * a_end)
 
     def set_touchdown_target(self, name: str, plan) -> None:
         self.legs[name].set_touchdown_target(plan)
