@@ -527,7 +527,6 @@ def test_mode_matching_common_plan_once_per_hop_from_the_last_takeoff(ctx):
     """Quadruped, common_plan: no target at the first foot's takeoff; at the last one, one
     target for both legs from the trunk-centre velocity and the mean hip height at that stamp
     with one beta — equal to independent planners driven by hand (same beta law)."""
-    import dataclasses
     from modal_jump.core.control import FootPlacementPlanner, Phase
     from modal_jump.core.leg_state import hip_state, planar_trunk_state
     from modal_jump.nodes.mode_matching_node import ModeMatchingNode
