@@ -10,9 +10,10 @@ mode_matching_node:
     robot_config: ""          # empty: share/modal_jump/config/robot_quadruped.yaml
     control_config: ""        # empty: config/quadruped_control.yaml, else hopper_control.yaml
     mode_rate: 100.0          # [Hz] /mode_state, by message stamps
-    takeoff_angle_des: 0.0    # [rad] desired takeoff velocity angle; 0.0 as the quadruped gains
-                              # were tuned (0.15: beta saturates, falls after 6 hops; 0.0: 92
-                              # hops in 20 s, docs/notes/ros_loop.md)
+    takeoff_angle_des: 0.0    # [rad] desired takeoff velocity angle (hopper / no ramp).  Not
+                              # used with quadruped.ramp_hops > 0 (common plan): the target then
+                              # ramps 0 -> control file's foot_placement.takeoff_angle_des over
+                              # the first ramp_hops plans, with the stance node's y_des ramp
     forward_speed_des: -1.0e9 # [m/s] below -1000: not used
     max_abs_position: 6.283185307179586   # [rad]
     max_abs_velocity: 500.0   # [rad/s]

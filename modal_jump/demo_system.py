@@ -197,8 +197,10 @@ def _stamp(msg) -> float:
     return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
 
 
-def summarize_bag(bag: str, takeoff_angle_des: float = 0.0) -> dict:
-    """Hopping figures read back from a recorded bag (see module notes)."""
+def summarize_bag(bag: str, takeoff_angle_des: float = 0.0, ramp_hops: float = 0.0) -> dict:
+    """Hopping figures read back from a recorded bag (see module notes).  With
+    ``ramp_hops > 0`` the takeoff-angle target of the k-th plan (k = 1, 2, ..) is
+    ``min(1, (k - 1) / ramp_hops) * takeoff_angle_des`` (mode-matching node's ramp)."""
     from modal_jump.recording import bag_summary, read_messages
     info = bag_summary(bag)
     t, x, z, pitch = [], [], [], []
@@ -249,8 +251,9 @@ def summarize_bag(bag: str, takeoff_angle_des: float = 0.0) -> dict:
     fall = np.nonzero(np.abs(pitch) > math.radians(20.0))[0]
     t_fall = float(t[fall[0]]) if fall.size else math.inf
     hops_before_fall = sum(1 for tt in takeoff_t if tt < t_fall)
-    alpha_err = [float(m.takeoff_velocity_angle) - takeoff_angle_des
-                 for m in targets if m.hop_index > 0]
+    from modal_jump.nodes.robot_setup import ramp_fraction
+    alpha_err = [float(m.takeoff_velocity_angle) - ramp_fraction(k, ramp_hops) * takeoff_angle_des
+                 for k, m in enumerate(mm for mm in targets if mm.hop_index > 0)]
     cycles = {}
     for e in effs:
         if e.cycle_duration > 0:
@@ -355,7 +358,7 @@ def run_demo(sim_time: float = 20.0, wall_timeout: float = 165.0, runs_dir: str 
     bag_dir = run_dir / 'bag'
     env = demo_env(domain_id)
     params_file = params_file or _params_file()
-    takeoff_angle_des = _takeoff_angle_from_params(params_file)
+    takeoff_angle_des, ramp = _takeoff_angle_from_params(params_file)
     say(f'starting {len(PROCESSES)} processes (ROS_DOMAIN_ID={domain_id}), logs in {run_dir}')
     t_wall = time.monotonic()
     monitor = _Monitor(domain_id)
@@ -368,7 +371,7 @@ def run_demo(sim_time: float = 20.0, wall_timeout: float = 165.0, runs_dir: str 
         monitor.close()
     wall = time.monotonic() - t_wall
     say(f'run ended: {outcome}; exit codes {codes}')
-    summary = summarize_bag(str(bag_dir), takeoff_angle_des)
+    summary = summarize_bag(str(bag_dir), takeoff_angle_des, ramp)
     summary.update({'outcome': outcome, 'exit_codes': codes, 'wall_time': wall,
                     'run_dir': str(run_dir)})
     with open(run_dir / 'summary.json', 'w', encoding='utf-8') as fh:
@@ -377,11 +380,24 @@ def run_demo(sim_time: float = 20.0, wall_timeout: float = 165.0, runs_dir: str 
     return summary
 
 
-def _takeoff_angle_from_params(path: str) -> float:
+def _takeoff_angle_from_params(path: str) -> tuple:
+    """``(takeoff_angle_des [rad], ramp_hops)`` the mode-matching node runs with: the
+    parameter, or with a forward-gait ramp (common plan, ``quadruped.ramp_hops``) the control
+    file's target reached over ``ramp_hops`` plans."""
     import yaml
+    from modal_jump.nodes.robot_setup import load_setup, ramp_hops
     with open(path, encoding='utf-8') as fh:
         data = yaml.safe_load(fh)
-    return float(data['mode_matching_node']['ros__parameters'].get('takeoff_angle_des', 0.0))
+    par = data['mode_matching_node']['ros__parameters']
+    alpha = float(par.get('takeoff_angle_des', 0.0))
+    if float(par.get('forward_speed_des', -1e9)) > -1e3:
+        return alpha, 0.0
+    setup = load_setup(par.get('robot', 'quadruped'), par.get('robot_config', '') or '',
+                       par.get('control_config', '') or '')
+    hops = ramp_hops(setup)
+    if hops > 0:
+        return float(setup.control.foot_placement.takeoff_angle_des), hops
+    return alpha, 0.0
 
 
 def main(argv=None) -> int:

@@ -448,6 +448,43 @@ def test_stance_node_common_plan_waits_after_the_last_takeoff_only(ctx, monkeypa
     node.on_target(_target(node, 7 * ms, 1))
     assert cap.cmds[-1][0] == 8 * ms
     assert node.counts['target_waits'] == 1 and node.counts['target_timeouts'] == 0
+    # forward-gait ramp: one common takeoff -> y_des = 1/ramp_hops of the gains file's
+    # (the first foot's takeoff at 5 ms did not count)
+    s = node.setup
+    frac = 1.0 / s.control.quadruped.ramp_hops
+    assert node.control.common_takeoffs == 1
+    for leg in s.legs:
+        np.testing.assert_allclose(node.control.leg_controllers[leg].config.stance.y_des,
+                                   frac * s.control.stance.y_des, rtol=1e-15, atol=0)
+
+
+def test_ramp_fraction_and_stance_ramp_saturate():
+    from modal_jump.nodes.robot_setup import RobotControl, load_setup, ramp_fraction, ramp_hops
+    assert [ramp_fraction(n, 4) for n in (0, 1, 3, 4, 9)] == [0.0, 0.25, 0.75, 1.0, 1.0]
+    assert ramp_fraction(0, 0) == 1.0                      # no ramp: the file's values
+    assert ramp_hops(load_setup('hopper')) == 0.0
+    s = load_setup('quadruped')
+    rc = RobotControl(s)
+    y_end = s.control.stance.y_des
+    assert y_end > 0 and ramp_hops(s) > 0
+    assert {c.config.stance.y_des for c in rc.leg_controllers.values()} == {0.0}
+    for n in range(1, int(ramp_hops(s)) + 3):
+        rc.advance_ramp()
+        want = min(1.0, n / ramp_hops(s)) * y_end
+        for c in rc.leg_controllers.values():
+            np.testing.assert_allclose(c.config.stance.y_des, want, rtol=1e-15, atol=0)
+
+
+def test_mode_matching_takeoff_target_ramp_quadruped_parameter_hopper(ctx):
+    """Quadruped (common plan, ramp_hops): the target starts at 0 whatever the parameter;
+    hopper: the parameter, as before."""
+    from modal_jump.nodes.mode_matching_node import ModeMatchingNode
+    quad = _make(ctx, ModeMatchingNode, takeoff_angle_des=0.3)
+    assert {p.desired_takeoff_angle() for p in quad.planners.values()} == {0.0}
+    quad._on_config(quad.config)                          # a parameter update keeps the ramp
+    assert {p.desired_takeoff_angle() for p in quad.planners.values()} == {0.0}
+    hop = _make(ctx, ModeMatchingNode, robot='hopper', takeoff_angle_des=0.3)
+    assert {p.desired_takeoff_angle() for p in hop.planners.values()} == {0.3}
 
 
 def _odom(k_ms, vx, vz, z=0.3):
@@ -541,7 +578,10 @@ def test_mode_matching_common_plan_once_per_hop_from_the_last_takeoff(ctx):
         p.initial_plan(0.0)          # as the node (drop plan): matching starts from the same q
     beta = 0.0
     F, S = Phase.FLIGHT, Phase.STANCE
+    a_end, n_ramp = s.control.foot_placement.takeoff_angle_des, s.control.quadruped.ramp_hops
     for hop, (k1, k2, vx) in enumerate([(10, 12, 0.05), (30, 33, -0.08)], start=1):
+        for p in ref.values():      # ramp: plan k uses (k - 1) / ramp_hops of the file's target
+            p.set_desired_takeoff_angle(min(1.0, (hop - 1) / n_ramp) * a_end)
         for k in range(k1 - 3, k2 + 2):
             node.on_odom(_odom(k, vx + 1e-3 * k, 0.6 - 1e-3 * k, z=0.25 + 1e-4 * k))
         for leg in s.legs:

@@ -41,7 +41,7 @@ from modal_jump.nodes.common import (
     DiagnosticsPublisher,
     JointStateReader, Param, ParameterError, declare_config, ns_to_stamp, parse_start_when,
     run_node, stamp_to_ns)
-from modal_jump.nodes.robot_setup import TakeoffPlanRule, load_setup
+from modal_jump.nodes.robot_setup import TakeoffPlanRule, load_setup, ramp_fraction, ramp_hops
 
 
 @dataclass(frozen=True)
@@ -96,6 +96,13 @@ class ModeMatchingNode(Node):
         s = self.setup
         self.planners = {leg: FootPlacementPlanner(s.models[leg], s.control.foot_placement)
                          for leg in s.legs}
+        # Forward-gait ramp (common plan with quadruped.ramp_hops): the takeoff-angle target
+        # grows from 0 to the control file's value over the first ramp_hops common plans, in
+        # step with the stance node's y_des ramp (same event count, robot_setup.ramp_fraction);
+        # the parameter takeoff_angle_des then does not apply (hopper: unchanged).
+        self._ramp_hops = ramp_hops(s)
+        self._ramp_end = float(s.control.foot_placement.takeoff_angle_des)
+        self._common_plans = 0        # common plans made so far (ramp)
         self._apply_set_points(c)
         quad = getattr(s.control, 'quadruped', None)
         self._common_velocity = (bool(getattr(quad, 'common_velocity', False))
@@ -164,9 +171,14 @@ class ModeMatchingNode(Node):
         else:
             self._publish_target(plans, 0)
 
+    def _ramped(self, c: ModeMatchingConfig) -> bool:
+        return self._ramp_hops > 0 and not c.forward_speed_des > -1e3
+
     def _apply_set_points(self, c: ModeMatchingConfig) -> None:
+        alpha = (ramp_fraction(self._common_plans, self._ramp_hops) * self._ramp_end
+                 if self._ramped(c) else c.takeoff_angle_des)
         for p in self.planners.values():
-            p.set_desired_takeoff_angle(c.takeoff_angle_des)
+            p.set_desired_takeoff_angle(alpha)
             if c.forward_speed_des > -1e3:
                 p.set_desired_forward_speed(c.forward_speed_des)
 
@@ -270,6 +282,12 @@ class ModeMatchingNode(Node):
         if self.plan_rule.common:
             meas = {leg: SimpleNamespace(trunk_velocity=v) for leg, (_, v) in hips.items()}
             z = float(np.mean([zl for zl, _ in hips.values()]))
+            if self._ramped(self.config):
+                # plan n (1-based) uses the target after n - 1 common takeoffs, as the core
+                a = ramp_fraction(self._common_plans, self._ramp_hops) * self._ramp_end
+                for p in self.planners.values():
+                    p.set_desired_takeoff_angle(a)
+            self._common_plans += 1
             common = common_plan(self.planners, stamp * 1e-9, trunk_centre_velocity(meas),
                                  z - self.setup.foot_radius, hop, beta=self._common_beta)
             self._common_beta = common.beta

@@ -11,7 +11,7 @@ from pathlib import Path
 from modal_jump.core.config import ConfigError
 
 __all__ = ['RobotSetup', 'load_setup', 'default_config_file', 'RobotControl', 'TakeoffPlanRule',
-           'uses_common_plan']
+           'uses_common_plan', 'ramp_hops', 'ramp_fraction']
 
 
 def default_config_file(filename: str) -> str:
@@ -123,6 +123,18 @@ class RobotControl:
             self._multi = multi(dict(self.leg_controllers), quadruped_config(setup))
             self.coordination = 'quadruped'
         self.limits = setup.control.limits
+        # forward-gait ramp (quadruped.ramp_hops): without planners in the controller the
+        # core cannot count the common takeoffs itself; the node does (advance_ramp)
+        self.ramp_hops = ramp_hops(setup) if self._multi is not None else 0.0
+        self.common_takeoffs = 0
+
+    def advance_ramp(self) -> None:
+        """One more common takeoff: the stance set point ``y_des`` goes to
+        ``ramp_fraction(n)`` of the gains-file value (as ``QuadrupedController._common_plan``
+        does when it holds the planners); nothing without a ramp."""
+        self.common_takeoffs += 1
+        if self.ramp_hops > 0:
+            self._multi.set_ramp_fraction(ramp_fraction(self.common_takeoffs, self.ramp_hops))
 
     def step(self, t: float, meas: dict) -> dict:
         if self._multi is not None:
@@ -154,6 +166,19 @@ def uses_common_plan(setup: RobotSetup) -> bool:
     touchdown plan per hop, made when the last foot leaves (core ``common_plan.py``)."""
     quad = getattr(setup.control, 'quadruped', None)
     return bool(getattr(quad, 'common_plan', False)) and set(setup.legs) == {'fore', 'hind'}
+
+
+def ramp_hops(setup: RobotSetup) -> float:
+    """``quadruped.ramp_hops`` [hops] of a common-plan robot (0: no forward-gait ramp)."""
+    if not uses_common_plan(setup):
+        return 0.0
+    return max(0.0, float(getattr(setup.control.quadruped, 'ramp_hops', 0.0) or 0.0))
+
+
+def ramp_fraction(n: int, hops: float) -> float:
+    """Fraction [0, 1] of the forward-gait set points after ``n`` common takeoffs of a ramp
+    over ``hops`` (``min(1, n / hops)``; 1 without a ramp).  The one formula of both nodes."""
+    return 1.0 if hops <= 0 else min(1.0, max(0, int(n)) / float(hops))
 
 
 class TakeoffPlanRule:

@@ -355,7 +355,10 @@ class StanceControlNode(Node):
                     self._publish_event(ev.event, t_ns, leg, ev)
                     if self.plan_rule.feed(leg, ev.event, int(ev.phase),
                                            int(ev.hop_index)) is not None:
-                        # The mode-matching node plans on exactly these events (same rule).
+                        # The mode-matching node plans on exactly these events (same rule)
+                        # and ramps its takeoff-angle target by the same count.
+                        if self.plan_rule.common:
+                            self.control.advance_ramp()
                         if self.config.target_timeout > 0:
                             self._await = [t_ns, None, int(ev.hop_index)]
         self._answered_ns = t_ns
