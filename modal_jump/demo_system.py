@@ -282,6 +282,11 @@ def summarize_bag(bag: str, takeoff_angle_des: float = 0.0, ramp_hops: float = 0
 WALL_CLOCK_TOPICS = ('/diagnostics',)
 
 
+#: best-effort monitoring streams outside the lockstep loop: under load their subscriber may
+#: lose samples, so two runs are compared on the stamps both recorded (values must agree).
+SAMPLED_TOPICS = ('/mode_state',)
+
+
 def deterministic_content(bag: str, until_ns: int) -> dict:
     """Per topic, the recorded messages with stamp <= ``until_ns`` as a sorted list of
     distinct ``(stamp_ns, payload)`` — the content two lockstep runs with the same seed must

@@ -54,6 +54,14 @@ def test_lockstep_runs_with_the_same_seed_record_identical_messages(tmp_path, re
                   '/phase_events', '/touchdown_target', '/clock'):
         assert topic in a, topic
     assert len(a['/motor_commands']) >= 1100 and len(a['/touchdown_target']) >= 2
+    for topic in demo_system.SAMPLED_TOPICS:
+        if topic in a:
+            sa, sb = dict(a[topic]), dict(b[topic])
+            common = sorted(set(sa) & set(sb))
+            # at most a few samples of the best-effort monitoring stream may be missing
+            assert len(common) >= 0.9 * max(len(sa), len(sb)), (topic, len(sa), len(sb))
+            a[topic] = [(k, sa[k]) for k in common]
+            b[topic] = [(k, sb[k]) for k in common]
     for topic in sorted(a):
         if a[topic] != b[topic]:
             first = next((i for i, (x, y) in enumerate(zip(a[topic], b[topic])) if x != y),

@@ -115,7 +115,7 @@ class ModeMatchingNode(Node):
         # odometry by stamp, so the takeoff plan uses the state of the takeoff step
         self._odom = collections.OrderedDict()
         self._odom_keep = 64
-        self._last_mode_ns = None
+        self._last_mode_slot = None     # last /mode_state slot index (stamp * mode_rate)
         self._pending = None          # (stamp_ns, hop) of a takeoff waiting for its odometry
         self.counts = {'plans': 0, 'plan_failures': 0, 'match_iterations': 0,
                        'inexact_plans': 0,
@@ -219,10 +219,13 @@ class ModeMatchingNode(Node):
         self._mode_state(s)
 
     def _mode_state(self, s) -> None:
-        period_ns = 1e9 / self.config.mode_rate
-        if self._last_mode_ns is not None and s.stamp_ns - self._last_mode_ns < period_ns - 1:
+        # Slot-aligned decimation by stamp: one mode per period slot, the first state received
+        # in it.  A state lost on this best-effort stream only affects its own slot, never the
+        # stamps of the later ones.
+        slot = int(s.stamp_ns * self.config.mode_rate // 1_000_000_000)
+        if self._last_mode_slot is not None and slot <= self._last_mode_slot:
             return
-        self._last_mode_ns = s.stamp_ns
+        self._last_mode_slot = slot
         for i, leg in enumerate(self.setup.legs):
             try:
                 info = self.planners[leg].current_mode(s.position[2 * i:2 * i + 2])
