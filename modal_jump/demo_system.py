@@ -341,7 +341,8 @@ def format_summary(s: dict, wall: float) -> str:
         f'  eta per cycle         median {s["eta_median"]:.3f}, max {s["eta_max"]:.3f} '
         f'({s["eta_cycles"]} cycles; 000 eq. 25)',
         f'  max |pitch|           {s["max_abs_pitch_deg"]:.1f} deg; hops before |pitch| > 20 deg: '
-        f'{s["hops_before_fall"]} (t = {s["fall_time"]:.2f} s)',
+        f'{s["hops_before_fall"]} '
+        + (f'(at t = {s["fall_time"]:.2f} s)' if math.isfinite(s['fall_time']) else '(never exceeded)'),
         f'  safe holds            {s["safe_holds"]}',
         f'  bag                   {s["bag"]} ({s["messages"]} messages, '
         f'complete={s["complete"]})',
