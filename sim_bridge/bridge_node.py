@@ -30,7 +30,6 @@ import math
 import os
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import rclpy
@@ -47,6 +46,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from modal_jump_msgs.msg import ContactState
+from modal_jump.nodes.common import make_executor, spin_until_shutdown
 from sim_bridge.sim import LEGS, BridgeSim, SimState, SimulationError, load_robot_params
 
 __all__ = ['BridgeConfig', 'CommandError', 'parse_motor_command', 'SimBridgeNode', 'main',
@@ -218,33 +218,9 @@ def _range_text(name: str) -> str:
 
 
 def default_robot_config(robot: str) -> str:
-    """``share/modal_jump/config/robot_<robot>.yaml`` if installed, else the repo file."""
-    filename = f'robot_{robot}.yaml'
-    try:
-        from ament_index_python.packages import (PackageNotFoundError,
-                                                 get_package_share_directory)
-        try:
-            path = Path(get_package_share_directory('modal_jump')) / 'config' / filename
-            if path.is_file():
-                return str(path)
-        except (PackageNotFoundError, LookupError, OSError, ValueError):
-            pass    # not installed / AMENT_PREFIX_PATH unset: the repository file
-    except ImportError:
-        pass
-    return str(Path(__file__).resolve().parents[1] / 'config' / filename)
-
-
-def make_executor(kind: str):
-    """``'events'``: rclpy's experimental EventsExecutor (less CPU per 1 kHz message), falls
-    back to the ``SingleThreadedExecutor`` (``'single'``) if rclpy lacks it."""
-    from rclpy.executors import SingleThreadedExecutor
-    if kind == 'events':
-        try:
-            from rclpy.experimental import EventsExecutor
-        except ImportError:
-            return SingleThreadedExecutor()
-        return EventsExecutor()
-    return SingleThreadedExecutor()
+    """``robot_<robot>.yaml`` from the checkout, else the installed share/modal_jump/config."""
+    from modal_jump.nodes.robot_setup import default_config_file
+    return default_config_file(f'robot_{robot}.yaml')
 
 
 class SimBridgeNode(Node):
@@ -538,11 +514,7 @@ def main(args=None) -> int:
         node = SimBridgeNode()
         ex = make_executor(node.config.executor)
         ex.add_node(node)
-        ctx = rclpy.get_default_context()
-        # spin_once(timeout) rather than spin(): rclpy 7.1.6's EventsExecutor.spin() never
-        # dispatched and never returned on SIGINT here; spin_once returns every 0.1 s.
-        while ctx.ok():
-            ex.spin_once(timeout_sec=0.1)
+        spin_until_shutdown(ex)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ValueError as exc:               # start-up parameter / configuration errors
