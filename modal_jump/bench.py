@@ -36,14 +36,8 @@ def _time_calls(fn, n, warmup=20):
 
 def _bench_leg():
     """The analysis hopper's leg (massive segments, k1 != k2: the mode is not the leg axis)."""
-    from modal_jump.core.legs import TwoSegmentLeg
-    try:
-        from modal_jump.core.robots import load_hopper_params
-        p = load_hopper_params()
-        return p.stance_leg() if hasattr(p, 'stance_leg') else TwoSegmentLeg(
-            m_t=1.0, m_l=0.05, l=0.15, k1=6.0, k2=4.0)
-    except Exception:  # robots module not ready / different API: fixed figures below
-        return TwoSegmentLeg(m_t=1.0, m_l=0.05, l=0.15, k1=6.0, k2=4.0)
+    from modal_jump.core.robots import load_robot
+    return load_robot('hopper').two_segment_leg()
 
 
 def bench_matching(n=400):
