@@ -6,7 +6,7 @@ import pytest
 import scipy.linalg
 from scipy.integrate import solve_ivp
 
-from modal_jump.core.legs import PantographLeg, TwoSegmentLeg
+from modal_jump.core.legs import PantographLeg, TwoSegmentLeg, paper_pantograph
 
 RNG_SEED = 20260214
 
@@ -21,18 +21,7 @@ def two_segment():
 
 def pantograph(**kw):
     """000 §V-A parameters (I2c of a uniform rod, eq. 20 with I1c = I3c, eq. 24 for m3)."""
-    l1 = l3 = 0.05
-    l2 = l1 + l3
-    m1, m2 = 0.1, 0.2
-    I2c = m2 * l2 ** 2 / 12
-    m3 = PantographLeg.gravity_invariant_m3(m1, m2, l1, l3)
-    Isum = PantographLeg.matched_inertia_sum(m1, m2, m3, l1, l3, I2c)
-    beta = kw.pop('beta', 1.0)
-    p = dict(m_t=0.5, m1=m1, m2=m2, m3=m3, l1=l1, l2=l2, l3=l3, I1c=Isum / 2, I2c=I2c,
-             I3c=Isum / 2, k_lin=1.75, alpha=PantographLeg.matched_alpha(beta), beta=beta,
-             k_cub=0.5)
-    p.update(kw)
-    return PantographLeg(**p)
+    return paper_pantograph(**kw)
 
 
 def generic_pantograph():

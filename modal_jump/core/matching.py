@@ -152,6 +152,15 @@ def _evaluate(mode_fn, q, n_y, n_q, where, check_finite=True):
     return mj, y, D
 
 
+def _limited_step(step: np.ndarray, max_step: float | None) -> np.ndarray:
+    """``step`` shortened to norm ``max_step`` [rad] (``None``: unchanged)."""
+    if max_step is not None:
+        n = float(np.linalg.norm(step))
+        if n > max_step:
+            return step * (max_step / n)
+    return step
+
+
 def _angle_error(y_des, y):
     return (y_des - y + math.pi) % (2.0 * math.pi) - math.pi
 
@@ -223,12 +232,7 @@ def match_mode(mode_fn: Callable[[np.ndarray], ModeJacobian], q0, y_des, q_nomin
             dq = D.T @ np.linalg.solve(D @ D.T, err) + Z * float(Z @ (q_nom - q))
         except np.linalg.LinAlgError as exc:
             raise MatchingError(f'match_mode: singular J_aug at q = {q.tolist()}') from exc
-        step = gamma * dq
-        if max_step is not None:
-            s = float(np.linalg.norm(step))
-            if s > max_step:
-                step *= max_step / s
-        q = q + step
+        q = q + _limited_step(gamma * dq, max_step)
         if not _all_finite(q):
             raise MatchingError('match_mode: non-finite iterate')
     raise MatchingError(f'match_mode: no convergence in {max_iter} iterations '
@@ -386,12 +390,7 @@ def match_mode_implicit(mode_fn_z: Callable[[np.ndarray], ModeJacobian],
             raise MatchingError(f'match_mode_implicit: singular J_aug at z = {z.tolist()}') from exc
         if np.linalg.cond(J_aug) > 1e12:
             raise MatchingError(f'match_mode_implicit: singular J_aug at z = {z.tolist()}')
-        step = gamma * dz
-        if max_step is not None:
-            s = float(np.linalg.norm(step))
-            if s > max_step:
-                step *= max_step / s
-        z = z + step
+        z = z + _limited_step(gamma * dz, max_step)
         if not np.all(np.isfinite(z)):
             raise MatchingError('match_mode_implicit: non-finite iterate')
     raise MatchingError(f'match_mode_implicit: no convergence in {max_iter} iterations '

@@ -38,38 +38,30 @@ __all__ = [
 ]
 
 # --------------------------------------------------------------------------- QoS
+def _qos(depth: int, reliable: bool, latched: bool = False) -> QoSProfile:
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                      reliability=(ReliabilityPolicy.RELIABLE if reliable
+                                   else ReliabilityPolicy.BEST_EFFORT),
+                      durability=(DurabilityPolicy.TRANSIENT_LOCAL if latched
+                                  else DurabilityPolicy.VOLATILE))
+
+
 # State streams: publisher reliable keep-last 10, subscribers best-effort keep-last 10
 # (sensor data: a late sample is worth less than the next one).
-STATE_PUB_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                           reliability=ReliabilityPolicy.RELIABLE,
-                           durability=DurabilityPolicy.VOLATILE)
-STATE_SUB_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                           reliability=ReliabilityPolicy.BEST_EFFORT,
-                           durability=DurabilityPolicy.VOLATILE)
+STATE_PUB_QOS = _qos(10, reliable=True)
+STATE_SUB_QOS = _qos(10, reliable=False)
 #: State streams a node buffers by stamp (mode matching's odometry for the takeoff plan):
 #: still best effort, but deep enough that a burst never overwrites the takeoff stamp.
-STATE_BUFFER_SUB_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
-                                  reliability=ReliabilityPolicy.BEST_EFFORT,
-                                  durability=DurabilityPolicy.VOLATILE)
+STATE_BUFFER_SUB_QOS = _qos(100, reliable=False)
 #: /motor_commands, /stance_control/commands
-COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.VOLATILE)
+COMMAND_QOS = _qos(10, reliable=True)
 #: /phase_events: every transition matters, bursts of a few per step
-PHASE_EVENTS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
-                              reliability=ReliabilityPolicy.RELIABLE,
-                              durability=DurabilityPolicy.VOLATILE)
+PHASE_EVENTS_QOS = _qos(50, reliable=True)
 #: /touchdown_target, /efficiency: the latest result, also for late joiners
-LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+LATCHED_QOS = _qos(1, reliable=True, latched=True)
 #: /mode_state (decimated monitoring stream)
-MODE_STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                            reliability=ReliabilityPolicy.BEST_EFFORT,
-                            durability=DurabilityPolicy.VOLATILE)
-DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                             reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.VOLATILE)
+MODE_STATE_QOS = _qos(10, reliable=False)
+DIAGNOSTICS_QOS = _qos(10, reliable=True)
 
 
 def stamp_to_ns(stamp) -> int:
