@@ -39,11 +39,12 @@ def test_lockstep_runs_with_the_same_seed_record_identical_messages(tmp_path, re
     (``demo_system.deterministic_content``: /diagnostics left out, /efficiency compared by its
     per-cycle fields — both carry wall-clock-timer content)."""
     from modal_jump import demo_system
-    domain = 180 + zlib.crc32(request.node.nodeid.encode()) % 10
+    # a domain id per run (200..219): a process of run 0 still winding down cannot reach run 1
+    domain = 200 + 2 * (zlib.crc32(request.node.nodeid.encode()) % 10)
     contents = []
     for run in range(2):
         s = demo_system.run_demo(sim_time=1.3, wall_timeout=200.0,
-                                 runs_dir=str(tmp_path / f'run{run}'), domain_id=domain,
+                                 runs_dir=str(tmp_path / f'run{run}'), domain_id=domain + run,
                                  quiet=True)
         assert s['outcome'] == 'done', s
         assert s['complete']
