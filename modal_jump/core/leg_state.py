@@ -24,7 +24,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from .control import LegMeasurement, pitch_rotation
+from .control import LegMeasurement
 
 __all__ = ['planar_pose_from_quaternion', 'planar_trunk_state', 'hip_state', 'leg_measurements']
 
@@ -62,22 +62,32 @@ def planar_trunk_state(position_xz, quaternion, v_body_xz, pitch_rate: float):
     pose : ndarray (3,) ``(x, z, pitch)``;  twist : ndarray (3,) ``(vx, vz, pitch_rate)`` world.
     """
     pitch = planar_pose_from_quaternion(*quaternion)
-    v = pitch_rotation(pitch) @ np.asarray(v_body_xz, dtype=float)
-    pose = np.array([float(position_xz[0]), float(position_xz[1]), pitch])
-    twist = np.array([v[0], v[1], float(pitch_rate)])
-    if not (np.all(np.isfinite(pose)) and np.all(np.isfinite(twist))):
+    vb = np.asarray(v_body_xz, dtype=float)
+    if vb.shape != (2,):
+        raise ValueError(f'odometry: v_body_xz must have 2 entries (got shape {vb.shape})')
+    b0, b1 = vb.tolist()
+    c, s = math.cos(pitch), math.sin(pitch)          # v = pitch_rotation(pitch) @ v_body
+    pose = (float(position_xz[0]), float(position_xz[1]), pitch)
+    twist = (c * b0 + s * b1, -s * b0 + c * b1, float(pitch_rate))
+    if not all(map(math.isfinite, pose + twist)):
         raise ValueError('odometry: non-finite trunk state')
-    return pose, twist
+    return np.array(pose), np.array(twist)
+
+
+def _hip_state_f(z, vx, vz, w, c, s, hip_offset: float):
+    """:func:`hip_state` in floats: trunk height ``z``, velocity ``(vx, vz)``, pitch rate
+    ``w`` and ``(c, s) = (cos, sin)(pitch)``; returns ``(z_hip, vx_hip, vz_hip)``."""
+    h = float(hip_offset)
+    r0, r1 = c * h + s * 0.0, -s * h + c * 0.0          # R (h, 0)
+    return z + r1, vx + w * r1, vz - w * r0
 
 
 def hip_state(pose, twist, hip_offset: float):
     """Hip height [m] and world velocity (vx, vz) [m/s] of a hip at ``hip_offset`` along the trunk."""
-    R = pitch_rotation(float(pose[2]))
-    r = R @ np.array([float(hip_offset), 0.0])
-    w = float(twist[2])
-    z = float(pose[1]) + r[1]
-    v = np.array([float(twist[0]) + w * r[1], float(twist[1]) - w * r[0]])
-    return z, v
+    p = float(pose[2])
+    z, vx, vz = _hip_state_f(float(pose[1]), float(twist[0]), float(twist[1]), float(twist[2]),
+                             math.cos(p), math.sin(p), hip_offset)
+    return z, np.array([vx, vz])
 
 
 def leg_measurements(t: float, legs: Sequence[str], q, dq, theta, tau, pose, twist,
@@ -88,12 +98,13 @@ def leg_measurements(t: float, legs: Sequence[str], q, dq, theta, tau, pose, twi
     ...]``; ``pose``/``twist`` from :func:`planar_trunk_state`; ``foot_radius`` [m] see
     module notes.
     """
+    p, w = float(pose[2]), float(twist[2])
+    z0, vx0, vz0 = float(pose[1]), float(twist[0]), float(twist[1])
+    c, s = math.cos(p), math.sin(p)
     out = {}
     for i, leg in enumerate(legs):
-        z, v = hip_state(pose, twist, hip_offsets.get(leg, 0.0))
-        s = slice(2 * i, 2 * i + 2)
-        out[leg] = LegMeasurement(t=t, q=q[s], dq=dq[s], theta=theta[s], tau=tau[s],
-                                  trunk_z=z - foot_radius,
-                                  trunk_velocity=v, trunk_pitch=float(pose[2]),
-                                  pitch_rate=float(twist[2]))
+        z, vx, vz = _hip_state_f(z0, vx0, vz0, w, c, s, hip_offsets.get(leg, 0.0))
+        a, b = 2 * i, 2 * i + 2
+        out[leg] = LegMeasurement(t, q[a:b], dq[a:b], theta[a:b], tau[a:b], z - foot_radius,
+                                  np.array([vx, vz]), p, w)
     return out

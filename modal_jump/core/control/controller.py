@@ -35,7 +35,10 @@ __all__ = ['LegMeasurement', 'MotorCommand', 'ControlConfig', 'LegController']
 
 
 def _vec2(name, v):
-    a = np.asarray(v, dtype=float).reshape(-1)
+    if type(v) is np.ndarray and v.shape == (2,) and v.dtype == np.float64:
+        a = v           # what asarray(...).reshape(-1) gives (a view of the same data)
+    else:
+        a = np.asarray(v, dtype=float).reshape(-1)
     if a.shape != (2,):
         raise ValueError(f'{name}: must have 2 entries (got {a.shape[0]})')
     # math.isfinite on floats: ~10x cheaper than np.all(np.isfinite(.)) on a (2,) array,
@@ -44,6 +47,12 @@ def _vec2(name, v):
     if not (math.isfinite(a0) and math.isfinite(a1)):
         raise ValueError(f'{name}: contains non-finite entries')
     return a
+
+
+def _finite2(a) -> bool:
+    """``np.all(np.isfinite(a))`` for a float (2,) array, in floats (~5x cheaper)."""
+    a0, a1 = a.tolist()
+    return math.isfinite(a0) and math.isfinite(a1)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -70,13 +79,15 @@ class LegMeasurement:
         t = float(self.t)
         if not math.isfinite(t):
             raise ValueError('t: must be finite')
-        fields = {k: _vec2(k, getattr(self, k)) for k in ('q', 'dq', 'theta', 'tau', 'trunk_velocity')}
-        for k in ('trunk_z', 'trunk_pitch', 'pitch_rate'):
-            v = float(getattr(self, k))
-            if not math.isfinite(v):
+        # field by field in the order of the error messages (no dict / getattr: every step)
+        q, dq = _vec2('q', self.q), _vec2('dq', self.dq)
+        theta, tau = _vec2('theta', self.theta), _vec2('tau', self.tau)
+        v = _vec2('trunk_velocity', self.trunk_velocity)
+        z, p, w = float(self.trunk_z), float(self.trunk_pitch), float(self.pitch_rate)
+        for k, x in (('trunk_z', z), ('trunk_pitch', p), ('pitch_rate', w)):
+            if not math.isfinite(x):
                 raise ValueError(f'{k}: must be finite')
-            fields[k] = v
-        return LegMeasurement(t=t, **fields)
+        return LegMeasurement(t, q, dq, theta, tau, z, v, p, w)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -212,7 +223,7 @@ class LegController:
         self._flight_offset = None
         if flight_offset is not None:
             off = np.asarray(flight_offset, dtype=float).reshape(-1)
-            if off.shape == (2,) and np.all(np.isfinite(off)):
+            if off.shape == (2,) and _finite2(off):
                 self._flight_offset = off
         try:
             m = meas.validate()
@@ -238,7 +249,7 @@ class LegController:
             extra = None
             if extra_torque is not None:
                 extra = np.asarray(extra_torque, dtype=float).reshape(-1)
-                if extra.shape != (2,) or not np.all(np.isfinite(extra)):
+                if extra.shape != (2,) or not _finite2(extra):
                     raise ValueError('extra_torque: must be 2 finite values')
             theta = self._command(t, m, events, terms, m_prev, extra)
         except (ValueError, ArithmeticError) as exc:

@@ -53,12 +53,32 @@ import math
 
 import numpy as np
 
-from .contact import ground_force_estimate, pitch_rotation
+from .contact import _ground_force_f
 from .controller import LegMeasurement
 from .phases import Phase
 
 __all__ = ['QuadrupedConfig', 'QuadrupedController', 'Centroid', 'centroidal_state',
            'trunk_centre_velocity']
+
+_NO_OFFSETS = {'fore': None, 'hind': None}
+
+
+def _hip_jacobian_f(ctl, q):
+    """``ctl.model.hip_jacobian(q)`` as a nested float tuple ((2, 2)): the leg's kernel after
+    the same check of ``q`` when the leg's contact estimator found the model to be a plain
+    ``StanceModalModel`` of a ``core.legs`` leg (contact.py), else the public method."""
+    model = ctl.model
+    est = getattr(ctl, 'contact', None)
+    leg = getattr(est, '_leg', None)
+    if leg is not None and getattr(est, '_model', None) is model:
+        q0, q1 = model._q2(q)
+        return leg._hip_jacobian_f(q0, q1)
+    J = np.asarray(model.hip_jacobian(q), dtype=float)
+    if J.shape != (2, 2):
+        raise ValueError(f'ground_force_estimate: J_hip must be (2, 2) and tau (2,) '
+                         f'(got {J.shape}, (2,))')
+    return tuple(map(tuple, J.tolist()))
+
 
 _NONNEG = ('hip_offset', 'k_pitch', 'd_pitch', 'tension_gain', 'max_extra_force',
            'single_leg_gain', 'momentum_gain', 'trunk_mass', 'trunk_inertia',
@@ -114,6 +134,17 @@ def _cross_y(r, v) -> float:
     return float(r[1] * v[0] - r[0] * v[1])
 
 
+def _pair(name, x) -> list:
+    """Two floats from a 2-vector (also a (2, 1) column, which the former numpy formulas
+    accepted); ``ValueError`` otherwise."""
+    if type(x) is np.ndarray and x.shape == (2,) and x.dtype == np.float64:
+        return x.tolist()
+    a = np.asarray(x, dtype=float)
+    if a.shape != (2,) and a.shape != (2, 1):
+        raise ValueError(f'{name}: must have 2 entries (got shape {a.shape})')
+    return a.reshape(-1).tolist()
+
+
 @dataclasses.dataclass(frozen=True)
 class Centroid:
     """Whole-body quantities of the planar quadruped (:func:`centroidal_state`).
@@ -129,6 +160,78 @@ class Centroid:
     momentum: float
     inertia: float
     feet: dict
+
+
+def _centroid_constants(models: dict, hip_offset: float, trunk_mass: float) -> tuple:
+    """Configuration-independent terms of :func:`centroidal_state` as plain floats:
+    per leg ``(name, x_hip, A (4 floats), (c_a, c_b) of the hip, ((m, a, b), ...) of the
+    segment bodies, (I_a, I_b))`` and the total mass (summed as numpy sums them)."""
+    legs, masses = [], [float(trunk_mass)]
+    for n in models:
+        leg = models[n]
+        (a00, a01), (a10, a11) = np.asarray(leg.angle_map, dtype=float).tolist()
+        ca_h, cb_h = leg.hip_coefficients
+        bodies = tuple((float(mass), ca_h - ca, cb_h - cb) for mass, ca, cb in leg.bodies[1:])
+        masses += [b[0] for b in bodies]
+        Ia, Ib = leg.segment_inertias
+        legs.append((n, QuadrupedController.SIDES[n] * hip_offset, (a00, a01, a10, a11),
+                     (ca_h, cb_h), bodies, (Ia, Ib)))
+    return tuple(legs), float(np.asarray(masses).sum())
+
+
+def _centroid_f(consts, meas: dict, trunk_mass: float, trunk_inertia: float):
+    """:func:`centroidal_state` in plain floats: ``(com_x, com_z, vcom_x, vcom_z, L, inertia,
+    {name: (foot_x, foot_z)})``; ``consts`` from :func:`_centroid_constants`.
+
+    Every product and sum is the one of the numpy formulation it replaced (vectors written
+    out component-wise), except the mass-weighted sums (com, its velocity), which BLAS
+    accumulated in its own order: a few ulp of the result (relative 1e-15)."""
+    legs, M = consts
+    m0 = meas[legs[0][0]]
+    p, w = float(m0.trunk_pitch), float(m0.pitch_rate)
+    c, s = math.cos(p), math.sin(p)                 # pitch_rotation(p)
+    ms, xs, zs, us, vs = [float(trunk_mass)], [0.0], [0.0], [0.0], [0.0]
+    spin = trunk_inertia * w          # the trunk angle is -pitch: -I_t (-w)
+    rot = float(trunk_inertia)
+    feet = {}
+    for n, x_off, (a00, a01, a10, a11), (ca_h, cb_h), bodies, (Ia, Ib) in legs:
+        m = meas[n]
+        q0, q1 = _pair('q', m.q)
+        dq0, dq1 = _pair('dq', m.dq)
+        pa, pb = a00 * q0 + a01 * q1 - p, a10 * q0 + a11 * q1 - p       # phi = A q - p
+        da, db = a00 * dq0 + a01 * dq1 - w, a10 * dq0 + a11 * dq1 - w
+        # e(phi) = (sin, -cos), n(phi) = (cos, sin)
+        sa, ka, sb, kb = math.sin(pa), math.cos(pa), math.sin(pb), math.cos(pb)
+        hx, hz = c * x_off + s * 0.0, -s * x_off + c * 0.0             # R (x_off, 0)
+        vhx, vhz = w * hz, w * -hx
+        for mass, a, b in bodies:
+            ms.append(mass)
+            xs.append(hx + a * sa + b * sb)
+            zs.append(hz - a * ka - b * kb)
+            us.append(vhx + a * ka * da + b * kb * db)
+            vs.append(vhz + a * sa * da + b * sb * db)
+        spin -= Ia * da + Ib * db
+        rot += Ia + Ib
+        feet[n] = (hx + ca_h * sa + cb_h * sb, hz - ca_h * ka - cb_h * kb)
+    cx = cz = cu = cv = 0.0
+    for mi, x, z, u, v in zip(ms, xs, zs, us, vs):
+        cx += mi * x
+        cz += mi * z
+        cu += mi * u
+        cv += mi * v
+    cx, cz, cu, cv = cx / M, cz / M, cu / M, cv / M
+    Lb = inertia = 0.0
+    for mi, x, z, u, v in zip(ms, xs, zs, us, vs):
+        rx, rz = x - cx, z - cz
+        Lb += mi * (rz * (u - cu) - rx * (v - cv))
+        inertia += mi * (rx * rx + rz * rz)
+    return cx, cz, cu, cv, spin + Lb, rot + inertia, feet
+
+
+def _centroid_object(f) -> Centroid:
+    cx, cz, cu, cv, L, inertia, feet = f
+    return Centroid(com=np.array([cx, cz]), com_velocity=np.array([cu, cv]), momentum=float(L),
+                    inertia=float(inertia), feet={n: np.array(v) for n, v in feet.items()})
 
 
 def centroidal_state(models: dict, meas: dict, hip_offset: float, trunk_mass: float,
@@ -158,53 +261,48 @@ def centroidal_state(models: dict, meas: dict, hip_offset: float, trunk_mass: fl
     moves with ``pitch_rate (r_z, -r_x)`` relative to the trunk centre; a segment point
     ``hip + a e(phi_a) + b e(phi_b)`` adds ``a n(phi_a) phi_a' + b n(phi_b) phi_b'``,
     ``n(a) = (cos a, sin a)``; a body turning with ``phi`` contributes ``-I phi'`` about +y.
+    The float kernel is :func:`_centroid_f`.
     """
-    names = list(models)
-    m0 = meas[names[0]]
-    p, w = float(m0.trunk_pitch), float(m0.pitch_rate)
-    R = pitch_rotation(p)
-    masses, pos, vel = [float(trunk_mass)], [np.zeros(2)], [np.zeros(2)]
-    spin = trunk_inertia * w          # the trunk angle is -pitch: -I_t (-w)
-    rot = float(trunk_inertia)
-    feet = {}
-    for n in names:
-        leg, m = models[n], meas[n]
-        A = np.asarray(leg.angle_map, dtype=float)
-        phi = A @ np.asarray(m.q, dtype=float) - p
-        dphi = A @ np.asarray(m.dq, dtype=float) - w
-        e = np.array([[math.sin(a), -math.cos(a)] for a in phi])
-        nn = np.array([[math.cos(a), math.sin(a)] for a in phi])
-        hip = R @ np.array([QuadrupedController.SIDES[n] * hip_offset, 0.0])
-        v_hip = w * np.array([hip[1], -hip[0]])
-        ca_h, cb_h = leg.hip_coefficients
-        for mass, ca, cb in leg.bodies[1:]:
-            a, b = ca_h - ca, cb_h - cb
-            masses.append(float(mass))
-            pos.append(hip + a * e[0] + b * e[1])
-            vel.append(v_hip + a * nn[0] * dphi[0] + b * nn[1] * dphi[1])
-        Ia, Ib = leg.segment_inertias
-        spin -= Ia * dphi[0] + Ib * dphi[1]
-        rot += Ia + Ib
-        feet[n] = hip + ca_h * e[0] + cb_h * e[1]
-    mm = np.asarray(masses)
-    P, V = np.asarray(pos), np.asarray(vel)
-    M = float(mm.sum())
-    com = mm @ P / M
-    vc = mm @ V / M
-    L = spin + sum(mi * _cross_y(r - com, v - vc) for mi, r, v in zip(mm, P, V))
-    inertia = rot + float(np.sum(mm * np.sum((P - com) ** 2, axis=1)))
-    return Centroid(com=com, com_velocity=vc, momentum=float(L), inertia=inertia, feet=feet)
+    return _centroid_object(_centroid_f(_centroid_constants(models, hip_offset, trunk_mass),
+                                        meas, trunk_mass, trunk_inertia))
+
+
+def _trunk_centre_velocity_f(meas) -> tuple:
+    """:func:`trunk_centre_velocity` as two floats."""
+    a = np.asarray(meas['fore'].trunk_velocity, dtype=float).reshape(-1)
+    b = np.asarray(meas['hind'].trunk_velocity, dtype=float).reshape(-1)
+    if a.shape == (2,) and b.shape == (2,):
+        a0, a1 = a.tolist()
+        b0, b1 = b.tolist()
+        v0, v1 = 0.5 * (a0 + b0), 0.5 * (a1 + b1)
+    else:
+        v = 0.5 * (a + b)          # broadcasts a leg with a single entry, as always
+        if v.shape != (2,):
+            raise ValueError('trunk_velocity: need 2 finite values per leg')
+        v0, v1 = v.tolist()
+    if not (math.isfinite(v0) and math.isfinite(v1)):
+        raise ValueError('trunk_velocity: need 2 finite values per leg')
+    return v0, v1
 
 
 def trunk_centre_velocity(meas: dict) -> np.ndarray:
     """Velocity (vx, vz) [m/s] of the trunk centre: the mean of the fore and hind hip
     velocities (exact for a rigid trunk with the hips at +-d).  What the mode-matching node
     should hand to ``FootPlacementPlanner.on_takeoff`` for a pronk (``common_velocity``)."""
-    v = 0.5 * (np.asarray(meas['fore'].trunk_velocity, dtype=float).reshape(-1)
-               + np.asarray(meas['hind'].trunk_velocity, dtype=float).reshape(-1))
-    if v.shape != (2,) or not np.all(np.isfinite(v)):
-        raise ValueError('trunk_velocity: need 2 finite values per leg')
-    return v
+    return np.array(_trunk_centre_velocity_f(meas))
+
+
+def _with_velocity(m, v):
+    """``dataclasses.replace(m, trunk_velocity=v)``; for a plain :class:`LegMeasurement` (no
+    ``__post_init__``, no slots: its ``__init__`` only stores the fields) the field dict is
+    copied directly, 6x cheaper."""
+    if type(m) is not LegMeasurement:
+        return dataclasses.replace(m, trunk_velocity=v)
+    new = object.__new__(LegMeasurement)
+    d = new.__dict__
+    d.update(m.__dict__)
+    d['trunk_velocity'] = v
+    return new
 
 
 class QuadrupedController:
@@ -222,7 +320,9 @@ class QuadrupedController:
             raise ValueError(f'legs: need exactly {sorted(self.SIDES)} (got {sorted(legs)})')
         self.legs = dict(legs)
         self.config = config or QuadrupedConfig()
-        self.last_centroid: Centroid | None = None
+        self._last_centroid: Centroid | None = None
+        self._last_centroid_f = None    # its floats (_centroid_f), object built when read
+        self._cen_consts = None         # (config, fore leg, hind leg, _centroid_constants)
         self._len_dir = {}
         self._beta = None               # common beta before the last common plan
         self._common_hops = 0           # common takeoffs so far (ramp_hops)
@@ -238,12 +338,43 @@ class QuadrupedController:
         if self.config.ramp_hops > 0:
             self.set_ramp_fraction(0.0)
 
+    @property
+    def last_centroid(self) -> Centroid | None:
+        """:class:`Centroid` of the last step that computed one (``moment_feedforward`` or
+        ``momentum_gain``), else None."""
+        if self._last_centroid is None and self._last_centroid_f is not None:
+            self._last_centroid = _centroid_object(self._last_centroid_f)
+        return self._last_centroid
+
+    @last_centroid.setter
+    def last_centroid(self, value) -> None:
+        self._last_centroid, self._last_centroid_f = value, None
+
     # -- forces ---------------------------------------------------------------------------
+    def _force_f(self, name, m: LegMeasurement, nominal: bool):
+        """``(J_hip, f)`` as floats: ``J`` nested (2, 2), ``f`` (2,) [N] world ground force of
+        one leg, ``f = R(pitch) J^-T tau`` with the leg's last nominal torque (``nominal``, if
+        there is one) or the measured ``tau`` (:meth:`_forces`, :meth:`_nominal_forces`)."""
+        ctl = self.legs[name]
+        tau = ctl.last_nominal_torque if nominal else None
+        if tau is None:
+            tau = m.tau
+        p = m.trunk_pitch
+        c, s = math.cos(p), math.sin(p)                 # pitch_rotation(p)
+        J = _hip_jacobian_f(ctl, m.q)
+        t = np.asarray(tau, dtype=float)                # ground_force_estimate(J, tau)
+        if t.shape != (2,):
+            raise ValueError(f'ground_force_estimate: J_hip must be (2, 2) and tau (2,) '
+                             f'(got (2, 2), {t.shape})')
+        (j00, j01), (j10, j11) = J
+        t0, t1 = t.tolist()
+        f0, f1 = _ground_force_f(j00, j01, j10, j11, t0, t1)
+        return J, (c * f0 + s * f1, -s * f0 + c * f1)
+
     def _forces(self, name, m: LegMeasurement):
         """``(J_hip, f)``: measured ground force [N] (world) of one leg, ``f = J^-T tau``."""
-        ctl = self.legs[name]
-        J = ctl.model.hip_jacobian(m.q)
-        return J, pitch_rotation(m.trunk_pitch) @ ground_force_estimate(J, m.tau)
+        J, f = self._force_f(name, m, False)
+        return np.array(J), np.array(f)
 
     def _nominal_forces(self, name, m: LegMeasurement):
         """``(J_hip, f)``: the ground force [N] (world) the leg's own law asked for (its last
@@ -251,12 +382,8 @@ class QuadrupedController:
 
         The measured spring torques would feed the previous correction back into the moment
         it is meant to cancel (the correction then alternates and cancels nothing)."""
-        ctl = self.legs[name]
-        tau = ctl.last_nominal_torque
-        if tau is None:
-            return self._forces(name, m)
-        J = ctl.model.hip_jacobian(m.q)
-        return J, pitch_rotation(m.trunk_pitch) @ ground_force_estimate(J, tau)
+        J, f = self._force_f(name, m, True)
+        return np.array(J), np.array(f)
 
     @staticmethod
     def pitch_moment(r, f) -> float:
@@ -264,59 +391,85 @@ class QuadrupedController:
         acting at ``r`` (x, z) [m]: ``r_z f_x - r_x f_z``."""
         return _cross_y(r, f)
 
+    def _centroid_consts(self):
+        """:func:`_centroid_constants` of the controller's leg models, cached (recomputed if
+        a leg model or the config changes)."""
+        c = self.config
+        fore, hind = self.legs['fore'].model.leg, self.legs['hind'].model.leg
+        hit = self._cen_consts
+        if hit is not None and hit[0] is c and hit[1] is fore and hit[2] is hind:
+            return hit[3]
+        consts = _centroid_constants({'fore': fore, 'hind': hind}, c.hip_offset, c.trunk_mass)
+        self._cen_consts = (c, fore, hind, consts)
+        return consts
+
+    def _centroid_f(self, meas: dict):
+        c = self.config
+        return _centroid_f(self._centroid_consts(), meas, c.trunk_mass, c.trunk_inertia)
+
     def centroid(self, meas: dict) -> Centroid:
         """:func:`centroidal_state` with the controller's leg models and trunk model."""
-        c = self.config
-        return centroidal_state({n: self.legs[n].model.leg for n in self.SIDES}, meas,
-                                c.hip_offset, c.trunk_mass, c.trunk_inertia)
+        return _centroid_object(self._centroid_f(meas))
 
     def corrections(self, meas: dict) -> dict:
         """Extra joint torques [N m] per leg (module notes); zero for legs in flight."""
+        out = self._corrections_f(meas)
+        return {n: np.array(out[n]) if n in out else np.zeros(2) for n in self.SIDES}
+
+    def _corrections_f(self, meas: dict) -> dict:
+        """:meth:`corrections` as float pairs, only for the legs that get one ({} if none)."""
         c = self.config
-        out = {n: np.zeros(2) for n in self.SIDES}
         down = [n for n in self.SIDES if self.legs[n].phase != Phase.FLIGHT]
         if not down:
-            return out
+            return {}
+        out = {}
         try:
             m0 = meas[down[0]]
             pitch, rate = float(m0.trunk_pitch), float(m0.pitch_rate)
             if not (math.isfinite(pitch) and math.isfinite(rate)):
-                return out
+                return {}
+            ff = c.moment_feedforward
             cen = None
-            if c.moment_feedforward or c.momentum_gain > 0.0:
-                cen = self.centroid(meas)
-                self.last_centroid = cen
+            if ff or c.momentum_gain > 0.0:
+                cen = self._centroid_f(meas)
+                self._last_centroid, self._last_centroid_f = None, cen
             # [N m] nose-up demand; the desired moment about +y is -moment
-            damp = c.momentum_gain * cen.momentum if c.momentum_gain > 0.0 else c.d_pitch * rate
+            damp = c.momentum_gain * cen[4] if c.momentum_gain > 0.0 else c.d_pitch * rate
             moment = c.k_pitch * (pitch - c.pitch_ref) + damp
-            if c.moment_feedforward:
-                forces = {n: self._nominal_forces(n, meas[n]) for n in down}
-            else:
-                forces = {n: self._forces(n, meas[n]) for n in down}
+            forces = {n: self._force_f(n, meas[n], ff) for n in down}
             if len(down) == 2:
-                dfx = c.tension_gain * 0.5 * (forces['fore'][1][0] - forces['hind'][1][0])
-                if c.moment_feedforward:
+                (_, (ffx, ffz)), (_, (fhx, fhz)) = forces['fore'], forces['hind']
+                dfx = c.tension_gain * 0.5 * (ffx - fhx)
+                if ff:
                     # total moment about the COM: m_legs + D x (-dfx, dz) = -moment with
                     # D = r_fore - r_hind; the sum of the forces (translation) is unchanged
-                    r = {n: cen.feet[n] - cen.com for n in down}
-                    m_legs = sum(self.pitch_moment(r[n], forces[n][1]) for n in down)
-                    D = r['fore'] - r['hind']
-                    if not abs(D[0]) > 1e-6:
+                    cx, cz, feet = cen[0], cen[1], cen[6]
+                    rfx, rfz = feet['fore'][0] - cx, feet['fore'][1] - cz
+                    rhx, rhz = feet['hind'][0] - cx, feet['hind'][1] - cz
+                    m_legs = (rfz * ffx - rfx * ffz) + (rhz * fhx - rhx * fhz)
+                    D0, D1 = rfx - rhx, rfz - rhz
+                    if not abs(D0) > 1e-6:
                         raise ValueError('feet above each other: no pitch lever')
-                    dz = (-D[1] * dfx + moment + m_legs) / D[0]
+                    dz = (-D1 * dfx + moment + m_legs) / D0
                 else:
                     dz = moment / (2.0 * c.hip_offset)
-                dF = {'fore': np.array([-dfx, dz]), 'hind': np.array([dfx, -dz])}
+                dF = {'fore': (-dfx, dz), 'hind': (dfx, -dz)}
             else:
                 n = down[0]
-                dF = {n: np.array([0.0, self.SIDES[n] * c.single_leg_gain * moment / c.hip_offset])}
+                dF = {n: (0.0, self.SIDES[n] * c.single_leg_gain * moment / c.hip_offset)}
+            hi = c.max_extra_force
+            lo = -hi
             for n in down:
-                d = np.clip(dF[n], -c.max_extra_force, c.max_extra_force)
-                J, _ = forces[n]
-                # world force -> trunk frame, then joint torque J^T F
-                out[n] = J.T @ (pitch_rotation(meas[n].trunk_pitch).T @ d)
+                d0, d1 = dF[n]
+                d0, d1 = min(max(d0, lo), hi), min(max(d1, lo), hi)      # np.clip
+                (j00, j01), (j10, j11) = forces[n][0]
+                p = meas[n].trunk_pitch
+                cp, sp = math.cos(p), math.sin(p)
+                # world force -> trunk frame (R^T d), then joint torque J^T F
+                u0, u1 = cp * d0 - sp * d1, sp * d0 + cp * d1
+                out[n] = (j00 * u0 + j10 * u1, j01 * u0 + j11 * u1)
         except (ValueError, ArithmeticError, AttributeError, TypeError, KeyError):
-            return {n: np.zeros(2) for n in self.SIDES}
+            return {}
         return out
 
     # -- flight ---------------------------------------------------------------------------
@@ -326,10 +479,10 @@ class QuadrupedController:
         if not self.config.common_velocity:
             return meas
         try:
-            v = trunk_centre_velocity(meas)
+            v = np.array(_trunk_centre_velocity_f(meas))
         except (ValueError, TypeError, AttributeError, KeyError):
             return meas
-        return {n: dataclasses.replace(m, trunk_velocity=v) for n, m in meas.items()}
+        return {n: _with_velocity(m, v) for n, m in meas.items()}
 
     def length_direction(self, name: str):
         """Joint change [rad/m] that lengthens the leg at its touchdown target by 1 m while
@@ -373,20 +526,24 @@ class QuadrupedController:
             if u is None or not math.isfinite(p):
                 continue
             # the fore hip is d sin(p) lower for p > 0 (nose down): shorter fore leg
-            dl = float(np.clip(-self.SIDES[n] * c.hip_offset * math.sin(p),
-                               -c.max_length_offset, c.max_length_offset))
+            lim = c.max_length_offset
+            dl = float(min(max(-self.SIDES[n] * c.hip_offset * math.sin(p), -lim), lim))
             out[n] = u * dl
         return out
 
     # -- one step ---------------------------------------------------------------------------
     def step(self, t: float, meas: dict) -> dict:
         meas = self._leg_inputs(meas)
-        extra = self.corrections(meas)
-        offs = self.flight_offsets(meas)
-        out = {n: self.legs[n].step(t, meas[n],
-                                    extra_torque=extra[n] if np.any(extra[n]) else None,
-                                    flight_offset=offs[n])
-               for n in self.SIDES}
+        extra = self._corrections_f(meas)
+        offs = self.flight_offsets(meas) if self.config.sync_touchdown else _NO_OFFSETS
+        out = {}
+        for n in self.SIDES:
+            e = extra.get(n)
+            # a zero correction is no correction (NaN is not zero: the leg rejects it)
+            if e is not None and not (e[0] != 0.0 or e[1] != 0.0):
+                e = None
+            out[n] = self.legs[n].step(t, meas[n], extra_torque=None if e is None else np.array(e),
+                                       flight_offset=offs[n])
         if self.config.sync_push_off:
             po = [n for n in self.SIDES if self.legs[n].phase == Phase.PUSH_OFF]
             if len(po) == 1:
