@@ -19,6 +19,7 @@ mode_matching_node:
     max_abs_velocity: 500.0   # [rad/s]
     max_abs_trunk_speed: 50.0 # [m/s]
     diagnostics_period: 1.0   # [s]
+    drain_period: 0.05        # [s] /joint_states, /odom read in batches (0: per message)
 
 stance_control_node:
   ros__parameters:
@@ -48,6 +49,7 @@ efficiency_node:
     max_abs_effort: 500.0
     diagnostics_period: 1.0
     cycle_leg: fore           # touchdowns of this leg bound the hop cycles ('' = any leg)
+    drain_period: 0.05        # [s] /joint_states, /motor_states read in batches (0: per message)
 
 recorder_node:
   ros__parameters:

@@ -47,6 +47,8 @@ from sensor_msgs.msg import JointState
 
 from modal_jump_msgs.msg import ContactState
 from modal_jump.nodes.common import make_executor, spin_until_shutdown
+from modal_jump.nodes.wire import (ContactStateEncoder, JointStateEncoder, OdometryEncoder,
+                                   WireError, decode_joint_state, encode_time)
 from sim_bridge.sim import LEGS, BridgeSim, SimState, SimulationError, load_robot_params
 
 __all__ = ['BridgeConfig', 'CommandError', 'parse_motor_command', 'SimBridgeNode', 'main',
@@ -279,7 +281,7 @@ class SimBridgeNode(Node):
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.sub_cmd = self.create_subscription(
             JointState, '/motor_commands', self._on_command, COMMAND_QOS,
-            event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
+            event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False), raw=True)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         if cfg.lockstep:
             # Watchdog only: stepping happens in _on_command.  Checks wall time since the
@@ -349,13 +351,11 @@ class SimBridgeNode(Node):
 
     # -- state out -------------------------------------------------------------------
     def _prealloc_messages(self) -> None:
-        self._msg_joints = JointState(name=list(self.names))
-        self._msg_motors = JointState(name=list(self.names))
-        self._msg_odom = Odometry()
-        self._msg_odom.header.frame_id = 'odom'
-        self._msg_odom.child_frame_id = 'trunk'
-        self._msg_clock = Clock()
-        self._msg_contacts = ContactState(foot_names=list(self.sim.foot_names))
+        # The state messages go out pre-encoded (modal_jump.nodes.wire): at 1 kHz rclpy's
+        # message conversion costs more than the physics step.
+        self._enc_joints = JointStateEncoder(self.names)
+        self._enc_odom = OdometryEncoder('odom', 'trunk')
+        self._enc_contacts = ContactStateEncoder(self.sim.foot_names)
 
     @property
     def stamp_ns(self) -> int:
@@ -365,35 +365,20 @@ class SimBridgeNode(Node):
     def _publish_state(self) -> None:
         s = self._state
         stamp_ns = self.stamp_ns
-        stamp = ns_to_stamp(stamp_ns)
         last = self._last_clock_ns
         if last is None or stamp_ns - last >= self._clock_ns or stamp_ns < last:
             self._last_clock_ns = stamp_ns
-            self._msg_clock.clock = stamp
-            self.pub_clock.publish(self._msg_clock)
-        m = self._msg_joints
-        m.header.stamp = stamp
-        m.position, m.velocity, m.effort = s.q.tolist(), s.dq.tolist(), s.tau.tolist()
-        self.pub_joints.publish(m)
-        m = self._msg_motors
-        m.header.stamp = stamp
-        m.position, m.velocity = s.theta.tolist(), s.dtheta.tolist()
-        self.pub_motors.publish(m)
-        quat, v_body = planar_odometry(s.base_pose, s.base_twist)
-        o = self._msg_odom
-        o.header.stamp = stamp
-        pos = o.pose.pose.position
-        pos.x, pos.z = float(s.base_pose[0]), float(s.base_pose[1])
-        q = o.pose.pose.orientation
-        q.x, q.y, q.z, q.w = quat
-        o.twist.twist.linear.x, o.twist.twist.linear.y, o.twist.twist.linear.z = v_body
-        o.twist.twist.angular.y = float(s.base_twist[2])
-        self.pub_odom.publish(o)
-        c = self._msg_contacts
-        c.header.stamp = stamp
-        c.in_contact = s.foot_contact.tolist()
-        c.normal_force = s.normal_force.tolist()
-        self.pub_contacts.publish(c)
+            self.pub_clock.publish(encode_time(stamp_ns))
+        enc = self._enc_joints
+        self.pub_joints.publish(enc.encode(stamp_ns, s.q.tolist(), s.dq.tolist(),
+                                           s.tau.tolist()))
+        self.pub_motors.publish(enc.encode(stamp_ns, s.theta.tolist(), s.dtheta.tolist()))
+        pose, twist = s.base_pose.tolist(), s.base_twist.tolist()
+        quat, v_body = planar_odometry(pose, twist)
+        self.pub_odom.publish(self._enc_odom.encode(
+            stamp_ns, (pose[0], 0.0, pose[1]), quat, v_body, (0.0, twist[2], 0.0)))
+        self.pub_contacts.publish(self._enc_contacts.encode(
+            stamp_ns, s.foot_contact.tolist(), s.normal_force.tolist()))
         self._last_publish_wall = time.monotonic()
 
     # -- commands in -----------------------------------------------------------------
@@ -404,16 +389,25 @@ class SimBridgeNode(Node):
         self.get_logger().error(f'rejected motor command: {message}',
                                 throttle_duration_sec=1.0)
 
-    def _on_command(self, msg: JointState) -> None:
+    def _on_command(self, msg: JointState | bytes) -> None:
+        """A motor command: the message, or its CDR bytes (the subscription is raw)."""
         if self.failed:
             return
         try:
-            theta = parse_motor_command(msg.name, msg.position, msg.velocity, msg.effort,
-                                        self.names)
+            if isinstance(msg, bytes):
+                try:
+                    f = decode_joint_state(msg)
+                except WireError as exc:
+                    raise CommandError('malformed', f'motor command: {exc}') from None
+                stamp, names, pos, vel, eff = f.stamp_ns, f.name, f.position, f.velocity, \
+                    f.effort
+            else:
+                stamp = stamp_to_ns(msg.header.stamp)
+                names, pos, vel, eff = msg.name, msg.position, msg.velocity, msg.effort
+            theta = parse_motor_command(names, pos, vel, eff, self.names)
         except CommandError as exc:
             self._reject(exc.reason, str(exc))
             return
-        stamp = stamp_to_ns(msg.header.stamp)
         now = self.stamp_ns
         if stamp > now:
             self._reject('future_stamp', f'motor command: stamp {stamp} ns is ahead of the '

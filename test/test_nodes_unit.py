@@ -12,6 +12,8 @@ import zlib
 import numpy as np
 import pytest
 
+from modal_jump.nodes import wire
+
 pytestmark = pytest.mark.ros
 
 JOINTS = ['fore_thigh', 'fore_pulley', 'hind_thigh', 'hind_pulley']
@@ -186,8 +188,9 @@ def _state(node, k, q=None, dq=None, theta=None, tau=None, z=0.3, vx=0.0, vz=0.0
 class _Capture:
     def __init__(self, node):
         self.cmds, self.events = [], []
-        node.pub_cmd.publish = lambda m: self.cmds.append(
-            (m.header.stamp.sec * 10**9 + m.header.stamp.nanosec, list(m.position)))
+        # /motor_commands goes out pre-encoded (modal_jump.nodes.wire)
+        node.pub_cmd.publish = lambda b: self.cmds.append(
+            (wire.decode_joint_state(b).stamp_ns, list(wire.decode_joint_state(b).position)))
         node.pub_events.publish = lambda m: self.events.append(m.event)
         node.pub_array.publish = lambda m: None
 

@@ -29,12 +29,15 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.qos import (
     DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
 
+from modal_jump.nodes.wire import WireError, decode_joint_state, decode_odometry
+
 __all__ = [
     'STATE_PUB_QOS', 'STATE_SUB_QOS', 'COMMAND_QOS', 'PHASE_EVENTS_QOS', 'LATCHED_QOS',
     'MODE_STATE_QOS', 'DIAGNOSTICS_QOS', 'ParameterError', 'Param', 'declare_config',
     'JointSample', 'JointStateReader', 'StaleWatchdog', 'DiagnosticsPublisher', 'run_node',
     'stamp_to_ns', 'ns_to_stamp', 'EXECUTORS', 'QUIET_PUB', 'QUIET_SUB', 'make_executor',
     'spin_until_shutdown', 'default_executor_kind', 'STATE_BUFFER_SUB_QOS', 'parse_start_when',
+    'odometry_fields', 'DrainedSubscriptions', 'STATE_DRAIN_SUB_QOS',
 ]
 
 # --------------------------------------------------------------------------- QoS
@@ -53,6 +56,9 @@ STATE_SUB_QOS = _qos(10, reliable=False)
 #: State streams a node buffers by stamp (mode matching's odometry for the takeoff plan):
 #: still best effort, but deep enough that a burst never overwrites the takeoff stamp.
 STATE_BUFFER_SUB_QOS = _qos(100, reliable=False)
+#: State streams read in batches (:class:`DrainedSubscriptions`, every 50 ms by default):
+#: deep enough for 10 kHz (lockstep runs faster than real time) between two drains.
+STATE_DRAIN_SUB_QOS = _qos(500, reliable=False)
 #: /motor_commands, /stance_control/commands
 COMMAND_QOS = _qos(10, reliable=True)
 #: /phase_events: every transition matters, bursts of a few per step
@@ -313,32 +319,48 @@ class JointStateReader:
         return self._identity_cache[1]
 
     def read(self, msg) -> JointSample | None:
-        """Validate ``msg``; return a :class:`JointSample` or ``None`` (rejected, counted)."""
+        """Validate ``msg`` — a ``sensor_msgs/JointState`` or its serialized bytes (a
+        ``raw=True`` subscription) — and return a :class:`JointSample` or ``None`` (rejected,
+        counted)."""
+        if isinstance(msg, (bytes, bytearray, memoryview)):
+            try:
+                f = decode_joint_state(msg)
+            except WireError as exc:
+                return self._reject('malformed', f'malformed message ({exc})')
+            return self.read_fields(f.stamp_ns, f.name, f.position, f.velocity, f.effort)
         try:
             stamp_ns = stamp_to_ns(msg.header.stamp)
-            names = list(msg.name)
+            names = tuple(msg.name)
+            position, velocity = msg.position, msg.velocity
+            effort = msg.effort if self.require_effort else ()
         except (AttributeError, TypeError, ValueError) as exc:
             return self._reject('malformed', f'malformed message ({exc})')
+        return self.read_fields(stamp_ns, names, position, velocity, effort)
+
+    def read_fields(self, stamp_ns: int, names, position, velocity, effort=()
+                    ) -> JointSample | None:
+        """:meth:`read` on the message's fields (``names`` a tuple of str)."""
         perm = self._permutation(names)
         if isinstance(perm, str):
             return self._reject('names', perm)
         n = len(names)
-        fields = [('position', msg.position, self.limits[0]),
-                  ('velocity', msg.velocity, self.limits[1])]
+        lim_p, lim_v, lim_e = self.limits
+        fields = [('position', position, lim_p), ('velocity', velocity, lim_v)]
         if self.require_effort:
-            fields.append(('effort', msg.effort, self.limits[2]))
+            fields.append(('effort', effort, lim_e))
         out = []
         identity = self._identity(perm)
         for fname, data, lim in fields:
             if len(data) != n:
                 return self._reject('length', f'{fname} has {len(data)} entries for {n} names')
+            # One comparison per value catches NaN, inf and out-of-range (NaN <= lim is
+            # False); the reason is sorted out only for a rejected message.
+            for x in data:
+                if not -lim <= x <= lim:
+                    if not all(map(math.isfinite, data)):
+                        return self._reject('non_finite', f'{fname} contains NaN/inf')
+                    return self._reject('range', f'{fname} outside +-{lim}')
             a = np.array(data, dtype=float)
-            # One comparison catches NaN, inf and out-of-range (NaN <= lim is False); the
-            # reason is sorted out only for a rejected message.
-            if not (np.abs(a) <= lim).all():
-                if not np.isfinite(a).all():
-                    return self._reject('non_finite', f'{fname} contains NaN/inf')
-                return self._reject('range', f'{fname} outside +-{lim}')
             out.append(a if identity else a[perm])
         if self.last is not None and stamp_ns < self.last.stamp_ns:
             return self._reject('stamp', f'stamp went backwards ({stamp_ns} ns < '
@@ -347,6 +369,27 @@ class JointStateReader:
         self.last = sample
         self.accepted += 1
         return sample
+
+
+def odometry_fields(msg) -> tuple:
+    """``(stamp_ns, position, orientation, linear, angular)`` of a ``nav_msgs/Odometry`` or
+    of its serialized bytes (tuples of floats; twist in the body frame).
+
+    Raises
+    ------
+    ValueError
+        Malformed bytes (:class:`~modal_jump.nodes.wire.WireError`) or message.
+    """
+    if isinstance(msg, (bytes, bytearray, memoryview)):
+        f = decode_odometry(msg)
+        return f.stamp_ns, f.position, f.orientation, f.linear, f.angular
+    try:
+        p, o = msg.pose.pose.position, msg.pose.pose.orientation
+        v, w = msg.twist.twist.linear, msg.twist.twist.angular
+        return (stamp_to_ns(msg.header.stamp), (p.x, p.y, p.z), (o.x, o.y, o.z, o.w),
+                (v.x, v.y, v.z), (w.x, w.y, w.z))
+    except AttributeError as exc:
+        raise ValueError(f'malformed odometry ({exc})') from None
 
 
 # --------------------------------------------------------------------------- watchdog
@@ -455,6 +498,89 @@ try:
     QUIET_SUB = SubscriptionEventCallbacks(use_default_callbacks=False)
 except ImportError:   # pragma: no cover - older rclpy
     QUIET_PUB = QUIET_SUB = None
+
+
+class DrainedSubscriptions:
+    """High-rate subscriptions read in batches by one timer, not one executor callback per
+    message.
+
+    For nodes that need every sample but not within the millisecond (efficiency: integrals
+    by stamp; mode matching: decimated modes, plans keyed by stamp).  Every ``period``
+    seconds (and whenever the node calls :meth:`drain`, e.g. before handling an event that
+    refers to recent stamps) all waiting messages are taken as CDR bytes, round robin over
+    the subscriptions (so streams paired by stamp stay interleaved), and passed to their
+    callbacks.  At 1 kHz this costs a few µs per message instead of the executor's
+    wake-up, dispatch and message conversion (docs/notes/ros_loop.md).
+
+    The subscriptions are created on the node (they are in the graph, counted by the
+    publishers' ``get_subscription_count``) but not handed to the executor: rclpy's
+    ``_rclpy.Subscription`` is used directly.  If that private API is missing (another
+    rclpy), or ``period`` is 0, they are ordinary ``raw=True`` subscriptions with one callback
+    per message, the same callbacks.  Their QoS depth must hold ``period`` times the message
+    rate (a batch that fills the depth is counted in :attr:`overflows`: samples may be lost).
+    """
+
+    def __init__(self, node, period: float):
+        self._node = node
+        self._subs: list = []        # [handle, msg_type, callback, depth]
+        self.taken = 0
+        self.max_batch = 0
+        self.overflows = 0
+        self.batched = False
+        if period > 0:
+            try:
+                from rclpy.impl.implementation_singleton import rclpy_implementation
+                from rclpy.type_support import check_is_valid_msg_type
+                self._impl = rclpy_implementation
+                self._check_type = check_is_valid_msg_type
+                self.batched = hasattr(rclpy_implementation, 'Subscription')
+            except ImportError:   # pragma: no cover - other rclpy
+                self.batched = False
+        self._timer = node.create_timer(period, self.drain) if self.batched else None
+
+    def add(self, msg_type, topic: str, qos: QoSProfile, callback: Callable) -> None:
+        """Subscribe ``topic``; ``callback(bytes)`` gets each serialized message."""
+        node = self._node
+        if not self.batched:
+            node.create_subscription(msg_type, topic, callback, qos, raw=True,
+                                     event_callbacks=QUIET_SUB)
+            return
+        self._check_type(msg_type)        # imports the type support, as create_subscription
+        with node.handle:
+            handle = self._impl.Subscription(node.handle, msg_type, topic,
+                                             qos.get_c_qos_profile())
+        self._subs.append([handle, msg_type, callback, int(qos.depth)])
+
+    def drain(self) -> int:
+        """Take and dispatch every waiting message; returns how many."""
+        active = list(self._subs)
+        counts = [0] * len(active)
+        idx = list(range(len(active)))
+        total = 0
+        while idx:
+            for i in tuple(idx):
+                handle, msg_type, callback, _ = active[i]
+                with handle:
+                    r = handle.take_message(msg_type, True)
+                if r is None:
+                    idx.remove(i)
+                    continue
+                counts[i] += 1
+                total += 1
+                callback(r[0])
+        for (_, _, _, depth), c in zip(active, counts):
+            if c >= depth:
+                self.overflows += 1
+        self.taken += total
+        self.max_batch = max(self.max_batch, total)
+        return total
+
+    def destroy(self) -> None:
+        for s in self._subs:
+            s[0].destroy_when_not_in_use()
+        self._subs = []
+        if self._timer is not None:
+            self._timer.cancel()
 
 
 def default_executor_kind() -> str:

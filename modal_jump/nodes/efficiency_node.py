@@ -21,8 +21,8 @@ from sensor_msgs.msg import JointState
 
 from modal_jump.core.efficiency import EfficiencyMeter
 from modal_jump.nodes.common import (
-    LATCHED_QOS, PHASE_EVENTS_QOS, QUIET_SUB, STATE_BUFFER_SUB_QOS, DiagnosticsPublisher,
-    JointStateReader,
+    LATCHED_QOS, PHASE_EVENTS_QOS, STATE_DRAIN_SUB_QOS, DiagnosticsPublisher,
+    DrainedSubscriptions, JointStateReader,
     Param, declare_config, ns_to_stamp, run_node, stamp_to_ns)
 
 DEFAULT_JOINTS = ('fore_thigh', 'fore_pulley', 'hind_thigh', 'hind_pulley')
@@ -39,6 +39,7 @@ class EfficiencyConfig:
     max_abs_velocity: float  # [rad/s]
     max_abs_effort: float    # [Nm]
     diagnostics_period: float  # [s]
+    drain_period: float      # [s] state streams read in batches at this period (0: per message)
     cycle_leg: str           # leg whose touchdowns bound the cycles ('' = any leg)
     event_delay: float       # [s] of stamps: samples wait this long for a cycle boundary
 
@@ -61,6 +62,9 @@ PARAMS = (
           high=1e6, read_only=True),
     Param('diagnostics_period', 1.0, 'period of /diagnostics [s]', low=0.05, high=60.0,
           read_only=True),
+    Param('drain_period', 0.05, 'the state streams are read in batches at this period [s] '
+          '(and before each phase event); 0 = one executor callback per message. The queues '
+          'hold 500 messages per stream: keep it below 500 / state rate', low=0.0, high=0.25, read_only=True),
     Param('cycle_leg', '', "leg whose touchdowns bound a hop cycle (PhaseEvent "
           "header.frame_id); '' = a touchdown of any leg with a new hop index"),
     Param('event_delay', 0.02, 'paired samples are integrated this much stamp time late, so '
@@ -86,8 +90,9 @@ class EfficiencyNode(Node):
             max_abs_velocity=c.max_abs_velocity, logger=log, label='/motor_states')
         self._joint = None
         self._motor = None
-        self._joints = collections.deque(maxlen=32)   # recent samples, for pairing by stamp
-        self._motors = collections.deque(maxlen=32)
+        # recent samples, for pairing by stamp (a drained batch holds up to the QoS depth)
+        self._joints = collections.deque(maxlen=STATE_DRAIN_SUB_QOS.depth + 10)
+        self._motors = collections.deque(maxlen=STATE_DRAIN_SUB_QOS.depth + 10)
         self._last_paired_ns = None
         self._held = collections.deque()      # paired samples not integrated yet
         self._boundaries = []                 # touchdown stamps [ns] not applied yet, sorted
@@ -97,11 +102,12 @@ class EfficiencyNode(Node):
         self.event_rejections = 0
         self.published = 0
         self.pub = self.create_publisher(Efficiency, '/efficiency', LATCHED_QOS)
-        # Deep best-effort buffers: a busy moment must not drop samples of the integral.
-        self.create_subscription(JointState, '/joint_states', self.on_joint_state,
-                                 STATE_BUFFER_SUB_QOS, event_callbacks=QUIET_SUB)
-        self.create_subscription(JointState, '/motor_states', self.on_motor_state,
-                                 STATE_BUFFER_SUB_QOS, event_callbacks=QUIET_SUB)
+        # Deep best-effort buffers, read in batches every drain_period (and before each phase
+        # event): a busy moment must not drop samples of the integral, and the 2 kHz of state
+        # messages must not cost an executor wake-up each (issue 5: < 5 % of a core).
+        self.inputs = DrainedSubscriptions(self, c.drain_period)
+        self.inputs.add(JointState, '/joint_states', STATE_DRAIN_SUB_QOS, self.on_joint_state)
+        self.inputs.add(JointState, '/motor_states', STATE_DRAIN_SUB_QOS, self.on_motor_state)
         self.create_subscription(PhaseEvent, '/phase_events', self.on_phase_event,
                                  PHASE_EVENTS_QOS)
         self.timer = self.create_timer(1.0 / c.publish_rate, self.publish_window)
@@ -136,12 +142,15 @@ class EfficiencyNode(Node):
         in (deterministic integral)."""
         tol = self.config.pair_tolerance * 1e9
         match = None
-        for o in reversed(others):
-            d = abs(o.stamp_ns - new.stamp_ns)
+        t_new = new.stamp_ns
+        for o in reversed(others):        # newest first; stamps never decrease (reader)
+            d = o.stamp_ns - t_new
             if d == 0:
                 match = o
                 break
-            if d <= tol and match is None:
+            if d < -tol:
+                break                     # older ones are further away still
+            if match is None and abs(d) <= tol:
                 match = o
         if match is None:
             return
@@ -169,6 +178,9 @@ class EfficiencyNode(Node):
                                         throttle_duration_sec=1.0)
 
     def on_phase_event(self, msg: PhaseEvent) -> None:
+        # The samples up to this event are (almost always) waiting in the drained queues:
+        # take them first, so the boundary meets the same samples whatever the drain timing.
+        self.inputs.drain()
         try:
             event = str(msg.event)
             t = stamp_to_ns(msg.header.stamp) * 1e-9
@@ -235,6 +247,10 @@ class EfficiencyNode(Node):
         self.pub.publish(self.make_message())
         self.published += 1
 
+    def destroy_node(self):
+        self.inputs.destroy()
+        return super().destroy_node()
+
     def _status(self):
         rej = self.joint_reader.rejected + self.motor_reader.rejected
         last = self.meter.last_cycle
@@ -247,6 +263,8 @@ class EfficiencyNode(Node):
             'rejected_phase_events': self.event_rejections,
             'sample_gaps': self.meter.gaps, 'meter_errors': self.meter_errors,
             'late_boundaries': self.late_boundaries, 'held_samples': len(self._held),
+            'drained_max_batch': self.inputs.max_batch,
+            'drain_overflows': self.inputs.overflows,
         }
         level = DiagnosticsPublisher.WARN if rej or self.meter_errors else DiagnosticsPublisher.OK
         return level, 'rejecting input' if rej else 'ok', values

@@ -37,10 +37,10 @@ from modal_jump.core.control.multi_leg import trunk_centre_velocity
 from modal_jump.core.leg_state import hip_state, planar_trunk_state
 from modal_jump.core.matching import MatchingError
 from modal_jump.nodes.common import (
-    LATCHED_QOS, MODE_STATE_QOS, PHASE_EVENTS_QOS, QUIET_SUB, STATE_BUFFER_SUB_QOS,
-    DiagnosticsPublisher,
+    LATCHED_QOS, MODE_STATE_QOS, PHASE_EVENTS_QOS, STATE_DRAIN_SUB_QOS,
+    DiagnosticsPublisher, DrainedSubscriptions,
     JointStateReader, Param, ParameterError, declare_config, ns_to_stamp, parse_start_when,
-    run_node, stamp_to_ns)
+    odometry_fields, run_node, stamp_to_ns)
 from modal_jump.nodes.robot_setup import TakeoffPlanRule, load_setup, ramp_fraction, ramp_hops
 
 
@@ -57,6 +57,8 @@ class ModeMatchingConfig:
     max_abs_trunk_speed: float    # [m/s]
     diagnostics_period: float     # [s]
     start_when: str               # '/topic:N,...' subscribers before the first output
+    drain_period: float           # [s] state streams read in batches (0: per message)
+    event_delay: float            # [s] of stamps: modes are computed this much late
 
 
 PARAMS = (
@@ -82,6 +84,13 @@ PARAMS = (
           "listed own publisher has this many subscriptions, e.g. '/mode_state:1,"
           "/touchdown_target:2' (the stance node waits for the drop plan, so the loop starts "
           'when everybody listens); empty: at once', read_only=True),
+    Param('drain_period', 0.05, 'the state streams are read in batches at this period [s] '
+          '(and before each phase event, so a takeoff plan never waits for it); 0 = one '
+          'executor callback per message', low=0.0, high=0.25, read_only=True),
+    Param('event_delay', 0.02, 'mode states are computed this much stamp time late, with the '
+          'plan valid at their stamp, so a takeoff event arriving after later states still '
+          'splits them exactly at its stamp (deterministic /mode_state) [s]', low=0.0,
+          high=1.0, read_only=True),
 )
 
 
@@ -114,8 +123,11 @@ class ModeMatchingNode(Node):
                                        logger=self.get_logger(), label='/joint_states')
         # odometry by stamp, so the takeoff plan uses the state of the takeoff step
         self._odom = collections.OrderedDict()
-        self._odom_keep = 64
+        self._odom_keep = 2 * STATE_DRAIN_SUB_QOS.depth   # > one drained batch
         self._last_mode_slot = None     # last /mode_state slot index (stamp * mode_rate)
+        self._mode_backlog = collections.deque()   # validated states whose mode is due
+        self._mode_delay_ns = int(round(c.event_delay * 1e9))
+        self._plan_history = []         # (valid from stamp [ns], {leg: y of the plan})
         self._pending = None          # (stamp_ns, hop) of a takeoff waiting for its odometry
         self.counts = {'plans': 0, 'plan_failures': 0, 'match_iterations': 0,
                        'inexact_plans': 0,
@@ -124,11 +136,11 @@ class ModeMatchingNode(Node):
         self.pub_mode = self.create_publisher(ModeState, '/mode_state', MODE_STATE_QOS)
         self.pub_target = self.create_publisher(TouchdownTarget, '/touchdown_target', LATCHED_QOS)
         # Deep best-effort buffers: the mode decimation and the takeoff plan work by stamp,
-        # a dropped sample would shift them (determinism).
-        self.create_subscription(JointState, '/joint_states', self.on_joint_state,
-                                 STATE_BUFFER_SUB_QOS, event_callbacks=QUIET_SUB)
-        self.create_subscription(Odometry, '/odom', self.on_odom, STATE_BUFFER_SUB_QOS,
-                                 event_callbacks=QUIET_SUB)
+        # a dropped sample would shift them (determinism).  Read in batches (every
+        # drain_period and before each phase event): no executor wake-up per 1 kHz message.
+        self.inputs = DrainedSubscriptions(self, c.drain_period)
+        self.inputs.add(JointState, '/joint_states', STATE_DRAIN_SUB_QOS, self.on_joint_state)
+        self.inputs.add(Odometry, '/odom', STATE_DRAIN_SUB_QOS, self.on_odom)
         self.create_subscription(PhaseEvent, '/phase_events', self.on_phase_event,
                                  PHASE_EVENTS_QOS)
         self._msg_modes = {leg: ModeState(leg=leg) for leg in s.legs}
@@ -187,12 +199,10 @@ class ModeMatchingNode(Node):
         self._apply_set_points(c)
 
     # ------------------------------------------------------------------ inputs
-    def on_odom(self, msg: Odometry) -> None:
+    def on_odom(self, msg: Odometry | bytes) -> None:
         try:
-            stamp = stamp_to_ns(msg.header.stamp)
-            p, o = msg.pose.pose.position, msg.pose.pose.orientation
-            v, w = msg.twist.twist.linear, msg.twist.twist.angular
-            pose, twist = planar_trunk_state((p.x, p.z), (o.x, o.y, o.z, o.w), (v.x, v.z), w.y)
+            stamp, p, o, v, w = odometry_fields(msg)
+            pose, twist = planar_trunk_state((p[0], p[2]), o, (v[0], v[2]), w[1])
             if np.any(np.abs(twist[:2]) > self.config.max_abs_trunk_speed):
                 raise ValueError('trunk speed out of range')
             if self._odom and stamp < next(reversed(self._odom)):
@@ -209,14 +219,28 @@ class ModeMatchingNode(Node):
             self._pending = None
             self._plan(t_ns, hop)
 
-    def on_joint_state(self, msg: JointState) -> None:
+    def on_joint_state(self, msg: JointState | bytes) -> None:
         s = self.reader.read(msg)
         if s is None:
             return
         if self._gate:
             self._gated_sample = s      # published when the gate opens (state 0)
             return
-        self._mode_state(s)
+        # Modes are computed event_delay of stamps late, with the plan valid at their own
+        # stamp (_plan_y_at): a takeoff event arriving after later states (batched input)
+        # cannot change the y_des of the states before or after it (determinism).
+        backlog = self._mode_backlog
+        backlog.append(s)
+        upto = s.stamp_ns - self._mode_delay_ns
+        while backlog and backlog[0].stamp_ns <= upto:
+            self._mode_state(backlog.popleft())
+
+    def _plan_y_at(self, stamp_ns: int) -> dict:
+        """Target mode angle per leg of the plan valid at ``stamp_ns`` ({} = none yet)."""
+        for valid_from, ys in reversed(self._plan_history):
+            if valid_from <= stamp_ns:
+                return ys
+        return {}
 
     def _mode_state(self, s) -> None:
         # Slot-aligned decimation by stamp: one mode per period slot, the first state received
@@ -226,9 +250,11 @@ class ModeMatchingNode(Node):
         if self._last_mode_slot is not None and slot <= self._last_mode_slot:
             return
         self._last_mode_slot = slot
+        ys = self._plan_y_at(s.stamp_ns)
         for i, leg in enumerate(self.setup.legs):
             try:
-                info = self.planners[leg].current_mode(s.position[2 * i:2 * i + 2])
+                info = self.planners[leg].current_mode(s.position[2 * i:2 * i + 2],
+                                                       ys.get(leg, 0.0))
             except (ValueError, ArithmeticError) as exc:
                 self.counts['mode_errors'] += 1
                 self.get_logger().warn(f'mode of {leg}: {exc}', throttle_duration_sec=1.0)
@@ -244,6 +270,9 @@ class ModeMatchingNode(Node):
             self.counts['mode_states'] += 1
 
     def on_phase_event(self, msg: PhaseEvent) -> None:
+        # The odometry of this event's stamp is (almost always) waiting in the drained queue:
+        # take it first, so the plan is made now and not at the next drain.
+        self.inputs.drain()
         try:
             event = str(msg.event)
             stamp = stamp_to_ns(msg.header.stamp)
@@ -338,10 +367,21 @@ class ModeMatchingNode(Node):
         msg.residual = float(res)
         msg.converged = all(p.converged for p in plans.values())
         self.pub_target.publish(msg)
+        # the mode states of later stamps use this plan's target (the drop plan: from 0)
+        ys = {leg: (p.last_plan.y if p.last_plan is not None else 0.0)
+              for leg, p in self.planners.items()}
+        self._plan_history.append((stamp_ns + 1 if stamp_ns > 0 else 0, ys))
+        del self._plan_history[:-16]
         self.counts['plans'] += 1
+
+    def destroy_node(self):
+        self.inputs.destroy()
+        return super().destroy_node()
 
     def _status(self):
         values = dict(self.counts)
+        values['drained_max_batch'] = self.inputs.max_batch
+        values['drain_overflows'] = self.inputs.overflows
         values['rejected_joint_states'] = self.reader.rejected
         values.update({f'beta.{leg}': p.beta for leg, p in self.planners.items()})
         bad = self.counts['plan_failures'] or self.reader.rejected or self.counts['rejected_odom']

@@ -39,7 +39,7 @@ from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from std_msgs.msg import Float64MultiArray
 
 from modal_jump.core.config import ConfigError
 from modal_jump.core.control import Phase, TouchdownPlan
@@ -48,7 +48,8 @@ from modal_jump.nodes.common import (
     COMMAND_QOS, LATCHED_QOS, PHASE_EVENTS_QOS, QUIET_PUB, QUIET_SUB, STATE_SUB_QOS,
     DiagnosticsPublisher,
     JointStateReader, Param, ParameterError, StaleWatchdog, declare_config, ns_to_stamp,
-    parse_start_when, run_node, stamp_to_ns)
+    odometry_fields, parse_start_when, run_node, stamp_to_ns)
+from modal_jump.nodes.wire import Float64ArrayEncoder, JointStateEncoder
 from modal_jump.nodes.robot_setup import RobotControl, TakeoffPlanRule, load_setup
 
 
@@ -158,12 +159,14 @@ class StanceControlNode(Node):
         self.pub_array = self.create_publisher(Float64MultiArray, '/stance_control/commands',
                                                COMMAND_QOS, event_callbacks=QUIET_PUB)
         self.pub_events = self.create_publisher(PhaseEvent, '/phase_events', PHASE_EVENTS_QOS)
+        # The 1 kHz state streams arrive as CDR bytes (raw): modal_jump.nodes.wire decodes
+        # them in a fraction of rclpy's message conversion (the callbacks accept messages too).
         self.create_subscription(JointState, '/joint_states', self.on_joint_state, STATE_SUB_QOS,
-                                 event_callbacks=QUIET_SUB)
+                                 event_callbacks=QUIET_SUB, raw=True)
         self.create_subscription(JointState, '/motor_states', self.on_motor_state, STATE_SUB_QOS,
-                                 event_callbacks=QUIET_SUB)
+                                 event_callbacks=QUIET_SUB, raw=True)
         self.create_subscription(Odometry, '/odom', self.on_odom, STATE_SUB_QOS,
-                                 event_callbacks=QUIET_SUB)
+                                 event_callbacks=QUIET_SUB, raw=True)
         self.create_subscription(TouchdownTarget, '/touchdown_target', self.on_target,
                                  LATCHED_QOS)
         pubs = {'/motor_commands': self.pub_cmd, '/stance_control/commands': self.pub_array,
@@ -176,10 +179,10 @@ class StanceControlNode(Node):
         self._gate_met_at = None
         if not self._gate and c.start_delay > 0:
             self._gate = [(self.pub_cmd, 0)]
-        self._cmd_msg = JointState(name=list(names))
-        self._array_msg = Float64MultiArray()
-        self._array_msg.layout.dim = [MultiArrayDimension(label='joints', size=len(names),
-                                                          stride=len(names))]
+        # /motor_commands (JointState, positions only) and /stance_control/commands
+        # (Float64MultiArray, one dimension 'joints') pre-encoded: modal_jump.nodes.wire
+        self._cmd_encoder = JointStateEncoder(names)
+        self._array_encoder = Float64ArrayEncoder('joints', len(names))
         self.watchdog_timer = self.create_timer(c.watchdog_period, self.check_stale)
         # Wall (steady) timer: the awaited-target deadline must pass even while sim time
         # stands still (lockstep: the bridge waits for us).
@@ -207,12 +210,10 @@ class StanceControlNode(Node):
             self._fed('motors')
             self._maybe_step()
 
-    def on_odom(self, msg: Odometry) -> None:
+    def on_odom(self, msg: Odometry | bytes) -> None:
         try:
-            stamp = stamp_to_ns(msg.header.stamp)
-            p, o, v, w = msg.pose.pose.position, msg.pose.pose.orientation, msg.twist.twist.linear, \
-                msg.twist.twist.angular
-            pose, twist = planar_trunk_state((p.x, p.z), (o.x, o.y, o.z, o.w), (v.x, v.z), w.y)
+            stamp, p, o, v, w = odometry_fields(msg)
+            pose, twist = planar_trunk_state((p[0], p[2]), o, (v[0], v[2]), w[1])
             if np.any(np.abs(twist[:2]) > self.config.max_abs_trunk_speed):
                 raise ValueError('trunk speed out of range')
             if self._odom is not None and stamp < self._odom[0]:
@@ -374,12 +375,8 @@ class StanceControlNode(Node):
             theta = self._hold_command()
         self._last_cmd = theta
         values = theta.tolist()
-        msg = self._cmd_msg
-        ns_to_stamp(stamp_ns, msg.header.stamp)
-        msg.position = values
-        self.pub_cmd.publish(msg)
-        self._array_msg.data = values
-        self.pub_array.publish(self._array_msg)
+        self.pub_cmd.publish(self._cmd_encoder.encode(stamp_ns, values))
+        self.pub_array.publish(self._array_encoder.encode(values))
         self.counts['commands'] += 1
 
     def _publish_event(self, event: str, stamp_ns: int, leg: str = '', ev=None) -> None:
