@@ -23,12 +23,15 @@ from __future__ import annotations
 import math
 import os
 import shutil
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
+from modal_jump.demo_system import ROOT, demo_env
 from modal_jump.soak import launch, read_cpu_ticks, ros_env
 
 __all__ = ['SECTIONS', 'bench_controller_step', 'bench_bridge_physics', 'bench_closed_loop',
@@ -348,6 +351,32 @@ def bench_closed_loop(n: int = 20000, warmup_sim: float = 0.3, start_timeout: fl
     return figs
 
 
+def bare_subscriber(period: float = 0.05) -> None:
+    """Process body of the efficiency bench's floor: ``/joint_states`` and ``/motor_states``
+    read exactly as the efficiency node reads them (drained every ``period``), nothing done
+    with them.  Ends on SIGINT."""
+    import rclpy
+    from sensor_msgs.msg import JointState
+
+    from modal_jump.nodes.common import (STATE_DRAIN_SUB_QOS, DrainedSubscriptions,
+                                         make_executor, spin_until_shutdown)
+    rclpy.init()
+    node = rclpy.create_node('bench_bare_subscriber')
+    inputs = DrainedSubscriptions(node, period)
+    for topic in ('/joint_states', '/motor_states'):
+        inputs.add(JointState, topic, STATE_DRAIN_SUB_QOS, lambda b: None)
+    ex = make_executor()
+    ex.add_node(node)
+    try:
+        spin_until_shutdown(ex)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        inputs.destroy()
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
 # --------------------------------------------------------------------------- 4. efficiency CPU
 def bench_efficiency_cpu(n: int = 10000, rate: float = 1000.0, start_timeout: float = 20.0,
                          publish_clock: bool = True):
@@ -371,6 +400,7 @@ def bench_efficiency_cpu(n: int = 10000, rate: float = 1000.0, start_timeout: fl
     node = rclpy.create_node('bench_efficiency_feeder', context=ctx)
     run_dir = Path(tempfile.mkdtemp(prefix='modal_jump_bench_eff_'))
     stop = None
+    bare = None
     try:
         pub_j = node.create_publisher(JointState, '/joint_states', STATE_PUB_QOS)
         pub_m = node.create_publisher(JointState, '/motor_states', STATE_PUB_QOS)
@@ -378,11 +408,18 @@ def bench_efficiency_cpu(n: int = 10000, rate: float = 1000.0, start_timeout: fl
         pub_e = node.create_publisher(PhaseEvent, '/phase_events', PHASE_EVENTS_QOS)
         procs, stop = launch(('efficiency_node',), run_dir, domain)
         proc = procs[0][1]
+        # The floor: a subscriber of the same streams, read the same way, doing nothing.
+        bare = subprocess.Popen(
+            [sys.executable, '-c', 'from modal_jump.bench_system import bare_subscriber; '
+             'bare_subscriber()'], env=demo_env(domain), cwd=str(ROOT),
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         tick = os.sysconf('SC_CLK_TCK')
         end = time.monotonic() + start_timeout
-        while pub_j.get_subscription_count() < 1 or pub_m.get_subscription_count() < 1:
+        while pub_j.get_subscription_count() < 2 or pub_m.get_subscription_count() < 2:
             if proc.poll() is not None:
                 raise RuntimeError(f'efficiency_node exited {proc.poll()} (log: {run_dir})')
+            if bare.poll() is not None:
+                raise RuntimeError(f'bare subscriber exited {bare.poll()}')
             if time.monotonic() > end:
                 raise RuntimeError(f'efficiency_node did not subscribe within {start_timeout} s')
             time.sleep(0.05)
@@ -443,11 +480,13 @@ def bench_efficiency_cpu(n: int = 10000, rate: float = 1000.0, start_timeout: fl
             t_next += period
             if k == warmup_steps:
                 cpu0, t_cpu0, k0 = read_cpu_ticks(proc.pid), time.monotonic(), k
+                bare0 = read_cpu_ticks(bare.pid)
             if cpu0 is not None and time.monotonic() - t_cpu0 >= measure:
                 break
             if proc.poll() is not None:
                 raise RuntimeError(f'efficiency_node exited {proc.poll()} (log: {run_dir})')
         cpu1, t_cpu1 = read_cpu_ticks(proc.pid), time.monotonic()
+        bare1 = read_cpu_ticks(bare.pid)
         # the node's own count of integrated samples (next diagnostics period)
         from rclpy.executors import SingleThreadedExecutor
         ex = SingleThreadedExecutor(context=ctx)
@@ -459,17 +498,25 @@ def bench_efficiency_cpu(n: int = 10000, rate: float = 1000.0, start_timeout: fl
     finally:
         if stop is not None:
             stop()
+        if bare is not None:
+            from modal_jump.demo_system import stop_processes
+            stop_processes([('bare_subscriber', bare, open(os.devnull, 'wb'))])
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
     shutil.rmtree(run_dir, ignore_errors=True)
     wall = t_cpu1 - t_cpu0
     share = (cpu1 - cpu0) / tick / wall
+    floor = (bare1 - bare0) / tick / wall
     fed = (k - k0) / wall
     return {'window_s': wall, 'fed_rate_hz': fed, 'cpu_share_one_core': share,
             'cpu_share_percent': 100.0 * share, 'target_percent': 5.0,
             'share_over_target': 100.0 * share / 5.0,
             'cpu_us_per_state_pair': (cpu1 - cpu0) / tick / max(k - k0, 1) * 1e6,
             'cpu_share_idle_percent': 100.0 * idle,
+            # what receiving the same 2 kHz costs a subscriber that does nothing (DDS
+            # threads + take): the part no node code can remove
+            'receive_floor_percent': 100.0 * floor,
+            'node_work_above_floor_percent': 100.0 * (share - floor),
             'state_pairs_fed': k,
             'samples_integrated_by_node': int(float(diag.get('efficiency_node', {}).get(
                 'samples', -1)))}

@@ -377,8 +377,9 @@ class SimBridgeNode(Node):
         quat, v_body = planar_odometry(pose, twist)
         self.pub_odom.publish(self._enc_odom.encode(
             stamp_ns, (pose[0], 0.0, pose[1]), quat, v_body, (0.0, twist[2], 0.0)))
-        self.pub_contacts.publish(self._enc_contacts.encode(
-            stamp_ns, s.foot_contact.tolist(), s.normal_force.tolist()))
+        if self.pub_contacts.get_subscription_count():   # validation only; ~10 µs a publish
+            self.pub_contacts.publish(self._enc_contacts.encode(
+                stamp_ns, s.foot_contact.tolist(), s.normal_force.tolist()))
         self._last_publish_wall = time.monotonic()
 
     # -- commands in -----------------------------------------------------------------

@@ -219,3 +219,18 @@ def test_names_cache_never_mixes_streams():
         wire.decode_joint_state(ba)
         with pytest.raises(wire.WireError, match='position'):
             wire.decode_joint_state(ba[:-12])
+
+
+def test_layout_cache_checks_the_counts():
+    """Messages of one stream with the same length but other field counts must not be read
+    with the cached layout of another."""
+    enc = wire.JointStateEncoder(['a', 'b'])
+    variants = [([1.0, 2.0], [], []), ([], [1.0, 2.0], []), ([], [], [1.0, 2.0]),
+                ([1.0], [2.0], []), ([1.0], [], [2.0]), ([], [1.0], [2.0])]
+    msgs = [(enc.encode(7, *v), v) for v in variants]
+    for _ in range(3):
+        for b, v in msgs:
+            f = wire.decode_joint_state(b)
+            assert (f.position, f.velocity, f.effort) == tuple(tuple(x) for x in v)
+            ref = deserialize_message(b, JointState)
+            assert list(ref.position) == v[0] and list(ref.effort) == v[2]

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import collections
 import math
+import operator
 from dataclasses import dataclass
 
 import numpy as np
@@ -322,7 +323,17 @@ class EfficiencyMeter:
         return self._t
 
     def add_sample(self, t: float, dq, dtheta, tau) -> None:
-        """Add one state sample (``qdot`` [rad/s], ``thetadot`` [rad/s], ``tau`` [Nm])."""
+        """Add one state sample (``qdot`` [rad/s], ``thetadot`` [rad/s], ``tau`` [Nm]).
+
+        Tuples of floats (the nodes' 1 kHz path) take a scalar path: the same sums, in
+        joint order, without array conversion."""
+        if type(dq) is tuple and type(dtheta) is tuple and type(tau) is tuple:
+            if not len(dq) == len(dtheta) == len(tau) > 0:
+                raise ValueError(f'dq, dtheta, tau must be 1-D of equal length '
+                                 f'(got {len(dq)}, {len(dtheta)}, {len(tau)})')
+            self.add_power(t, sum(map(operator.mul, dq, tau)),
+                           sum(map(operator.mul, dtheta, tau)))
+            return
         dq = np.asarray(dq, dtype=float)
         dtheta = np.asarray(dtheta, dtype=float)
         tau = np.asarray(tau, dtype=float)

@@ -262,12 +262,15 @@ class JointStateReader:
     logger : rclpy logger, optional
     label : str
         Topic name used in messages.
+    as_arrays : bool
+        Fields of the returned samples as float arrays (default) or as tuples of floats
+        (cheaper, for nodes that only do scalar arithmetic on them).
     """
 
     def __init__(self, names: Sequence[str], *, require_effort: bool = False,
                  max_abs_position: float = 2 * math.pi, max_abs_velocity: float = 200.0,
                  max_abs_effort: float = 100.0, logger=None, label: str = 'joint_states',
-                 log_period: float = 1.0):
+                 log_period: float = 1.0, as_arrays: bool = True):
         self.names = tuple(names)
         if len(set(self.names)) != len(self.names) or not self.names:
             raise ValueError(f'{label}: joint names must be unique and non-empty')
@@ -277,6 +280,7 @@ class JointStateReader:
         self.logger = logger
         self.label = label
         self.log_period = log_period
+        self.as_arrays = as_arrays
         self.rejections: collections.Counter = collections.Counter()
         self.accepted = 0
         self.last: JointSample | None = None
@@ -360,8 +364,14 @@ class JointStateReader:
                     if not all(map(math.isfinite, data)):
                         return self._reject('non_finite', f'{fname} contains NaN/inf')
                     return self._reject('range', f'{fname} outside +-{lim}')
-            a = np.array(data, dtype=float)
-            out.append(a if identity else a[perm])
+            if self.as_arrays:
+                a = np.array(data, dtype=float)
+                out.append(a if identity else a[perm])
+            else:
+                if not identity:
+                    out.append(tuple(float(data[i]) for i in perm))
+                else:
+                    out.append(data if type(data) is tuple else tuple(map(float, data)))
         if self.last is not None and stamp_ns < self.last.stamp_ns:
             return self._reject('stamp', f'stamp went backwards ({stamp_ns} ns < '
                                 f'{self.last.stamp_ns} ns)')

@@ -84,10 +84,11 @@ class EfficiencyNode(Node):
         self.joint_reader = JointStateReader(
             c.joint_names, require_effort=True, max_abs_position=1e9,
             max_abs_velocity=c.max_abs_velocity, max_abs_effort=c.max_abs_effort,
-            logger=log, label='/joint_states')
+            logger=log, label='/joint_states', as_arrays=False)
         self.motor_reader = JointStateReader(
             c.joint_names, require_effort=False, max_abs_position=1e9,
-            max_abs_velocity=c.max_abs_velocity, logger=log, label='/motor_states')
+            max_abs_velocity=c.max_abs_velocity, logger=log, label='/motor_states',
+            as_arrays=False)
         self._joint = None
         self._motor = None
         # recent samples, for pairing by stamp (a drained batch holds up to the QoS depth)

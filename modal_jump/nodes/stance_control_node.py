@@ -376,7 +376,8 @@ class StanceControlNode(Node):
         self._last_cmd = theta
         values = theta.tolist()
         self.pub_cmd.publish(self._cmd_encoder.encode(stamp_ns, values))
-        self.pub_array.publish(self._array_encoder.encode(values))
+        if self.pub_array.get_subscription_count():     # each publish costs ~10 µs
+            self.pub_array.publish(self._array_encoder.encode(values))
         self.counts['commands'] += 1
 
     def _publish_event(self, event: str, stamp_ns: int, leg: str = '', ev=None) -> None:

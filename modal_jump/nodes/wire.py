@@ -155,9 +155,25 @@ class _Reader:
 
 _U32_LE = struct.Struct('<I')
 _STAMP_LE = struct.Struct('<iI')
-#: the last (frame_id + names bytes, frame_id, names, end offset) seen: the names of a
-#: state stream never change, so the strings are parsed once and then only compared
-_names_cache: list = [b'', '', (), 0]
+#: the last names seen: [frame_id + names bytes, frame_id, names, end offset,
+#: {message length: (whole-message struct, counts)}].  The names of a state stream never change, so
+#: the strings are parsed once and then only compared; the fields of a message of the same
+#: length and counts come out of one struct unpack.
+_names_cache: list = [b'', '', (), 0, {}]
+
+
+def _fields_struct(end: int, counts) -> struct.Struct:
+    """Struct for stamp + (count, doubles) x 3 of a JointState whose names end at ``end``
+    (buffer offset), skipping the frame_id/names bytes."""
+    lay = _Layout(0)
+    lay.fmt.append('iI')
+    lay.off = 8
+    lay.fmt.append(f'{end - 4 - 8}x')
+    lay.off = end - 4
+    for n in counts:
+        lay.u32()
+        lay.doubles(n)
+    return lay.struct()
 
 
 def decode_joint_state(buf) -> JointStateFields:
@@ -169,13 +185,27 @@ def decode_joint_state(buf) -> JointStateFields:
         The bytes are not a JointState this decoder can read.
     """
     c = _names_cache
-    region, end = c[0], c[3]
+    region = c[0]
     if region and buf[:2] == b'\x00\x01' and buf.startswith(region, 12):
-        # Fast path (little endian, same frame_id and names as the last message): the
-        # three sequences read directly.  Same layout rules as _Reader.
+        full = c[4].get(len(buf))
+        if full is not None:
+            # A layout seen before (same names and length): one unpack, counts checked.
+            v = full[0].unpack_from(buf, 4)
+            n_p, n_v, n_e = full[1]
+            i = 2
+            if v[i] == n_p:
+                pos = v[i + 1:i + 1 + n_p]
+                i += 1 + n_p
+                if v[i] == n_v:
+                    vel = v[i + 1:i + 1 + n_v]
+                    i += 1 + n_v
+                    if v[i] == n_e:
+                        return JointStateFields(v[0] * 1_000_000_000 + v[1], c[1], c[2], pos,
+                                                vel, v[i + 1:i + 1 + n_e])
+        # Same names: the three sequences read directly (same layout rules as _Reader).
         n_buf = len(buf)
         sec, nsec = _STAMP_LE.unpack_from(buf, 4)
-        p = end
+        p = c[3]
         out = []
         for what in ('position', 'velocity', 'effort'):
             p += (-(p - 4)) % 4
@@ -192,6 +222,10 @@ def decode_joint_state(buf) -> JointStateFields:
             else:
                 out.append(())
         else:
+            layouts = c[4]
+            if n_buf not in layouts and len(layouts) < 8:
+                counts = tuple(len(x) for x in out)
+                layouts[n_buf] = (_fields_struct(c[3], counts), counts)
             return JointStateFields(sec * 1_000_000_000 + nsec, c[1], c[2], *out)
         # truncated: the generic reader names the field
     r = _Reader(buf)
@@ -199,7 +233,7 @@ def decode_joint_state(buf) -> JointStateFields:
     frame = r.string('header.frame_id')
     name = r.strings('name')
     if r.e == '<':
-        c[0], c[1], c[2], c[3] = bytes(buf[12:r.pos]), frame, name, r.pos
+        c[0], c[1], c[2], c[3], c[4] = bytes(buf[12:r.pos]), frame, name, r.pos, {}
     return JointStateFields(stamp, frame, name, r.doubles('position'), r.doubles('velocity'),
                             r.doubles('effort'))
 
