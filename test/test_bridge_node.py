@@ -280,3 +280,44 @@ def test_fuzz_malformed_commands_never_reach_the_motors(ros):
     assert sum(bridge.rejections.values()) == c['commands_rejected']
     assert c['steps'] == c['commands_accepted'] > 0          # lockstep: one step per good one
     assert not bridge.failed
+
+
+def test_fuzz_malformed_command_bytes(ros):
+    """/motor_commands is subscribed raw: 10 000 random byte strings (valid, truncated,
+    corrupted, garbage) — rejected with a reason or accepted, never a bad motor command."""
+    from rclpy.serialization import serialize_message
+    from modal_jump.nodes import wire
+    make_bridge, *_ = ros
+    bridge = make_bridge(robot='hopper', lockstep=True)
+    rng = np.random.default_rng(8)
+    enc = wire.JointStateEncoder(list(bridge.names))
+    lower, upper = bridge.sim.theta_lower, bridge.sim.theta_upper
+    n_msgs = 10_000
+    for _ in range(n_msgs):
+        theta = rng.uniform(-4, 4, len(bridge.names)).tolist()
+        b = enc.encode(bridge.stamp_ns, theta) if rng.random() < 0.5 else serialize_message(
+            JointState(name=list(bridge.names), position=theta,
+                       header=ns_to_stamp_header(bridge.stamp_ns)))
+        r = rng.random()
+        if r < 0.3:
+            b = b[:int(rng.integers(0, len(b)))]
+        elif r < 0.6:
+            a = bytearray(b)
+            a[int(rng.integers(0, len(a)))] = int(rng.integers(0, 256))
+            b = bytes(a)
+        elif r < 0.7:
+            b = bytes(rng.integers(0, 256, int(rng.integers(0, 80)), dtype=np.uint8))
+        bridge._on_command(b)
+        theta_des = bridge.sim.state.theta_des
+        assert np.all(np.isfinite(theta_des))
+        assert np.all(theta_des >= lower) and np.all(theta_des <= upper)
+    c = bridge.counters
+    assert c['commands_accepted'] + c['commands_rejected'] == n_msgs
+    assert bridge.rejections.get('malformed', 0) > 0 and c['commands_accepted'] > 0
+    assert c['steps'] == c['commands_accepted']
+    assert not bridge.failed
+
+
+def ns_to_stamp_header(ns):
+    from std_msgs.msg import Header
+    return Header(stamp=ns_to_stamp(ns))

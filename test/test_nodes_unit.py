@@ -340,6 +340,66 @@ def test_fuzz_malformed_messages(ctx):
     assert stance.counts['guard_replaced'] == 0
 
 
+def _corrupt(rng, b: bytes) -> bytes:
+    """Serialized bytes made malformed in one random way (or left valid)."""
+    r = rng.random()
+    if r < 0.25:
+        return b
+    if r < 0.5:
+        return b[:int(rng.integers(0, len(b)))]                    # truncated
+    if r < 0.75:
+        a = bytearray(b)
+        for _ in range(int(rng.integers(1, 6))):
+            a[int(rng.integers(0, len(a)))] = int(rng.integers(0, 256))   # bit rot
+        return bytes(a)
+    return bytes(rng.integers(0, 256, int(rng.integers(0, 120)), dtype=np.uint8))
+
+
+def test_fuzz_malformed_bytes_on_the_raw_subscriptions(ctx):
+    """The 1 kHz subscriptions are raw (CDR bytes): 10 000 random valid, malformed,
+    truncated and garbage byte strings per stream — no exception escapes, every message is
+    accepted or counted, no bad command is published."""
+    from nav_msgs.msg import Odometry
+    from rclpy.serialization import serialize_message
+    from modal_jump.nodes.efficiency_node import EfficiencyNode
+    from modal_jump.nodes.mode_matching_node import ModeMatchingNode
+    from modal_jump.nodes.stance_control_node import StanceControlNode
+    rng = np.random.default_rng(99)
+    stance = _make(ctx, StanceControlNode)
+    eff = _make(ctx, EfficiencyNode)
+    mm = _make(ctx, ModeMatchingNode)
+    cap = _Capture(stance)
+    mm.pub_mode.publish = lambda m: None
+    mm.pub_target.publish = lambda m: None
+    names = list(stance.setup.joint_names)
+    good_odom = Odometry()
+    good_odom.pose.pose.orientation.w = 1.0
+    N = 10_000
+    n_odom_bad = 0
+    for i in range(N):
+        js = _corrupt(rng, serialize_message(_random_joint_state(rng, names, True)))
+        ms = _corrupt(rng, serialize_message(_random_joint_state(rng, names, False)))
+        good_odom.header.stamp.sec = i // 1000
+        od = _corrupt(rng, serialize_message(good_odom))
+        stance.on_joint_state(js)
+        stance.on_motor_state(ms)
+        eff.on_joint_state(js)
+        eff.on_motor_state(ms)
+        mm.on_joint_state(js)
+        before = stance.counts['rejected_odom']
+        stance.on_odom(od)
+        mm.on_odom(od)
+        n_odom_bad += stance.counts['rejected_odom'] - before
+    _assert_commands_ok(stance, cap.cmds)
+    for r in (stance.joint_reader, stance.motor_reader, eff.joint_reader, eff.motor_reader,
+              mm.reader):
+        assert r.accepted + r.rejected == N
+        assert r.rejections['malformed'] > N // 10       # the decoder's errors are counted
+        assert r.accepted > 0
+    assert 0 < n_odom_bad < N and mm.counts['rejected_odom'] == n_odom_bad
+    assert stance.counts['guard_replaced'] == 0
+
+
 # --------------------------------------------------------------------------- deterministic targets
 def _target(node, stamp_ns, hop, q=None):
     from modal_jump_msgs.msg import TouchdownTarget
