@@ -705,3 +705,54 @@ def test_start_gates_count_every_subscriber_and_bad_specs_name_the_entry():
     assert spec['stance_control_node'] == {'/phase_events': 4, '/motor_commands': 2}
     assert spec['sim_bridge_node']['/joint_states'] == 4 and spec['sim_bridge_node']['/odom'] == 3
     assert 'start_delay:=0.3' in g['stance_control_node']
+
+
+def test_drained_subscriptions_take_everything_in_order_and_count_overflows(ctx):
+    """DrainedSubscriptions: every waiting message is taken (as bytes, in publish order per
+    topic, round robin over topics); a batch that fills the QoS depth counts an overflow."""
+    import time
+    import rclpy
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
+    from modal_jump.nodes.common import DrainedSubscriptions
+    pub_node = rclpy.create_node('drain_test_pub', context=ctx)
+    sub_node = rclpy.create_node('drain_test_sub', context=ctx)
+    ctx.test_nodes.extend([pub_node, sub_node])
+    qos = QoSProfile(depth=20, reliability=ReliabilityPolicy.RELIABLE)
+    got = {'/a': [], '/b': []}
+    inputs = DrainedSubscriptions(sub_node, 1.0)      # timer never fires within the test
+    assert inputs.batched
+    inputs.add(JointState, '/a', qos, got['/a'].append)
+    inputs.add(JointState, '/b', qos, got['/b'].append)
+    enc = wire.JointStateEncoder(['x'])
+    pubs = {t: pub_node.create_publisher(JointState, t, qos) for t in got}
+    end = time.monotonic() + 10
+    while any(p.get_subscription_count() < 1 for p in pubs.values()):
+        assert time.monotonic() < end, 'no discovery'
+        time.sleep(0.05)
+    time.sleep(0.3)
+
+    def publish(n):
+        for k in range(n):
+            for p in pubs.values():
+                p.publish(enc.encode(k, [float(k)]))
+
+    def drain_all(expect):
+        total, end = 0, time.monotonic() + 5
+        while total < expect and time.monotonic() < end:
+            total += inputs.drain()
+            time.sleep(0.01)
+        return total
+    publish(10)
+    assert drain_all(20) == 20
+    for t in got:
+        assert [wire.decode_joint_state(b).position[0] for b in got[t]] == list(range(10))
+    assert inputs.overflows == 0 and inputs.taken == 20
+    for t in got:
+        got[t].clear()
+    publish(50)                                    # more than the depth of 20 per topic
+    time.sleep(0.5)
+    n = inputs.drain()
+    assert n == 40 and inputs.overflows == 2        # the 20 newest of each, both full
+    assert [wire.decode_joint_state(b).position[0] for b in got['/a']] == list(range(30, 50))
+    inputs.destroy()
