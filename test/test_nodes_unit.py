@@ -726,16 +726,26 @@ def test_drained_subscriptions_take_everything_in_order_and_count_overflows(ctx)
     inputs.add(JointState, '/b', qos, got['/b'].append)
     enc = wire.JointStateEncoder(['x'])
     pubs = {t: pub_node.create_publisher(JointState, t, qos) for t in got}
-    end = time.monotonic() + 10
-    while any(p.get_subscription_count() < 1 for p in pubs.values()):
-        assert time.monotonic() < end, 'no discovery'
-        time.sleep(0.05)
-    time.sleep(0.3)
+    from rclpy.duration import Duration
 
     def publish(n):
         for k in range(n):
             for p in pubs.values():
                 p.publish(enc.encode(k, [float(k)]))
+        for p in pubs.values():         # reliable: in the reader's queue once acknowledged
+            assert p.wait_for_all_acked(Duration(seconds=5))
+
+    # discovery handshake (both sides matched): warm-up messages until each topic got one
+    end = time.monotonic() + 10
+    while not all(got.values()):
+        assert time.monotonic() < end, 'no discovery'
+        if all(p.get_subscription_count() for p in pubs.values()):
+            publish(1)
+        inputs.drain()
+        time.sleep(0.02)
+    for t in got:
+        got[t].clear()
+    inputs.taken = 0
 
     def drain_all(expect):
         total, end = 0, time.monotonic() + 5
@@ -751,7 +761,6 @@ def test_drained_subscriptions_take_everything_in_order_and_count_overflows(ctx)
     for t in got:
         got[t].clear()
     publish(50)                                    # more than the depth of 20 per topic
-    time.sleep(0.5)
     n = inputs.drain()
     assert n == 40 and inputs.overflows == 2        # the 20 newest of each, both full
     assert [wire.decode_joint_state(b).position[0] for b in got['/a']] == list(range(30, 50))
