@@ -64,7 +64,8 @@ PARAMS = (
           read_only=True),
     Param('drain_period', 0.05, 'the state streams are read in batches at this period [s] '
           '(and before each phase event); 0 = one executor callback per message. The queues '
-          'hold 500 messages per stream: keep it below 500 / state rate', low=0.0, high=0.25, read_only=True),
+          'hold 500 messages per stream: keep it below 500 / state rate', low=0.0,
+          high=0.25, read_only=True),
     Param('cycle_leg', '', "leg whose touchdowns bound a hop cycle (PhaseEvent "
           "header.frame_id); '' = a touchdown of any leg with a new hop index"),
     Param('event_delay', 0.02, 'paired samples are integrated this much stamp time late, so '
