@@ -215,7 +215,7 @@ def summarize_bag(bag: str, takeoff_angle_des: float = 0.0, ramp_hops: float = 0
             p = 2.0 * math.atan2(o.y, o.w)
             pitch.append(math.atan2(math.sin(p), math.cos(p)))
         elif m.topic == '/phase_events':
-            events.append((_stamp(msg), msg.event, msg.hop_index, msg.header.frame_id))
+            events.append((_stamp(msg), msg.event, msg.hop_index, msg.leg))
         elif m.topic == '/touchdown_target':
             targets.append(msg)
         else:

@@ -221,7 +221,7 @@ class SystemMonitor:
         self.ex.add_node(self.node)
         self.sim_time = 0.0
         self.hops = set()           # distinct hop_index of takeoffs (the demo's count)
-        self.leg_hops = {}          # leg (header.frame_id) -> distinct hop_index of takeoffs
+        self.leg_hops = {}          # leg (PhaseEvent.leg) -> distinct hop_index of takeoffs
         self.events = {}
         self.diag = {}
         self.node.create_subscription(Clock, '/clock', self._clock, STATE_SUB_QOS)
@@ -237,7 +237,7 @@ class SystemMonitor:
         self.events[msg.event] = self.events.get(msg.event, 0) + 1
         if msg.event == 'takeoff':
             self.hops.add(int(msg.hop_index))
-            self.leg_hops.setdefault(msg.header.frame_id or '?', set()).add(int(msg.hop_index))
+            self.leg_hops.setdefault(msg.leg or '?', set()).add(int(msg.hop_index))
 
     def _diag(self, msg):
         self.diag.update(diagnostic_values(msg))

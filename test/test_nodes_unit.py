@@ -618,7 +618,7 @@ def test_takeoff_plan_rule_common_waits_for_the_last_foot_per_leg_for_a_new_hop(
 def _leg_event(leg, event, phase, hop, k_ms):
     from modal_jump_msgs.msg import PhaseEvent
     ev = PhaseEvent(event=event, hop_index=hop, phase=int(phase))
-    ev.header.frame_id = leg
+    ev.leg = leg
     ev.header.stamp.sec, ev.header.stamp.nanosec = divmod(k_ms * 1_000_000, 10**9)
     return ev
 

@@ -110,7 +110,7 @@ def test_composed_system_hops(system):
     per_leg = {}
     for e in events:
         if e.event in ('touchdown', 'push_off', 'takeoff'):
-            per_leg.setdefault(e.header.frame_id, []).append(e)
+            per_leg.setdefault(e.leg, []).append(e)
     assert per_leg, 'no phase events'
     for leg, seq in per_leg.items():
         for e in seq:

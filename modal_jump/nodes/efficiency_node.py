@@ -67,7 +67,7 @@ PARAMS = (
           'hold 500 messages per stream: keep it below 500 / state rate', low=0.0,
           high=0.25, read_only=True),
     Param('cycle_leg', '', "leg whose touchdowns bound a hop cycle (PhaseEvent "
-          "header.frame_id); '' = a touchdown of any leg with a new hop index"),
+          "leg); '' = a touchdown of any leg with a new hop index"),
     Param('event_delay', 0.02, 'paired samples are integrated this much stamp time late, so '
           'a touchdown event arriving after later samples still splits the cycles exactly at '
           'its stamp (deterministic per-cycle eta) [s]', low=0.0, high=1.0, read_only=True),
@@ -193,7 +193,7 @@ class EfficiencyNode(Node):
         if event != 'touchdown':
             return
         leg = self.config.cycle_leg
-        if leg and msg.header.frame_id and msg.header.frame_id != leg:
+        if leg and msg.leg and msg.leg != leg:
             return
         if not math.isfinite(t) or (self.meter.time is not None and t < self.meter.time - 1.0):
             self.event_rejections += 1

@@ -278,7 +278,7 @@ class ModeMatchingNode(Node):
             stamp = stamp_to_ns(msg.header.stamp)
             hop = int(msg.hop_index)
             phase = int(msg.phase)
-            leg = str(msg.header.frame_id)
+            leg = str(msg.leg)
         except (AttributeError, TypeError, ValueError):
             self.counts['rejected_events'] += 1
             return

@@ -206,7 +206,7 @@ class TakeoffPlanRule:
         return cls(setup.legs, uses_common_plan(setup))
 
     def feed(self, leg: str, event: str, phase: int, hop_index: int):
-        """One phase event (``leg`` as in ``PhaseEvent.header.frame_id``, ``phase`` the phase
+        """One phase event (``leg`` as in ``PhaseEvent.leg``, ``phase`` the phase
         entered).  Events without a known leg only count in per-leg mode."""
         if leg in self._phase:
             self._phase[leg] = int(phase)

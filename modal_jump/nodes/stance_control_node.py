@@ -15,8 +15,8 @@ Stale input: if one of the three streams has not delivered for ``stale_timeout``
 the node publishes ``safe_hold``, answers states with the hold command (last command, or the
 configured safe posture) and publishes ``resume`` when all streams are fresh again.
 
-Phase events go to ``/phase_events``; ``header.frame_id`` carries the leg name (the message
-has no leg field).
+Phase events go to ``/phase_events`` with the leg name in ``PhaseEvent.leg`` ('' for the
+whole-robot events ``safe_hold`` and ``resume``).
 
 Deterministic targets (``target_timeout`` > 0, set in ``config/nodes.yaml``): the touchdown
 target of hop h is computed by the mode-matching node from the state of the takeoff step.
@@ -383,7 +383,7 @@ class StanceControlNode(Node):
     def _publish_event(self, event: str, stamp_ns: int, leg: str = '', ev=None) -> None:
         msg = PhaseEvent()
         ns_to_stamp(stamp_ns, msg.header.stamp)
-        msg.header.frame_id = leg
+        msg.leg = leg
         if ev is not None:
             msg.hop_index = int(ev.hop_index)
             msg.previous_phase = int(ev.previous)

@@ -3,7 +3,8 @@ uint8 FLIGHT=0
 uint8 STANCE=1
 uint8 PUSH_OFF=2
 
-std_msgs/Header header
+std_msgs/Header header           # stamp = the state the event happened in; frame_id unused
+string leg                       # leg of the transition ('fore', 'hind', 'leg'); '' = whole robot
 uint32 hop_index
 uint8 previous_phase
 uint8 phase
