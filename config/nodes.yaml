@@ -34,6 +34,7 @@ stance_control_node:
     max_abs_trunk_speed: 50.0
     diagnostics_period: 1.0
     target_timeout: 1.0       # [s] wall: wait this long for the touchdown target of a hop
+    drop_plan_timeout: 10.0   # [s] wall: ... and this long for the first (drop) target
                               # (deterministic lockstep); 0 = never wait
     coordination: quadruped   # quadruped (QuadrupedController) | independent (per-leg)
 

@@ -21,10 +21,16 @@ def test_processes_hop_record_and_stop_cleanly(tmp_path, request):
     assert all(code == 0 for code in s['exit_codes'].values()), s['exit_codes']
     assert s['complete']
     c = s['counts']
-    # Lockstep: one command per bridge step (the bridge may re-publish a late state, which is
-    # answered again), so commands and joint states agree to within re-publications.
+    # Lockstep: one command per bridge step.  The bridge re-publishes a state whose command is
+    # late (e.g. state 0 while the nodes' start gates wait for DDS discovery, which can take
+    # a discovery period of ~3 s), so raw counts differ; distinct stamps must not: every
+    # state but the last is answered, and every command answers a state.
     assert c['/motor_commands'] >= 1400 and c['/joint_states'] >= 1400
-    assert abs(c['/motor_commands'] - c['/joint_states']) <= 0.02 * c['/joint_states']
+    content = demo_system.deterministic_content(s['bag'], until_ns=10**12)
+    states = {t for t, _ in content['/joint_states']}
+    commands = {t for t, _ in content['/motor_commands']}
+    assert commands <= states
+    assert len(states) - len(commands) <= 1, (len(states), len(commands))
     assert c['/phase_events'] > 0 and c['/touchdown_target'] >= 1 and c['/mode_state'] > 0
     assert s['hops'] >= 1
     assert s['safe_holds'] == 0

@@ -25,7 +25,9 @@ node uses to plan) the node does not answer the next state until the ``/touchdow
 with the takeoff's stamp has arrived; likewise the first state waits for the drop plan.  In
 lockstep the bridge waits with it, so every run applies the target at the same step.  If the
 target does not come within ``target_timeout`` seconds of wall time the node continues with
-the previous target and counts ``target_timeouts`` (error logged).
+the previous target and counts ``target_timeouts`` (error logged).  The first (drop) target
+is waited for up to ``drop_plan_timeout`` (10 s): the mode-matching node may still be in DDS
+discovery.
 """
 from __future__ import annotations
 
@@ -66,6 +68,7 @@ class StanceControlConfig:
     max_abs_trunk_speed: float  # [m/s]
     diagnostics_period: float   # [s]
     target_timeout: float       # [s] wall; 0 = never wait for the touchdown target
+    drop_plan_timeout: float    # [s] wall: the wait for the first (drop) target
     coordination: str           # 'quadruped' (QuadrupedController) | 'independent'
     start_when: str             # '/topic:N,...' subscribers before the first answer
     start_delay: float          # [s] wall, after start_when is met, before the first answer
@@ -94,6 +97,11 @@ PARAMS = (
     Param('target_timeout', 0.0, 'after a takeoff (and before the first step) wait up to this '
           'wall time for the touchdown target of the hop before answering the next state '
           '[s]; 0 = do not wait (deterministic lockstep needs > 0)', low=0.0, high=60.0),
+    Param('drop_plan_timeout', 10.0, 'with target_timeout > 0: wait up to this wall time for '
+          'the first (drop) touchdown target before answering the first state [s] (longer '
+          'than target_timeout: the mode-matching node may still be in DDS discovery, which '
+          'takes a discovery period of a few seconds when start-up announcements are missed)',
+          low=0.0, high=600.0),
     Param('coordination', 'quadruped', "two legs: 'quadruped' = QuadrupedController (001 "
           "V-E, pitch + tension), 'independent' = one LegController per leg",
           choices=('quadruped', 'independent'), read_only=True),
@@ -329,15 +337,18 @@ class StanceControlNode(Node):
         if self._await is not None and not self.safe_hold:
             w = self._await
             if w[1] is None:
-                w[1] = time.monotonic() + self.config.target_timeout
+                wait = (self.config.target_timeout if w[0] is not None
+                        else max(self.config.target_timeout, self.config.drop_plan_timeout))
+                w[1] = time.monotonic() + wait
                 self.counts['target_waits'] += 1
             if time.monotonic() < w[1]:
                 return                  # answered when the target arrives (on_target)
             self._await = None
             self.counts['target_timeouts'] += 1
             self.get_logger().error(
-                f'no touchdown target for the takeoff at {w[0]} ns within '
-                f'{self.config.target_timeout} s: continuing with the previous target',
+                f'no touchdown target for the takeoff at {w[0]} ns in time: continuing with '
+                'the previous target' if w[0] is not None else
+                'no drop target (mode_matching_node) in time: starting without one',
                 throttle_duration_sec=1.0)
         if self.safe_hold:
             self.counts['safe_commands'] += 1
