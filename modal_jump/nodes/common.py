@@ -36,7 +36,7 @@ __all__ = [
     'MODE_STATE_QOS', 'DIAGNOSTICS_QOS', 'ParameterError', 'Param', 'declare_config',
     'JointSample', 'JointStateReader', 'StaleWatchdog', 'DiagnosticsPublisher', 'run_node',
     'stamp_to_ns', 'ns_to_stamp', 'EXECUTORS', 'QUIET_PUB', 'QUIET_SUB', 'make_executor',
-    'spin_until_shutdown', 'default_executor_kind', 'STATE_BUFFER_SUB_QOS', 'parse_start_when',
+    'spin_until_shutdown', 'default_executor_kind', 'parse_start_when',
     'odometry_fields', 'DrainedSubscriptions', 'STATE_DRAIN_SUB_QOS',
 ]
 
@@ -53,10 +53,8 @@ def _qos(depth: int, reliable: bool, latched: bool = False) -> QoSProfile:
 # (sensor data: a late sample is worth less than the next one).
 STATE_PUB_QOS = _qos(10, reliable=True)
 STATE_SUB_QOS = _qos(10, reliable=False)
-#: State streams a node buffers by stamp (mode matching's odometry for the takeoff plan):
-#: still best effort, but deep enough that a burst never overwrites the takeoff stamp.
-STATE_BUFFER_SUB_QOS = _qos(100, reliable=False)
-#: State streams read in batches (:class:`DrainedSubscriptions`, every 50 ms by default):
+#: State streams read in batches and buffered by stamp (:class:`DrainedSubscriptions`, every
+#: 50 ms by default; mode matching's odometry for the takeoff plan): still best effort, but
 #: deep enough for 10 kHz (lockstep runs faster than real time) between two drains.
 STATE_DRAIN_SUB_QOS = _qos(500, reliable=False)
 #: /motor_commands, /stance_control/commands
