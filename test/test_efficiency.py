@@ -157,3 +157,26 @@ def test_meter_refuses_bad_samples_and_skips_gaps():
     assert m.gaps == 1 and m.window_figures().positive_joint_work == 0.0
     with pytest.raises(ValueError, match='window'):
         EfficiencyMeter(window=0.0)
+
+
+def test_meter_tuple_samples_equal_array_samples():
+    """The nodes' scalar path (tuples of floats) integrates the same powers as the array
+    path: same products summed in joint order, so equal to rounding (1e-13 relative)."""
+    rng = np.random.default_rng(3)
+    a = EfficiencyMeter(window=0.5, min_motor_work=1e-9, max_gap=0.1)
+    b = EfficiencyMeter(window=0.5, min_motor_work=1e-9, max_gap=0.1)
+    for k in range(2000):
+        dq, dth, tau = rng.normal(size=(3, 4))
+        a.add_sample(k * 1e-3, dq, dth, tau)
+        b.add_sample(k * 1e-3, tuple(dq.tolist()), tuple(dth.tolist()), tuple(tau.tolist()))
+        if k % 400 == 399:
+            a.mark_cycle(k * 1e-3)
+            b.mark_cycle(k * 1e-3)
+    wa, wb = a.window_figures(), b.window_figures()
+    assert wb.positive_joint_work == pytest.approx(wa.positive_joint_work, rel=1e-13)
+    assert wb.positive_motor_work == pytest.approx(wa.positive_motor_work, rel=1e-13)
+    assert b.last_cycle.eta == pytest.approx(a.last_cycle.eta, rel=1e-13)
+    with pytest.raises(ValueError):
+        b.add_sample(3.0, (1.0, 2.0), (1.0,), (1.0, 2.0))
+    with pytest.raises(ValueError):
+        b.add_sample(3.0, (math.nan,), (1.0,), (1.0,))

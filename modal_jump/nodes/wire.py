@@ -153,13 +153,11 @@ class _Reader:
         return v
 
 
-_U32_LE = struct.Struct('<I')
-_STAMP_LE = struct.Struct('<iI')
-#: the last names seen: [frame_id + names bytes, frame_id, names, end offset,
+#: the last names seen: [frame_id + names bytes, frame_id, names,
 #: {message length: (whole-message struct, counts)}].  The names of a state stream never change, so
 #: the strings are parsed once and then only compared; the fields of a message of the same
 #: length and counts come out of one struct unpack.
-_names_cache: list = [b'', '', (), 0, {}]
+_names_cache: list = [b'', '', (), {}]
 
 
 def _fields_struct(end: int, counts) -> struct.Struct:
@@ -187,7 +185,7 @@ def decode_joint_state(buf) -> JointStateFields:
     c = _names_cache
     region = c[0]
     if region and buf[:2] == b'\x00\x01' and buf.startswith(region, 12):
-        full = c[4].get(len(buf))
+        full = c[3].get(len(buf))
         if full is not None:
             # A layout seen before (same names and length): one unpack, counts checked.
             v = full[0].unpack_from(buf, 4)
@@ -202,40 +200,22 @@ def decode_joint_state(buf) -> JointStateFields:
                     if v[i] == n_e:
                         return JointStateFields(v[0] * 1_000_000_000 + v[1], c[1], c[2], pos,
                                                 vel, v[i + 1:i + 1 + n_e])
-        # Same names: the three sequences read directly (same layout rules as _Reader).
-        n_buf = len(buf)
-        sec, nsec = _STAMP_LE.unpack_from(buf, 4)
-        p = c[3]
-        out = []
-        for what in ('position', 'velocity', 'effort'):
-            p += (-(p - 4)) % 4
-            if p + 4 > n_buf:
-                break
-            (n,) = _U32_LE.unpack_from(buf, p)
-            p += 4
-            if n:
-                p += (-(p - 4)) % 8
-                if p + 8 * n > n_buf:
-                    break
-                out.append(_struct(f'<{n}d').unpack_from(buf, p))
-                p += 8 * n
-            else:
-                out.append(())
-        else:
-            layouts = c[4]
-            if n_buf not in layouts and len(layouts) < 8:
-                counts = tuple(len(x) for x in out)
-                layouts[n_buf] = (_fields_struct(c[3], counts), counts)
-            return JointStateFields(sec * 1_000_000_000 + nsec, c[1], c[2], *out)
-        # truncated: the generic reader names the field
     r = _Reader(buf)
     stamp = r.stamp_ns()
     frame = r.string('header.frame_id')
     name = r.strings('name')
+    end = r.pos
+    f = JointStateFields(stamp, frame, name, r.doubles('position'), r.doubles('velocity'),
+                         r.doubles('effort'))
     if r.e == '<':
-        c[0], c[1], c[2], c[3], c[4] = bytes(buf[12:r.pos]), frame, name, r.pos, {}
-    return JointStateFields(stamp, frame, name, r.doubles('position'), r.doubles('velocity'),
-                            r.doubles('effort'))
+        # remember the names, and this message's layout for one-unpack decoding
+        region = bytes(buf[12:end])
+        if region != c[0]:
+            c[0], c[1], c[2], c[3] = region, frame, name, {}
+        if len(c[3]) < 8:
+            counts = (len(f.position), len(f.velocity), len(f.effort))
+            c[3][len(buf)] = (_fields_struct(end, counts), counts)
+    return f
 
 
 def decode_odometry(buf) -> OdometryFields:
