@@ -52,7 +52,7 @@ $(STAMP_PKG): $(STAMP_MSGS) $(PKG_SRC)
 	@touch $@
 
 demo: $(STAMP_PKG)
-	$(PY) -m modal_jump.demo
+	$(PY) -m modal_jump.cli.demo
 
 test: $(STAMP_PKG)
 	$(PY) -m pytest -q test
@@ -62,10 +62,10 @@ test-fast: $(STAMP_PKG)
 	$(PY) -m pytest -q test -m "not ros and not slow"
 
 bench: $(STAMP_PKG)
-	$(PY) -m modal_jump.bench
+	$(PY) -m modal_jump.cli.bench
 
 soak: $(STAMP_PKG)
-	$(PY) -m modal_jump.soak
+	$(PY) -m modal_jump.cli.soak
 
 clean:
 	rm -rf build runs *.egg-info .pytest_cache

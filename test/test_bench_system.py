@@ -4,10 +4,10 @@ import inspect
 import numpy as np
 import pytest
 
-from modal_jump import bench_system, soak
-from modal_jump.bench_system import (SECTIONS, bridge_side_from_records, latency_from_records,
+from modal_jump.cli import bench_system, soak
+from modal_jump.cli.bench_system import (SECTIONS, bridge_side_from_records, latency_from_records,
                                      rtf_from_records)
-from modal_jump.soak import (missed_cycles, parse_stat_ticks, parse_status_rss, read_cpu_ticks,
+from modal_jump.cli.soak import (missed_cycles, parse_stat_ticks, parse_status_rss, read_cpu_ticks,
                              read_rss_bytes, summarize_rss)
 
 STATUS = """Name:\tpython
@@ -36,7 +36,7 @@ def test_sections_well_formed():
 
 
 def test_bench_picks_up_sections():
-    from modal_jump.bench import _extra_sections
+    from modal_jump.cli.bench import _extra_sections
     assert [t for t, _ in _extra_sections()] == [t for t, _ in bench_system.SECTIONS]
 
 

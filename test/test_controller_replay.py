@@ -6,7 +6,7 @@ without changing what it computes.  ``test/data/controller_replay.npz`` holds
 
 * ``meas_*``: 601 measurements (0.6 s at 1 kHz: drop, touchdown, stance, push-off, takeoff,
   flight, the second touchdown and push-off) recorded from the analysis hopper
-  (``modal_jump.bench_system.record_hopper_measurements``), and
+  (``modal_jump.cli.bench_system.record_hopper_measurements``), and
 * ``<variant>_*``: every output of the controller (command, phase, safe flag, events,
   diagnostics, ``last_tau_n``, ``n_safe``) for five replays of them, computed by
   ``python test/test_controller_replay.py --write`` with the controller **before** the
@@ -291,7 +291,7 @@ def test_theta_for_torque_closed_form_equals_solve():
 
 
 def _write():
-    from modal_jump.bench_system import record_hopper_measurements
+    from modal_jump.cli.bench_system import record_hopper_measurements
     meas, plan, _ = record_hopper_measurements(1.0)
     meas = meas[:N_MEAS]
     arrays = {}

@@ -232,6 +232,6 @@ def test_core_does_not_import_rclpy():
     import subprocess
     import sys
     code = ('import sys, modal_jump.core.control, modal_jump.core.hopper, '
-            'modal_jump.core.poincare, modal_jump.cli_control; '
+            'modal_jump.core.poincare, modal_jump.cli.control; '
             'sys.exit(1 if "rclpy" in sys.modules else 0)')
     assert subprocess.run([sys.executable, '-c', code]).returncode == 0

@@ -120,7 +120,7 @@ def test_bad_arguments():
 
 
 def test_demo_writes_figure_under_timestamped_run(tmp_path, capsys):
-    from modal_jump import demo
+    from modal_jump.cli import demo
     out = demo.run_invariance_demo(tmp_path / 'a' / 'b', duration=0.3)
     assert os.path.isfile(out['figure']) and set(out['cases']) == set(I.CASES)
     assert out['cases']['matched']['max_off_mode_deviation_rad'] < ON_MODE

@@ -691,7 +691,7 @@ def test_common_plan_rejects_bad_input_by_name():
 
 
 def test_start_gates_count_every_subscriber_and_bad_specs_name_the_entry():
-    from modal_jump import demo_system as ds
+    from modal_jump.cli import demo_system as ds
     from modal_jump.nodes.common import ParameterError, parse_start_when
     assert parse_start_when('') == {}
     assert parse_start_when('/a:2, /b/c:0') == {'/a': 2, '/b/c': 0}

@@ -9,7 +9,7 @@ import zlib
 import numpy as np
 import pytest
 
-from modal_jump.recording import BagWriter, bag_summary, message_definition, read_messages
+from modal_jump.nodes.recording import BagWriter, bag_summary, message_definition, read_messages
 
 
 def _domain(request) -> int:

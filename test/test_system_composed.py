@@ -71,7 +71,7 @@ def test_composed_system_hops(system):
     from modal_jump_msgs.msg import Efficiency, PhaseEvent
     from sensor_msgs.msg import JointState
     from modal_jump.nodes.common import COMMAND_QOS, LATCHED_QOS, PHASE_EVENTS_QOS
-    from modal_jump.recording import bag_summary
+    from modal_jump.nodes.recording import bag_summary
     ctx, ex, n = system
     import rclpy
     probe = rclpy.create_node('probe', context=ctx)

@@ -9,7 +9,7 @@ pytestmark = [pytest.mark.ros, pytest.mark.sim, pytest.mark.slow]
 
 
 def test_processes_hop_record_and_stop_cleanly(tmp_path, request):
-    from modal_jump import demo_system
+    from modal_jump.cli import demo_system
     params = None
     if os.environ.get('MJ_NODES_PARAMS'):
         params = os.environ['MJ_NODES_PARAMS']
@@ -44,7 +44,7 @@ def test_lockstep_runs_with_the_same_seed_record_identical_messages(tmp_path, re
     topic the distinct (stamp, decoded payload) pairs up to 1.2 s of simulated time are compared
     (``demo_system.deterministic_content``: /diagnostics left out, /efficiency compared by its
     per-cycle fields — both carry wall-clock-timer content)."""
-    from modal_jump import demo_system
+    from modal_jump.cli import demo_system
     # a domain id per run (200..219): a process of run 0 still winding down cannot reach run 1
     domain = 200 + 2 * (zlib.crc32(request.node.nodeid.encode()) % 10)
     contents = []

@@ -1,7 +1,7 @@
 """``recorder_node``: record topics into an MCAP bag that rosbag2 reads.
 
 Subscribes each topic with ``raw=True`` and writes the received CDR bytes unchanged
-(:class:`modal_jump.recording.BagWriter`; schemas = complete ``ros2msg`` definitions).
+(:class:`modal_jump.nodes.recording.BagWriter`; schemas = complete ``ros2msg`` definitions).
 Every ``flush_period`` (steady clock, independent of sim time) the open chunk is closed
 and the file flushed, so a SIGKILL loses at most that much.  SIGINT/SIGTERM end the spin
 (rclpy's signal handlers); :meth:`destroy_node` then writes the summary and footer, so the
@@ -24,7 +24,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from modal_jump.nodes.common import (
     COMMAND_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, MODE_STATE_QOS, PHASE_EVENTS_QOS,
     STATE_SUB_QOS, DiagnosticsPublisher, Param, declare_config, run_node)
-from modal_jump.recording import DEFAULT_TOPICS, BagWriter
+from modal_jump.nodes.recording import DEFAULT_TOPICS, BagWriter
 
 def _deep(profile: QoSProfile, depth: int = 1000) -> QoSProfile:
     """Same policies with a deep history: a burst must not overwrite unread samples."""

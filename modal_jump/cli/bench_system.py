@@ -1,6 +1,6 @@
 """System-level figures of ``make bench`` (issue 5 "Performance"): controller, bridge, ROS loop.
 
-:data:`SECTIONS` is picked up by :mod:`modal_jump.bench`; each function returns a dict of
+:data:`SECTIONS` is picked up by :mod:`modal_jump.cli.bench`; each function returns a dict of
 figures (name -> value) with the issue's target and the ratio to it where the issue names one.
 A section whose component is missing raises with the reason (bench prints "not measured").
 
@@ -31,8 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
-from modal_jump.demo_system import ROOT, demo_env
-from modal_jump.soak import launch, read_cpu_ticks, ros_env
+from modal_jump.cli.demo_system import ROOT, demo_env
+from modal_jump.cli.soak import launch, read_cpu_ticks, ros_env
 
 __all__ = ['SECTIONS', 'bench_controller_step', 'bench_bridge_physics', 'bench_closed_loop',
            'bench_efficiency_cpu', 'latency_from_records', 'bridge_side_from_records',
@@ -237,7 +237,7 @@ class _LoopProbe:
         from sensor_msgs.msg import JointState
 
         from modal_jump.nodes.common import DIAGNOSTICS_QOS
-        from modal_jump.soak import diagnostic_values
+        from modal_jump.cli.soak import diagnostic_values
         self._diag_values = diagnostic_values
         ros_env()
         self.ctx = rclpy.Context()
@@ -324,7 +324,7 @@ def bench_closed_loop(n: int = 20000, warmup_sim: float = 0.3, start_timeout: fl
     finally:
         codes = stop() if stop is not None else {}
         probe.close()
-    from modal_jump.soak import missed_cycles
+    from modal_jump.cli.soak import missed_cycles
     pub, rec = latency_from_records(probe.states, probe.commands)
     if pub.size == 0:
         raise RuntimeError(f'no answered state seen in {wall:.1f} s (logs: {run_dir})')
@@ -410,7 +410,7 @@ def bench_efficiency_cpu(n: int = 10000, rate: float = 1000.0, start_timeout: fl
         proc = procs[0][1]
         # The floor: a subscriber of the same streams, read the same way, doing nothing.
         bare = subprocess.Popen(
-            [sys.executable, '-c', 'from modal_jump.bench_system import bare_subscriber; '
+            [sys.executable, '-c', 'from modal_jump.cli.bench_system import bare_subscriber; '
              'bare_subscriber()'], env=demo_env(domain), cwd=str(ROOT),
             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         tick = os.sysconf('SC_CLK_TCK')
@@ -432,7 +432,7 @@ def bench_efficiency_cpu(n: int = 10000, rate: float = 1000.0, start_timeout: fl
         from diagnostic_msgs.msg import DiagnosticArray
 
         from modal_jump.nodes.common import DIAGNOSTICS_QOS
-        from modal_jump.soak import diagnostic_values
+        from modal_jump.cli.soak import diagnostic_values
         node.create_subscription(DiagnosticArray, '/diagnostics',
                                  lambda m: diag.update(diagnostic_values(m)), DIAGNOSTICS_QOS)
         js = JointState(name=list(names))
@@ -499,7 +499,7 @@ def bench_efficiency_cpu(n: int = 10000, rate: float = 1000.0, start_timeout: fl
         if stop is not None:
             stop()
         if bare is not None:
-            from modal_jump.demo_system import stop_processes
+            from modal_jump.cli.demo_system import stop_processes
             stop_processes([('bare_subscriber', bare, open(os.devnull, 'wb'))])
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)

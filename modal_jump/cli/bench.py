@@ -2,7 +2,7 @@
 
 Each figure is printed with its target and its ratio to its baseline.  Nothing here is an
 assertion: tests check numbers, this prints timings.  Run with the venv's python:
-``python -m modal_jump.bench [--quick] [--json FILE]``.
+``python -m modal_jump.cli.bench [--quick] [--json FILE]``.
 """
 from __future__ import annotations
 
@@ -161,7 +161,7 @@ SECTIONS = [
 def _extra_sections():
     """Sections that live next to the code they measure (controller, bridge, ROS loop)."""
     out = []
-    for modname in ('modal_jump.bench_system',):
+    for modname in ('modal_jump.cli.bench_system',):
         try:
             mod = __import__(modname, fromlist=['SECTIONS'])
         except ModuleNotFoundError as exc:
@@ -184,7 +184,7 @@ def machine_line() -> str:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog='python -m modal_jump.bench', description=__doc__)
+    ap = argparse.ArgumentParser(prog='python -m modal_jump.cli.bench', description=__doc__)
     ap.add_argument('--quick', action='store_true', help='fewer samples (smoke run)')
     ap.add_argument('--json', metavar='FILE', help='also write all figures as JSON')
     ap.add_argument('--only', metavar='WORD', help='run the sections whose title contains WORD')

@@ -1,8 +1,8 @@
 """``make soak``: the full closed-loop system hopping for a long time, watched for leaks and misses.
 
-``python -m modal_jump.soak [--duration 600] [--report-every 30] [--no-recorder] [--keep]``
+``python -m modal_jump.cli.soak [--duration 600] [--report-every 30] [--no-recorder] [--keep]``
 
-Starts the same processes as the demo (:mod:`modal_jump.demo_system`: bridge in lockstep,
+Starts the same processes as the demo (:mod:`modal_jump.cli.demo_system`: bridge in lockstep,
 stance control, mode matching, efficiency, recorder), lets the robot hop for ``--duration``
 seconds of **wall** time and reports every ``--report-every`` seconds and at the end:
 
@@ -179,10 +179,10 @@ def launch(names, run_dir: Path, domain_id: int, extra: dict | None = None):
     """Start the demo's processes called ``names`` with the demo's own launcher.
 
     Returns ``(procs, stop)``: the ``(name, Popen, log)`` list of
-    :func:`modal_jump.demo_system.start_processes` and a function that stops them (SIGINT,
-    wait, SIGTERM, SIGKILL; :func:`modal_jump.demo_system.stop_processes`).
+    :func:`modal_jump.cli.demo_system.start_processes` and a function that stops them (SIGINT,
+    wait, SIGTERM, SIGKILL; :func:`modal_jump.cli.demo_system.stop_processes`).
     """
-    from modal_jump import demo_system as ds
+    from modal_jump.cli import demo_system as ds
     ros_env()
     known = [p[0] for p in ds.PROCESSES]
     unknown = [n for n in names if n not in known]
@@ -300,7 +300,7 @@ def run_soak(duration: float = 600.0, report_every: float = 30.0, warmup: float 
              domain_id: int = SOAK_DOMAIN_ID, recorder: bool = True, keep: bool = False,
              say=print) -> dict:
     """Run the system for ``duration`` [s wall]; returns the final report (module notes)."""
-    from modal_jump import demo_system as ds
+    from modal_jump.cli import demo_system as ds
     if not (duration > 0 and report_every > 0):
         raise ValueError('duration, report_every: must be > 0')
     names = [p[0] for p in ds.PROCESSES if recorder or p[0] != 'recorder_node']
@@ -356,7 +356,7 @@ def run_soak(duration: float = 600.0, report_every: float = 30.0, warmup: float 
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog='python -m modal_jump.soak', description=__doc__,
+    p = argparse.ArgumentParser(prog='python -m modal_jump.cli.soak', description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument('--duration', type=float, default=600.0, help='wall-clock seconds [s]')
     p.add_argument('--report-every', type=float, default=30.0, help='[s] wall')

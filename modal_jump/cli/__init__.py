@@ -17,9 +17,9 @@ from modal_jump.core.config import ConfigError
 
 #: modules contributing subcommands, in help order
 SUBCOMMAND_MODULES = (
-    'modal_jump.cli_design',    # design, invariance            (000)
-    'modal_jump.cli_control',   # hop, poincare                 (001)
-    'modal_jump.cli_record',    # record                        (ROS bags)
+    'modal_jump.cli.design',    # design, invariance            (000)
+    'modal_jump.cli.control',   # hop, poincare                 (001)
+    'modal_jump.cli.record',    # record                        (ROS bags)
 )
 
 

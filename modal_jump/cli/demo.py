@@ -1,9 +1,9 @@
-"""``make demo`` / ``python -m modal_jump.demo``: the main job.
+"""``make demo`` / ``python -m modal_jump.cli.demo``: the main job.
 
 1. The closed loop (001): the pybullet quadruped bridge in lockstep, the mode-matching,
    stance-control and efficiency nodes and the recorder as separate processes, hopping forward
    for 20 s of simulated time, recorded to ``runs/<stamp>/bag`` and summarised from the bag
-   (:mod:`modal_jump.demo_system`).
+   (:mod:`modal_jump.cli.demo_system`).
 2. The invariance simulation of 000 §V-A (both cases) and its Fig. 4-like figure
    ``runs/<stamp>/invariance.png`` in the same run folder.
 
@@ -57,7 +57,7 @@ def _print_invariance(out: dict) -> None:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog='python -m modal_jump.demo',
+    parser = argparse.ArgumentParser(prog='python -m modal_jump.cli.demo',
                                      description='modal_jump demo: closed-loop hopping (001) '
                                                  'and the invariance figure (000 §V-A)')
     parser.add_argument('--runs', default='runs', help='root directory of the run folders')
@@ -78,7 +78,7 @@ def main(argv=None) -> int:
     if args.invariance_only:
         run_dir = _timestamped_dir(args.runs)
     else:
-        from modal_jump import demo_system
+        from modal_jump.cli import demo_system
         summary = demo_system.run_demo(sim_time=args.sim_time, wall_timeout=args.wall_timeout,
                                        runs_dir=args.runs)
         run_dir = summary['run_dir']

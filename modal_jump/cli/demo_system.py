@@ -1,7 +1,7 @@
 """Closed-loop demo: the quadruped bridge in lockstep and the four nodes as separate processes.
 
-``python -m modal_jump.demo_system`` (``make demo`` calls :func:`main` through
-``modal_jump.demo``):
+``python -m modal_jump.cli.demo_system`` (``make demo`` calls :func:`main` through
+``modal_jump.cli.demo``):
 
 1. starts ``recorder_node``, ``efficiency_node``, ``mode_matching_node``,
    ``stance_control_node`` and ``sim_bridge_node`` (quadruped, lockstep) as separate
@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 DEMO_DOMAIN_ID = 88
 
 #: (name, module, extra ROS arguments); started in this order, stopped in reverse
@@ -99,7 +99,7 @@ def demo_env(domain_id: int) -> dict:
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env['ROS_DOMAIN_ID'] = str(domain_id)
     env.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
-    # The working tree first, so `python -m modal_jump.demo_system` from a checkout runs it.
+    # The working tree first, so `python -m modal_jump.cli.demo_system` from a checkout runs it.
     env['PYTHONPATH'] = os.pathsep.join(p for p in (str(ROOT), env.get('PYTHONPATH', '')) if p)
     env['PYTHONUNBUFFERED'] = '1'
     return env
@@ -201,7 +201,7 @@ def summarize_bag(bag: str, takeoff_angle_des: float = 0.0, ramp_hops: float = 0
     """Hopping figures read back from a recorded bag (see module notes).  With
     ``ramp_hops > 0`` the takeoff-angle target of the k-th plan (k = 1, 2, ..) is
     ``min(1, (k - 1) / ramp_hops) * takeoff_angle_des`` (mode-matching node's ramp)."""
-    from modal_jump.recording import bag_summary, read_messages
+    from modal_jump.nodes.recording import bag_summary, read_messages
     info = bag_summary(bag)
     t, x, z, pitch = [], [], [], []
     events, targets, effs = [], [], []
@@ -301,7 +301,7 @@ def deterministic_content(bag: str, until_ns: int) -> dict:
     * :data:`WALL_CLOCK_TOPICS` left out (rates, wall-clock RTF), and unstamped messages
       (``/stance_control/commands`` carries the values of the stamped ``/motor_commands``).
     """
-    from modal_jump.recording import read_messages
+    from modal_jump.nodes.recording import read_messages
     out: dict = {}
     for m in read_messages(bag):
         if m.topic in WALL_CLOCK_TOPICS:
@@ -407,7 +407,7 @@ def _takeoff_angle_from_params(path: str) -> tuple:
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog='python -m modal_jump.demo_system', description=__doc__,
+    p = argparse.ArgumentParser(prog='python -m modal_jump.cli.demo_system', description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument('--sim-time', type=float, default=20.0, help='simulated seconds [s]')
     p.add_argument('--wall-timeout', type=float, default=165.0, help='wall-clock bound [s]')

@@ -29,7 +29,7 @@ def default_config_path(name: str) -> Path:
     ConfigError
         If neither exists.
     """
-    candidates = [Path(__file__).resolve().parent.parent / 'config' / name,
+    candidates = [Path(__file__).resolve().parents[2] / 'config' / name,
                   Path(sys.prefix) / 'share' / 'modal_jump' / 'config' / name]
     for prefix in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
         if prefix:

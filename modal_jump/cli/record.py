@@ -30,7 +30,7 @@ def run(args: argparse.Namespace) -> int:
     from modal_jump.cli import emit
     from modal_jump.nodes.common import ParameterError
     from modal_jump.nodes.recorder_node import RecorderNode, default_output_dir
-    from modal_jump.recording import bag_summary
+    from modal_jump.nodes.recording import bag_summary
 
     if args.duration is not None and not args.duration > 0:
         print('modal-jump record: --duration must be > 0', flush=True)
