@@ -27,12 +27,13 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>pinocchio</exec_depend>
-  <!-- pybullet, mcap and mcap-ros2-support have no rosdep keys on every platform: pip. -->
+  <!-- rosdep keys of ros/rosdistro rosdep/python.yaml that install with pip: pybullet, and
+       mcap-ros2-support (which brings the mcap library as its own dependency; mcap has no key). -->
   <exec_depend>python3-pybullet-pip</exec_depend>
-  <exec_depend>python3-mcap-pip</exec_depend>
-  <exec_depend>python3-mcap-ros2-support-pip</exec_depend>
+  <exec_depend>mcap-ros2-support</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-ruff-pip</test_depend>
 
   <export>
     <build_type>ament_python</build_type>
