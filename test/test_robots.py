@@ -89,7 +89,9 @@ def _write(tmp_path, data):
     (('actuator', 'kd'), [0.5, -0.5], r'actuator\.kd\[1\]'),
     (('ground', 'restitution'), 1.5, r'ground\.restitution'),
     (('leg', 'segment_length'), 'long', r'leg\.segment_length: must be a number'),
-    (('g',), float('nan'), r'^g: must be finite'),
+    (('g',), float('nan'), r'robot\.yaml: g: must be finite \[m/s\^2\]'),
+    (('leg', 'k1'), -2.0, r'robot\.yaml: leg\.k1: must be > 0 \[N m/rad\] \(got -2\)'),
+    (('ground', 'restitution'), 1.5, r'ground\.restitution: must be in \[0, 1\]'),
 ])
 def test_bad_values_name_the_field(tmp_path, hopper, path, value, match):
     data = hopper.to_dict()

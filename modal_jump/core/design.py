@@ -37,6 +37,7 @@ from typing import Callable, Sequence
 import numpy as np
 import scipy.optimize
 
+from modal_jump.core.config import Schema, integer, number, section, vector
 from modal_jump.core.modal import (direction_coordinates, direction_jacobian,
                                    eigen_derivatives, generalized_eigenmodes)
 from modal_jump.core.nonlinear_modes import modal_bias
@@ -47,7 +48,7 @@ __all__ = [
     'direction_spread', 'solve_modal_gravity', 'modal_gravity_force', 'joint_space_modes',
     'DesignSettings', 'TwoSegmentConfig', 'PantographConfig', 'PantographDesign',
     'load_two_segment_config', 'load_pantograph_config', 'design_two_segment',
-    'design_pantograph',
+    'design_pantograph', 'TwoSegmentFile', 'PantographFile',
 ]
 
 
@@ -626,7 +627,10 @@ def solve_modal_gravity(leg, W, *, mode: int = 0, variable='m3',
 
 @dataclass(frozen=True)
 class DesignSettings:
-    """Numerical settings of Problem 1 read from the ``design`` section of a config file."""
+    """Numerical settings of Problem 1 from the ``design`` section of a config file.
+
+    ``start`` maps the design-variable names of :data:`VARIABLES` to their starting values;
+    the ranges are in rad (the file gives degrees)."""
 
     start: dict
     polar_range: tuple          # [rad]
@@ -654,91 +658,158 @@ class PantographConfig:
     invariance: dict
 
 
-_TWO_SEGMENT_LEG_KEYS = ('m_t', 'm_l', 'l', 'k1', 'k2', 'g')
-_PANTOGRAPH_LEG_KEYS = ('m_t', 'm1', 'm2', 'l1', 'l3', 'k_lin', 'k_cub', 'beta', 'g')
-_INVARIANCE_KEYS = ('equilibrium_deg', 'deflection_deg', 'duration', 'mismatch_factor',
-                    'rtol', 'atol')
+# -- schemas of config/two_segment.yaml and config/pantograph.yaml (modal_jump.core.config) --
+
+@dataclass(frozen=True)
+class TwoSegmentLegSchema(Schema):
+    """``leg:`` of ``two_segment.yaml``: the two-segment leg of 000 §IV-A."""
+
+    m_t: float = number('kg', gt=0, doc='trunk mass at the hip')
+    m_l: float = number('kg', ge=0, doc='mass of each segment')
+    l: float = number('m', gt=0, doc='segment length')  # noqa: E741  (000's symbol)
+    k1: float = number('N m/rad', gt=0, doc='hip spring')
+    k2: float = number('N m/rad', gt=0, doc='pulley spring')
+    g: float = number('m/s^2', ge=0, default=9.81)
 
 
-def _design_settings(data, start_keys, where='design') -> DesignSettings:
-    from modal_jump.core import config as C
-    C.check_unknown(data, ('start', 'workspace', 'gamma', 'tol', 'max_iter'), where)
-    start = C.get_section(data, 'start', where)
-    C.check_unknown(start, start_keys, f'{where}.start')
-    st = {}
-    for k in start_keys:
-        lowv = VARIABLES[k].lower
-        if lowv > 0.0:
-            st[k] = C.positive(start, k, f'{where}.start')
-        else:
-            st[k] = C.non_negative(start, k, f'{where}.start')
-    ws = C.get_section(data, 'workspace', where)
-    wn = f'{where}.workspace'
-    C.check_unknown(ws, ('polar_range_deg', 'knee_range_deg', 'n_polar', 'n_knee'), wn)
-    ranges = {}
-    for key, lo, hi in (('polar_range_deg', -89.0, 89.0), ('knee_range_deg', 0.0, 179.0)):
-        val = ws.get(key)
-        if not (isinstance(val, (list, tuple)) and len(val) == 2):
-            raise C.ConfigError(f'{wn}.{key}: must be a list [low, high] in degrees')
-        pair = [C.get_float({'v': v}, 'v', f'{wn}.{key}[{i}]', low=lo, high=hi,
-                            low_open=(key == 'knee_range_deg')) for i, v in enumerate(val)]
-        if pair[0] > pair[1]:
-            raise C.ConfigError(f'{wn}.{key}: low must be <= high (got {val})')
-        ranges[key] = tuple(math.radians(v) for v in pair)
-    return DesignSettings(
-        start=st, polar_range=ranges['polar_range_deg'], knee_range=ranges['knee_range_deg'],
-        n_polar=C.get_int(ws, 'n_polar', wn, default=5, low=1, high=50),
-        n_knee=C.get_int(ws, 'n_knee', wn, default=5, low=1, high=50),
-        gamma=C.get_float(data, 'gamma', where, default=1.0, low=0.0, high=1.0, low_open=True),
-        tol=C.get_float(data, 'tol', where, default=1e-10, low=0.0, low_open=True),
-        max_iter=C.get_int(data, 'max_iter', where, default=50, low=1, high=1000))
+@dataclass(frozen=True)
+class PantographLegSchema(Schema):
+    """``leg:`` of ``pantograph.yaml``: the fixed parameters of the pantograph (000 §IV-B, §V-A)."""
+
+    m_t: float = number('kg', gt=0, doc='trunk mass')
+    m1: float = number('kg', ge=0, doc='thigh mass')
+    m2: float = number('kg', ge=0, doc='shank mass')
+    l1: float = number('m', gt=0, doc='thigh length')
+    l3: float = number('m', gt=0, doc='foot length')
+    k_lin: float = number('N m/rad', gt=0, doc='linear spring')
+    k_cub: float = number('N m/rad^3', ge=0, doc='cubic spring term')
+    beta: float = number('-', gt=0, lt=2, doc='hip/knee coupling q3 = beta (q2 - q1)')
+    g: float = number('m/s^2', ge=0, default=9.81)
+
+
+@dataclass(frozen=True)
+class WorkspaceSchema(Schema):
+    """``design.workspace:``: the task set Q, polar angle x knee angle (:func:`task_workspace`)."""
+
+    polar_range_deg: tuple = vector(2, 'deg', ge=-89, le=89, order='<=')
+    knee_range_deg: tuple = vector(2, 'deg', gt=0, le=179, order='<=')
+    n_polar: int = integer('samples', ge=1, le=50, default=5)
+    n_knee: int = integer('samples', ge=1, le=50, default=5)
+
+
+@dataclass(frozen=True)
+class TwoSegmentStartSchema(Schema):
+    """``design.start:`` for ``zeta_1 = (m_l, k2/k1)`` (bounds of :data:`VARIABLES`)."""
+
+    m_l: float = number('kg', ge=0)
+    k2_over_k1: float = number('-', gt=0, key='k2/k1')
+
+
+@dataclass(frozen=True)
+class PantographStartSchema(Schema):
+    """``design.start:`` for ``zeta_1 = (I1c + I3c, alpha)`` and the gravity variable ``m3``."""
+
+    inertia_sum: float = number('kg m^2', ge=0, key='I1c+I3c')
+    alpha: float = number('-', gt=0)
+    m3: float = number('kg', ge=0)
+
+
+def _gauss_newton_settings():
+    """The Gauss-Newton fields shared by both ``design:`` sections (000 appendix)."""
+    return dict(gamma=number('-', gt=0, le=1, default=1.0, doc='step length'),
+                tol=number('-', gt=0, default=1e-10, doc='relative step tolerance'),
+                max_iter=integer('iterations', ge=1, le=1000, default=50))
+
+
+@dataclass(frozen=True)
+class TwoSegmentDesignSchema(Schema):
+    """``design:`` of ``two_segment.yaml``."""
+
+    start: TwoSegmentStartSchema = section(TwoSegmentStartSchema)
+    workspace: WorkspaceSchema = section(WorkspaceSchema)
+    gamma: float = _gauss_newton_settings()['gamma']
+    tol: float = _gauss_newton_settings()['tol']
+    max_iter: int = _gauss_newton_settings()['max_iter']
+
+
+@dataclass(frozen=True)
+class PantographDesignSchema(Schema):
+    """``design:`` of ``pantograph.yaml``."""
+
+    start: PantographStartSchema = section(PantographStartSchema)
+    workspace: WorkspaceSchema = section(WorkspaceSchema)
+    gamma: float = _gauss_newton_settings()['gamma']
+    tol: float = _gauss_newton_settings()['tol']
+    max_iter: int = _gauss_newton_settings()['max_iter']
+
+
+@dataclass(frozen=True)
+class InvarianceSchema(Schema):
+    """``invariance:`` of ``pantograph.yaml``: the simulation of 000 §V-A (Fig. 4)."""
+
+    equilibrium_deg: float = number('deg', gt=0, le=80, default=30.0,
+                                    doc='radial modal coordinate of the static equilibrium')
+    deflection_deg: float = number('deg', ge=-80, le=80, default=-15.0,
+                                   doc='initial deflection along the radial mode')
+    duration: float = number('s', gt=0, le=600, default=2.0)
+    mismatch_factor: float = number('-', gt=0, default=1.5,
+                                    doc='case #2: alpha = factor * beta / (2 - beta)')
+    rtol: float = number('-', ge=1e-14, le=1e-3, default=1e-10)
+    atol: float = number('rad', ge=1e-16, le=1e-3, default=1e-12)
+
+
+@dataclass(frozen=True)
+class TwoSegmentFile(Schema):
+    """``config/two_segment.yaml``."""
+
+    leg: TwoSegmentLegSchema = section(TwoSegmentLegSchema)
+    design: TwoSegmentDesignSchema = section(TwoSegmentDesignSchema)
+
+
+@dataclass(frozen=True)
+class PantographFile(Schema):
+    """``config/pantograph.yaml``; a missing ``invariance:`` section takes the defaults."""
+
+    leg: PantographLegSchema = section(PantographLegSchema)
+    design: PantographDesignSchema = section(PantographDesignSchema)
+    invariance: InvarianceSchema = section(InvarianceSchema, fill=True)
+
+
+def _design_settings(d) -> DesignSettings:
+    """:class:`DesignSettings` from a validated ``design:`` section (degrees -> rad)."""
+    ws = d.workspace
+    return DesignSettings(start=d.start.to_dict(),
+                          polar_range=tuple(math.radians(v) for v in ws.polar_range_deg),
+                          knee_range=tuple(math.radians(v) for v in ws.knee_range_deg),
+                          n_polar=ws.n_polar, n_knee=ws.n_knee, gamma=d.gamma, tol=d.tol,
+                          max_iter=d.max_iter)
 
 
 def load_two_segment_config(path) -> TwoSegmentConfig:
-    """Read and validate ``config/two_segment.yaml`` (raises ``ConfigError`` naming the field)."""
-    from modal_jump.core import config as C
+    """Read and validate ``config/two_segment.yaml`` (:class:`TwoSegmentFile`).
+
+    Raises
+    ------
+    ConfigError
+        Naming the file, the field and its allowed range.
+    """
     from modal_jump.core.legs import TwoSegmentLeg
-    data = C.load_yaml(path)
-    C.check_unknown(data, ('leg', 'design'))
-    sec = C.get_section(data, 'leg')
-    C.check_unknown(sec, _TWO_SEGMENT_LEG_KEYS, 'leg')
-    p = {k: C.positive(sec, k, 'leg') for k in ('m_t', 'l', 'k1', 'k2')}
-    p['m_l'] = C.non_negative(sec, 'm_l', 'leg')
-    p['g'] = C.non_negative(sec, 'g', 'leg', default=9.81)
-    settings = _design_settings(C.get_section(data, 'design'), ('m_l', 'k2/k1'))
-    return TwoSegmentConfig(leg=TwoSegmentLeg(**p), design=settings)
+    f = TwoSegmentFile.load(path)
+    return TwoSegmentConfig(leg=TwoSegmentLeg(**f.leg.to_dict()),
+                            design=_design_settings(f.design))
 
 
 def load_pantograph_config(path) -> PantographConfig:
-    """Read and validate ``config/pantograph.yaml`` (raises ``ConfigError`` naming the field)."""
-    from modal_jump.core import config as C
-    data = C.load_yaml(path)
-    C.check_unknown(data, ('leg', 'design', 'invariance'))
-    sec = C.get_section(data, 'leg')
-    C.check_unknown(sec, _PANTOGRAPH_LEG_KEYS, 'leg')
-    p = {k: C.positive(sec, k, 'leg') for k in ('m_t', 'l1', 'l3', 'k_lin')}
-    for k in ('m1', 'm2', 'k_cub'):
-        p[k] = C.non_negative(sec, k, 'leg')
-    p['beta'] = C.get_float(sec, 'beta', 'leg', low=0.0, high=2.0, low_open=True,
-                            high_open=True)
-    p['g'] = C.non_negative(sec, 'g', 'leg', default=9.81)
-    settings = _design_settings(C.get_section(data, 'design'), ('I1c+I3c', 'alpha', 'm3'))
-    inv = data.get('invariance', {}) or {}
-    if not isinstance(inv, dict):
-        raise C.ConfigError('invariance: must be a mapping')
-    C.check_unknown(inv, _INVARIANCE_KEYS, 'invariance')
-    invariance = {
-        'equilibrium_deg': C.get_float(inv, 'equilibrium_deg', 'invariance', default=30.0,
-                                       low=0.0, high=80.0, low_open=True),
-        'deflection_deg': C.get_float(inv, 'deflection_deg', 'invariance', default=-15.0,
-                                      low=-80.0, high=80.0),
-        'duration': C.get_float(inv, 'duration', 'invariance', default=2.0, low=0.0,
-                                high=600.0, low_open=True),
-        'mismatch_factor': C.positive(inv, 'mismatch_factor', 'invariance', default=1.5),
-        'rtol': C.get_float(inv, 'rtol', 'invariance', default=1e-10, low=1e-14, high=1e-3),
-        'atol': C.get_float(inv, 'atol', 'invariance', default=1e-12, low=1e-16, high=1e-3),
-    }
-    return PantographConfig(leg=p, design=settings, invariance=invariance)
+    """Read and validate ``config/pantograph.yaml`` (:class:`PantographFile`).
+
+    Raises
+    ------
+    ConfigError
+        Naming the file, the field and its allowed range.
+    """
+    f = PantographFile.load(path)
+    return PantographConfig(leg=f.leg.to_dict(), design=_design_settings(f.design),
+                            invariance=f.invariance.to_dict())
 
 
 def _workspace(leg, s: DesignSettings) -> np.ndarray:
