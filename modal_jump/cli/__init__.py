@@ -20,6 +20,7 @@ SUBCOMMAND_MODULES = (
     'modal_jump.cli.design',    # design, invariance            (000)
     'modal_jump.cli.control',   # hop, poincare                 (001)
     'modal_jump.cli.record',    # record                        (ROS bags)
+    'modal_jump.cli.bag',       # bag info | recover            (MCAP files)
 )
 
 

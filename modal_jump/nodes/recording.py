@@ -37,8 +37,8 @@ from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.writer import CompressionType, Writer as McapWriter
 
 __all__ = [
-    'message_definition', 'BagWriter', 'BagMessage', 'read_messages', 'bag_summary',
-    'find_bag_file', 'DEFAULT_TOPICS',
+    'message_definition', 'BagWriter', 'BagMessage', 'ReadStats', 'read_messages', 'bag_summary',
+    'find_bag_file', 'recover_bag', 'RecoveredBag', 'DEFAULT_TOPICS',
 ]
 
 #: topic -> type of the ROS graph (docs/ARCHITECTURE.md, TOPICS table); recorded by default
@@ -157,13 +157,17 @@ class BagWriter:
         Chunk size [bytes] at which a chunk is closed even between flushes.
     compression : str
         ``'zstd'``, ``'lz4'`` or ``'none'``.
+    file_name : str, optional
+        Name of the ``.mcap`` file inside ``bag_dir`` (default ``<name>_0.mcap``, ``name`` the
+        directory's base name, as rosbag2 names it).
     """
 
-    def __init__(self, bag_dir: str, chunk_size: int = 1 << 20, compression: str = 'zstd'):
+    def __init__(self, bag_dir: str, chunk_size: int = 1 << 20, compression: str = 'zstd',
+                 file_name: str | None = None):
         os.makedirs(bag_dir, exist_ok=True)
         name = os.path.basename(os.path.normpath(bag_dir)) or 'bag'
         self.bag_dir = bag_dir
-        self.path = os.path.join(bag_dir, f'{name}_0.mcap')
+        self.path = os.path.join(bag_dir, file_name or f'{name}_0.mcap')
         if os.path.exists(self.path):
             raise FileExistsError(f'{self.path}: bag exists already')
         comp = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4,
@@ -335,17 +339,49 @@ def _records(path: str):
     return gen(), state
 
 
+@dataclass
+class ReadStats:
+    """What a read of a bag skipped.
+
+    Attributes
+    ----------
+    undecodable : dict
+        topic -> number of messages whose CDR bytes (or whose schema) could not be decoded.
+    orphans : int
+        Messages of a channel that no record before them declared.
+    complete : bool
+        The file ended with its summary and footer (closed cleanly).
+    error : str
+        Why reading stopped early ('' if it did not): the truncated tail of a killed recorder.
+    """
+
+    undecodable: dict = field(default_factory=dict)
+    orphans: int = 0
+    complete: bool = False
+    error: str = ''
+
+    @property
+    def skipped(self) -> int:
+        return self.orphans + sum(self.undecodable.values())
+
+
 def read_messages(path: str, topics: Iterable[str] | None = None,
-                  decode: bool = True) -> Iterator[BagMessage]:
-    """Iterate the messages of a bag (file or directory), tolerating a truncated tail."""
+                  decode: bool = True, stats: ReadStats | None = None) -> Iterator[BagMessage]:
+    """Iterate the messages of a bag (file or directory).
+
+    A truncated tail ends the iteration; a message that cannot be decoded (corrupt bytes, a
+    schema the decoder rejects) is skipped and counted in ``stats.undecodable`` instead of
+    ending the read, so one bad recorded message never hides the rest of the bag.
+    """
     from mcap_ros2.decoder import DecoderFactory
     path = find_bag_file(path)
+    stats = stats if stats is not None else ReadStats()
     wanted = set(topics) if topics is not None else None
     schemas: dict[int, Schema] = {}
     channels: dict[int, Channel] = {}
     factory = DecoderFactory()
     decoders = {}
-    recs, _ = _records(path)
+    recs, state = _records(path)
     for rec in recs:
         if isinstance(rec, Schema):
             schemas[rec.id] = rec
@@ -353,17 +389,26 @@ def read_messages(path: str, topics: Iterable[str] | None = None,
             channels[rec.id] = rec
         elif isinstance(rec, Message):
             ch = channels.get(rec.channel_id)
-            if ch is None or (wanted is not None and ch.topic not in wanted):
+            if ch is None:
+                stats.orphans += 1
+                continue
+            if wanted is not None and ch.topic not in wanted:
                 continue
             sc = schemas.get(ch.schema_id)
             msg = None
             if decode:
-                dec = decoders.get(ch.id)
-                if dec is None:
-                    dec = factory.decoder_for(ch.message_encoding, sc)
-                    decoders[ch.id] = dec
-                msg = dec(rec.data)
+                try:
+                    dec = decoders.get(ch.id)
+                    if dec is None:
+                        dec = factory.decoder_for(ch.message_encoding, sc)
+                        decoders[ch.id] = dec
+                    msg = dec(rec.data)
+                except Exception:  # noqa: BLE001 - any decoder failure is one bad message
+                    stats.undecodable[ch.topic] = stats.undecodable.get(ch.topic, 0) + 1
+                    continue
             yield BagMessage(ch.topic, sc.name if sc else '', rec.log_time, rec.data, msg)
+    stats.complete = state['complete']
+    stats.error = state.get('error', '')
 
 
 def bag_summary(path: str) -> BagSummary:
@@ -376,7 +421,7 @@ def bag_summary(path: str) -> BagSummary:
     for rec in recs:
         if isinstance(rec, Schema):
             schemas[rec.id] = rec
-            out.schemas[rec.name] = (rec.encoding, rec.data.decode())
+            out.schemas[rec.name] = (rec.encoding, rec.data.decode('utf-8', 'replace'))
         elif isinstance(rec, Channel):
             channels[rec.id] = rec
             sc = schemas.get(rec.schema_id)
@@ -389,3 +434,65 @@ def bag_summary(path: str) -> BagSummary:
                 out.counts[ch.topic] = out.counts.get(ch.topic, 0) + 1
     out.complete = state['complete']
     return out
+
+
+# --------------------------------------------------------------------------- recovery
+@dataclass
+class RecoveredBag:
+    """Result of :func:`recover_bag`."""
+
+    path: str                 # the complete .mcap (unchanged if it was complete already)
+    recovered: bool           # a new file was written
+    original: str             # where the original bytes are kept ('' if nothing was moved)
+    counts: dict = field(default_factory=dict)
+    error: str = ''           # why the streaming read of the original stopped
+
+
+def recover_bag(path: str) -> RecoveredBag:
+    """Rewrite a bag cut short (e.g. a recorder killed by SIGKILL) as a complete one.
+
+    A streaming read keeps every record up to the last complete one; the messages are written
+    into a new file of the same name with a summary, footer and ``metadata.yaml``, so that
+    indexed readers (``mcap.reader.make_reader``, ``ros2 bag info``) see them.  The original
+    bytes are kept beside it as ``<file>.truncated``; nothing recorded is deleted.  A bag that
+    is complete already is left as it is.
+
+    Raises
+    ------
+    FileNotFoundError
+        No ``.mcap`` file at ``path``.
+    FileExistsError
+        ``<file>.truncated`` exists already (an earlier recovery): nothing is changed.
+    """
+    f = find_bag_file(path)
+    if not os.path.isfile(f):
+        raise FileNotFoundError(f'{f}: no such bag file')
+    if bag_summary(f).complete:
+        return RecoveredBag(path=f, recovered=False, original='',
+                            counts=dict(bag_summary(f).counts))
+    kept = f + '.truncated'
+    if os.path.exists(kept):
+        raise FileExistsError(f'{kept}: exists already (recovered before?); move it away first')
+    os.replace(f, kept)
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, Channel] = {}
+    writer = BagWriter(os.path.dirname(f) or '.', file_name=os.path.basename(f))
+    recs, state = _records(kept)
+    try:
+        for rec in recs:
+            if isinstance(rec, Schema):
+                schemas[rec.id] = rec
+            elif isinstance(rec, Channel):
+                channels[rec.id] = rec
+            elif isinstance(rec, Message):
+                ch = channels.get(rec.channel_id)
+                sc = schemas.get(ch.schema_id) if ch is not None else None
+                if sc is None:
+                    continue   # no declared channel or schema: nothing to name it by
+                if ch.topic not in writer.types:
+                    writer.add_topic(ch.topic, sc.name, sc.data.decode('utf-8', 'replace'))
+                writer.write(ch.topic, rec.data, rec.log_time, rec.publish_time)
+    finally:
+        writer.close()
+    return RecoveredBag(path=f, recovered=True, original=kept, counts=dict(writer.counts),
+                        error=state.get('error', ''))
