@@ -11,34 +11,12 @@ from __future__ import annotations
 import argparse
 import math
 import os
-import sys
-from pathlib import Path
 
 import numpy as np
 
-from modal_jump.core.config import ConfigError
+from modal_jump.core.package_data import config_path
 
 _CONFIG_FILES = {'two-segment': 'two_segment.yaml', 'pantograph': 'pantograph.yaml'}
-
-
-def default_config_path(name: str) -> Path:
-    """The packaged config file ``name``: source tree ``config/``, then ``<prefix>/share/modal_jump/config``.
-
-    Raises
-    ------
-    ConfigError
-        If neither exists.
-    """
-    candidates = [Path(__file__).resolve().parents[2] / 'config' / name,
-                  Path(sys.prefix) / 'share' / 'modal_jump' / 'config' / name]
-    for prefix in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
-        if prefix:
-            candidates.append(Path(prefix) / 'share' / 'modal_jump' / 'config' / name)
-    for c in candidates:
-        if c.is_file():
-            return c
-    raise ConfigError(f'{name}: default config file not found (looked in '
-                      f'{", ".join(str(c.parent) for c in candidates)}); pass --config FILE')
 
 
 def register(subparsers) -> None:
@@ -89,7 +67,7 @@ def _fmt_w(W) -> str:
 def _run_design(args) -> int:
     from modal_jump.core import design as D
     from modal_jump.core.legs import PantographLeg
-    path = args.config or default_config_path(_CONFIG_FILES[args.leg])
+    path = args.config or config_path(_CONFIG_FILES[args.leg])
     if args.leg == 'two-segment':
         cfg = D.load_two_segment_config(path)
         res = D.design_two_segment(cfg)
@@ -154,7 +132,7 @@ def _run_design(args) -> int:
 def _run_invariance(args) -> int:
     from modal_jump.core import design as D
     from modal_jump.core import invariance as I
-    path = args.config or default_config_path('pantograph.yaml')
+    path = args.config or config_path('pantograph.yaml')
     cfg = D.load_pantograph_config(path)
     inv = cfg.invariance
     factor = 1.0 if args.case == 'matched' else inv['mismatch_factor']

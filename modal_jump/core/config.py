@@ -148,7 +148,8 @@ class Spec:
 @dataclasses.dataclass(frozen=True)
 class Number(Spec):
     """A finite float ``value`` with ``low < value`` (``<=`` if ``low_closed``) and the same for
-    ``high``; ``nullable``: YAML ``null`` is allowed and means "not set" (``None``)."""
+    ``high``; ``nullable``: YAML ``null`` is allowed and means "not set" (``None``).
+    """
 
     unit: str = '-'
     low: float = -math.inf
@@ -258,7 +259,8 @@ class Choice(Spec):
 @dataclasses.dataclass(frozen=True)
 class Vector(Spec):
     """A list of ``size`` numbers, each checked by ``element``; ``order`` ``'<'`` or ``'<='``
-    asks for increasing entries (a range ``[lower, upper]``).  Parsed to a tuple."""
+    asks for increasing entries (a range ``[lower, upper]``).  Parsed to a tuple.
+    """
 
     size: int = 2
     element: Number = Number()
@@ -293,7 +295,8 @@ class Vector(Spec):
 class Section(Spec):
     """A nested mapping validated by the :class:`Schema` subclass ``schema``.  ``optional``:
     the section may be absent (``None``); ``fill``: an absent section takes the defaults of
-    all its fields."""
+    all its fields.
+    """
 
     schema: type = None
     optional: bool = False
@@ -371,7 +374,8 @@ def vector(size: int, unit: str, *, gt: float | None = None, ge: float | None = 
 def section(schema: type, *, optional: bool = False, fill: bool = False,
             key: str | None = None, doc: str = ''):
     """A nested section validated by ``schema`` (a :class:`Schema` dataclass); ``optional``:
-    may be absent (``None``); ``fill``: absent means all defaults."""
+    may be absent (``None``); ``fill``: absent means all defaults.
+    """
     return _field(Section(schema=schema, optional=optional, fill=fill),
                   None if optional else dataclasses.MISSING, key, doc)
 
@@ -434,7 +438,8 @@ class Schema:
 
     def to_dict(self) -> dict:
         """Plain mapping with the YAML keys (tuples as lists), the inverse of
-        :meth:`from_dict`."""
+        :meth:`from_dict`.
+        """
         out = {}
         for key, f in self.keys().items():
             v = getattr(self, f.name)

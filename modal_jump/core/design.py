@@ -630,7 +630,8 @@ class DesignSettings:
     """Numerical settings of Problem 1 from the ``design`` section of a config file.
 
     ``start`` maps the design-variable names of :data:`VARIABLES` to their starting values;
-    the ranges are in rad (the file gives degrees)."""
+    the ranges are in rad (the file gives degrees).
+    """
 
     start: dict
     polar_range: tuple          # [rad]
@@ -651,7 +652,8 @@ class TwoSegmentConfig:
 @dataclass(frozen=True)
 class PantographConfig:
     """``leg`` holds the fixed parameters of 000 §V-A (the keys of
-    :data:`modal_jump.core.invariance.SECTION_VA_PARAMS`); ``invariance`` the §V-A settings."""
+    :data:`modal_jump.core.invariance.SECTION_VA_PARAMS`); ``invariance`` the §V-A settings.
+    """
 
     leg: dict
     design: DesignSettings

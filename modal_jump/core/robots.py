@@ -52,7 +52,8 @@ def _name(where, key):
 class TrunkParams(Schema):
     """Trunk rigid body [kg, kg m^2, m].  ``hip_spacing`` (quadruped only, 0 for the hopper) is the
     distance between the fore and hind hip along the trunk; the hips sit symmetrically about the
-    trunk centre of mass."""
+    trunk centre of mass.
+    """
 
     mass: float = number('kg', gt=0)
     pitch_inertia: float = number('kg m^2', gt=0)
@@ -66,7 +67,8 @@ class HopperLegParams(Schema):
     """Two-segment leg of the hopper (000 §IV-A geometry: equal segments, masses at the centres).
 
     ``k1, k2`` [N m/rad] are the hip and pulley springs; ``k1 != k2`` on purpose so that the
-    stance mode is not the leg axis for every configuration (001 §IV)."""
+    stance mode is not the leg axis for every configuration (001 §IV).
+    """
 
     segment_length: float = number('m', gt=0)
     segment_mass: float = number('kg', gt=0)
@@ -80,7 +82,8 @@ class HopperLegParams(Schema):
 @dataclass(frozen=True)
 class QuadrupedLegParams(Schema):
     """One *physical* leg of the quadruped (000 §V-B); ``legs_per_pair`` legs are lumped into one
-    planar leg (module doc)."""
+    planar leg (module doc).
+    """
 
     thigh_length: float = number('m', gt=0)
     shank_length: float = number('m', gt=0)
@@ -99,7 +102,8 @@ class ActuatorParams(Schema):
     """Series-elastic actuator of one leg, per motor ``(thigh, pulley)`` (001 §III-B).
 
     ``motor_inertia`` B [kg m^2], ``kp`` [N m/rad], ``kd`` [N m s/rad], ``theta_min/max`` [rad]
-    (paper coordinates), ``torque_max`` [N m]."""
+    (paper coordinates), ``torque_max`` [N m].
+    """
 
     motor_inertia: tuple = vector(2, 'kg m^2', gt=0)
     kp: tuple = vector(2, 'N m/rad', gt=0)
@@ -119,7 +123,8 @@ class ActuatorParams(Schema):
 class GroundParams(Schema):
     """Ground contact for the simulators: Coulomb ``friction`` [-], ``restitution`` [-], compliant
     contact ``contact_stiffness`` [N/m] and ``contact_damping`` [N s/m] (001 §VI uses a compliant
-    contact model)."""
+    contact model).
+    """
 
     friction: float = number('-', gt=0)
     restitution: float = number('-', ge=0, le=1)
@@ -209,7 +214,8 @@ class QuadrupedParams(Schema):
     def make_actuator(self) -> SeriesElasticActuator:
         """Actuator of the four lumped motors
         ``(fore_thigh, fore_pulley, hind_thigh, hind_pulley)``;
-        inertia, gains and torque limit of a pair are twice those of one physical motor."""
+        inertia, gains and torque limit of a pair are twice those of one physical motor.
+        """
         return _actuator_for(2, self.actuator, self.stiffness, scale=float(self.lump))
 
     @property

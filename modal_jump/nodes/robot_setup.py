@@ -4,35 +4,13 @@ Glue only: which core classes are built from which configuration files.  No nume
 """
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
-from pathlib import Path
 
 from modal_jump.core.config import ConfigError
+from modal_jump.core.package_data import config_path
 
-__all__ = ['RobotSetup', 'load_setup', 'default_config_file', 'RobotControl', 'TakeoffPlanRule',
+__all__ = ['RobotSetup', 'load_setup', 'control_file', 'RobotControl', 'TakeoffPlanRule',
            'uses_common_plan', 'ramp_hops', 'ramp_fraction']
-
-
-def default_config_file(filename: str) -> str:
-    """The configuration file ``filename``: the checkout's ``config/`` when this module runs
-    from a source tree (so edits take effect without re-installing), else the installed
-    ``share/modal_jump/config/<filename>`` (ament index)."""
-    repo = Path(__file__).resolve().parents[2] / 'config' / filename
-    if repo.is_file():
-        return str(repo)
-    try:
-        from ament_index_python.packages import (PackageNotFoundError,
-                                                 get_package_share_directory)
-        try:
-            path = Path(get_package_share_directory('modal_jump')) / 'config' / filename
-            if path.is_file():
-                return str(path)
-        except (PackageNotFoundError, LookupError, OSError, ValueError):
-            pass    # not installed / AMENT_PREFIX_PATH unset: the repository file
-    except ImportError:
-        pass
-    return str(repo)
 
 
 @dataclass
@@ -70,13 +48,16 @@ def _leg_model(params, leg: str):
                       'two_segment_leg())')
 
 
-def _control_file(robot: str, path: str) -> str:
+def control_file(robot: str, path: str = '') -> str:
+    """The controller gains of ``robot``: ``path`` if given, else the packaged
+    ``<robot>_control.yaml`` (``hopper_control.yaml`` for a robot without its own file).
+    """
     if path:
         return path
-    own = default_config_file(f'{robot}_control.yaml')
-    if os.path.isfile(own):
-        return own
-    return default_config_file('hopper_control.yaml')
+    try:
+        return str(config_path(f'{robot}_control.yaml'))
+    except ConfigError:
+        return str(config_path('hopper_control.yaml'))
 
 
 def load_setup(robot: str, robot_config: str = '', control_config: str = '') -> RobotSetup:
@@ -89,7 +70,7 @@ def load_setup(robot: str, robot_config: str = '', control_config: str = '') -> 
     params = load_robot(robot, robot_config or None)
     legs = tuple(LEGS[robot])
     offsets = dict(getattr(params, 'hip_offsets', None) or {leg: 0.0 for leg in legs})
-    control = load_control_config(_control_file(robot, control_config))
+    control = load_control_config(control_file(robot, control_config))
     models = {leg: StanceModalModel(_leg_model(params, leg)) for leg in legs}
     names = tuple(f'{leg}_{j}' for leg in legs for j in ('thigh', 'pulley'))
     foot_radius = float(getattr(params.leg, 'foot_radius', 0.0) or 0.0)
@@ -131,7 +112,8 @@ class RobotControl:
     def advance_ramp(self) -> None:
         """One more common takeoff: the stance set point ``y_des`` goes to
         ``ramp_fraction(n)`` of the gains-file value (as ``QuadrupedController._common_plan``
-        does when it holds the planners); nothing without a ramp."""
+        does when it holds the planners); nothing without a ramp.
+        """
         self.common_takeoffs += 1
         if self.ramp_hops > 0:
             self._multi.set_ramp_fraction(ramp_fraction(self.common_takeoffs, self.ramp_hops))
@@ -150,7 +132,8 @@ class RobotControl:
 
 def quadruped_config(setup: RobotSetup):
     """Coordination gains: the control file's (if the core loads a ``quadruped`` section),
-    else the core defaults with the robot's half hip spacing."""
+    else the core defaults with the robot's half hip spacing.
+    """
     import dataclasses as _dc
     from modal_jump.core.control import QuadrupedConfig
     given = getattr(setup.control, 'quadruped', None)
@@ -163,7 +146,8 @@ def quadruped_config(setup: RobotSetup):
 
 def uses_common_plan(setup: RobotSetup) -> bool:
     """True for a fore/hind robot whose control file asks for ``quadruped.common_plan``: one
-    touchdown plan per hop, made when the last foot leaves (core ``common_plan.py``)."""
+    touchdown plan per hop, made when the last foot leaves (core ``common_plan.py``).
+    """
     quad = getattr(setup.control, 'quadruped', None)
     return bool(getattr(quad, 'common_plan', False)) and set(setup.legs) == {'fore', 'hind'}
 
@@ -177,7 +161,8 @@ def ramp_hops(setup: RobotSetup) -> float:
 
 def ramp_fraction(n: int, hops: float) -> float:
     """Fraction [0, 1] of the forward-gait set points after ``n`` common takeoffs of a ramp
-    over ``hops`` (``min(1, n / hops)``; 1 without a ramp).  The one formula of both nodes."""
+    over ``hops`` (``min(1, n / hops)``; 1 without a ramp).  The one formula of both nodes.
+    """
     return 1.0 if hops <= 0 else min(1.0, max(0, int(n)) / float(hops))
 
 
@@ -207,7 +192,8 @@ class TakeoffPlanRule:
 
     def feed(self, leg: str, event: str, phase: int, hop_index: int):
         """One phase event (``leg`` as in ``PhaseEvent.leg``, ``phase`` the phase
-        entered).  Events without a known leg only count in per-leg mode."""
+        entered).  Events without a known leg only count in per-leg mode.
+        """
         if leg in self._phase:
             self._phase[leg] = int(phase)
         if event != 'takeoff':
