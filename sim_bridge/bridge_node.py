@@ -27,42 +27,28 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
 import sys
 import time
 
 import numpy as np
-import rclpy
-from builtin_interfaces.msg import Time
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                SetParametersResult)
-from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from modal_jump_msgs.msg import ContactState
-from modal_jump.nodes.common import make_executor, spin_until_shutdown
+from modal_jump.nodes.diagnostics import DiagnosticsPublisher
+from modal_jump.nodes.params import Param, ParameterError, declare_config
+from modal_jump.nodes.qos import (
+    CLOCK_QOS, COMMAND_QOS, CONTACTS_QOS, QUIET_PUB, QUIET_SUB, STATE_PUB_QOS)
+from modal_jump.nodes.stamps import stamp_to_ns
+from modal_jump.nodes.startup import StartGate, run_node
 from modal_jump.nodes.wire import (ContactStateEncoder, JointStateEncoder, OdometryEncoder,
                                    WireError, decode_joint_state, encode_time)
 from sim_bridge.sim import LEGS, BridgeSim, SimState, SimulationError, load_robot_params
 
-__all__ = ['BridgeConfig', 'CommandError', 'parse_motor_command', 'SimBridgeNode', 'main',
-           'stamp_to_ns', 'ns_to_stamp', 'planar_odometry']
-
-# QoS per stream (TOPICS table).
-STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                       reliability=ReliabilityPolicy.RELIABLE)
-COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                         reliability=ReliabilityPolicy.RELIABLE)
-CONTACT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                         reliability=ReliabilityPolicy.BEST_EFFORT)
-CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                       reliability=ReliabilityPolicy.RELIABLE)
+__all__ = ['BridgeConfig', 'PARAMS', 'CommandError', 'parse_motor_command', 'SimBridgeNode',
+           'main', 'planar_odometry']
 
 
 class CommandError(ValueError):
@@ -71,17 +57,6 @@ class CommandError(ValueError):
     def __init__(self, reason: str, message: str):
         super().__init__(message)
         self.reason = reason
-
-
-def stamp_to_ns(stamp) -> int:
-    """``builtin_interfaces/Time`` -> integer nanoseconds."""
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
-
-
-def ns_to_stamp(ns: int) -> Time:
-    """Integer nanoseconds -> ``builtin_interfaces/Time`` (exact, no float round-off)."""
-    sec, nsec = divmod(int(ns), 1_000_000_000)
-    return Time(sec=sec, nanosec=nsec)
 
 
 def parse_motor_command(names, positions, velocities, efforts,
@@ -148,7 +123,7 @@ def planar_odometry(pose: np.ndarray, twist: np.ndarray):
 
 @dataclasses.dataclass(frozen=True)
 class BridgeConfig:
-    """Typed node parameters (see :data:`PARAMETERS` for meaning and ranges)."""
+    """Typed node parameters (see :data:`PARAMS` for meaning and ranges)."""
 
     robot: str
     robot_config: str
@@ -161,68 +136,36 @@ class BridgeConfig:
     substeps: int               # physics steps per control period (0 = from the config)
     diagnostics_period: float   # [s] wall
     clock_period: float         # [s] sim time between /clock messages (0 = every step)
-    executor: str               # 'events' | 'single'
     start_when: str             # '/topic:N,...' subscriptions before the first state
 
 
-#: name -> (default, description, float range (lo, hi) or int range or None, read_only)
-PARAMETERS = {
-    'robot': ('quadruped', "robot model: 'quadruped' (000 Fig. 5) or 'hopper'", None, True),
-    'robot_config': ('', 'robot parameter YAML; empty = share/modal_jump/config/'
-                         'robot_<robot>.yaml (repo config/ as fallback)', None, True),
-    'lockstep': (True, 'step physics only on the command answering the last state', None,
-                 True),
-    'control_period': (1e-3, 'control period = one physics step of the bridge [s]',
-                       (1e-4, 1e-2), True),
-    'gui': (False, 'open the pybullet GUI instead of DIRECT', None, True),
-    'seed': (0, 'seed of the simulation random generator', (0, 2**31 - 1), True),
-    'drop_height': (0.05, 'initial height of the lowest foot above the ground [m]',
-                    (0.0, 1.0), True),
-    'command_timeout': (0.1, 'lockstep: wall time without the awaited command before the '
-                             'state is re-published [s]', (1e-3, 10.0), False),
-    'substeps': (0, 'physics substeps per control period (0 = from robot_config)',
-                 (0, 100), True),
-    'diagnostics_period': (1.0, 'wall period of /diagnostics [s]', (0.05, 60.0), True),
-    'clock_period': (0.01, 'simulated time between /clock messages [s]; 0 = every control '
-                           'step (message stamps always carry the exact step time)',
-                     (0.0, 1.0), True),
-    'executor': (os.environ.get('MJ_EXECUTOR', 'events'),
-                 "executor of main(): 'events' (rclpy experimental EventsExecutor) or "
-                 "'single' (SingleThreadedExecutor)", None, True),
-    'start_when': ('', "publish the first state only once each listed state topic has this "
-                       "many subscriptions, e.g. '/joint_states:4,/odom:3' (lockstep "
-                       'determinism must not depend on DDS discovery); empty: at once',
-                   None, True),
-}
-EXECUTORS = ('events', 'single')
-
-
-def _descriptor(name: str) -> ParameterDescriptor:
-    default, text, rng, read_only = PARAMETERS[name]
-    d = ParameterDescriptor(description=text, read_only=read_only)
-    if isinstance(default, float):
-        d.floating_point_range = [FloatingPointRange(from_value=rng[0], to_value=rng[1],
-                                                     step=0.0)]
-    elif isinstance(default, int) and not isinstance(default, bool) and rng is not None:
-        d.integer_range = [IntegerRange(from_value=rng[0], to_value=rng[1], step=1)]
-    return d
-
-
-def _range_text(name: str) -> str:
-    default, _, rng, _ = PARAMETERS[name]
-    if name == 'robot':
-        return f'one of {sorted(LEGS)}'
-    if name == 'executor':
-        return f'one of {list(EXECUTORS)}'
-    if rng is None:
-        return f'a {type(default).__name__}'
-    return f'in [{rng[0]}, {rng[1]}]'
-
-
-def default_robot_config(robot: str) -> str:
-    """``robot_<robot>.yaml`` from the checkout, else the installed share/modal_jump/config."""
-    from modal_jump.nodes.robot_setup import default_config_file
-    return default_config_file(f'robot_{robot}.yaml')
+PARAMS = (
+    Param('robot', 'quadruped', "robot model: 'quadruped' (000 Fig. 5) or 'hopper'",
+          choices=tuple(sorted(LEGS)), read_only=True),
+    Param('robot_config', '', 'robot parameter YAML; empty = config/robot_<robot>.yaml of the '
+          'package', read_only=True),
+    Param('lockstep', True, 'step physics only on the command answering the last state',
+          read_only=True),
+    Param('control_period', 1e-3, 'control period = one physics step of the bridge [s]',
+          low=1e-4, high=1e-2, read_only=True),
+    Param('gui', False, 'open the pybullet GUI instead of DIRECT', read_only=True),
+    Param('seed', 0, 'seed of the simulation random generator', low=0, high=2**31 - 1,
+          read_only=True),
+    Param('drop_height', 0.05, 'initial height of the lowest foot above the ground [m]',
+          low=0.0, high=1.0, read_only=True),
+    Param('command_timeout', 0.1, 'lockstep: wall time without the awaited command before the '
+          'state is re-published [s]', low=1e-3, high=10.0),
+    Param('substeps', 0, 'physics substeps per control period (0 = from robot_config)',
+          low=0, high=100, read_only=True),
+    Param('diagnostics_period', 1.0, 'wall period of /diagnostics [s]', low=0.05, high=60.0,
+          read_only=True),
+    Param('clock_period', 0.01, 'simulated time between /clock messages [s]; 0 = every '
+          'control step (message stamps always carry the exact step time)', low=0.0,
+          high=1.0, read_only=True),
+    Param('start_when', '', "publish the first state only once each listed state topic has "
+          "this many subscriptions, e.g. '/joint_states:4,/odom:3' (lockstep determinism "
+          'must not depend on DDS discovery); empty: at once', read_only=True),
+)
 
 
 class SimBridgeNode(Node):
@@ -230,21 +173,27 @@ class SimBridgeNode(Node):
 
     Raises
     ------
-    ValueError
-        A start-up parameter is out of range (message names it and the range), or the
-        robot configuration is invalid.
+    ParameterError
+        A start-up parameter is out of range or the robot configuration is invalid (the
+        message names the parameter and the allowed range).
     """
 
     def __init__(self, **kwargs):
         super().__init__('sim_bridge_node', **kwargs)
         self.sim = None
         try:
-            self.config = self._read_parameters()
-            cfg = self.config
-            params = load_robot_params(cfg.robot, cfg.robot_config)
-            self.sim = BridgeSim(cfg.robot, params, dt=cfg.control_period,
-                                 substeps=cfg.substeps or None, gui=cfg.gui, seed=cfg.seed)
-            self._state: SimState = self.sim.reset(self.sim.drop_state(cfg.drop_height))
+            self.config = cfg = declare_config(self, PARAMS, BridgeConfig, self._on_config)
+            try:
+                #: the validated robot parameters the simulation was built from
+                self.params = load_robot_params(cfg.robot, cfg.robot_config or None)
+            except (ValueError, OSError) as exc:       # ConfigError is a ValueError
+                raise ParameterError(f'robot_config: {exc}') from None
+            try:
+                self.sim = BridgeSim(cfg.robot, self.params, dt=cfg.control_period,
+                                     substeps=cfg.substeps or None, gui=cfg.gui, seed=cfg.seed)
+                self._state: SimState = self.sim.reset(self.sim.drop_state(cfg.drop_height))
+            except ValueError as exc:                  # names gui / substeps / drop height
+                raise ParameterError(str(exc)) from None
         except Exception:
             self.destroy_node()             # leave no half-built node in the context
             raise
@@ -264,25 +213,29 @@ class SimBridgeNode(Node):
         self._diag_last = (self._wall_start, 0, 0)      # wall, steps, rejections
         self._prealloc_messages()
 
-        # rclpy's default QoS-event handlers (incompatible-QoS warnings) put two waitables
-        # per endpoint into every executor wait: on the 1 kHz path they cost more than the
-        # physics.  The per-step endpoints go without them; /diagnostics keeps them.
-        quiet_pub = PublisherEventCallbacks(use_default_callbacks=False)
-        self.pub_joints = self.create_publisher(JointState, '/joint_states', STATE_QOS,
-                                                event_callbacks=quiet_pub)
-        self.pub_motors = self.create_publisher(JointState, '/motor_states', STATE_QOS,
-                                                event_callbacks=quiet_pub)
-        self.pub_odom = self.create_publisher(Odometry, '/odom', STATE_QOS,
-                                              event_callbacks=quiet_pub)
+        # The per-step endpoints go without rclpy's default QoS-event handlers (QUIET_*):
+        # their waitables in every executor wait cost more than the physics at 1 kHz.
+        self.pub_joints = self.create_publisher(JointState, '/joint_states', STATE_PUB_QOS,
+                                                event_callbacks=QUIET_PUB)
+        self.pub_motors = self.create_publisher(JointState, '/motor_states', STATE_PUB_QOS,
+                                                event_callbacks=QUIET_PUB)
+        self.pub_odom = self.create_publisher(Odometry, '/odom', STATE_PUB_QOS,
+                                              event_callbacks=QUIET_PUB)
         self.pub_clock = self.create_publisher(Clock, '/clock', CLOCK_QOS,
-                                               event_callbacks=quiet_pub)
+                                               event_callbacks=QUIET_PUB)
         self.pub_contacts = self.create_publisher(ContactState, '/ground_truth/contacts',
-                                                  CONTACT_QOS, event_callbacks=quiet_pub)
-        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+                                                  CONTACTS_QOS, event_callbacks=QUIET_PUB)
         self.sub_cmd = self.create_subscription(
             JointState, '/motor_commands', self._on_command, COMMAND_QOS,
-            event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False), raw=True)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+            event_callbacks=QUIET_SUB, raw=True)
+        try:
+            self.gate = StartGate(self, cfg.start_when, {
+                '/joint_states': self.pub_joints, '/motor_states': self.pub_motors,
+                '/odom': self.pub_odom, '/clock': self.pub_clock,
+                '/ground_truth/contacts': self.pub_contacts})
+        except ParameterError:
+            self.destroy_node()
+            raise
         if cfg.lockstep:
             # Watchdog only: stepping happens in _on_command.  Checks wall time since the
             # last publish, so a late timer never causes an early re-publish.
@@ -290,64 +243,20 @@ class SimBridgeNode(Node):
                                             self._on_watchdog)
         else:
             self._timer = self.create_timer(cfg.control_period, self._on_free_running_tick)
-        self._diag_timer = self.create_timer(cfg.diagnostics_period, self._publish_diagnostics)
-        pubs = {'/joint_states': self.pub_joints, '/motor_states': self.pub_motors,
-                '/odom': self.pub_odom, '/clock': self.pub_clock,
-                '/ground_truth/contacts': self.pub_contacts}
-        self._gate = [(pubs[t], n) for t, n in self._start_when.items()]
+        # Stamped with the simulated time of the current state (the bridge is the clock).
+        self.diagnostics = DiagnosticsPublisher(self, self._status, cfg.diagnostics_period,
+                                                hardware_id=cfg.robot,
+                                                stamp_ns=lambda: self.stamp_ns)
         self._last_publish_wall = time.monotonic()
-        if not self._gate:
+        if self.gate.poll():
             self._publish_state()
         self.get_logger().info(
             f'{cfg.robot} bridge up: lockstep={cfg.lockstep}, dt={cfg.control_period} s, '
             f'substeps={self.sim.substeps}, joints={list(self.names)}')
 
-    # -- parameters ------------------------------------------------------------------
-    def _read_parameters(self) -> BridgeConfig:
-        values = {}
-        for name, (default, *_rest) in PARAMETERS.items():
-            try:
-                self.declare_parameter(name, default, _descriptor(name))
-            except Exception as exc:            # InvalidParameterValue / type exceptions
-                raise ValueError(f"parameter '{name}': must be {_range_text(name)} "
-                                 f'({exc})') from None
-            values[name] = self.get_parameter(name).value
-        if values['robot'] not in LEGS:
-            raise ValueError(f"parameter 'robot': must be {_range_text('robot')} "
-                             f"(got {values['robot']!r})")
-        if values['executor'] not in EXECUTORS:
-            raise ValueError(f"parameter 'executor': must be {_range_text('executor')} "
-                             f"(got {values['executor']!r})")
-        values['start_when'] = str(values['start_when'])
-        self._start_when = {}
-        for item in (x.strip() for x in values['start_when'].split(',')):
-            if not item:
-                continue
-            topic, sep, count = item.rpartition(':')
-            if not sep or not count.isdigit() or topic not in (
-                    '/joint_states', '/motor_states', '/odom', '/clock', '/ground_truth/contacts'):
-                raise ValueError(f"parameter 'start_when': entries must be '/topic:N' with a "
-                                 f'state topic of the bridge and N >= 0 (got {item!r})')
-            self._start_when[topic] = int(count)
-        if not values['robot_config']:
-            values['robot_config'] = default_robot_config(values['robot'])
-        if not os.path.isfile(values['robot_config']):
-            raise ValueError(f"parameter 'robot_config': file not found "
-                             f"({values['robot_config']!r})")
-        return BridgeConfig(**values)
-
-    def _on_set_parameters(self, params) -> SetParametersResult:
-        for p in params:
-            if p.name == 'command_timeout':
-                lo, hi = PARAMETERS['command_timeout'][2]
-                if not (isinstance(p.value, float) and lo <= p.value <= hi):
-                    return SetParametersResult(
-                        successful=False,
-                        reason=f'command_timeout: must be a float in [{lo}, {hi}] s')
-        for p in params:
-            if p.name == 'command_timeout':
-                self.config = dataclasses.replace(self.config, command_timeout=p.value)
-        return SetParametersResult(successful=True)
+    def _on_config(self, new: BridgeConfig) -> None:
+        """An accepted runtime change (``command_timeout``; the others are read-only)."""
+        self.config = new
 
     # -- state out -------------------------------------------------------------------
     def _prealloc_messages(self) -> None:
@@ -440,7 +349,7 @@ class SimBridgeNode(Node):
         except SimulationError as exc:
             self.failed = str(exc)
             self.get_logger().fatal(f'simulation stopped: {exc}')
-            self._publish_diagnostics()
+            self.diagnostics.publish()
             return
         self.counters['steps'] += 1
         self._publish_state()
@@ -448,50 +357,44 @@ class SimBridgeNode(Node):
     def _on_watchdog(self) -> None:
         if self.failed:
             return
-        if self._gate:
-            if all(pub.get_subscription_count() >= n for pub, n in self._gate):
-                self._gate = []
-                self.get_logger().info(f'subscribers present ({self.config.start_when}): '
-                                       'publishing the first state')
-                self._publish_state()
+        if not self.gate.is_open:
+            if self.gate.poll():
+                self._publish_state()       # state 0
             return
         if time.monotonic() - self._last_publish_wall >= self.config.command_timeout:
             self.counters['republished'] += 1
             self._publish_state()
 
     def _on_free_running_tick(self) -> None:
-        if not self.failed:
+        if not self.failed and self.gate.poll():
             self._advance()
 
     # -- diagnostics -----------------------------------------------------------------
-    def _publish_diagnostics(self) -> None:
+    def _status(self) -> tuple:
+        """``(level, message, values)`` of :class:`DiagnosticsPublisher`: rates since the last
+        status, counters, rejections per reason, the last error."""
         now = time.monotonic()
         wall = max(now - self._wall_start, 1e-9)
         last_wall, last_steps, last_rejected = self._diag_last
         period = max(now - last_wall, 1e-9)
         new_rejections = self.counters['commands_rejected'] - last_rejected
         self._diag_last = (now, self.counters['steps'], self.counters['commands_rejected'])
-        status = DiagnosticStatus(name='sim_bridge_node: simulation',
-                                  hardware_id=self.config.robot)
         if self.failed:
-            status.level, status.message = DiagnosticStatus.ERROR, self.failed
+            level, message = DiagnosticsPublisher.ERROR, self.failed
         elif new_rejections:
-            status.level = DiagnosticStatus.WARN
-            status.message = f'{new_rejections} motor commands rejected: {self.last_error}'
+            level = DiagnosticsPublisher.WARN
+            message = f'{new_rejections} motor commands rejected: {self.last_error}'
         else:
-            status.level, status.message = DiagnosticStatus.OK, 'running'
+            level, message = DiagnosticsPublisher.OK, 'running'
         values = {'sim_time': f'{self._state.t:.6f}',
                   'real_time_factor': f'{self._state.t / wall:.3f}',
                   'step_rate_hz': f'{(self.counters["steps"] - last_steps) / period:.1f}',
                   'waiting_for_command_s': f'{now - self._last_publish_wall:.3f}',
                   'lockstep': str(self.config.lockstep), 'substeps': str(self.sim.substeps),
-                  **{k: str(v) for k, v in self.counters.items()},
-                  **{f'rejected.{k}': str(v) for k, v in sorted(self.rejections.items())},
+                  **self.counters,
+                  **{f'rejected.{k}': v for k, v in sorted(self.rejections.items())},
                   'last_error': self.last_error}
-        status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
-        msg = DiagnosticArray(status=[status])
-        msg.header.stamp = ns_to_stamp(self.stamp_ns)
-        self.pub_diag.publish(msg)
+        return level, message, values
 
     def destroy_node(self):
         if getattr(self, 'sim', None) is not None:
@@ -501,27 +404,15 @@ class SimBridgeNode(Node):
 
 
 def main(args=None) -> int:
-    """Entry point of ``ros2 run modal_jump sim_bridge_node``; exits 2 on bad parameters."""
-    rclpy.init(args=args)
-    node = None
-    code = 0
-    try:
-        node = SimBridgeNode()
-        ex = make_executor(node.config.executor)
-        ex.add_node(node)
-        spin_until_shutdown(ex)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ValueError as exc:               # start-up parameter / configuration errors
-        print(f'sim_bridge_node: {exc}', file=sys.stderr)
-        code = 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    if node is not None and node.failed:
-        code = 1
-    return code
+    """Entry point of ``ros2 run modal_jump sim_bridge_node``.
+
+    Returns
+    -------
+    int
+        0 after SIGINT/SIGTERM, 1 when the simulation stopped on an error, 2 on an invalid
+        start-up parameter (named on stderr with its allowed range).
+    """
+    return run_node(SimBridgeNode, args, exit_status=lambda node: 1 if node.failed else 0)
 
 
 if __name__ == '__main__':

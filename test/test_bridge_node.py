@@ -25,8 +25,10 @@ from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
 from modal_jump_msgs.msg import ContactState  # noqa: E402
-from sim_bridge.bridge_node import (COMMAND_QOS, SimBridgeNode, ns_to_stamp,  # noqa: E402
-                                    parse_motor_command, CommandError, stamp_to_ns)
+from modal_jump.nodes.qos import COMMAND_QOS  # noqa: E402
+from modal_jump.nodes.stamps import ns_to_stamp, stamp_to_ns  # noqa: E402
+from sim_bridge.bridge_node import (SimBridgeNode, parse_motor_command,  # noqa: E402
+                                    CommandError)
 from sim_bridge.sim import BridgeSim, load_robot_params  # noqa: E402
 
 pytestmark = [pytest.mark.ros, pytest.mark.sim]
@@ -118,8 +120,8 @@ def test_lockstep_advances_exactly_one_step_per_command(ros):
     assert set(_stamps(probe.joints)) == {0}
 
     # reference: the same simulation without ROS
-    ref = BridgeSim('quadruped', load_robot_params('quadruped', bridge.config.robot_config),
-                    dt=1e-3, seed=0)                 # the very config file the node loaded
+    # robot_config empty: the node loaded the package's robot_quadruped.yaml, as this does
+    ref = BridgeSim('quadruped', load_robot_params('quadruped'), dt=1e-3, seed=0)
     ref_state = ref.reset(ref.drop_state(0.02))
     rng = np.random.default_rng(1)
     theta0 = np.array(probe.motors[-1].position)
@@ -201,7 +203,7 @@ def test_bad_commands_are_rejected_and_counted(ros):
     assert bridge.counters['commands_clamped'] == 1
     # the watchdog re-publishes the state while waiting; diagnostics carry the counters
     spin_until(lambda: bridge.counters['republished'] >= 1, 'republish')
-    bridge._publish_diagnostics()
+    bridge.diagnostics.publish()
     spin_until(lambda: probe.diag, 'diagnostics')
     values = {kv.key: kv.value for kv in probe.diag[-1].status[0].values}
     assert values['commands_rejected'] == str(len(bad) + 1)
@@ -250,8 +252,10 @@ def test_executable_exits_nonzero_naming_the_parameter():
     assert 'drop_height' in proc.stderr and '[0.0, 1.0]' in proc.stderr
 
 
-def test_fuzz_malformed_commands_never_reach_the_motors(ros):
-    """10 000 random (mostly malformed) commands straight into the subscription callback."""
+@pytest.mark.fuzz
+def test_fuzz_malformed_commands_never_reach_the_motors(ros, fuzz_count):
+    """``fuzz_count`` random (mostly malformed) commands straight into the subscription
+    callback."""
     make_bridge, *_ = ros
     bridge = make_bridge(robot='hopper', lockstep=True)
     rng = np.random.default_rng(7)
@@ -259,7 +263,7 @@ def test_fuzz_malformed_commands_never_reach_the_motors(ros):
     pool = names + ['leg_knee', 'leg_hip', '', 'fore_thigh']
     values = [0.1, -0.3, math.nan, math.inf, -math.inf, 1e300, -50.0, 0.0]
     lower, upper = bridge.sim.theta_lower, bridge.sim.theta_upper
-    n_msgs = 10_000
+    n_msgs = fuzz_count
     for _ in range(n_msgs):
         n = int(rng.integers(0, 4))
         msg = JointState(name=[str(x) for x in rng.choice(pool, n)] if rng.random() < 0.5
@@ -282,8 +286,9 @@ def test_fuzz_malformed_commands_never_reach_the_motors(ros):
     assert not bridge.failed
 
 
-def test_fuzz_malformed_command_bytes(ros):
-    """/motor_commands is subscribed raw: 10 000 random byte strings (valid, truncated,
+@pytest.mark.fuzz
+def test_fuzz_malformed_command_bytes(ros, fuzz_count):
+    """/motor_commands is subscribed raw: ``fuzz_count`` random byte strings (valid, truncated,
     corrupted, garbage) — rejected with a reason or accepted, never a bad motor command."""
     from rclpy.serialization import serialize_message
     from modal_jump.nodes import wire
@@ -292,7 +297,7 @@ def test_fuzz_malformed_command_bytes(ros):
     rng = np.random.default_rng(8)
     enc = wire.JointStateEncoder(list(bridge.names))
     lower, upper = bridge.sim.theta_lower, bridge.sim.theta_upper
-    n_msgs = 10_000
+    n_msgs = fuzz_count
     for _ in range(n_msgs):
         theta = rng.uniform(-4, 4, len(bridge.names)).tolist()
         b = enc.encode(bridge.stamp_ns, theta) if rng.random() < 0.5 else serialize_message(

@@ -53,7 +53,7 @@ def _js(names, pos, vel=None, eff=None, sec=0, nsec=0):
 
 # --------------------------------------------------------------------------- JointStateReader
 def test_reader_orders_by_name_and_rejects_malformed():
-    from modal_jump.nodes.common import JointStateReader
+    from modal_jump.nodes.inputs import JointStateReader
     r = JointStateReader(JOINTS, require_effort=True, max_abs_velocity=100.0)
     s = r.read(_js(JOINTS, [1, 2, 3, 4], [5, 6, 7, 8], [9, 10, 11, 12], sec=1))
     np.testing.assert_array_equal(s.position, [1, 2, 3, 4])
@@ -85,7 +85,7 @@ def test_reader_orders_by_name_and_rejects_malformed():
 
 
 def test_watchdog_transitions():
-    from modal_jump.nodes.common import StaleWatchdog
+    from modal_jump.nodes.watchdog import StaleWatchdog
     w = StaleWatchdog(0.02)
     assert w.check(10**9) is None            # not armed before the first input
     w.feed(0)
@@ -98,7 +98,7 @@ def test_watchdog_transitions():
 
 # --------------------------------------------------------------------------- parameters
 def test_invalid_startup_parameter_names_parameter_and_range(ctx):
-    from modal_jump.nodes.common import ParameterError
+    from modal_jump.nodes.params import ParameterError
     from modal_jump.nodes.efficiency_node import EfficiencyNode
     with pytest.raises(ParameterError, match=r'window: must be .*0\.01, 600\.0'):
         _make(ctx, EfficiencyNode, window=-1.0)
@@ -288,7 +288,8 @@ def _random_joint_state(rng, names, need_effort):
     return m
 
 
-def test_fuzz_malformed_messages(ctx):
+@pytest.mark.fuzz
+def test_fuzz_malformed_messages(ctx, fuzz_count):
     from modal_jump_msgs.msg import PhaseEvent, TouchdownTarget
     from nav_msgs.msg import Odometry
     from modal_jump.nodes.efficiency_node import EfficiencyNode
@@ -303,7 +304,7 @@ def test_fuzz_malformed_messages(ctx):
     targets = []
     mm.pub_target.publish = targets.append
     names = list(stance.setup.joint_names)
-    N = 10_000
+    N = fuzz_count
     for i in range(N):
         js = _random_joint_state(rng, names, True)
         ms = _random_joint_state(rng, names, False)
@@ -355,8 +356,9 @@ def _corrupt(rng, b: bytes) -> bytes:
     return bytes(rng.integers(0, 256, int(rng.integers(0, 120)), dtype=np.uint8))
 
 
-def test_fuzz_malformed_bytes_on_the_raw_subscriptions(ctx):
-    """The 1 kHz subscriptions are raw (CDR bytes): 10 000 random valid, malformed,
+@pytest.mark.fuzz
+def test_fuzz_malformed_bytes_on_the_raw_subscriptions(ctx, fuzz_count):
+    """The 1 kHz subscriptions are raw (CDR bytes): ``fuzz_count`` random valid, malformed,
     truncated and garbage byte strings per stream — no exception escapes, every message is
     accepted or counted, no bad command is published."""
     from nav_msgs.msg import Odometry
@@ -374,12 +376,12 @@ def test_fuzz_malformed_bytes_on_the_raw_subscriptions(ctx):
     names = list(stance.setup.joint_names)
     good_odom = Odometry()
     good_odom.pose.pose.orientation.w = 1.0
-    N = 10_000
+    N = fuzz_count
     n_odom_bad = 0
     for i in range(N):
         js = _corrupt(rng, serialize_message(_random_joint_state(rng, names, True)))
         ms = _corrupt(rng, serialize_message(_random_joint_state(rng, names, False)))
-        good_odom.header.stamp.sec = i // 1000
+        good_odom.header.stamp.sec = i * 10 // N
         od = _corrupt(rng, serialize_message(good_odom))
         stance.on_joint_state(js)
         stance.on_motor_state(ms)
@@ -692,7 +694,8 @@ def test_common_plan_rejects_bad_input_by_name():
 
 def test_start_gates_count_every_subscriber_and_bad_specs_name_the_entry():
     from modal_jump.cli import demo_system as ds
-    from modal_jump.nodes.common import ParameterError, parse_start_when
+    from modal_jump.nodes.params import ParameterError
+    from modal_jump.nodes.startup import parse_start_when
     assert parse_start_when('') == {}
     assert parse_start_when('/a:2, /b/c:0') == {'/a': 2, '/b/c': 0}
     for bad in ('a:1', '/a', '/a:x', '/a:-1'):
@@ -714,7 +717,7 @@ def test_drained_subscriptions_take_everything_in_order_and_count_overflows(ctx)
     import rclpy
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import JointState
-    from modal_jump.nodes.common import DrainedSubscriptions
+    from modal_jump.nodes.drain import DrainedSubscriptions
     pub_node = rclpy.create_node('drain_test_pub', context=ctx)
     sub_node = rclpy.create_node('drain_test_sub', context=ctx)
     ctx.test_nodes.extend([pub_node, sub_node])

@@ -86,7 +86,7 @@ class _Publisher:
         from rclpy.executors import SingleThreadedExecutor
         from sensor_msgs.msg import JointState
         from rclpy.qos import QoSProfile, ReliabilityPolicy
-        from modal_jump.nodes.common import DIAGNOSTICS_QOS
+        from modal_jump.nodes.qos import DIAGNOSTICS_QOS
         self.ctx = rclpy.Context()
         rclpy.init(context=self.ctx, domain_id=domain)
         self.node = rclpy.create_node('test_publisher', context=self.ctx)

@@ -22,7 +22,7 @@ WALL_DEADLINE = 240.0   # [s] bound of the wait; never reached when things work
 def system(request, tmp_path):
     import rclpy
     from rclpy.parameter import Parameter
-    from modal_jump.nodes.common import make_executor
+    from modal_jump.nodes.startup import make_executor
     from sim_bridge.bridge_node import SimBridgeNode
     from modal_jump.nodes.efficiency_node import EfficiencyNode
     from modal_jump.nodes.mode_matching_node import ModeMatchingNode
@@ -70,7 +70,7 @@ def system(request, tmp_path):
 def test_composed_system_hops(system):
     from modal_jump_msgs.msg import Efficiency, PhaseEvent
     from sensor_msgs.msg import JointState
-    from modal_jump.nodes.common import COMMAND_QOS, LATCHED_QOS, PHASE_EVENTS_QOS
+    from modal_jump.nodes.qos import COMMAND_QOS, LATCHED_QOS, PHASE_EVENTS_QOS
     from modal_jump.nodes.recording import bag_summary
     ctx, ex, n = system
     import rclpy

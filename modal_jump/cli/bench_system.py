@@ -57,9 +57,9 @@ def _hopper_controller():
     from modal_jump.core.control import FootPlacementPlanner, LegController, load_control_config
     from modal_jump.core.robots import load_robot
     from modal_jump.core.stance import StanceModalModel
-    from modal_jump.nodes.robot_setup import default_config_file
+    from modal_jump.core.package_data import config_path
     robot = load_robot('hopper')
-    config = load_control_config(default_config_file('hopper_control.yaml'))
+    config = load_control_config(config_path('hopper_control.yaml'))
     leg = robot.two_segment_leg()
     model = StanceModalModel(leg)
     planner = FootPlacementPlanner(model, config.foot_placement)
@@ -236,7 +236,7 @@ class _LoopProbe:
         from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
         from sensor_msgs.msg import JointState
 
-        from modal_jump.nodes.common import DIAGNOSTICS_QOS
+        from modal_jump.nodes.qos import DIAGNOSTICS_QOS
         from modal_jump.cli.soak import diagnostic_values
         self._diag_values = diagnostic_values
         ros_env()
@@ -358,8 +358,9 @@ def bare_subscriber(period: float = 0.05) -> None:
     import rclpy
     from sensor_msgs.msg import JointState
 
-    from modal_jump.nodes.common import (STATE_DRAIN_SUB_QOS, DrainedSubscriptions,
-                                         make_executor, spin_until_shutdown)
+    from modal_jump.nodes.drain import DrainedSubscriptions
+    from modal_jump.nodes.qos import STATE_DRAIN_SUB_QOS
+    from modal_jump.nodes.startup import make_executor, spin_until_shutdown
     rclpy.init()
     node = rclpy.create_node('bench_bare_subscriber')
     inputs = DrainedSubscriptions(node, period)
@@ -390,7 +391,7 @@ def bench_efficiency_cpu(n: int = 10000, rate: float = 1000.0, start_timeout: fl
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
 
-    from modal_jump.nodes.common import PHASE_EVENTS_QOS, STATE_PUB_QOS
+    from modal_jump.nodes.qos import PHASE_EVENTS_QOS, STATE_PUB_QOS
     measure = min(max(int(n), 2000) / rate, 15.0)
     domain = _domain(EFFICIENCY_DOMAIN_ID)
     ros_env()
@@ -431,7 +432,7 @@ def bench_efficiency_cpu(n: int = 10000, rate: float = 1000.0, start_timeout: fl
         diag = {}
         from diagnostic_msgs.msg import DiagnosticArray
 
-        from modal_jump.nodes.common import DIAGNOSTICS_QOS
+        from modal_jump.nodes.qos import DIAGNOSTICS_QOS
         from modal_jump.cli.soak import diagnostic_values
         node.create_subscription(DiagnosticArray, '/diagnostics',
                                  lambda m: diag.update(diagnostic_values(m)), DIAGNOSTICS_QOS)

@@ -90,8 +90,8 @@ def start_gates(names, extra_subscriptions=()) -> dict:
 
 
 def _params_file() -> str:
-    from modal_jump.nodes.robot_setup import default_config_file
-    return default_config_file('nodes.yaml')
+    from modal_jump.core.package_data import config_path
+    return str(config_path('nodes.yaml'))
 
 
 def demo_env(domain_id: int) -> dict:
@@ -151,7 +151,7 @@ class _Monitor:
         from modal_jump_msgs.msg import PhaseEvent
         from rclpy.executors import SingleThreadedExecutor
         from rosgraph_msgs.msg import Clock
-        from modal_jump.nodes.common import PHASE_EVENTS_QOS, STATE_SUB_QOS
+        from modal_jump.nodes.qos import PHASE_EVENTS_QOS, STATE_SUB_QOS
         self.ctx = rclpy.Context()
         rclpy.init(context=self.ctx, domain_id=domain_id)
         self.node = rclpy.create_node('demo_monitor', context=self.ctx)

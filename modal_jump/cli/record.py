@@ -28,7 +28,7 @@ def run(args: argparse.Namespace) -> int:
     from rclpy.parameter import Parameter
 
     from modal_jump.cli import emit
-    from modal_jump.nodes.common import ParameterError
+    from modal_jump.nodes.params import ParameterError
     from modal_jump.nodes.recorder_node import RecorderNode, default_output_dir
     from modal_jump.nodes.recording import bag_summary
 

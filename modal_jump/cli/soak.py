@@ -212,7 +212,7 @@ class SystemMonitor:
         from rclpy.executors import SingleThreadedExecutor
         from rosgraph_msgs.msg import Clock
 
-        from modal_jump.nodes.common import DIAGNOSTICS_QOS, PHASE_EVENTS_QOS, STATE_SUB_QOS
+        from modal_jump.nodes.qos import DIAGNOSTICS_QOS, PHASE_EVENTS_QOS, STATE_SUB_QOS
         ros_env()
         self.ctx = rclpy.Context()
         rclpy.init(context=self.ctx, domain_id=domain_id)

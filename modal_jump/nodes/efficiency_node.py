@@ -20,10 +20,13 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from modal_jump.core.efficiency import EfficiencyMeter
-from modal_jump.nodes.common import (
-    LATCHED_QOS, PHASE_EVENTS_QOS, STATE_DRAIN_SUB_QOS, DiagnosticsPublisher,
-    DrainedSubscriptions, JointStateReader,
-    Param, declare_config, ns_to_stamp, run_node, stamp_to_ns)
+from modal_jump.nodes.diagnostics import DiagnosticsPublisher
+from modal_jump.nodes.drain import DrainedSubscriptions
+from modal_jump.nodes.inputs import JointStateReader
+from modal_jump.nodes.params import Param, declare_config
+from modal_jump.nodes.qos import LATCHED_QOS, PHASE_EVENTS_QOS, STATE_DRAIN_SUB_QOS
+from modal_jump.nodes.stamps import ns_to_stamp, stamp_to_ns
+from modal_jump.nodes.startup import run_node
 
 DEFAULT_JOINTS = ('fore_thigh', 'fore_pulley', 'hind_thigh', 'hind_pulley')
 

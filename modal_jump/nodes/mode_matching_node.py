@@ -36,11 +36,13 @@ from modal_jump.core.control.common_plan import common_plan
 from modal_jump.core.control.multi_leg import trunk_centre_velocity
 from modal_jump.core.leg_state import hip_state, planar_trunk_state
 from modal_jump.core.matching import MatchingError
-from modal_jump.nodes.common import (
-    LATCHED_QOS, MODE_STATE_QOS, PHASE_EVENTS_QOS, STATE_DRAIN_SUB_QOS,
-    DiagnosticsPublisher, DrainedSubscriptions,
-    JointStateReader, Param, ParameterError, declare_config, ns_to_stamp, parse_start_when,
-    odometry_fields, run_node, stamp_to_ns)
+from modal_jump.nodes.diagnostics import DiagnosticsPublisher
+from modal_jump.nodes.drain import DrainedSubscriptions
+from modal_jump.nodes.inputs import JointStateReader, odometry_fields
+from modal_jump.nodes.params import Param, ParameterError, declare_config
+from modal_jump.nodes.qos import LATCHED_QOS, MODE_STATE_QOS, PHASE_EVENTS_QOS, STATE_DRAIN_SUB_QOS
+from modal_jump.nodes.stamps import ns_to_stamp, stamp_to_ns
+from modal_jump.nodes.startup import StartGate, run_node
 from modal_jump.nodes.robot_setup import TakeoffPlanRule, load_setup, ramp_fraction, ramp_hops
 
 
@@ -145,26 +147,19 @@ class ModeMatchingNode(Node):
                                  PHASE_EVENTS_QOS)
         self._msg_modes = {leg: ModeState(leg=leg) for leg in s.legs}
         self.diagnostics = DiagnosticsPublisher(self, self._status, c.diagnostics_period)
-        pubs = {'/mode_state': self.pub_mode, '/touchdown_target': self.pub_target}
-        gate = parse_start_when(c.start_when)
-        unknown = sorted(set(gate) - set(pubs))
-        if unknown:
-            raise ParameterError(f'start_when: {unknown[0]!r} is not published by this node '
-                                 f'(one of {sorted(pubs)})')
-        self._gate = [(pubs[t], n) for t, n in gate.items()]
+        self.gate = StartGate(self, c.start_when, {'/mode_state': self.pub_mode,
+                                                   '/touchdown_target': self.pub_target})
         self._gated_sample = None
-        if self._gate:
+        if self.gate.is_open:
+            self._publish_drop_plan()
+        else:
             from rclpy.clock import Clock, ClockType
             self._gate_timer = self.create_timer(
                 0.01, self._check_gate, clock=Clock(clock_type=ClockType.STEADY_TIME))
-        else:
-            self._publish_drop_plan()
 
     def _check_gate(self) -> None:
-        if self._gate and all(p.get_subscription_count() >= n for p, n in self._gate):
-            self._gate = []
+        if self.gate.poll():
             self._gate_timer.cancel()
-            self.get_logger().info(f'subscribers present ({self.config.start_when}): starting')
             # The loop cannot have gone past state 0 (the stance node waits for the drop
             # plan): its mode is the first one, as in a run where nobody had to wait.
             if self._gated_sample is not None:
@@ -223,7 +218,7 @@ class ModeMatchingNode(Node):
         s = self.reader.read(msg)
         if s is None:
             return
-        if self._gate:
+        if not self.gate.is_open:
             self._gated_sample = s      # published when the gate opens (state 0)
             return
         # Modes are computed event_delay of stamps late, with the plan valid at their own

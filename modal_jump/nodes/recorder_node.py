@@ -21,9 +21,11 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from modal_jump.nodes.common import (
-    COMMAND_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, MODE_STATE_QOS, PHASE_EVENTS_QOS,
-    STATE_SUB_QOS, DiagnosticsPublisher, Param, declare_config, run_node)
+from modal_jump.nodes.diagnostics import DiagnosticsPublisher
+from modal_jump.nodes.params import Param, declare_config
+from modal_jump.nodes.qos import (
+    COMMAND_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, MODE_STATE_QOS, PHASE_EVENTS_QOS, STATE_SUB_QOS)
+from modal_jump.nodes.startup import run_node
 from modal_jump.nodes.recording import DEFAULT_TOPICS, BagWriter
 
 def _deep(profile: QoSProfile, depth: int = 1000) -> QoSProfile:

@@ -1,7 +1,7 @@
 """``stance_control_node``: state machine, stance law (001 eq. 22), push-off (eq. 23), flight
 posture; the single publisher of the motor commands.
 
-Inputs (validated by name, :class:`~modal_jump.nodes.common.JointStateReader`):
+Inputs (validated by name, :class:`~modal_jump.nodes.inputs.JointStateReader`):
 ``/joint_states`` (q, qdot, tau), ``/motor_states`` (theta), ``/odom`` (trunk), and
 ``/touchdown_target`` (latest ``q_TD`` per leg, from the mode-matching node).
 
@@ -46,11 +46,14 @@ from std_msgs.msg import Float64MultiArray
 from modal_jump.core.config import ConfigError
 from modal_jump.core.control import Phase, TouchdownPlan
 from modal_jump.core.leg_state import leg_measurements, planar_trunk_state
-from modal_jump.nodes.common import (
-    COMMAND_QOS, LATCHED_QOS, PHASE_EVENTS_QOS, QUIET_PUB, QUIET_SUB, STATE_SUB_QOS,
-    DiagnosticsPublisher,
-    JointStateReader, Param, ParameterError, StaleWatchdog, declare_config, ns_to_stamp,
-    odometry_fields, parse_start_when, run_node, stamp_to_ns)
+from modal_jump.nodes.diagnostics import DiagnosticsPublisher
+from modal_jump.nodes.inputs import JointStateReader, odometry_fields
+from modal_jump.nodes.params import Param, ParameterError, declare_config
+from modal_jump.nodes.qos import (
+    COMMAND_QOS, LATCHED_QOS, PHASE_EVENTS_QOS, QUIET_PUB, QUIET_SUB, STATE_SUB_QOS)
+from modal_jump.nodes.stamps import ns_to_stamp, stamp_to_ns
+from modal_jump.nodes.startup import StartGate, run_node
+from modal_jump.nodes.watchdog import StaleWatchdog
 from modal_jump.nodes.wire import Float64ArrayEncoder, JointStateEncoder
 from modal_jump.nodes.robot_setup import RobotControl, TakeoffPlanRule, load_setup
 
@@ -124,7 +127,6 @@ class StanceControlNode(Node):
             self.setup = load_setup(c.robot, c.robot_config, c.control_config)
         except (ConfigError, OSError) as exc:
             raise ParameterError(f'robot_config/control_config: {exc}') from None
-        self._start_when = parse_start_when(c.start_when)
         try:
             self.control = RobotControl(self.setup, c.coordination)
         except (ConfigError, ValueError) as exc:
@@ -161,7 +163,7 @@ class StanceControlNode(Node):
         self.plan_rule = TakeoffPlanRule.for_setup(self.setup)
         self._now_ns = lambda: self.get_clock().now().nanoseconds
 
-        # 1 kHz endpoints without rclpy's default QoS-event handlers (common.QUIET_*).
+        # 1 kHz endpoints without rclpy's default QoS-event handlers (qos.QUIET_*).
         self.pub_cmd = self.create_publisher(JointState, '/motor_commands', COMMAND_QOS,
                                              event_callbacks=QUIET_PUB)
         self.pub_array = self.create_publisher(Float64MultiArray, '/stance_control/commands',
@@ -177,16 +179,9 @@ class StanceControlNode(Node):
                                  event_callbacks=QUIET_SUB, raw=True)
         self.create_subscription(TouchdownTarget, '/touchdown_target', self.on_target,
                                  LATCHED_QOS)
-        pubs = {'/motor_commands': self.pub_cmd, '/stance_control/commands': self.pub_array,
-                 '/phase_events': self.pub_events}
-        unknown = sorted(set(self._start_when) - set(pubs))
-        if unknown:
-            raise ParameterError(f'start_when: {unknown[0]!r} is not published by this node '
-                                 f'(one of {sorted(pubs)})')
-        self._gate = [(pubs[t], n) for t, n in self._start_when.items()]
-        self._gate_met_at = None
-        if not self._gate and c.start_delay > 0:
-            self._gate = [(self.pub_cmd, 0)]
+        self.gate = StartGate(self, c.start_when, {
+            '/motor_commands': self.pub_cmd, '/stance_control/commands': self.pub_array,
+            '/phase_events': self.pub_events}, delay=c.start_delay)
         # /motor_commands (JointState, positions only) and /stance_control/commands
         # (Float64MultiArray, one dimension 'joints') pre-encoded: modal_jump.nodes.wire
         self._cmd_encoder = JointStateEncoder(names)
@@ -274,19 +269,9 @@ class StanceControlNode(Node):
 
     def _check_target_wait(self) -> None:
         w = self._await
-        if self._gate or (w is not None and w[1] is not None and time.monotonic() >= w[1]):
+        if not self.gate.is_open or (w is not None and w[1] is not None
+                                     and time.monotonic() >= w[1]):
             self._maybe_step(new_input=False)
-
-    def _gate_open(self) -> bool:
-        if self._gate and all(pub.get_subscription_count() >= n for pub, n in self._gate):
-            now = time.monotonic()
-            if self._gate_met_at is None:
-                self._gate_met_at = now
-            if now - self._gate_met_at >= self.config.start_delay:
-                self.get_logger().info(f'subscribers present ({self.config.start_when}): '
-                                       'starting')
-                self._gate = []
-        return not self._gate
 
     # ------------------------------------------------------------------ watchdog
     def _fed(self, stream: str) -> None:
@@ -332,7 +317,7 @@ class StanceControlNode(Node):
                 self.counts['republished_answers'] += 1
                 self._publish_command(self._last_cmd, t_ns)
             return
-        if self._gate and not self._gate_open():
+        if not self.gate.poll():
             return                      # retried by the steady timer
         if self._await is not None and not self.safe_hold:
             w = self._await

@@ -16,7 +16,7 @@ arrays have no count.  Trailing bytes after the last field are ignored (rmw pads
 Every decoder raises :class:`WireError` (a ``ValueError``) on anything it cannot parse
 (truncated buffer, unknown encapsulation, counts beyond the buffer, string without NUL,
 invalid UTF-8) and nothing else; the values are *not* range-checked here (that is the
-readers' job, :class:`modal_jump.nodes.common.JointStateReader`).  Checked in
+readers' job, :class:`modal_jump.nodes.inputs.JointStateReader`).  Checked in
 ``test/test_wire.py`` against ``rclpy.serialization`` on random messages, and by fuzzing.
 """
 from __future__ import annotations

@@ -1,0 +1,66 @@
+"""``/diagnostics``: one ``DiagnosticStatus`` per node, published on a timer."""
+from __future__ import annotations
+
+from typing import Callable
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+from modal_jump.nodes.qos import DIAGNOSTICS_QOS
+from modal_jump.nodes.stamps import ns_to_stamp
+
+__all__ = ['DiagnosticsPublisher']
+
+
+class DiagnosticsPublisher:
+    """Publish one ``DiagnosticStatus`` on ``/diagnostics`` every ``period`` seconds.
+
+    ``status_fn() -> (level, message, values)`` supplies the content; ``level`` is one of
+    ``DiagnosticStatus.OK/WARN/ERROR``, ``values`` a mapping of key -> number/str (floats
+    written with 6 significant digits, strings as they are).  The status is named after the
+    node.  :meth:`publish` may also be called directly (e.g. on a fatal error).
+
+    Parameters
+    ----------
+    node : rclpy.node.Node
+    status_fn : callable
+        ``() -> (level, message, values)``.
+    period : float
+        [s] on the node's clock.
+    hardware_id : str
+    stamp_ns : callable, optional
+        ``() -> int`` [ns], the array's stamp; default the node clock's now.
+    """
+
+    OK = DiagnosticStatus.OK
+    WARN = DiagnosticStatus.WARN
+    ERROR = DiagnosticStatus.ERROR
+
+    def __init__(self, node, status_fn: Callable[[], tuple], period: float = 1.0,
+                 hardware_id: str = 'modal_jump', stamp_ns: Callable[[], int] | None = None):
+        self._node = node
+        self._stamp_ns = stamp_ns
+        self._fn = status_fn
+        self._name = f'{node.get_name()}'
+        self._hw = hardware_id
+        self.pub = node.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
+        self.timer = node.create_timer(period, self.publish)
+
+    @staticmethod
+    def _fmt(v) -> str:
+        if isinstance(v, float):
+            return f'{v:.6g}'
+        return str(v)
+
+    def publish(self) -> None:
+        """Publish the current status now."""
+        level, message, values = self._fn()
+        st = DiagnosticStatus(level=level, name=self._name, message=message,
+                              hardware_id=self._hw)
+        st.values = [KeyValue(key=str(k), value=self._fmt(v)) for k, v in values.items()]
+        arr = DiagnosticArray()
+        if self._stamp_ns is None:
+            arr.header.stamp = self._node.get_clock().now().to_msg()
+        else:
+            ns_to_stamp(self._stamp_ns(), arr.header.stamp)
+        arr.status = [st]
+        self.pub.publish(arr)

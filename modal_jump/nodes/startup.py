@@ -1,0 +1,201 @@
+"""Starting and running a node: start gates, executors and the Jazzy ``main()`` idiom.
+
+* :class:`StartGate` holds a node's first output until its own publishers have as many
+  matched subscriptions as its ``start_when`` parameter asks (``'/topic:N,...'``; lockstep
+  determinism must not depend on how fast DDS discovery is).
+* :func:`make_executor` and :func:`spin_until_shutdown`: the executor kind of a process
+  (``'events'`` default, ``'single'``; node parameter ``executor``, env ``MJ_EXECUTOR``).
+* :func:`run_node`: init, build the node, spin, clean up; exit status 2 on an invalid
+  start-up parameter.
+"""
+from __future__ import annotations
+
+import os
+import sys
+import time
+from typing import Any, Callable, Mapping
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+
+from modal_jump.nodes.params import Param, ParameterError
+
+__all__ = ['parse_start_when', 'StartGate', 'EXECUTORS', 'default_executor_kind',
+           'make_executor', 'spin_until_shutdown', 'run_node']
+
+#: executor kinds for :func:`make_executor` (node parameter / ``--executor`` / ``MJ_EXECUTOR``)
+EXECUTORS = ('events', 'single')
+
+
+# --------------------------------------------------------------------------- start gate
+def parse_start_when(text: str, name: str = 'start_when') -> dict:
+    """``"/topic:N,/other:M"`` -> ``{'/topic': N, ...}`` (minimum matched subscriptions per
+    own publisher before a node starts the loop); ``''`` -> ``{}``.  :class:`ParameterError`
+    names the bad entry."""
+    out = {}
+    for item in (x.strip() for x in str(text).split(',')):
+        if not item:
+            continue
+        topic, sep, count = item.rpartition(':')
+        try:
+            n = int(count)
+        except ValueError:
+            n = -1
+        if not sep or not topic.startswith('/') or n < 0:
+            raise ParameterError(f"{name}: entries must look like '/topic:N' with N >= 0 "
+                                 f'(got {item!r})')
+        out[topic] = n
+    return out
+
+
+class StartGate:
+    """A node's first output waits until each listed own publisher has enough subscriptions.
+
+    Parameters
+    ----------
+    node : rclpy.node.Node
+        Its logger reports the opening.
+    spec : str
+        ``'/topic:N,...'`` (:func:`parse_start_when`); ``''``: no subscription count to wait for.
+    publishers : mapping of str to rclpy.publisher.Publisher
+        The node's own publishers by topic; ``spec`` may name only these.
+    delay : float
+        [s] wall, after the counts are met, before the gate opens (a subscription matched on
+        the publisher side may not be matched on the reader side yet).
+    name : str
+        Parameter name in error messages.
+
+    Raises
+    ------
+    ParameterError
+        A malformed entry, or a topic this node does not publish.
+    """
+
+    def __init__(self, node, spec: str, publishers: Mapping[str, Any], delay: float = 0.0,
+                 name: str = 'start_when'):
+        counts = parse_start_when(spec, name)
+        unknown = sorted(set(counts) - set(publishers))
+        if unknown:
+            raise ParameterError(f'{name}: {unknown[0]!r} is not published by this node '
+                                 f'(one of {sorted(publishers)})')
+        self._logger = node.get_logger()
+        self._spec = str(spec)
+        self._waits = [(publishers[t], n) for t, n in counts.items()]
+        self.delay = float(delay)
+        self._met_at: float | None = None
+        #: True once the counts were met and the delay passed (it stays open)
+        self.is_open = not self._waits and self.delay <= 0.0
+
+    def poll(self) -> bool:
+        """Check the subscription counts (and the delay) while closed; ``True`` once open."""
+        if self.is_open:
+            return True
+        if all(pub.get_subscription_count() >= n for pub, n in self._waits):
+            now = time.monotonic()
+            if self._met_at is None:
+                self._met_at = now
+            if now - self._met_at >= self.delay:
+                self.is_open = True
+                self._waits = []
+                self._logger.info(f'subscribers present ({self._spec or "none asked"}): '
+                                  'starting')
+        return self.is_open
+
+
+# --------------------------------------------------------------------------- executors
+def default_executor_kind() -> str:
+    """``MJ_EXECUTOR`` if set to one of :data:`EXECUTORS`, else ``'events'``."""
+    kind = os.environ.get('MJ_EXECUTOR', 'events').strip().lower()
+    return kind if kind in EXECUTORS else 'events'
+
+
+def make_executor(kind: str | None = None, context=None):
+    """``'events'``: rclpy's ``experimental.EventsExecutor`` (C++ event queue: ~3x less CPU per
+    1 kHz message than the ``SingleThreadedExecutor`` here, fewer lost samples);
+    ``'single'``: ``SingleThreadedExecutor``.  Falls back to ``'single'`` if the events
+    executor is not available.  Spin either with :func:`spin_until_shutdown`."""
+    from rclpy.executors import SingleThreadedExecutor
+    kind = kind or default_executor_kind()
+    if kind not in EXECUTORS:
+        raise ParameterError(f'executor: must be one of {", ".join(EXECUTORS)} (got {kind!r})')
+    if kind == 'events':
+        try:
+            from rclpy.experimental import EventsExecutor
+        except ImportError:
+            kind = 'single'
+        else:
+            return EventsExecutor(context=context)
+    return SingleThreadedExecutor(context=context)
+
+
+def spin_until_shutdown(executor, context=None, period: float = 0.1) -> None:
+    """Spin until the context shuts down (SIGINT/SIGTERM via rclpy's signal handlers).
+
+    Why not ``executor.spin()``: rclpy 7.1.6's EventsExecutor ``spin()`` (no timeout)
+    dispatched nothing and did not return on SIGINT here (timers never fired, SIGKILL needed;
+    measured in a two-process experiment, see docs/notes/bench.md).  ``spin_once(timeout)``
+    dispatches normally and returns at least every ``period`` s, so shutdown is seen.
+    """
+    ctx = context or rclpy.get_default_context()
+    while ctx.ok():
+        executor.spin_once(timeout_sec=period)
+
+
+# --------------------------------------------------------------------------- main
+def _executor_parameter(node) -> str:
+    """Declare ``executor`` on ``node`` (read-only, default :func:`default_executor_kind`)."""
+    spec = Param('executor', default_executor_kind(), 'executor of this process: '
+                 "'events' (rclpy experimental EventsExecutor) or 'single' "
+                 '(SingleThreadedExecutor)', choices=EXECUTORS, read_only=True)
+    if node.has_parameter('executor'):
+        return spec.check(node.get_parameter('executor').value)
+    return spec.check(node.declare_parameter('executor', spec.default,
+                                             spec.descriptor()).value)
+
+
+def run_node(factory: Callable[[], Any], args=None,
+             exit_status: Callable[[Any], int] | None = None) -> int:
+    """Jazzy ``main()``: init, build the node, spin, clean up; returns the exit status.
+
+    ``rclpy.init()`` returns None on Jazzy (no context manager).  SIGINT/SIGTERM shut the
+    context down (rclpy's signal handlers), which ends :func:`spin_until_shutdown` (or raises
+    ``ExternalShutdownException`` / ``KeyboardInterrupt``); ``destroy_node`` runs in
+    ``finally`` so nodes can close files.  The executor is the node parameter ``executor``
+    ('events' default, 'single'; env ``MJ_EXECUTOR`` changes the default).
+
+    Parameters
+    ----------
+    factory : callable
+        ``() -> Node``, called after ``rclpy.init``.
+    args : list of str, optional
+        Command line for ``rclpy.init`` (``--ros-args ...``).
+    exit_status : callable, optional
+        ``(node) -> int``, the status after the node spun and shut down (e.g. 1 when it
+        stopped on an error); default 0.
+
+    Returns
+    -------
+    int
+        2 when a start-up parameter is invalid (:class:`ParameterError` from the factory;
+        the message on stderr names the parameter and its allowed range), else as above.
+    """
+    rclpy.init(args=args)
+    node = None
+    status = 0
+    try:
+        node = factory()
+        ex = make_executor(_executor_parameter(node))
+        ex.add_node(node)
+        spin_until_shutdown(ex)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ParameterError as exc:
+        print(f'invalid parameter: {exc}', file=sys.stderr)
+        status = 2
+    finally:
+        if node is not None:
+            if status == 0 and exit_status is not None:
+                status = int(exit_status(node))
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return status
