@@ -372,7 +372,8 @@ class SimBridgeNode(Node):
     # -- diagnostics -----------------------------------------------------------------
     def _status(self) -> tuple:
         """``(level, message, values)`` of :class:`DiagnosticsPublisher`: rates since the last
-        status, counters, rejections per reason, the last error."""
+        status, counters, rejections per reason, the last error.
+        """
         now = time.monotonic()
         wall = max(now - self._wall_start, 1e-9)
         last_wall, last_steps, last_rejected = self._diag_last

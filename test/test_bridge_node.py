@@ -255,7 +255,8 @@ def test_executable_exits_nonzero_naming_the_parameter():
 @pytest.mark.fuzz
 def test_fuzz_malformed_commands_never_reach_the_motors(ros, fuzz_count):
     """``fuzz_count`` random (mostly malformed) commands straight into the subscription
-    callback."""
+    callback.
+    """
     make_bridge, *_ = ros
     bridge = make_bridge(robot='hopper', lockstep=True)
     rng = np.random.default_rng(7)
@@ -289,7 +290,8 @@ def test_fuzz_malformed_commands_never_reach_the_motors(ros, fuzz_count):
 @pytest.mark.fuzz
 def test_fuzz_malformed_command_bytes(ros, fuzz_count):
     """/motor_commands is subscribed raw: ``fuzz_count`` random byte strings (valid, truncated,
-    corrupted, garbage) — rejected with a reason or accepted, never a bad motor command."""
+    corrupted, garbage) — rejected with a reason or accepted, never a bad motor command.
+    """
     from rclpy.serialization import serialize_message
     from modal_jump.nodes import wire
     make_bridge, *_ = ros

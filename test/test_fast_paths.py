@@ -1,6 +1,7 @@
 """Float fast paths of the modal hot loop (issue 5, performance): ``legs.stance_terms``, the
 float kernel of ``StanceModalModel.mode`` and the secant step of ``match_mode`` must give the
-same numbers / the same fixed point as the plain implementations."""
+same numbers / the same fixed point as the plain implementations.
+"""
 import math
 
 import numpy as np
@@ -69,7 +70,8 @@ def test_mode_float_kernel_equals_public_method_path(leg):
 
 def _eq18_residual(model, q, y_des, q_nom):
     """001 eq. (18) fixed point conditions, written independently: ``y(q) - y_des`` and
-    ``Z(q) (q_nom - q)``."""
+    ``Z(q) (q_nom - q)``.
+    """
     mj = model.mode(q)
     return np.array([mj.y[0] - y_des, float(nullspace_row(mj.dy_dq) @ (q_nom - q))])
 
@@ -90,7 +92,8 @@ def test_match_mode_secant_step_keeps_the_eq18_fixed_point(y_des):
 
 def test_match_mode_iterations_bounded_for_touchdown_targets():
     """The benchmark case: the paper's step needed up to 40 iterations for |y_des| <= 0.35
-    (linear convergence of the nullspace row), the secant step needs <= 10."""
+    (linear convergence of the nullspace row), the secant step needs <= 10.
+    """
     model = StanceModalModel(LEGS[0])
     q_nom = np.array([-0.5, 0.5])
     for y_des in np.linspace(-0.35, 0.35, 15):

@@ -360,7 +360,8 @@ def _corrupt(rng, b: bytes) -> bytes:
 def test_fuzz_malformed_bytes_on_the_raw_subscriptions(ctx, fuzz_count):
     """The 1 kHz subscriptions are raw (CDR bytes): ``fuzz_count`` random valid, malformed,
     truncated and garbage byte strings per stream — no exception escapes, every message is
-    accepted or counted, no bad command is published."""
+    accepted or counted, no bad command is published.
+    """
     from nav_msgs.msg import Odometry
     from rclpy.serialization import serialize_message
     from modal_jump.nodes.efficiency_node import EfficiencyNode
@@ -417,7 +418,8 @@ def test_stance_node_waits_for_the_target_of_each_hop(ctx, monkeypatch):
     """Per-leg rule (hopper; common_plan off): target_timeout > 0: the first state waits for
     the drop plan, the state after a takeoff (new hop index) waits for the target stamped with
     the takeoff; a second leg's takeoff of the same hop does not wait; a missing target is
-    given up after target_timeout (wall)."""
+    given up after target_timeout (wall).
+    """
     import dataclasses
     from modal_jump.core.control import Phase, PhaseEvent
     from modal_jump.nodes import stance_control_node as scn
@@ -482,7 +484,8 @@ def test_stance_node_waits_for_the_target_of_each_hop(ctx, monkeypatch):
 def test_stance_node_common_plan_waits_after_the_last_takeoff_only(ctx, monkeypatch):
     """common_plan (quadruped default): the first foot's takeoff does not wait; the state after
     the last foot's takeoff waits for the target stamped with that takeoff (same rule as the
-    mode-matching node, robot_setup.TakeoffPlanRule)."""
+    mode-matching node, robot_setup.TakeoffPlanRule).
+    """
     import dataclasses
     from modal_jump.core.control import Phase, PhaseEvent
     from modal_jump.nodes import stance_control_node as scn
@@ -542,7 +545,8 @@ def test_ramp_fraction_and_stance_ramp_saturate():
 
 def test_mode_matching_takeoff_target_ramp_quadruped_parameter_hopper(ctx):
     """Quadruped (common plan, ramp_hops): the target starts at 0 whatever the parameter;
-    hopper: the parameter, as before."""
+    hopper: the parameter, as before.
+    """
     from modal_jump.nodes.mode_matching_node import ModeMatchingNode
     quad = _make(ctx, ModeMatchingNode, takeoff_angle_des=0.3)
     assert {p.desired_takeoff_angle() for p in quad.planners.values()} == {0.0}
@@ -564,7 +568,8 @@ def _odom(k_ms, vx, vz, z=0.3):
 
 def test_mode_matching_plans_from_the_takeoff_stamp_whatever_the_arrival_order(ctx):
     """The takeoff event may arrive before the odometry of its stamp (other publisher): the
-    plan waits for it, and equals the plan of a node that got the odometry first."""
+    plan waits for it, and equals the plan of a node that got the odometry first.
+    """
     from modal_jump_msgs.msg import PhaseEvent
     from modal_jump.nodes.mode_matching_node import ModeMatchingNode
     from modal_jump.nodes.robot_setup import TakeoffPlanRule
@@ -628,7 +633,8 @@ def _leg_event(leg, event, phase, hop, k_ms):
 def test_mode_matching_common_plan_once_per_hop_from_the_last_takeoff(ctx):
     """Quadruped, common_plan: no target at the first foot's takeoff; at the last one, one
     target for both legs from the trunk-centre velocity and the mean hip height at that stamp
-    with one beta — equal to independent planners driven by hand (same beta law)."""
+    with one beta — equal to independent planners driven by hand (same beta law).
+    """
     from modal_jump.core.control import FootPlacementPlanner, Phase
     from modal_jump.core.leg_state import hip_state, planar_trunk_state
     from modal_jump.nodes.mode_matching_node import ModeMatchingNode
@@ -712,7 +718,8 @@ def test_start_gates_count_every_subscriber_and_bad_specs_name_the_entry():
 
 def test_drained_subscriptions_take_everything_in_order_and_count_overflows(ctx):
     """DrainedSubscriptions: every waiting message is taken (as bytes, in publish order per
-    topic, round robin over topics); a batch that fills the QoS depth counts an overflow."""
+    topic, round robin over topics); a batch that fills the QoS depth counts an overflow.
+    """
     import time
     import rclpy
     from rclpy.qos import QoSProfile, ReliabilityPolicy

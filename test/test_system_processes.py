@@ -43,7 +43,8 @@ def test_lockstep_runs_with_the_same_seed_record_identical_messages(tmp_path, re
     Two runs of the demo's processes (separate processes over DDS, recorder included); per
     topic the distinct (stamp, decoded payload) pairs up to 1.2 s of simulated time are compared
     (``demo_system.deterministic_content``: /diagnostics left out, /efficiency compared by its
-    per-cycle fields — both carry wall-clock-timer content)."""
+    per-cycle fields — both carry wall-clock-timer content).
+    """
     from modal_jump.cli import demo_system
     # a domain id per run (200..219): a process of run 0 still winding down cannot reach run 1
     domain = 200 + 2 * (zlib.crc32(request.node.nodeid.encode()) % 10)

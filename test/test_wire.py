@@ -152,7 +152,8 @@ def test_big_endian_payload_is_read():
 
 def test_malformed_bytes_raise_wire_error_only():
     """Every truncation of valid messages, random bytes, and bit flips: the decoders return
-    or raise WireError — never another exception (the nodes count WireError as malformed)."""
+    or raise WireError — never another exception (the nodes count WireError as malformed).
+    """
     rng = random.Random(5)
     good = [serialize_message(_random_joint_state(rng)) for _ in range(20)]
     odom = serialize_message(Odometry())
@@ -205,7 +206,8 @@ def test_encoders_reject_what_the_message_cannot_hold():
 
 def test_names_cache_never_mixes_streams():
     """The decoder caches the parsed names of the last stream; interleaved streams with
-    other names, frame ids or a truncated copy must still decode exactly."""
+    other names, frame ids or a truncated copy must still decode exactly.
+    """
     a = wire.JointStateEncoder(['fore_thigh', 'fore_pulley'])
     b = wire.JointStateEncoder(['fore_thigh', 'fore_pulleyX'], 'f')
     c = wire.JointStateEncoder(['fore_thigh'])
@@ -223,7 +225,8 @@ def test_names_cache_never_mixes_streams():
 
 def test_layout_cache_checks_the_counts():
     """Messages of one stream with the same length but other field counts must not be read
-    with the cached layout of another."""
+    with the cached layout of another.
+    """
     enc = wire.JointStateEncoder(['a', 'b'])
     variants = [([1.0, 2.0], [], []), ([], [1.0, 2.0], []), ([], [], [1.0, 2.0]),
                 ([1.0], [2.0], []), ([1.0], [], [2.0]), ([], [1.0], [2.0])]

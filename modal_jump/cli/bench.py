@@ -95,7 +95,8 @@ def bench_matching(n=400):
 
 def bench_mode_call(n=3000):
     """One ``StanceModalModel.mode`` evaluation (the unit of work of the matching loop and of
-    the controller's stance law), and the leg terms it needs."""
+    the controller's stance law), and the leg terms it needs.
+    """
     from modal_jump.core.stance import StanceModalModel
 
     leg = _bench_leg()

@@ -54,7 +54,7 @@ def _us(samples_s):
 
 # --------------------------------------------------------------------------- 1. controller
 def _hopper_controller():
-    from modal_jump.core.control import FootPlacementPlanner, LegController, load_control_config
+    from modal_jump.core.control import FootPlacementPlanner, load_control_config
     from modal_jump.core.robots import load_robot
     from modal_jump.core.stance import StanceModalModel
     from modal_jump.core.package_data import config_path
@@ -69,7 +69,8 @@ def _hopper_controller():
 def record_hopper_measurements(sim_time: float = 2.0):
     """``LegMeasurement`` stream of the analysis hopper (drop, then hopping) [1 kHz].
 
-    Returns ``(measurements, first_plan, n_hops)``."""
+    Returns ``(measurements, first_plan, n_hops)``.
+    """
     from modal_jump.core.control import LegController
     from modal_jump.core.hopper import drop_state, make_hopper_sim
     robot, leg, model, config, planner = _hopper_controller()
@@ -79,7 +80,8 @@ def record_hopper_measurements(sim_time: float = 2.0):
 
     class _Recorder:
         """The controller, with every measurement kept (the simulator also reads
-        ``controller.target``, hence the delegation)."""
+        ``controller.target``, hence the delegation).
+        """
 
         def step(self, t, meas):
             recorded.append(meas)
@@ -95,7 +97,8 @@ def record_hopper_measurements(sim_time: float = 2.0):
 
 def bench_controller_step(n: int = 2000):
     """One ``LegController.step`` on ``n`` recorded hopper measurements (at least 1000, so
-    that every phase occurs); target <= 50 us median."""
+    that every phase occurs); target <= 50 us median.
+    """
     from modal_jump.core.control import LegController, Phase
     meas, plan, hops = record_hopper_measurements(max(n, 1000) * 1e-3)
     _, _, model, config, _ = _hopper_controller()
@@ -194,7 +197,8 @@ def latency_from_records(states, commands):
 
 def bridge_side_from_records(states, commands, dt_ns: int = DT_NS):
     """Bridge side of the loop: first source time of state ``s + dt`` minus the source time of
-    the command answering ``s`` [ns] (delivery, one physics step, five publishes)."""
+    the command answering ``s`` [ns] (delivery, one physics step, five publishes).
+    """
     first = {}
     for stamp, src, _ in states:
         if stamp not in first or src < first[stamp]:
@@ -211,7 +215,8 @@ def bridge_side_from_records(states, commands, dt_ns: int = DT_NS):
 
 def rtf_from_records(states, skip: int = 0) -> float:
     """Real-time factor = simulated time / wall time between the first and last distinct
-    state stamps (after ``skip`` of them), wall from the DDS source timestamps."""
+    state stamps (after ``skip`` of them), wall from the DDS source timestamps.
+    """
     first = {}
     for stamp, src, _ in states:
         if stamp not in first or src < first[stamp]:
@@ -227,7 +232,8 @@ def rtf_from_records(states, skip: int = 0) -> float:
 
 class _LoopProbe:
     """Own-context subscriber recording ``(stamp, source, received)`` of states and commands,
-    and the latest ``/diagnostics`` per node."""
+    and the latest ``/diagnostics`` per node.
+    """
 
     def __init__(self, domain_id: int):
         import rclpy
@@ -299,7 +305,8 @@ def bench_closed_loop(n: int = 20000, warmup_sim: float = 0.3, start_timeout: fl
     """Bridge + three nodes as processes, lockstep 1 kHz: RTF (target >= 2) and latency.
 
     Measures ``n`` control cycles (at least 500; ``--quick`` passes 50) after start-up and
-    ``warmup_sim`` [s] of simulated time, or ``max_wall`` [s] wall, whichever ends first."""
+    ``warmup_sim`` [s] of simulated time, or ``max_wall`` [s] wall, whichever ends first.
+    """
     cycles = max(int(n), 500)
     measure = float(max_wall)
     domain = _domain(BENCH_DOMAIN_ID)
@@ -354,7 +361,8 @@ def bench_closed_loop(n: int = 20000, warmup_sim: float = 0.3, start_timeout: fl
 def bare_subscriber(period: float = 0.05) -> None:
     """Process body of the efficiency bench's floor: ``/joint_states`` and ``/motor_states``
     read exactly as the efficiency node reads them (drained every ``period``), nothing done
-    with them.  Ends on SIGINT."""
+    with them.  Ends on SIGINT.
+    """
     import rclpy
     from sensor_msgs.msg import JointState
 
@@ -385,7 +393,8 @@ def bench_efficiency_cpu(n: int = 10000, rate: float = 1000.0, start_timeout: fl
     which the node no longer subscribes: wall clock as in the demo, and a touchdown every
     0.4 s); CPU share of one core
     from ``/proc/<pid>/stat`` over ``n`` state pairs (at least 2000, at most 15 s).
-    Target < 5 %."""
+    Target < 5 %.
+    """
     import rclpy
     from modal_jump_msgs.msg import PhaseEvent
     from rosgraph_msgs.msg import Clock

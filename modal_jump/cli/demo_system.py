@@ -75,7 +75,8 @@ def start_gates(names, extra_subscriptions=()) -> dict:
     state, and the stance node answers it, only when every started process subscribes (DDS
     discovery then cannot decide which early messages a late node misses: determinism).
     ``extra_subscriptions``: topics subscribed once more by a non-node (the demo monitor) —
-    without them that subscriber could stand in for a node that has not started yet."""
+    without them that subscriber could stand in for a node that has not started yet.
+    """
     out = {}
     for gated, topics in GATED.items():
         if gated not in names:
@@ -200,7 +201,8 @@ def _stamp(msg) -> float:
 def summarize_bag(bag: str, takeoff_angle_des: float = 0.0, ramp_hops: float = 0.0) -> dict:
     """Hopping figures read back from a recorded bag (see module notes).  With
     ``ramp_hops > 0`` the takeoff-angle target of the k-th plan (k = 1, 2, ..) is
-    ``min(1, (k - 1) / ramp_hops) * takeoff_angle_des`` (mode-matching node's ramp)."""
+    ``min(1, (k - 1) / ramp_hops) * takeoff_angle_des`` (mode-matching node's ramp).
+    """
     from modal_jump.nodes.recording import bag_summary, read_messages
     info = bag_summary(bag)
     t, x, z, pitch = [], [], [], []
@@ -389,7 +391,8 @@ def run_demo(sim_time: float = 20.0, wall_timeout: float = 165.0, runs_dir: str 
 def _takeoff_angle_from_params(path: str) -> tuple:
     """``(takeoff_angle_des [rad], ramp_hops)`` the mode-matching node runs with: the
     parameter, or with a forward-gait ramp (common plan, ``quadruped.ramp_hops``) the control
-    file's target reached over ``ramp_hops`` plans."""
+    file's target reached over ``ramp_hops`` plans.
+    """
     import yaml
     from modal_jump.nodes.robot_setup import load_setup, ramp_hops
     with open(path, encoding='utf-8') as fh:

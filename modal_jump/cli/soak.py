@@ -89,6 +89,7 @@ def read_cpu_ticks(pid: int, proc_root: str = '/proc') -> int:
 @dataclasses.dataclass(frozen=True)
 class RssSummary:
     """Memory of one process over the soak (bytes; rate in MiB per minute)."""
+
     first: int            # first sample at or after the warm-up
     last: int
     peak: int
@@ -168,7 +169,8 @@ def diagnostic_values(msg) -> dict:
 def ros_env() -> None:
     """This process's ROS environment: DDS on this machine, share/ of the venv found.
 
-    ``make`` exports these; a direct ``python -m`` call may not have them."""
+    ``make`` exports these; a direct ``python -m`` call may not have them.
+    """
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
     if not os.environ.get('AMENT_PREFIX_PATH'):

@@ -144,7 +144,8 @@ class EfficiencyNode(Node):
         """Pair ``new`` with the other stream's sample of the same stamp (within
         ``pair_tolerance``; the exact stamp preferred).  The last few unpaired samples of each
         stream are kept, so the pairing does not depend on the order the two streams arrive
-        in (deterministic integral)."""
+        in (deterministic integral).
+        """
         tol = self.config.pair_tolerance * 1e9
         match = None
         t_new = new.stamp_ns
@@ -169,7 +170,8 @@ class EfficiencyNode(Node):
 
     def _integrate(self, upto_ns: int) -> None:
         """Integrate the held samples with stamps <= ``upto_ns``; a pending cycle boundary
-        t_b closes the cycle before the first sample later than t_b."""
+        t_b closes the cycle before the first sample later than t_b.
+        """
         held, marks = self._held, self._boundaries
         while held and held[0][0] <= upto_ns:
             t_ns, qd, thd, tau = held.popleft()

@@ -118,7 +118,8 @@ class JointStateReader:
     def read(self, msg) -> JointSample | None:
         """Validate ``msg`` — a ``sensor_msgs/JointState`` or its serialized bytes (a
         ``raw=True`` subscription) — and return a :class:`JointSample` or ``None`` (rejected,
-        counted)."""
+        counted).
+        """
         if isinstance(msg, (bytes, bytearray, memoryview)):
             try:
                 f = decode_joint_state(msg)

@@ -47,7 +47,8 @@ TOPIC_QOS = {k: _deep(v) for k, v in TOPIC_QOS.items()}
 
 def adapted_qos(publishers) -> QoSProfile:
     """QoS matching every offered profile (as rosbag2 does): reliable / transient-local only
-    if all publishers offer it."""
+    if all publishers offer it.
+    """
     rel = ReliabilityPolicy.RELIABLE
     dur = DurabilityPolicy.TRANSIENT_LOCAL
     for info in publishers:

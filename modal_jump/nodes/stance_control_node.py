@@ -305,7 +305,8 @@ class StanceControlNode(Node):
     # ------------------------------------------------------------------ control step
     def _maybe_step(self, new_input: bool = True) -> None:
         """Step on a complete state.  ``new_input`` False (target arrived, timers): only a
-        state still waiting is answered, an answered one is not re-answered."""
+        state still waiting is answered, an answered one is not re-answered.
+        """
         j, m, o = self._joint, self._motor, self._odom
         if j is None or m is None or o is None:
             return

@@ -31,7 +31,8 @@ EXECUTORS = ('events', 'single')
 def parse_start_when(text: str, name: str = 'start_when') -> dict:
     """``"/topic:N,/other:M"`` -> ``{'/topic': N, ...}`` (minimum matched subscriptions per
     own publisher before a node starts the loop); ``''`` -> ``{}``.  :class:`ParameterError`
-    names the bad entry."""
+    names the bad entry.
+    """
     out = {}
     for item in (x.strip() for x in str(text).split(',')):
         if not item:
@@ -113,7 +114,8 @@ def make_executor(kind: str | None = None, context=None):
     """``'events'``: rclpy's ``experimental.EventsExecutor`` (C++ event queue: ~3x less CPU per
     1 kHz message than the ``SingleThreadedExecutor`` here, fewer lost samples);
     ``'single'``: ``SingleThreadedExecutor``.  Falls back to ``'single'`` if the events
-    executor is not available.  Spin either with :func:`spin_until_shutdown`."""
+    executor is not available.  Spin either with :func:`spin_until_shutdown`.
+    """
     from rclpy.executors import SingleThreadedExecutor
     kind = kind or default_executor_kind()
     if kind not in EXECUTORS:

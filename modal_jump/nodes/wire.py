@@ -162,7 +162,8 @@ _names_cache: list = [b'', '', (), {}]
 
 def _fields_struct(end: int, counts) -> struct.Struct:
     """Struct for stamp + (count, doubles) x 3 of a JointState whose names end at ``end``
-    (buffer offset), skipping the frame_id/names bytes."""
+    (buffer offset), skipping the frame_id/names bytes.
+    """
     lay = _Layout(0)
     lay.fmt.append('iI')
     lay.off = 8
@@ -292,7 +293,8 @@ class _Layout:
 
 def _prefix(frame_id: str, strings: Sequence[Sequence[str]] = (), plain: Sequence[str] = ()):
     """Bytes after the stamp: frame_id, then each string sequence (count + strings), then
-    each plain string; returns (bytes, payload offset after them)."""
+    each plain string; returns (bytes, payload offset after them).
+    """
     out, off = _string_bytes(frame_id, 8)
     for seq in strings:
         pad = (-off) % 4
