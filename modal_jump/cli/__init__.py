@@ -21,6 +21,7 @@ SUBCOMMAND_MODULES = (
     'modal_jump.cli.control',   # hop, poincare                 (001)
     'modal_jump.cli.record',    # record                        (ROS bags)
     'modal_jump.cli.bag',       # bag info | recover            (MCAP files)
+    'modal_jump.cli.report',    # report BAG --out DIR          (figures of a run)
 )
 
 

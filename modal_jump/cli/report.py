@@ -1,0 +1,324 @@
+"""``modal-jump report BAG --out DIR``: figures and a summary from a recorded run.
+
+Reads a bag of this package's recorder or of ``ros2 bag record`` (MCAP, ``cdr``), including one
+cut short by a killed recorder (read up to its last complete record), and draws what the bag
+holds:
+
+=====================  ===============================================  ==========================
+figure                 content                                          topics
+=====================  ===============================================  ==========================
+``phases.png``         phase timeline per leg (flight / stance / push-  ``/phase_events``
+                       off), safe holds marked
+``takeoff_angle.png``  measured takeoff-velocity angle per hop          ``/touchdown_target``
+                                                                        (else ``/odom`` + events)
+``apex.png``           apex height of the trunk per hop                 ``/odom``, ``/phase_events``
+``eta.png``            η per hop cycle (000 eq. 25)                     ``/efficiency``
+``power.png``          joint power τ·q̇ and motor power τ·θ̇, summed     ``/joint_states``,
+                       over the joints                                  ``/motor_states``
+``pitch.png``          trunk pitch and height over time                 ``/odom``
+=====================  ===============================================  ==========================
+
+plus ``index.html`` showing them and a one-screen summary on stdout.  A figure whose topics the
+bag lacks is not drawn, and the summary names the missing topic.  Undecodable messages are
+skipped and counted.
+"""
+from __future__ import annotations
+
+import argparse
+import html
+import math
+import os
+import sys
+from dataclasses import dataclass, field
+
+import numpy as np
+
+PHASE_NAMES = {0: 'flight', 1: 'stance', 2: 'push-off'}
+PHASE_COLOURS = {0: '#9ecae1', 1: '#31a354', 2: '#e6550d'}
+
+
+def register(subparsers) -> None:
+    """Add the ``report`` subcommand."""
+    p = subparsers.add_parser(
+        'report', help='figures and a summary from a recorded bag',
+        description='Draw phase timeline, takeoff angle, apex and eta per hop, joint vs motor '
+                    'power and pitch from a bag (MCAP) into DIR, with an index.html.')
+    p.add_argument('bag', metavar='BAG', help='bag directory or .mcap file')
+    p.add_argument('--out', required=True, metavar='DIR', help='output directory (created)')
+    p.add_argument('--json', action='store_true', help='print one JSON object')
+    p.set_defaults(func=run)
+
+
+# --------------------------------------------------------------------------- extraction
+def _stamp(msg) -> float:
+    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+
+
+@dataclass
+class RunSeries:
+    """Time series of one recorded run, as read from a bag (SI units, stamps in [s])."""
+
+    counts: dict = field(default_factory=dict)      # topic -> messages decoded
+    undecodable: dict = field(default_factory=dict)
+    complete: bool = False
+    odom_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    odom: np.ndarray = field(default_factory=lambda: np.zeros((0, 5)))   # x, z, pitch, vx, vz
+    events: list = field(default_factory=list)       # (t, leg, event, hop_index, phase)
+    targets: list = field(default_factory=list)      # (t, hop_index, alpha_to, beta)
+    eta: dict = field(default_factory=dict)          # cycle_index -> (cycle_start, eta_cycle)
+    power_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    power: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))  # P_joint, P_motor
+
+    def legs(self) -> list[str]:
+        return sorted({leg for _, leg, _, _, _ in self.events if leg})
+
+    def reference_leg(self) -> str:
+        legs = self.legs()
+        return 'fore' if 'fore' in legs else (legs[0] if legs else '')
+
+
+def _pitch(orientation) -> float:
+    p = 2.0 * math.atan2(orientation.y, orientation.w)
+    return math.atan2(math.sin(p), math.cos(p))
+
+
+def read_run(bag: str) -> RunSeries:
+    """Everything the report needs from ``bag`` in one streaming pass."""
+    from modal_jump.nodes.recording import ReadStats, read_messages
+
+    s = RunSeries()
+    stats = ReadStats()
+    odom: dict[float, tuple] = {}
+    joints: dict[float, dict] = {}     # stamp -> name -> (tau, dq)
+    motors: dict[float, dict] = {}     # stamp -> name -> dtheta
+    topics = ('/odom', '/phase_events', '/touchdown_target', '/efficiency', '/joint_states',
+              '/motor_states')
+    for m in read_messages(bag, topics, stats=stats):
+        s.counts[m.topic] = s.counts.get(m.topic, 0) + 1
+        msg = m.message
+        if m.topic == '/odom':
+            tw = msg.twist.twist.linear
+            odom[_stamp(msg)] = (msg.pose.pose.position.x, msg.pose.pose.position.z,
+                                 _pitch(msg.pose.pose.orientation), tw.x, tw.z)
+        elif m.topic == '/phase_events':
+            s.events.append((_stamp(msg), msg.leg, msg.event, int(msg.hop_index), int(msg.phase)))
+        elif m.topic == '/touchdown_target':
+            s.targets.append((_stamp(msg), int(msg.hop_index), float(msg.takeoff_velocity_angle),
+                              float(msg.angle_of_attack)))
+        elif m.topic == '/efficiency':
+            if msg.cycle_duration > 0:
+                s.eta[int(msg.cycle_index)] = (float(msg.cycle_start), float(msg.eta_cycle))
+        elif m.topic == '/joint_states':
+            eff, vel = list(msg.effort), list(msg.velocity)
+            if len(eff) == len(msg.name) == len(vel):
+                joints[_stamp(msg)] = {n: (e, v) for n, e, v in zip(msg.name, eff, vel)}
+        elif m.topic == '/motor_states':
+            vel = list(msg.velocity)
+            if len(vel) == len(msg.name):
+                motors[_stamp(msg)] = dict(zip(msg.name, vel))
+    s.undecodable = dict(stats.undecodable)
+    s.complete = stats.complete
+    if odom:
+        ts = sorted(odom)        # one state per stamp (the bridge may re-publish one)
+        s.odom_t = np.asarray(ts)
+        s.odom = np.asarray([odom[t] for t in ts], float)
+    common = sorted(set(joints) & set(motors))
+    rows = []
+    for t in common:
+        j, mo = joints[t], motors[t]
+        names = [n for n in j if n in mo]
+        rows.append((sum(j[n][0] * j[n][1] for n in names), sum(j[n][0] * mo[n] for n in names)))
+    if rows:
+        s.power_t = np.asarray(common)
+        s.power = np.asarray(rows, float)
+    s.events.sort()
+    return s
+
+
+def hop_table(s: RunSeries) -> list[dict]:
+    """Per hop of the reference leg: takeoff time, apex height [m], takeoff angle [rad]."""
+    ref = s.reference_leg()
+    takeoffs = [(t, h) for t, leg, e, h, _ in s.events if leg == ref and e == 'takeoff']
+    touchdowns = [t for t, leg, e, _, _ in s.events if leg == ref and e == 'touchdown']
+    by_hop = {h: a for _, h, a, _ in s.targets}
+    out = []
+    for t0, h in takeoffs:
+        later = [t for t in touchdowns if t > t0]
+        t1 = later[0] if later else (s.odom_t[-1] if s.odom_t.size else t0)
+        apex = math.nan
+        alpha = by_hop.get(h, math.nan)
+        if s.odom_t.size:
+            sel = (s.odom_t >= t0) & (s.odom_t <= t1)
+            if np.any(sel):
+                apex = float(np.max(s.odom[sel, 1]))
+            if not math.isfinite(alpha):
+                i = min(int(np.searchsorted(s.odom_t, t0)), s.odom_t.size - 1)
+                alpha = math.atan2(s.odom[i, 3], s.odom[i, 4])
+        out.append({'hop': h, 't': t0, 'apex': apex, 'takeoff_angle': alpha})
+    return out
+
+
+# --------------------------------------------------------------------------- figures
+def _figure(path, draw):
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(8, 3.2), constrained_layout=True)
+    draw(ax)
+    ax.grid(True, alpha=0.3)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _draw_phases(s: RunSeries):
+    legs = s.legs()
+    t_end = s.odom_t[-1] if s.odom_t.size else (s.events[-1][0] if s.events else 0.0)
+
+    def draw(ax):
+        for row, leg in enumerate(legs):
+            evs = [(t, ph) for t, lg, e, _, ph in s.events if lg == leg and e != 'safe_hold']
+            for (t0, ph), nxt in zip(evs, evs[1:] + [(t_end, None)]):
+                ax.broken_barh([(t0, max(nxt[0] - t0, 0.0))], (row - 0.4, 0.8),
+                               color=PHASE_COLOURS.get(ph, '#cccccc'))
+        for t, lg, e, _, _ in s.events:
+            if e == 'safe_hold':
+                ax.axvline(t, color='red', lw=1)
+        ax.set_yticks(range(len(legs)), legs)
+        ax.set_xlabel('time [s]')
+        ax.set_title('phase per leg: ' + ', '.join(
+            f'{n} ({c})' for n, c in zip(PHASE_NAMES.values(), ('light blue', 'green', 'orange'))))
+    return draw
+
+
+def _draw_per_hop(hops, key, scale, ylabel, title):
+    def draw(ax):
+        ax.plot([h['hop'] for h in hops], [h[key] * scale for h in hops], 'o-', ms=3)
+        ax.set_xlabel('hop')
+        ax.set_ylabel(ylabel)
+        ax.set_title(title)
+    return draw
+
+
+def _draw_eta(s: RunSeries):
+    def draw(ax):
+        k = sorted(s.eta)
+        ax.plot(k, [s.eta[i][1] for i in k], 'o-', ms=3)
+        ax.set_xlabel('hop cycle')
+        ax.set_ylabel('η [-]')
+        ax.set_title('η per cycle = positive joint work / positive motor work (000 eq. 25)')
+    return draw
+
+
+def _draw_power(s: RunSeries):
+    def draw(ax):
+        ax.plot(s.power_t, s.power[:, 0], lw=0.8, label='joint τ·q̇')
+        ax.plot(s.power_t, s.power[:, 1], lw=0.8, label='motor τ·θ̇')
+        ax.set_xlabel('time [s]')
+        ax.set_ylabel('power [W]')
+        ax.legend(loc='upper right')
+        ax.set_title('joint vs motor power (sum over joints)')
+    return draw
+
+
+def _draw_pitch(s: RunSeries):
+    def draw(ax):
+        ax.plot(s.odom_t, np.degrees(s.odom[:, 2]), lw=0.8, label='pitch [deg]')
+        ax.set_xlabel('time [s]')
+        ax.set_ylabel('pitch [deg]')
+        ax2 = ax.twinx()
+        ax2.plot(s.odom_t, s.odom[:, 1], lw=0.8, color='tab:orange')
+        ax2.set_ylabel('trunk height [m]', color='tab:orange')
+        ax.set_title('trunk pitch (blue) and height (orange)')
+    return draw
+
+
+def make_report(bag: str, out_dir: str) -> dict:
+    """Draw every figure the bag allows into ``out_dir``; the summary as a dict."""
+    s = read_run(bag)
+    hops = hop_table(s)
+    os.makedirs(out_dir, exist_ok=True)
+    have = {t for t, n in s.counts.items() if n > 0}
+    plan = [
+        ('phases.png', ('/phase_events',), lambda: _draw_phases(s)),
+        ('takeoff_angle.png', ('/phase_events', '/odom') if not s.targets else ('/phase_events',),
+         lambda: _draw_per_hop(hops, 'takeoff_angle', 180 / math.pi, 'α_TO [deg]',
+                               'measured takeoff-velocity angle per hop')),
+        ('apex.png', ('/phase_events', '/odom'),
+         lambda: _draw_per_hop(hops, 'apex', 1.0, 'apex [m]', 'trunk apex height per hop')),
+        ('eta.png', ('/efficiency',), lambda: _draw_eta(s)),
+        ('power.png', ('/joint_states', '/motor_states'), lambda: _draw_power(s)),
+        ('pitch.png', ('/odom',), lambda: _draw_pitch(s)),
+    ]
+    figures, missing = [], {}
+    for name, needs, make in plan:
+        lack = [t for t in needs if t not in have]
+        if name == 'eta.png' and not lack and not s.eta:
+            lack = ['/efficiency (no completed cycle)']
+        if name == 'power.png' and not lack and not s.power_t.size:
+            lack = ['/joint_states + /motor_states with common stamps']
+        if lack:
+            missing[name] = lack
+            continue
+        _figure(os.path.join(out_dir, name), make())
+        figures.append(name)
+    etas = [e for _, e in s.eta.values() if math.isfinite(e)]
+    alphas = [h['takeoff_angle'] for h in hops if math.isfinite(h['takeoff_angle'])]
+    apexes = [h['apex'] for h in hops if math.isfinite(h['apex'])]
+    speed = math.nan
+    if s.odom_t.size >= 2 and s.odom_t[-1] > s.odom_t[0]:
+        speed = float((s.odom[-1, 0] - s.odom[0, 0]) / (s.odom_t[-1] - s.odom_t[0]))
+    summary = {
+        'bag': bag, 'out': out_dir, 'complete': s.complete, 'counts': s.counts,
+        'undecodable': s.undecodable, 'figures': figures, 'missing': missing,
+        'duration': float(s.odom_t[-1] - s.odom_t[0]) if s.odom_t.size else 0.0,
+        'legs': s.legs(), 'hops': len(hops),
+        'apex_median': float(np.median(apexes)) if apexes else math.nan,
+        'takeoff_angle_last5_deg': float(np.degrees(np.mean(alphas[-5:]))) if alphas else math.nan,
+        'forward_speed': speed,
+        'eta_median': float(np.median(etas)) if etas else math.nan,
+        'max_abs_pitch_deg': float(np.degrees(np.max(np.abs(s.odom[:, 2])))) if s.odom_t.size else math.nan,
+        'safe_holds': sum(1 for e in s.events if e[2] == 'safe_hold'),
+    }
+    _write_html(os.path.join(out_dir, 'index.html'), summary)
+    return summary
+
+
+def format_summary(r: dict) -> str:
+    lines = [f'modal_jump report of {r["bag"]}'
+             + ('' if r['complete'] else '  (bag has no summary: read up to its last complete record)'),
+             f'  duration {r["duration"]:.2f} s, legs {", ".join(r["legs"]) or "-"}, hops {r["hops"]}',
+             f'  apex median {r["apex_median"]:.3f} m, forward speed {r["forward_speed"]:.3f} m/s, '
+             f'takeoff angle (last 5) {r["takeoff_angle_last5_deg"]:.2f} deg',
+             f'  eta per cycle median {r["eta_median"]:.3f}, max |pitch| {r["max_abs_pitch_deg"]:.1f} deg, '
+             f'safe holds {r["safe_holds"]}',
+             f'  figures in {r["out"]}: {", ".join(r["figures"]) or "none"} (index.html)']
+    for name, lack in r['missing'].items():
+        lines.append(f'  not drawn: {name} (missing {", ".join(lack)})')
+    if r['undecodable']:
+        lines.append(f'  skipped undecodable messages: {r["undecodable"]}')
+    return '\n'.join(lines)
+
+
+def _write_html(path: str, r: dict) -> None:
+    rows = ''.join(f'<tr><td>{html.escape(k)}</td><td>{html.escape(str(v))}</td></tr>'
+                   for k, v in r.items() if k not in ('figures', 'missing', 'counts'))
+    imgs = ''.join(f'<h3>{html.escape(f)}</h3><img src="{html.escape(f)}" alt="{html.escape(f)}">'
+                   for f in r['figures'])
+    miss = ''.join(f'<li>{html.escape(n)}: missing {html.escape(", ".join(v))}</li>'
+                   for n, v in r['missing'].items())
+    page = (f'<!doctype html><html><head><meta charset="utf-8"><title>modal_jump report</title>'
+            f'</head><body><h1>modal_jump report</h1><table>{rows}</table>'
+            f'{"<h2>Not drawn</h2><ul>" + miss + "</ul>" if miss else ""}{imgs}</body></html>\n')
+    with open(path, 'w', encoding='utf-8') as fh:
+        fh.write(page)
+
+
+def run(args: argparse.Namespace) -> int:
+    from modal_jump.cli import emit
+    try:
+        r = make_report(args.bag, args.out)
+    except (OSError, ValueError) as exc:
+        print(f'modal-jump report: {exc}', file=sys.stderr)
+        return 2
+    emit(args, r, format_summary(r))
+    return 0

@@ -1,0 +1,112 @@
+"""``modal-jump report``: figures and summary numbers from a bag with known content."""
+import json
+import math
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from modal_jump.cli.report import make_report
+from modal_jump.nodes.recording import BagWriter
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+HOP_PERIOD = 0.4       # [s]
+APEX = 0.30            # [m]
+ETA = 2.5
+
+
+def _write_run(bag_dir, n_hops=6, with_efficiency=True):
+    """A hopper run: parabolic flights, touchdown/push-off/takeoff events, targets, eta."""
+    from rclpy.serialization import serialize_message
+    from modal_jump_msgs.msg import Efficiency, PhaseEvent, TouchdownTarget
+    from nav_msgs.msg import Odometry
+    from sensor_msgs.msg import JointState
+
+    bag = BagWriter(str(bag_dir), chunk_size=1 << 14)
+    for topic, typ in (('/odom', 'nav_msgs/msg/Odometry'),
+                       ('/phase_events', 'modal_jump_msgs/msg/PhaseEvent'),
+                       ('/touchdown_target', 'modal_jump_msgs/msg/TouchdownTarget'),
+                       ('/efficiency', 'modal_jump_msgs/msg/Efficiency'),
+                       ('/joint_states', 'sensor_msgs/msg/JointState'),
+                       ('/motor_states', 'sensor_msgs/msg/JointState')):
+        bag.add_topic(topic, typ)
+
+    def stamp(msg, t):
+        msg.header.stamp.sec = int(t)
+        msg.header.stamp.nanosec = int(round((t - int(t)) * 1e9))
+
+    dt = 0.002
+    for k in range(int(n_hops * HOP_PERIOD / dt)):
+        t = k * dt
+        ph = (t % HOP_PERIOD) / HOP_PERIOD          # takeoff at ph = 0, flight until ph = 0.5
+        z = APEX - (APEX - 0.2) * ((ph - 0.25) / 0.25) ** 2 if ph < 0.5 else 0.2
+        o = Odometry()
+        stamp(o, t)
+        o.pose.pose.position.x = 0.1 * t
+        o.pose.pose.position.z = z
+        o.pose.pose.orientation.w = 1.0
+        o.twist.twist.linear.x = 0.1
+        bag.write('/odom', serialize_message(o), log_time_ns=int(t * 1e9))
+        js, ms = JointState(name=['q1', 'q2']), JointState(name=['q1', 'q2'])
+        stamp(js, t)
+        stamp(ms, t)
+        js.effort, js.velocity, ms.velocity = [1.0, 2.0], [0.5, -0.5], [0.25, 0.0]
+        bag.write('/joint_states', serialize_message(js), log_time_ns=int(t * 1e9))
+        bag.write('/motor_states', serialize_message(ms), log_time_ns=int(t * 1e9))
+    for h in range(n_hops):
+        t0 = h * HOP_PERIOD
+        for t, ev, prev, ph in ((t0, 'takeoff', 2, 0), (t0 + 0.5 * HOP_PERIOD, 'touchdown', 0, 1),
+                                (t0 + 0.75 * HOP_PERIOD, 'push_off', 1, 2)):
+            e = PhaseEvent(leg='leg', hop_index=h + 1, previous_phase=prev, phase=ph, event=ev)
+            stamp(e, t)
+            bag.write('/phase_events', serialize_message(e), log_time_ns=int(t * 1e9))
+        tt = TouchdownTarget(hop_index=h + 1, takeoff_velocity_angle=math.radians(10.0 + h))
+        stamp(tt, t0)
+        bag.write('/touchdown_target', serialize_message(tt), log_time_ns=int(t0 * 1e9))
+        if with_efficiency and h > 0:
+            ef = Efficiency(cycle_index=h, cycle_start=t0 - HOP_PERIOD, cycle_duration=HOP_PERIOD,
+                            eta_cycle=ETA)
+            stamp(ef, t0)
+            bag.write('/efficiency', serialize_message(ef), log_time_ns=int(t0 * 1e9))
+    bag.close()
+    return bag.path
+
+
+def test_report_numbers_and_figures(tmp_path):
+    _write_run(tmp_path / 'bag')
+    r = make_report(str(tmp_path / 'bag'), str(tmp_path / 'out'))
+    assert r['complete'] and r['hops'] == 6 and r['legs'] == ['leg']
+    # apex sampled every 2 ms on a parabola: within the sampling error of the peak
+    assert r['apex_median'] == pytest.approx(APEX, abs=1e-4)
+    assert r['takeoff_angle_last5_deg'] == pytest.approx(np.mean([11, 12, 13, 14, 15]), abs=1e-9)
+    assert r['eta_median'] == pytest.approx(ETA)
+    assert r['forward_speed'] == pytest.approx(0.1, rel=1e-9)
+    assert r['missing'] == {}
+    for f in ('phases.png', 'takeoff_angle.png', 'apex.png', 'eta.png', 'power.png', 'pitch.png'):
+        assert os.path.getsize(tmp_path / 'out' / f) > 5000
+    page = (tmp_path / 'out' / 'index.html').read_text()
+    assert page.count('<img ') == 6
+
+
+def test_report_names_missing_topic_and_reads_truncated_bag(tmp_path):
+    path = _write_run(tmp_path / 'bag', with_efficiency=False)
+    cut = tmp_path / 'cut'
+    cut.mkdir()
+    data = open(path, 'rb').read()
+    (cut / 'cut_0.mcap').write_bytes(data[:len(data) // 2])   # a killed recorder's file
+    env = dict(os.environ, PYTHONPATH=ROOT)
+    r = subprocess.run([sys.executable, '-m', 'modal_jump.cli', 'report', str(cut), '--out',
+                        str(tmp_path / 'out'), '--json'], cwd=str(tmp_path), env=env,
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert out['complete'] is False
+    assert out['missing']['eta.png'] == ['/efficiency']
+    assert 'eta.png' not in out['figures'] and 'pitch.png' in out['figures']
+    assert 0 < out['counts']['/odom'] < 1200
+    human = subprocess.run([sys.executable, '-m', 'modal_jump.cli', 'report', str(cut), '--out',
+                            str(tmp_path / 'out2')], cwd=str(tmp_path), env=env,
+                           capture_output=True, text=True, timeout=120).stdout
+    assert 'not drawn: eta.png (missing /efficiency)' in human
