@@ -110,3 +110,34 @@ def test_report_names_missing_topic_and_reads_truncated_bag(tmp_path):
                             str(tmp_path / 'out2')], cwd=str(tmp_path), env=env,
                            capture_output=True, text=True, timeout=120).stdout
     assert 'not drawn: eta.png (missing /efficiency)' in human
+
+
+def test_foxglove_layout_panels_and_topics():
+    """config/foxglove_layout.json: every panel of the tree is configured, every path names a
+    topic of the graph and a field of its message type."""
+    import re
+
+    from modal_jump.core.package_data import config_path
+    from modal_jump.nodes.recording import DEFAULT_TOPICS, message_definition
+
+    doc = json.loads(open(config_path('foxglove_layout.json'), encoding='utf-8').read())
+
+    def leaves(node):
+        if isinstance(node, str):
+            return [node]
+        return leaves(node['first']) + leaves(node['second'])
+
+    panels = leaves(doc['layout'])
+    assert sorted(panels) == sorted(doc['configById'])
+    n_paths = 0
+    for cfg in doc['configById'].values():
+        for p in cfg['paths']:
+            m = re.fullmatch(r'(/[a-z_/]+?)(\{[^}]*\})?\.([a-z_.]+)(\[\d+\])?', p['value'])
+            assert m, p['value']
+            topic, field_path = m.group(1), m.group(3)
+            assert topic in DEFAULT_TOPICS, topic
+            text = message_definition(DEFAULT_TOPICS[topic])
+            for name in field_path.split('.'):
+                assert re.search(rf'^\S+ {name}\b', text, re.M), (topic, name)
+            n_paths += 1
+    assert n_paths >= 12
