@@ -100,9 +100,11 @@ def control_config_from_dict(data: dict, where: str = '') -> ControlConfig:
     s = get_section(data, 'foot_placement', where)
     w = pre + 'foot_placement'
     check_unknown(s, ('q_nominal', 'k_alpha', 'beta0', 'beta_max', 'takeoff_angle_des',
-                      'forward_speed_des', 'gravity', 'gamma', 'tol', 'max_iter'), w)
+                      'forward_speed_des', 'gravity', 'gamma', 'tol', 'max_iter',
+                      'vz_takeoff_des', 'k_theta_hat', 'theta_hat_max'), w)
     beta_max = positive(s, 'beta_max', w, default=0.5, high=1.0)
     fwd = s.get('forward_speed_des')
+    vz_des = s.get('vz_takeoff_des')
     fp = FootPlacementConfig(
         q_nominal=_pair(s, 'q_nominal', w),
         k_alpha=get_float(s, 'k_alpha', w, low=-2.0, high=2.0),
@@ -113,7 +115,10 @@ def control_config_from_dict(data: dict, where: str = '') -> ControlConfig:
         gravity=non_negative(s, 'gravity', w, default=9.81),
         gamma=get_float(s, 'gamma', w, default=1.0, low=0.0, low_open=True, high=2.0),
         tol=positive(s, 'tol', w, default=1e-9),
-        max_iter=get_int(s, 'max_iter', w, default=50, low=1))
+        max_iter=get_int(s, 'max_iter', w, default=50, low=1),
+        vz_takeoff_des=None if vz_des is None else positive(s, 'vz_takeoff_des', w, high=5.0),
+        k_theta_hat=non_negative(s, 'k_theta_hat', w, default=0.0, high=5.0),
+        theta_hat_max=positive(s, 'theta_hat_max', w, default=1.0, high=1.5))
     s = get_section(data, 'limits', where)
     w = pre + 'limits'
     check_unknown(s, ('lower', 'upper', 'max_rate', 'safe_posture'), w)

@@ -145,6 +145,8 @@ class LegController:
         # eq. (21) set point meant in the world frame (y_des - pitch in the trunk frame); the
         # QuadrupedController sets it from its config (off in its first-version defaults)
         self.pitch_compensation = True
+        if planner is not None and planner.theta_hat is None:
+            planner.theta_hat = float(config.stance.theta_hat)   # apex regulation starts here
         self.reset()
 
     # -- state -------------------------------------------------------------------------------
@@ -269,7 +271,7 @@ class LegController:
         try:
             m = meas.validate()
             base = self._stance_cmd if self._stance_cmd is not None else m.theta
-            self._theta_po = self.law.push_off_command(base, m.q)
+            self._theta_po = self.law.push_off_command(base, m.q, self._push_off_amplitude())
         except (ValueError, ArithmeticError) as exc:
             return self._safe(t, str(exc))
         ev = PhaseEvent(t=float(t), hop_index=self.hop_index, previous=Phase.STANCE,
@@ -304,25 +306,38 @@ class LegController:
         old = np.asarray(getattr(m_prev, name), dtype=float)
         return old + ev.fraction * (cur - old)
 
+    def _push_off_amplitude(self):
+        """``theta_hat`` of eq. (23): the plan's (apex regulation, ``foot_placement.py``), else
+        the configured constant."""
+        th = getattr(self.target, 'theta_hat', None)
+        return self.config.stance.theta_hat if th is None else th
+
+    def _on_event(self, ev, t, m, m_prev=None):
+        """The actions of one transition (001 §V): theta0 := q(TD), eq. (23) at push-off, the
+        next plan at takeoff.  Measurements are interpolated to the crossing (``fraction``)."""
+        if ev.event == EVENT_TOUCHDOWN:
+            self._theta0 = self._at_event(ev, m, m_prev, 'q')    # theta0 := q_j(TD)
+            self._theta_po = None
+            self._Z_ref = None
+        elif ev.event == EVENT_PUSH_OFF:
+            base = self._stance_cmd if self._stance_cmd is not None else m.theta
+            self._theta_po = self.law.push_off_command(base, m.q,
+                                                       self._push_off_amplitude())  # eq. (23)
+        elif ev.event == EVENT_TAKEOFF:
+            self._theta0 = None
+            self._theta_po = None
+            self._stance_cmd = None
+            if self.planner is not None:
+                plan = self.planner.on_takeoff(
+                    t, self._at_event(ev, m, m_prev, 'trunk_velocity'), self.hop_index,
+                    takeoff_height=float(self._at_event(ev, m, m_prev, 'trunk_z')))
+                self.set_touchdown_target(plan)
+
     def _command(self, t, m, events, terms, m_prev=None, extra=None):
         for ev in events:
+            self._on_event(ev, t, m, m_prev)
             if ev.event == EVENT_TOUCHDOWN:
-                self._theta0 = self._at_event(ev, m, m_prev, 'q')    # theta0 := q_j(TD)
-                self._theta_po = None
-                self._Z_ref = None
                 terms = None
-            elif ev.event == EVENT_PUSH_OFF:
-                base = self._stance_cmd if self._stance_cmd is not None else m.theta
-                self._theta_po = self.law.push_off_command(base, m.q)   # eq. (23)
-            elif ev.event == EVENT_TAKEOFF:
-                self._theta0 = None
-                self._theta_po = None
-                self._stance_cmd = None
-                if self.planner is not None:
-                    plan = self.planner.on_takeoff(
-                        t, self._at_event(ev, m, m_prev, 'trunk_velocity'), self.hop_index,
-                        takeoff_height=float(self._at_event(ev, m, m_prev, 'trunk_z')))
-                    self.set_touchdown_target(plan)
         phase = self.phase
         self.last_nominal_torque = None
         if phase == Phase.FLIGHT:
@@ -358,3 +373,76 @@ class LegController:
         theta = self.law.motor_positions(m.q, tau_des)     # Remark 3
         self._stance_cmd = theta
         return theta
+
+    # -- continuous time (event-accurate simulation, ``core/hybrid.py``) -----------------------
+    def start(self, t: float) -> None:
+        """Start the phase clock at ``t`` [s] (continuous-time use; ``step`` does it itself)."""
+        if self.machine._t_enter is None:
+            self.machine._t_enter = float(t)
+        self.machine._t_last = float(t)
+
+    def phase_law(self, meas: LegMeasurement):
+        """The current phase's control law at ``meas`` as a function of the state (no events,
+        no rate limit, the position box of ``limits`` only): ``(theta_des, terms)``.
+
+        flight: ``q_TD`` (+ the flight damping injection); stance: eq. (22) by Remark 3;
+        push-off: eq. (23), held.  ``terms`` are the eq. (20)/(22) quantities in stance and
+        push-off (None in flight).  For a simulator that integrates the closed loop
+        continuously and locates the transitions as roots of :meth:`guards`.
+        """
+        m = meas
+        phase = self.phase
+        terms = None
+        if phase != Phase.FLIGHT and self._theta0 is not None:
+            terms = self.law_terms(m)
+        if phase == Phase.FLIGHT:
+            if self.target is None:
+                if self.planner is None:
+                    return self.limits.safe_posture.copy(), None
+                self.set_touchdown_target(self.planner.initial_plan(m.t))
+            q_td = np.asarray(self.target.q_td, dtype=float) + m.trunk_pitch
+            d = self.config.stance.flight_damping
+            theta = q_td if d <= 0.0 else q_td - self.law.spring.theta_for_torque(d * m.dq, m.q) + m.q
+        elif phase == Phase.PUSH_OFF:
+            theta = self._theta_po
+        else:
+            theta = self.law.motor_positions(m.q, terms.tau_des)
+            self._stance_cmd = theta
+        out, _ = self.limits.apply(theta)
+        return out, terms
+
+    def law_terms(self, m: LegMeasurement):
+        """Eq. (20)/(22) terms at ``m`` with ``theta0 = q(TD)`` (continuous orientation of Z)."""
+        terms = self.law.evaluate(m.q, self._theta0, y_des=self._y_des(m), Z_ref=self._Z_ref)
+        self._Z_ref = terms.Z
+        return terms
+
+    def guards(self, meas: LegMeasurement, terms=None) -> tuple:
+        """Guard functions of the current phase at ``meas``: ``((event, g, gated), ...)``,
+        see :meth:`PhaseStateMachine.guards` (the contact estimate and ``tau_n`` of eq. (20)
+        are those :meth:`step` uses)."""
+        m = meas
+        est = self.contact.estimate(m.q, m.tau, m.trunk_z, m.trunk_pitch)
+        tau_n = 0.0
+        if self.phase == Phase.STANCE and self._theta0 is not None:
+            if terms is None:
+                terms = self.law_terms(m)
+            tau_n = terms.tau_n
+        return self.machine.guards(est.foot_height, est.normal_force, tau_n)
+
+    def fire(self, t: float, meas: LegMeasurement, event: str):
+        """Perform the located transition ``event`` at ``t`` [s] with the state ``meas`` at
+        that instant (continuous-time counterpart of the events of :meth:`step`).  Returns
+        the :class:`PhaseEvent`."""
+        m = meas.validate()
+        est = self.contact.estimate(m.q, m.tau, m.trunk_z, m.trunk_pitch)
+        tau_n = 0.0
+        if self.phase == Phase.STANCE and self._theta0 is not None:
+            tau_n = self.law_terms(m).tau_n
+            if event == EVENT_PUSH_OFF:
+                # theta(PO) of eq. (23): the stance law's command at the push-off instant
+                self._stance_cmd = self.law.motor_positions(m.q, self.law_terms(m).tau_des)
+        ev = self.machine.fire(t, event, tau_n, est.normal_force)
+        self._on_event(ev, float(t), m)
+        self.last_tau_n_prev = self.last_tau_n = tau_n
+        return ev

@@ -12,6 +12,14 @@ At each takeoff:
 
 With a takeoff height, steps 3-4 are done twice: the touchdown hip height depends on
 ``q_TD`` (``hip_position(q_TD)[1]``).
+
+Apex regulation (an extension of 001, off unless ``vz_takeoff_des`` is set): the push-off
+amplitude ``theta_hat`` of eq. (23) becomes a second repetitive law,
+``theta_hat(l+1) = theta_hat(l) + k_theta_hat (vz_TO^des - vz_TO(l))``, clamped to
+``[0, theta_hat_max]``.  The vertical takeoff speed fixes the apex above the takeoff height
+(``vz^2 / 2 g``), so a forward lean, which changes how much of the push-off goes into the
+vertical, cannot pump energy into the hop.  The plan carries the amplitude to the stance
+controller (``TouchdownPlan.theta_hat``; None: the controller's constant).
 """
 from __future__ import annotations
 
@@ -66,6 +74,9 @@ class FootPlacementConfig:
     beta_max: float = 0.5            # [rad] |beta| clamp
     takeoff_angle_des: float = 0.0   # [rad] alpha_v,TO^des
     forward_speed_des: float | None = None  # [m/s] if set, alpha_des = atan2(V, vz_TO)
+    vz_takeoff_des: float | None = None   # [m/s] apex regulation set point (None: off)
+    k_theta_hat: float = 0.0         # [rad s/m] gain of the theta_hat law (apex regulation)
+    theta_hat_max: float = 1.0       # [rad] clamp of the regulated theta_hat
     gravity: float = 9.81            # [m/s^2]
     gamma: float = 1.0               # matching step factor
     tol: float = 1e-9                # [rad] matching tolerance
@@ -84,6 +95,13 @@ class FootPlacementConfig:
             raise ValueError('foot_placement.takeoff_angle_des: must satisfy |.| < pi/2')
         if self.forward_speed_des is not None and not math.isfinite(self.forward_speed_des):
             raise ValueError('foot_placement.forward_speed_des: must be finite or null')
+        if self.vz_takeoff_des is not None and not (math.isfinite(self.vz_takeoff_des)
+                                                    and self.vz_takeoff_des > 0):
+            raise ValueError('foot_placement.vz_takeoff_des: must be > 0 or null')
+        if not (math.isfinite(self.k_theta_hat) and self.k_theta_hat >= 0):
+            raise ValueError('foot_placement.k_theta_hat: must be >= 0')
+        if not (math.isfinite(self.theta_hat_max) and self.theta_hat_max > 0):
+            raise ValueError('foot_placement.theta_hat_max: must be > 0')
 
 
 @dataclasses.dataclass(frozen=True)
@@ -105,6 +123,7 @@ class TouchdownPlan:
     residual: float
     converged: bool
     t: float = 0.0
+    theta_hat: float | None = None   # [rad] push-off amplitude (apex regulation), None: constant
 
 
 @dataclasses.dataclass(frozen=True)
@@ -136,6 +155,13 @@ class FootPlacementPlanner:
         self._speed_des = self.config.forward_speed_des
         self._q_nom = np.asarray(self.config.q_nominal, dtype=float)
         self.last_plan: TouchdownPlan | None = None
+        #: [rad] push-off amplitude of the apex regulation (module notes); None until set
+        #: (``LegController`` starts it at ``stance.theta_hat``)
+        self.theta_hat: float | None = None
+
+    @property
+    def regulates_apex(self) -> bool:
+        return self.config.vz_takeoff_des is not None and self.theta_hat is not None
 
     # -- set points --------------------------------------------------------------------------
     def set_desired_takeoff_angle(self, alpha: float) -> None:
@@ -223,6 +249,10 @@ class FootPlacementPlanner:
             alpha_des = self.desired_takeoff_angle(v)
             self.beta = float(np.clip(self.beta - c.k_alpha * (alpha_to - alpha_des),
                                       -c.beta_max, c.beta_max))
+            if self.regulates_apex:
+                self.theta_hat = float(np.clip(
+                    self.theta_hat + c.k_theta_hat * (c.vz_takeoff_des - float(v[1])),
+                    0.0, c.theta_hat_max))
         dz = 0.0
         res = None
         try:
@@ -237,7 +267,8 @@ class FootPlacementPlanner:
         plan = TouchdownPlan(hop_index=int(hop_index), q_td=np.array(res.q, dtype=float),
                              alpha_td=alpha_td, alpha_to=alpha_to, beta=self.beta, y=y,
                              iterations=int(res.iterations), residual=float(res.residual),
-                             converged=bool(res.converged), t=float(t))
+                             converged=bool(res.converged), t=float(t),
+                             theta_hat=self.theta_hat if self.regulates_apex else None)
         self.last_plan = plan
         return plan
 
@@ -248,7 +279,7 @@ class FootPlacementPlanner:
         plan = TouchdownPlan(hop_index=0, q_td=np.array(res.q, dtype=float), alpha_td=alpha_td,
                              alpha_to=0.0, beta=self.beta, y=y, iterations=int(res.iterations),
                              residual=float(res.residual), converged=bool(res.converged),
-                             t=float(t))
+                             t=float(t), theta_hat=self.theta_hat if self.regulates_apex else None)
         self.last_plan = plan
         return plan
 
@@ -259,4 +290,5 @@ class FootPlacementPlanner:
                              alpha_td=alpha_td,
                              alpha_to=float(alpha_to) if math.isfinite(alpha_to) else 0.0,
                              beta=self.beta, y=alpha_td + self.beta,
-                             iterations=0, residual=math.inf, converged=False, t=float(t))
+                             iterations=0, residual=math.inf, converged=False, t=float(t),
+                             theta_hat=self.theta_hat if self.regulates_apex else None)

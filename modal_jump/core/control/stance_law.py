@@ -201,6 +201,10 @@ class StanceLaw:
             raise ValueError('push_off_direction: degenerate mode direction')
         return d / n
 
-    def push_off_command(self, theta_po, q) -> np.ndarray:
-        """``theta_des = theta(PO) + theta_hat J^{-1} w / |J^{-1} w|`` [rad] (001 eq. 23)."""
-        return np.asarray(theta_po, dtype=float) + self.config.theta_hat * self.push_off_direction(q)
+    def push_off_command(self, theta_po, q, theta_hat: float | None = None) -> np.ndarray:
+        """``theta_des = theta(PO) + theta_hat J^{-1} w / |J^{-1} w|`` [rad] (001 eq. 23).
+
+        ``theta_hat`` [rad]: the switching amplitude (default ``config.theta_hat``; the apex
+        regulation of ``foot_placement.py`` passes its own per hop)."""
+        amp = self.config.theta_hat if theta_hat is None else float(theta_hat)
+        return np.asarray(theta_po, dtype=float) + amp * self.push_off_direction(q)

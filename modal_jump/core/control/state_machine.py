@@ -16,6 +16,12 @@ Hysteresis: touchdown and takeoff thresholds differ (``touchdown_height < takeof
 samples; and a phase lasts at least ``min_flight_time`` / ``min_stance_time`` before the next
 contact transition.  A takeoff straight from stance (push-off threshold never reached) is
 allowed so that a weak hop does not dead-lock the machine.
+
+Continuous time (event-accurate simulation, ``hybrid.py``): :meth:`PhaseStateMachine.guards`
+gives the same conditions as *guard functions* ``g`` of the current phase -- the transition
+fires where ``g`` crosses zero from below -- and :meth:`PhaseStateMachine.fire` performs a
+transition located by a root finder.  ``update`` (sampled) and ``guards`` (continuous) share
+the thresholds; debounce is a sampled-time notion and does not apply to located events.
 """
 from __future__ import annotations
 
@@ -71,9 +77,58 @@ class PhaseStateMachine:
         self._count = 0
         self._prev = None           # (foot_height, normal_force, modal_force) of the last sample
 
-    @property
-    def time_in_phase_start(self):
-        return self._t_enter
+    def gate_time(self) -> float | None:
+        """[s] earliest time of the next contact transition (touchdown after
+        ``min_flight_time``, takeoff after ``min_stance_time``); None before the first update."""
+        if self._t_enter is None:
+            return None
+        c = self.config
+        return self._t_enter + (c.min_flight_time if self.phase == Phase.FLIGHT
+                                else c.min_stance_time)
+
+    def guards(self, foot_height: float, normal_force: float, modal_force: float = 0.0) -> tuple:
+        """Guard functions of the current phase: ``((event, g, gated), ...)``.
+
+        The transition ``event`` fires where ``g`` crosses zero from below (001 Fig. 3:
+        touchdown ``r_n^c = 0``, takeoff ``f_n^c = 0``, push-off ``tau_n = eps_tau_n``, with
+        this machine's margins).  ``gated`` guards apply only after :meth:`gate_time`.
+        """
+        c = self.config
+        if self.phase == Phase.FLIGHT:
+            out = ((EVENT_TOUCHDOWN, c.touchdown_height - foot_height, True),)
+            if math.isfinite(c.touchdown_force):
+                out += ((EVENT_TOUCHDOWN, normal_force - c.touchdown_force, True),)
+            return out
+        out = ((EVENT_TAKEOFF, c.takeoff_force - normal_force, True),
+               (EVENT_TAKEOFF, foot_height - c.takeoff_height, True))
+        if self.phase == Phase.STANCE:
+            out += ((EVENT_PUSH_OFF, modal_force - c.eps_tau_n, False),)
+        return out
+
+    def fire(self, t: float, event: str, modal_force: float = 0.0,
+             normal_force: float = 0.0) -> PhaseEvent:
+        """Perform the transition ``event`` at the located time ``t`` [s] (see :meth:`guards`).
+
+        Raises
+        ------
+        ValueError
+            ``event`` is not a transition of the current phase.
+        """
+        allowed = {Phase.FLIGHT: {EVENT_TOUCHDOWN: Phase.STANCE},
+                   Phase.STANCE: {EVENT_PUSH_OFF: Phase.PUSH_OFF, EVENT_TAKEOFF: Phase.FLIGHT},
+                   Phase.PUSH_OFF: {EVENT_TAKEOFF: Phase.FLIGHT}}[self.phase]
+        if event not in allowed:
+            raise ValueError(f'state machine: no {event!r} transition from {self.phase.name}')
+        old, new = self.phase, allowed[event]
+        if new == Phase.FLIGHT:
+            self.hop_index += 1
+        self.phase = new
+        self._t_enter = self._t_last = float(t)
+        self._count = 0
+        self._prev = None
+        return PhaseEvent(t=float(t), hop_index=self.hop_index, previous=old, phase=new,
+                          event=event, modal_force=float(modal_force),
+                          normal_force=float(normal_force), fraction=1.0)
 
     def update(self, t: float, foot_height: float, normal_force: float,
                modal_force: float = 0.0) -> tuple:
