@@ -24,7 +24,7 @@ MSG_SRC    := $(shell find msg_defs -type f 2>/dev/null)
 PKG_SRC    := setup.py setup.cfg package.xml resource/modal_jump \
               $(shell find modal_jump sim_bridge config -type f -not -name '*.pyc' 2>/dev/null)
 
-.PHONY: setup demo test test-fast bench soak clean distclean
+.PHONY: setup demo test test-fast fuzz bench soak clean distclean
 
 setup: $(STAMP_PKG)
 
@@ -54,12 +54,17 @@ $(STAMP_PKG): $(STAMP_MSGS) $(PKG_SRC)
 demo: $(STAMP_PKG)
 	$(PY) -m modal_jump.cli.demo
 
+# Everything CI runs; the fuzz tests with 1 000 random messages each.
 test: $(STAMP_PKG)
 	$(PY) -m pytest -q test
 
-# Core tests only (no ROS processes), for a fast edit-test loop.
+# Core tests only (no ROS, none of the tests marked slow: > 10 s), for an edit-test loop.
 test-fast: $(STAMP_PKG)
 	$(PY) -m pytest -q test -m "not ros and not slow"
+
+# The fuzz tests (marker `fuzz`) with 10 000 random messages each.
+fuzz: $(STAMP_PKG)
+	MODAL_JUMP_FUZZ_COUNT=10000 $(PY) -m pytest -q test -m fuzz
 
 bench: $(STAMP_PKG)
 	$(PY) -m modal_jump.cli.bench
