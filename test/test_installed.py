@@ -169,7 +169,8 @@ def test_record(installed):
 @pytest.mark.parametrize('node', NODES)
 def test_node_starts_with_packaged_parameters(installed, node):
     """Each node starts from its default (packaged) configuration, publishes ``/diagnostics``
-    (its timers run only once construction has finished) and exits 0 on SIGINT."""
+    (its timers run only once construction has finished) and exits 0 on SIGINT.
+    """
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.executors import SingleThreadedExecutor
