@@ -43,7 +43,7 @@ from pybullet_utils import bullet_client
 
 __all__ = [
     'LEGS', 'SimulationError', 'SimState', 'InitialState', 'PhysicsSettings', 'CommandStats',
-    'BridgeSim', 'motor_names', 'foot_names', 'paper_to_urdf_position',
+    'EnergyLedger', 'COUPLINGS', 'BridgeSim', 'motor_names', 'foot_names', 'paper_to_urdf_position',
     'urdf_to_paper_position', 'paper_to_urdf_torque', 'validate_command',
     'measure_real_time_factor', 'load_robot_params', 'urdf_path', 'physics_from_params',
 ]
@@ -171,6 +171,14 @@ class PhysicsSettings:
         Coefficient of restitution of the foot contact [-].
     contact_stiffness, contact_damping : float
         Compliant contact [N/m], [N s/m]; ``0`` keeps pybullet's rigid (ERP) contact.
+    coupling : {'midpoint', 'explicit'}
+        How a physics step couples motors and links through the springs (module notes,
+        docs/notes/bridge.md "Energy balance"): ``'midpoint'`` (default) steps the motors by
+        the implicit midpoint rule and gives motors and links the same midpoint spring torque,
+        so the spring's energy changes by exactly the work the two sides do on it (up to the
+        prediction of the link midpoint); ``'explicit'`` applies the torque of the step's start
+        to both sides (semi-implicit Euler motor step of ``SeriesElasticActuator.step``),
+        which creates ``K (dtheta - dq)^2 / 2`` of spring energy per physics step.
     """
 
     substeps: int = 1
@@ -179,6 +187,45 @@ class PhysicsSettings:
     restitution: float = 0.0
     contact_stiffness: float = 0.0
     contact_damping: float = 0.0
+    coupling: str = 'midpoint'
+
+    def __post_init__(self):
+        if self.coupling not in COUPLINGS:
+            raise ValueError(f'physics.coupling: must be one of {COUPLINGS} '
+                             f'(got {self.coupling!r})')
+
+
+#: motor-spring-link couplings of a physics step (:class:`PhysicsSettings`)
+COUPLINGS = ('midpoint', 'explicit')
+
+
+@dataclass
+class EnergyLedger:
+    """Works of the springs summed over the physics steps since :meth:`BridgeSim.reset` [J].
+
+    Each physics step ``i`` applies one spring torque ``tau_i`` to the links while the links move
+    by ``dq_i`` and the motors by ``dtheta_i``; the ledger sums exactly these products (all
+    joints of the robot together, as 000 eq. 25 sums ``P = thetadot^T tau``):
+
+    Attributes
+    ----------
+    motor_work : float
+        ``sum tau_i^T dtheta_i``, net work of the motors on the springs.
+    joint_work : float
+        ``sum tau_i^T dq_i``, net work of the springs on the links.
+    motor_work_positive, joint_work_positive : float
+        The same with only the steps of positive power, ``sum max(tau_i^T dtheta_i, 0)``
+        (numerator and denominator of 000 eq. 25 at the physics step).
+    """
+
+    motor_work: float = 0.0
+    joint_work: float = 0.0
+    motor_work_positive: float = 0.0
+    joint_work_positive: float = 0.0
+
+    def copy(self) -> 'EnergyLedger':
+        return EnergyLedger(self.motor_work, self.joint_work, self.motor_work_positive,
+                            self.joint_work_positive)
 
 
 @dataclass(frozen=True)
@@ -298,12 +345,12 @@ def load_robot_params(robot: str, path=None):
 
 
 def urdf_path(robot: str) -> str:
-    """The committed URDF ``modal_jump/urdf/<robot>.urdf`` (also loaded by pinocchio)."""
-    import modal_jump
-    path = Path(modal_jump.__file__).resolve().parent / 'urdf' / f'{robot}.urdf'
-    if not path.is_file():
-        raise ValueError(f'robot {robot!r}: URDF {path} not found')
-    return str(path)
+    """The packaged URDF ``<robot>.urdf`` (``package_data.urdf_path``; also loaded by pinocchio)."""
+    from modal_jump.core.package_data import urdf_path as packaged_urdf
+    try:
+        return str(packaged_urdf(f'{robot}.urdf'))
+    except ValueError as exc:
+        raise ValueError(f'robot {robot!r}: {exc}') from None
 
 
 def physics_from_params(params, **overrides) -> PhysicsSettings:
@@ -318,6 +365,73 @@ def physics_from_params(params, **overrides) -> PhysicsSettings:
 # ---------------------------------------------------------------------------------------
 # the simulator
 # ---------------------------------------------------------------------------------------
+
+class _MidpointMotors:
+    """Motor step of the ``'midpoint'`` coupling: the law of
+    :class:`modal_jump.core.actuator.SeriesElasticActuator` (001 §III-B, eq. 2)::
+
+        B theta_dd = tau_m - tau,   tau_m = -K_P (theta - theta_des) - K_D theta_d,
+        tau = K (theta - q)
+
+    discretised by the implicit midpoint rule with the link held at a given midpoint
+    ``q_mid`` (diagonal parameters, joint by joint).  With ``s = w + w'`` (``w = theta_d``)::
+
+        theta' = theta + h s / 2,   theta_mid = theta + h s / 4,   w_mid = s / 2
+        B (s - 2 w) = h (tau_m(theta_mid, w_mid) - K (theta_mid - q_mid))
+        s = (2 B w - h (K_P (theta - theta_des) + K (theta - q_mid)))
+            / (B + h^2 (K_P + K) / 4 + h K_D / 2)
+
+    and the spring torque of the step is ``tau* = K (theta_mid - q_mid)``.  A saturated motor
+    (``|tau_m| > tau_max`` at that solution) takes the constant torque ``+-tau_max``:
+    ``s = (2 B w + h (tau_m - K (theta - q_mid))) / (B + h^2 K / 4)``.  A motor that passes a
+    position limit stops there (velocity 0), as in the actuator's step.  ``theta_des`` is
+    clamped to the motor limits first.  The rule is second order and A-stable; it has no
+    numerical damping, the motor's ``K_D`` damps it.
+
+    Parameters
+    ----------
+    actuator : SeriesElasticActuator
+        With diagonal ``B, K_P, K_D, K`` (its public matrices are read once).
+    h : float
+        Physics step [s].
+    """
+
+    def __init__(self, actuator, h: float):
+        self.h = float(h)
+        d = np.diag
+        rows = zip(d(actuator.B).tolist(), d(actuator.kp).tolist(), d(actuator.kd).tolist(),
+                   d(actuator.K).tolist(), np.asarray(actuator.theta_min, float).tolist(),
+                   np.asarray(actuator.theta_max, float).tolist(),
+                   np.asarray(actuator.tau_max, float).tolist())
+        hh = self.h * self.h
+        # per joint: B, K_P, K_D, K, limits, tau_max, both denominators
+        self.joints = tuple((b, kp, kd, k, lo, hi, tm, b + 0.25 * hh * (kp + k) + 0.5 * self.h * kd,
+                             b + 0.25 * hh * k)
+                            for b, kp, kd, k, lo, hi, tm in rows)
+
+    def step(self, theta, dtheta, q_mid, theta_des):
+        """One physics step; float lists in, ``(theta', dtheta', tau*)`` float lists out."""
+        h = self.h
+        th_new, w_new, tau = [], [], []
+        for i, (b, kp, kd, k, lo, hi, tm, den, den_sat) in enumerate(self.joints):
+            th, w, qm = theta[i], dtheta[i], q_mid[i]
+            td = min(max(theta_des[i], lo), hi)
+            spring = k * (th - qm)
+            s = (2.0 * b * w - h * (kp * (th - td) + spring)) / den
+            tau_m = -kp * (th + 0.25 * h * s - td) - 0.5 * kd * s
+            if abs(tau_m) > tm:
+                tau_m = math.copysign(tm, tau_m)
+                s = (2.0 * b * w + h * (tau_m - spring)) / den_sat
+            tau.append(spring + 0.25 * h * k * s)          # K (theta_mid - q_mid)
+            x = th + 0.5 * h * s
+            w1 = s - w
+            if x < lo or x > hi:                            # hard stop
+                x = min(max(x, lo), hi)
+                w1 = 0.0
+            th_new.append(x)
+            w_new.append(w1)
+        return th_new, w_new, tau
+
 
 class BridgeSim:
     """Series-elastic planar robot in its own pybullet world.
@@ -373,6 +487,15 @@ class BridgeSim:
         if self._actuator.n != self.n:
             raise ValueError(f'params: actuator has {self._actuator.n} motors, robot '
                              f'{robot!r} needs {self.n}')
+        if self.physics.coupling == 'midpoint':
+            if not self._actuator.is_diagonal:
+                raise ValueError('physics.coupling: midpoint needs diagonal B, K_P, K_D, K '
+                                 "(use 'explicit')")
+            self._midpoint = _MidpointMotors(self._actuator, self.dt_physics)
+        else:
+            self._midpoint = None
+        self.energy = EnergyLedger()
+        self._dq_prev = None
         self.theta_lower = np.array(self._actuator.theta_min, dtype=float)
         self.theta_upper = np.array(self._actuator.theta_max, dtype=float)
         self.stats = CommandStats()
@@ -576,7 +699,9 @@ class BridgeSim:
         self._t = 0.0
         self._k = 0
         self.stats = CommandStats()
+        self.energy = EnergyLedger()
         self._state = self._read_state()
+        self._dq_prev = self._state.dq          # at rest or moving uniformly: no acceleration
         return self._state
 
     def _bind_fast_calls(self) -> None:
@@ -726,6 +851,8 @@ class BridgeSim:
             raise RuntimeError('BridgeSim: call reset() before step()')
         if theta_des is not None:
             self.accept_command(theta_des)
+        if self._midpoint is not None:
+            return self._step_midpoint()
         act = self._actuator
         h = self.dt_physics
         theta, dtheta, theta_des = self._theta, self._dtheta, self._theta_des
@@ -734,11 +861,14 @@ class BridgeSim:
         tau = self._state.tau              # K (theta - q) at the current state
         for i in range(self.substeps):
             if i:
-                q = p_from_u @ [s[0] for s in self._get_legs()]
+                q_i = p_from_u @ [s[0] for s in self._get_legs()]
+                self._book(tau, theta_prev, theta, q, q_i)
+                q = q_i
                 tau = act.spring_torque(theta, q)     # checked: q of a sub-step is unchecked
             # Motor side and links advance from the same state (explicit coupling).  Every
             # input is already validated (theta_des by accept_command, theta/dtheta/q by the
             # state check of the previous step, h at construction): the unchecked step.
+            theta_prev = theta
             theta, dtheta = act.step_unchecked(theta, dtheta, q, theta_des, h)
             self._set_torques(forces=(tu_from_p @ tau).tolist())
             self._step_physics()
@@ -747,6 +877,61 @@ class BridgeSim:
         self._k += 1
         self._t = self._k * self.dt        # no accumulated round-off in the stamps
         self._state = self._read_state()
+        self._book(tau, theta_prev, theta, q, self._state.q)
+        return self._state
+
+    def _book(self, tau, theta0, theta1, q0, q1) -> None:
+        """Add one physics step's spring works ``tau^T dtheta``, ``tau^T dq`` to the ledger."""
+        led = self.energy
+        wm = float(tau @ (theta1 - theta0))
+        wj = float(tau @ (q1 - q0))
+        led.motor_work += wm
+        led.joint_work += wj
+        if wm > 0.0:
+            led.motor_work_positive += wm
+        if wj > 0.0:
+            led.joint_work_positive += wj
+
+    def _step_midpoint(self) -> SimState:
+        """One control period with the ``'midpoint'`` coupling (:class:`_MidpointMotors`).
+
+        Per physics step ``h``: the links' midpoint is predicted from pybullet's semi-implicit
+        Euler, ``q_{k+1} = q_k + h dq_{k+1}`` with ``dq_{k+1} ~ 2 dq_k - dq_{k-1}`` (the last
+        step's acceleration held), ``q_mid = q_k + h (2 dq_k - dq_{k-1}) / 2``; the motors take
+        their implicit-midpoint step against the spring at ``q_mid``, and the same midpoint
+        torque ``tau* = K (theta_mid - q_mid)`` drives the links through the step.  For a
+        quadratic spring ``tau*^T (dtheta - dq) = dU`` exactly when ``q_mid`` is the true
+        midpoint; the prediction error is ``O(h^2)`` in ``q_mid``, so the energy balance holds
+        to ``O(h^3)`` per step (the explicit coupling: ``O(h^2)`` per step, always creating
+        energy).
+        """
+        h = self.dt_physics
+        motors = self._midpoint
+        p_from_u, tu_from_p = self._paper_from_urdf, self._urdf_torque_from_paper
+        theta, dtheta = self._theta.tolist(), self._dtheta.tolist()
+        theta_des = self._theta_des.tolist()
+        q, dq = self._q, self._state.dq
+        dq_prev = self._dq_prev
+        for i in range(self.substeps):
+            if i:
+                js = self._get_legs()
+                q_i = p_from_u @ [s[0] for s in js]
+                self._book(tau, np.array(theta_prev), np.array(theta), q, q_i)
+                dq_prev, dq = dq, p_from_u @ [s[1] for s in js]
+                q = q_i
+            q_mid = (q + (0.5 * h) * (2.0 * dq - dq_prev)).tolist()
+            theta_prev = theta
+            theta, dtheta, tau_l = motors.step(theta, dtheta, q_mid, theta_des)
+            tau = np.array(tau_l)
+            self._set_torques(forces=(tu_from_p @ tau).tolist())
+            self._step_physics()
+        self._theta = np.array(theta)
+        self._dtheta = np.array(dtheta)
+        self._dq_prev = dq
+        self._k += 1
+        self._t = self._k * self.dt
+        self._state = self._read_state()
+        self._book(tau, np.array(theta_prev), self._theta, q, self._state.q)
         return self._state
 
 

@@ -10,8 +10,9 @@ import pytest
 pybullet = pytest.importorskip('pybullet')
 
 from modal_jump.core.robots import load_robot  # noqa: E402
-from sim_bridge.sim import (BridgeSim, InitialState, SimState, SimulationError,  # noqa: E402
-                            motor_names, paper_to_urdf_position, paper_to_urdf_torque,
+from sim_bridge.sim import (BridgeSim, InitialState, PhysicsSettings, SimState,  # noqa: E402
+                            SimulationError, load_robot_params, motor_names,
+                            physics_from_params, paper_to_urdf_position, paper_to_urdf_torque,
                             urdf_to_paper_position, validate_command)
 
 pytestmark = pytest.mark.sim
@@ -174,9 +175,15 @@ def test_motors_hold_leg_springs_bounce():
         assert spring[i_min] > 1e-3                        # [J]
 
 
+def _explicit(robot: str) -> PhysicsSettings:
+    """The robot's contact settings with the explicit motor-spring coupling."""
+    return physics_from_params(load_robot_params(robot), coupling='explicit')
+
+
 def _flight_power_residual(substeps: int) -> tuple[float, float]:
-    """(energy change - spring work, gross work) [J] of a 0.3 s flight under smooth commands."""
-    with BridgeSim('quadruped', substeps=substeps) as s:
+    """(energy change - spring work, gross work) [J] of a 0.3 s flight under smooth commands
+    (explicit coupling: the torque of the sampled state is the torque applied in the step)."""
+    with BridgeSim('quadruped', substeps=substeps, physics=_explicit('quadruped')) as s:
         state = s.reset(InitialState(q=np.tile([0.5, -0.6], 2), base_pose=(0.0, 3.0, 0.0)))
         e0 = _link_energy(s)
         theta0 = state.theta.copy()
@@ -239,6 +246,8 @@ def test_blow_up_and_bad_initial_state_raise():
         BridgeSim('biped')
     with pytest.raises(ValueError, match='substeps'):
         BridgeSim('hopper', substeps=0)
+    with pytest.raises(ValueError, match='physics.coupling'):
+        PhysicsSettings(coupling='implicit')
 
 
 def test_gui_without_display_is_refused(monkeypatch):
@@ -273,8 +282,9 @@ def test_state_readout_equals_the_elementwise_maps(sim):
 
 
 def test_bridge_motor_step_is_the_public_actuator_step():
-    """The bridge's unchecked motor update equals the validated public one, step by step."""
-    with BridgeSim('quadruped') as sim:
+    """With the explicit coupling the bridge's unchecked motor update equals the validated
+    public one, step by step."""
+    with BridgeSim('quadruped', physics=_explicit('quadruped')) as sim:
         act = sim.params.make_actuator()
         s = sim.reset(sim.drop_state(0.03))
         rng = np.random.default_rng(5)

@@ -1,0 +1,161 @@
+"""Energy balance of the pybullet bridge's series-elastic coupling and the step convergence of
+eta (000 eq. 25), on the simulated bridge (docs/notes/bridge.md, "Energy balance").
+
+Over any interval the spring's energy changes by the work the motors do on it minus the work it
+does on the links, ``W_m - W_j - dU = 0`` (``U = (theta - q)^T K (theta - q) / 2``).  The
+bridge's :class:`EnergyLedger` sums ``tau_i^T dtheta_i`` and ``tau_i^T dq_i`` of the torque
+each physics step applies; with the midpoint coupling the identity holds to the prediction error
+of the link midpoint, with the explicit coupling the step creates ``K (dtheta - dq)^2 / 2``.
+"""
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+pytest.importorskip('pybullet')
+
+from modal_jump.core.robots import load_robot  # noqa: E402
+from sim_bridge.sim import (BridgeSim, InitialState, _MidpointMotors,  # noqa: E402
+                            load_robot_params, physics_from_params)
+
+pytestmark = pytest.mark.sim
+
+
+def _physics(robot, coupling):
+    return physics_from_params(load_robot_params(robot), coupling=coupling)
+
+
+def test_midpoint_motor_step_solves_the_implicit_midpoint_equations():
+    """The closed form of the motor step satisfies the implicit-midpoint equations of
+    ``B theta_dd = -K_P (theta - theta_des) - K_D theta_d - K (theta - q)`` (residual at
+    round-off), its torque is ``K (theta_mid - q_mid)``, and for a quadratic spring the work
+    ``tau*^T (theta' - theta)`` equals the spring's energy change at a fixed ``q_mid``."""
+    act = load_robot_params('hopper').make_actuator()
+    h = 1e-3
+    mm = _MidpointMotors(act, h)
+    B, kp, kd, K = (np.diag(m) for m in (act.B, act.kp, act.kd, act.K))
+    rng = np.random.default_rng(2)
+    for _ in range(20):
+        th, w = rng.normal(0, 0.3, 2), rng.normal(0, 3.0, 2)
+        qm, td = rng.normal(0, 0.3, 2), th + rng.normal(0, 0.01, 2)    # unsaturated
+        th1, w1, tau = map(np.array, mm.step(th.tolist(), w.tolist(), qm.tolist(), td.tolist()))
+        th_m, w_m = 0.5 * (th + th1), 0.5 * (w + w1)
+        np.testing.assert_allclose(th1 - th, h * w_m, rtol=0, atol=1e-15)
+        res = B * (w1 - w) - h * (-kp * (th_m - td) - kd * w_m - K * (th_m - qm))
+        np.testing.assert_allclose(res, 0.0, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(tau, K * (th_m - qm), rtol=0, atol=1e-12)
+        dU = 0.5 * K * ((th1 - qm) ** 2 - (th - qm) ** 2)
+        # difference of squares of O(0.5) rad: a few ulp of 1 J
+        np.testing.assert_allclose(tau * (th1 - th), dU, rtol=0, atol=1e-14)
+    # a saturating command takes +-tau_max: B (w' - w) = h (tau_max - K (theta_mid - q_mid))
+    th1, w1, tau = map(np.array, mm.step([0.0, 0.0], [0.0, 0.0], [0.0, 0.0], [1.0, -1.0]))
+    tm = act.tau_max
+    np.testing.assert_allclose(B * w1 - h * (np.array([1.0, -1.0]) * tm - tau), 0.0, atol=1e-15)
+
+
+def _drive_windows(coupling, substeps=1, seconds=2.0):
+    """Hopper dropped and driven open loop (3 Hz leg compression, it bounces off the ground):
+    per 1/3 s window the ledger's (W_m - W_j - dU, W_m+) [J]."""
+    with BridgeSim('hopper', substeps=substeps, physics=_physics('hopper', coupling)) as sim:
+        s = sim.reset(sim.drop_state(0.02))
+        theta0 = s.theta.copy()
+        act = sim._actuator
+        per = int(round(1.0 / 3.0 / sim.dt))
+        rows, contact = [], 0
+        for k in range(int(round(seconds / sim.dt))):
+            if k % per == 0:
+                led = sim.energy.copy()
+                rows.append((led.motor_work, led.joint_work, led.motor_work_positive,
+                             act.spring_potential(s.theta, s.q)))
+            cmd = theta0 + 0.15 * math.sin(2 * math.pi * 3.0 * k * sim.dt) * np.array([1.0, -1.0])
+            s = sim.step(cmd)
+            contact += bool(s.foot_contact.any())
+        assert 0 < contact < k                        # it hops: contact opens and closes
+    r = np.array(rows)
+    d = np.diff(r, axis=0)
+    return d[:, 0] - d[:, 1] - d[:, 3], d[:, 2]
+
+
+def test_spring_energy_identity_midpoint_vs_explicit():
+    """Ledger identity over each 1/3 s of open-loop bouncing at 1 kHz (one physics step per
+    control period): midpoint coupling |W_m - W_j - dU| < 1 % of W_m+ (measured <= 0.14 %);
+    the explicit coupling creates spring energy in every window (W_m - W_j - dU < 0, measured
+    1.5-39 % of W_m+, 4.3 % over the run)."""
+    res, wp = _drive_windows('midpoint')
+    assert np.all(wp > 0.05)                         # [J] the motors do work every window
+    assert np.all(np.abs(res) < 0.01 * wp)
+    res_e, wp_e = _drive_windows('explicit')
+    assert np.all(res_e < -0.01 * wp_e)              # sign: energy created, not lost
+    assert -res_e.sum() > 0.03 * wp_e.sum()
+
+
+def test_ledger_is_the_work_on_the_links_in_flight():
+    """In flight (no contact, gravity inside the energy) the links' energy changes by the
+    ledger's joint work, up to pybullet's first-order integration error: it shrinks ~4x per 4x
+    smaller step (measured -0.060 / -0.018 / -0.0050 J of 0.70-0.77 J gross at 1 / 4 / 16
+    substeps) and is < 1 % of the gross exchange at 16."""
+    from test_sim_bridge import _link_energy
+    res = {}
+    for sub in (4, 16):
+        with BridgeSim('quadruped', substeps=sub) as s:
+            st = s.reset(InitialState(q=np.tile([0.5, -0.6], 2), base_pose=(0.0, 3.0, 0.0)))
+            e0, theta0 = _link_energy(s), st.theta.copy()
+            amp = np.array([0.4, -0.3, -0.2, 0.5])                 # [rad]
+            omega = 2 * np.pi * np.array([3.0, 4.0, 5.0, 2.0])     # [rad/s]
+            gross = 0.0
+            for k in range(1, 301):
+                before = s.energy.joint_work
+                st = s.step(theta0 + amp * np.sin(omega * k * s.dt))
+                assert not st.foot_contact.any()
+                gross += abs(s.energy.joint_work - before)
+            res[sub] = _link_energy(s) - e0 - s.energy.joint_work
+    assert gross > 0.5                                            # [J]
+    assert abs(res[16]) < 0.5 * abs(res[4])
+    assert abs(res[16]) < 0.01 * gross
+
+
+def _hopper_cycles(substeps, seconds):
+    """Closed-loop hopper (001 controller of config/hopper_control.yaml, flight damping 0) in the
+    bridge: per hop cycle (takeoff to takeoff) the ledger's identity residual / W_m+ and eta."""
+    from modal_jump.core.control import FootPlacementPlanner, LegController, load_control_config
+    from modal_jump.core.leg_state import leg_measurements
+    from modal_jump.core.stance import StanceModalModel
+    robot = load_robot('hopper')
+    cfg = load_control_config()
+    cfg = dataclasses.replace(cfg, stance=dataclasses.replace(cfg.stance, flight_damping=0.0))
+    model = StanceModalModel(robot.two_segment_leg())
+    planner = FootPlacementPlanner(model, cfg.foot_placement)
+    ctl = LegController(model, cfg, planner)
+    marks = []
+    with BridgeSim('hopper', substeps=substeps) as sim:
+        act = sim._actuator
+        s = sim.reset(sim.drop_state(0.05, q=planner.initial_plan().q_td))
+        while s.t < seconds - 1e-9:
+            meas = leg_measurements(s.t, ('leg',), s.q, s.dq, s.theta, s.tau, s.base_pose,
+                                    s.base_twist, {'leg': 0.0}, robot.leg.foot_radius)
+            cmd = ctl.step(s.t, meas['leg'])
+            if any(e.event == 'takeoff' for e in cmd.events):
+                e = sim.energy.copy()
+                marks.append((e.motor_work, e.joint_work, e.motor_work_positive,
+                              e.joint_work_positive, act.spring_potential(s.theta, s.q)))
+            s = sim.step(cmd.theta_des)
+            assert not s.body_contact
+    d = np.diff(np.array(marks), axis=0)
+    return (d[:, 0] - d[:, 1] - d[:, 4]) / d[:, 2], d[:, 3] / d[:, 2]
+
+
+@pytest.mark.slow
+def test_hop_cycle_identity_and_eta_step_convergence():
+    """Closed-loop hopping in the bridge, steady cycles (from the 4th): the identity holds per
+    cycle to < 1 % of W_m+ at 2 physics steps per 1 ms period (measured <= 0.19 %; <= 0.86 % at
+    1 step); the median eta of the cycles (ledger, 000 eq. 25 at the physics step) changes by
+    < 1 % when the step is halved from 1/8 to 1/16 ms (measured 7.052 -> 7.099, 0.67 %; at
+    1 / 1/2 ms 6.31 / 6.57: the pybullet link integration is first order, test above)."""
+    res2, _ = _hopper_cycles(2, 3.0)
+    assert np.all(np.abs(res2[3:]) < 0.01)
+    _, eta8 = _hopper_cycles(8, 6.0)               # 10 cycles: eta alternates by ~4 %
+    _, eta16 = _hopper_cycles(16, 6.0)
+    e8, e16 = np.median(eta8[3:]), np.median(eta16[3:])
+    assert 5.0 < e16 < 9.0
+    assert abs(e8 - e16) < 0.01 * e16
