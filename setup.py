@@ -9,7 +9,7 @@ setup(
     name=package_name,
     version='0.1.0',
     packages=find_packages(include=['modal_jump', 'modal_jump.*', 'sim_bridge', 'sim_bridge.*']),
-    # Data files (config/*.yaml, the URDFs) live in share/modal_jump only, where
+    # Data files (config/*.yaml, *.json, the URDFs) live in share/modal_jump only, where
     # modal_jump.core.package_data finds them (its KINDS mirror these entries).
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),

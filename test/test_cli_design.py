@@ -9,6 +9,7 @@ import pytest
 import yaml
 
 from modal_jump import cli
+from modal_jump.core.package_data import config_path
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -20,7 +21,7 @@ def run_main(capsys, argv):
 
 
 def write_config(tmp_path, name, edit):
-    with open(os.path.join(ROOT, 'config', name), encoding='utf-8') as fh:
+    with open(config_path(name), encoding='utf-8') as fh:
         data = yaml.safe_load(fh)
     edit(data)
     path = tmp_path / name

@@ -221,6 +221,5 @@ def test_bad_arguments():
 
 
 def _config(name):
-    import os
-    return os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
-                        'config', name)
+    from modal_jump.core.package_data import config_path
+    return config_path(name)

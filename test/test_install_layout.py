@@ -11,6 +11,7 @@ import os
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
+from pathlib import Path
 
 import pytest
 
@@ -51,6 +52,22 @@ def test_ament_index_marker_and_share_files(prefix):
     repo_urdf = sorted(p for p in os.listdir(os.path.join(ROOT, 'modal_jump', 'urdf'))
                        if p.endswith('.urdf'))
     assert sorted(p.name for p in (share / 'urdf').glob('*.urdf')) == repo_urdf
+
+
+def test_share_layout_is_what_the_locator_searches(prefix):
+    """Each kind of ``package_data.KINDS`` installs its source directory's files into
+    ``share/modal_jump/<kind>``, and nowhere else (no second copy inside the package).
+    """
+    from modal_jump.core.package_data import KINDS
+    share = prefix / 'share' / 'modal_jump'
+    for kind, (share_sub, source_sub) in KINDS.items():
+        source = sorted(p.name for p in Path(ROOT, source_sub).iterdir()
+                        if p.is_file() and not p.name.startswith('.'))
+        assert source, kind
+        assert sorted(p.name for p in (share / share_sub).iterdir()) == source, kind
+    packages = list(prefix.glob('lib/python*/site-packages/modal_jump'))
+    assert len(packages) == 1
+    assert not (packages[0] / 'urdf').exists()
 
 
 def test_setup_cfg_routes_scripts_for_ros2_run():
