@@ -1,4 +1,4 @@
-"""Float fast paths of the modal hot loop (issue 5, performance): ``legs.stance_terms``, the
+"""Float fast paths of the modal hot loop: ``legs.stance_terms``, the
 float kernel of ``StanceModalModel.mode`` and the secant step of ``match_mode`` must give the
 same numbers / the same fixed point as the plain implementations.
 """

@@ -38,7 +38,7 @@ def test_processes_hop_record_and_stop_cleanly(tmp_path, request):
 
 
 def test_lockstep_runs_with_the_same_seed_record_identical_messages(tmp_path, request):
-    """Issue 5: bridge in lockstep, same seed -> identical recorded messages per topic.
+    """Bridge in lockstep, same seed -> identical recorded messages per topic.
 
     Two runs of the demo's processes (separate processes over DDS, recorder included); per
     topic the distinct (stamp, decoded payload) pairs up to 1.2 s of simulated time are compared

@@ -1,4 +1,4 @@
-"""System-level figures of ``make bench`` (issue 5 "Performance"): controller, bridge, ROS loop.
+"""System-level figures of ``make bench``: controller, bridge, ROS loop.
 
 :data:`SECTIONS` is picked up by :mod:`modal_jump.cli.bench`; each function returns a dict of
 figures (name -> value) with the issue's target and the ratio to it where the issue names one.

@@ -249,7 +249,7 @@ def summarize_bag(bag: str, takeoff_angle_des: float = 0.0, ramp_hops: float = 0
         i1 = min(i1, t.size - 1)
         if t[i1] > t[i0]:
             speed = float((x[i1] - x[i0]) / (t[i1] - t[i0]))
-    # Acceptance of issue 4: consecutive hops before the trunk pitch first leaves +-20 deg.
+    # Acceptance figure: consecutive hops before the trunk pitch first leaves +-20 deg.
     fall = np.nonzero(np.abs(pitch) > math.radians(20.0))[0]
     t_fall = float(t[fall[0]]) if fall.size else math.inf
     hops_before_fall = sum(1 for tt in takeoff_t if tt < t_fall)
@@ -292,7 +292,7 @@ SAMPLED_TOPICS = ('/mode_state',)
 def deterministic_content(bag: str, until_ns: int) -> dict:
     """Per topic, the recorded messages with stamp <= ``until_ns`` as a sorted list of
     distinct ``(stamp_ns, payload)`` — the content two lockstep runs with the same seed must
-    share (issue 5).
+    share.
 
     * payload = the decoded message (``repr``, floats exact);  duplicates removed as the bridge's
       wall-clock watchdog may re-publish a state (and the stance node re-answers it) with

@@ -109,7 +109,7 @@ class EfficiencyNode(Node):
         self.pub = self.create_publisher(Efficiency, '/efficiency', LATCHED_QOS)
         # Deep best-effort buffers, read in batches every drain_period (and before each phase
         # event): a busy moment must not drop samples of the integral, and the 2 kHz of state
-        # messages must not cost an executor wake-up each (issue 5: < 5 % of a core).
+        # messages must not cost an executor wake-up each (budget: < 5 % of a core).
         self.inputs = DrainedSubscriptions(self, c.drain_period)
         self.inputs.add(JointState, '/joint_states', STATE_DRAIN_SUB_QOS, self.on_joint_state)
         self.inputs.add(JointState, '/motor_states', STATE_DRAIN_SUB_QOS, self.on_motor_state)
