@@ -1,6 +1,8 @@
 # Three-segment pantograph leg: 000 §IV-B (eq. 20-24) and the invariance simulation §V-A.
 # Derived, not configurable: l2 = l1 + l3 (linear polar angle), I2c = m2 l2^2 / 12 (uniform rod;
 # 000 prints m2/l2^2/12), I1c = I3c.
+# Schema: modal_jump.core.design.PantographFile (type, unit and allowed range of every field:
+# PantographFile.describe()); unknown keys are refused; invariance: may be left out (defaults).
 leg:
   m_t: 0.5      # trunk mass [kg]
   m1: 0.1       # thigh [kg]

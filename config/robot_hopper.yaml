@@ -2,6 +2,8 @@
 # centres) on a trunk that translates in x and z (no pitch).  SI units, angles in rad.
 # Loaded by modal_jump.core.robots.load_robot('hopper'); the URDF modal_jump/urdf/hopper.urdf is
 # generated from this file (python -m modal_jump.core.urdf).
+# Schema: modal_jump.core.robots.HopperParams (type, unit and allowed range of every field:
+# HopperParams.describe()); unknown keys are refused.
 robot: hopper
 g: 9.81
 trunk:

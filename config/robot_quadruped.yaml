@@ -3,6 +3,8 @@
 # (leg.legs_per_pair = 2 doubles masses, inertias, springs, motor inertia and gains).
 # Loaded by modal_jump.core.robots.load_robot('quadruped'); modal_jump/urdf/quadruped.urdf is
 # generated from this file (python -m modal_jump.core.urdf).  SI units, angles in rad.
+# Schema: modal_jump.core.robots.QuadrupedParams (type, unit and allowed range of every field:
+# QuadrupedParams.describe()); unknown keys are refused.
 robot: quadruped
 g: 9.81
 trunk:

@@ -1,5 +1,7 @@
 # Two-segment leg with pulley, stance phase: 000 §IV-A (eq. 9-13), Problem 1 (eq. 8).
 # `modal-jump design two-segment` matches zeta_1 = (m_l, k2/k1); the paper's answer is (0, 1).
+# Schema: modal_jump.core.design.TwoSegmentFile (type, unit and allowed range of every field:
+# TwoSegmentFile.describe()); unknown keys are refused.
 leg:
   m_t: 1.2      # trunk mass at the hip [kg] (000 §V-B: "about 1.2 kg")
   m_l: 0.05     # mass of each segment [kg] (000 §V-B: thigh 0.06, shank 0.04)
