@@ -211,6 +211,28 @@ def test_bad_commands_are_rejected_and_counted(ros):
     assert values['commands_clamped'] == '1'
 
 
+def test_start_gate_holds_state_zero_until_the_subscribers_are_matched(ros):
+    """``start_when``: no state before ``/joint_states`` has 3 subscriptions (the probe has
+    one); state 0 once two more subscribe.  Diagnostics carry the simulated stamp.
+    """
+    from rclpy.parameter import Parameter as P
+    make_bridge, probe, spin_until, executor = ros
+    bridge = make_bridge(robot='hopper', start_when='/joint_states:3', diagnostics_period=0.05)
+    bridge.set_parameters([P('command_timeout', value=0.02)])
+    spin_until(lambda: probe.diag and bridge.pub_joints.get_subscription_count() >= 1,
+               'diagnostics and the probe matched')
+    for _ in range(20):
+        executor.spin_once(timeout_sec=0.01)
+    assert not probe.joints and not bridge.gate.is_open
+    assert stamp_to_ns(probe.diag[-1].header.stamp) == 0            # sim time of state 0
+    late = [probe.node.create_subscription(JointState, '/joint_states', lambda m: None,
+                                           qos_profile_sensor_data) for _ in range(2)]
+    spin_until(lambda: probe.joints, 'state 0 after the gate opened')
+    assert bridge.gate.is_open and set(_stamps(probe.joints)) == {0}
+    for sub in late:
+        probe.node.destroy_subscription(sub)
+
+
 def test_free_running_steps_without_commands(ros):
     make_bridge, probe, spin_until, _ = ros
     bridge = make_bridge(robot='hopper', lockstep=False)
@@ -235,6 +257,8 @@ def test_invalid_startup_parameters(ros):
         make_bridge(robot='biped')
     with pytest.raises(ValueError, match='robot_config'):
         make_bridge(robot_config='/nonexistent.yaml')
+    with pytest.raises(ValueError, match="start_when: '/motor_commands' is not published"):
+        make_bridge(start_when='/motor_commands:1')
     bridge = make_bridge(robot='hopper')
     result = bridge.set_parameters([Parameter('command_timeout', value=100.0)])[0]
     assert not result.successful                     # runtime change refused, with reason

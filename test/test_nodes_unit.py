@@ -716,6 +716,41 @@ def test_start_gates_count_every_subscriber_and_bad_specs_name_the_entry():
     assert 'start_delay:=0.3' in g['stance_control_node']
 
 
+def test_start_gate_counts_own_publishers_then_waits_the_delay(ctx, monkeypatch):
+    """StartGate: closed until every listed publisher has its count, then ``delay`` of wall
+    time more (monotonic clock, driven here), then open for good; unknown topics refused.
+    """
+    import rclpy
+    from std_msgs.msg import Empty
+    from modal_jump.nodes import startup
+    from modal_jump.nodes.params import ParameterError
+    node = rclpy.create_node('gate_test', context=ctx)
+    ctx.test_nodes.append(node)
+    pub = node.create_publisher(Empty, '/gated', 10)
+    with pytest.raises(ParameterError, match="'/other' is not published"):
+        startup.StartGate(node, '/other:1', {'/gated': pub})
+    assert startup.StartGate(node, '', {'/gated': pub}).is_open
+    counts = {'n': 0}
+    monkeypatch.setattr(pub, 'get_subscription_count', lambda: counts['n'])
+    now = {'t': 100.0}
+    monkeypatch.setattr(startup.time, 'monotonic', lambda: now['t'])
+    gate = startup.StartGate(node, '/gated:2', {'/gated': pub}, delay=0.3)
+    counts['n'] = 1
+    assert not gate.poll()
+    counts['n'] = 2
+    assert not gate.poll()                 # counts met at t = 100.0: the delay starts
+    now['t'] = 100.29
+    assert not gate.poll()
+    now['t'] = 100.31
+    assert gate.poll() and gate.is_open
+    counts['n'] = 0
+    assert gate.poll()                     # stays open when subscribers leave
+    only_delay = startup.StartGate(node, '', {}, delay=0.5)
+    assert not only_delay.is_open and not only_delay.poll()
+    now['t'] = 100.82                      # 0.51 s after its first poll
+    assert only_delay.poll()
+
+
 def test_drained_subscriptions_take_everything_in_order_and_count_overflows(ctx):
     """DrainedSubscriptions: every waiting message is taken (as bytes, in publish order per
     topic, round robin over topics); a batch that fills the QoS depth counts an overflow.
