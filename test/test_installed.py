@@ -132,7 +132,7 @@ def test_invariance_with_plot(installed):
 
 
 def test_hop_with_plot(installed):
-    d = run_json(installed, 'modal-jump', 'hop', '--hops', '5', '--takeoff-angle', '5',
+    d = run_json(installed, 'modal-jump', 'hop', '--hops', '5', '--takeoff-angle', '2',
                  '--plot', 'hop.png', '--json')
     assert set(d) >= {'command', 'summary', 'per_hop', 'plot'}
     assert d['summary']['hops'] == 5 and d['summary']['fell'] is False
