@@ -22,3 +22,24 @@ def fuzz_count() -> int:
     longer search, outside ``make test``.
     """
     return int(os.environ.get('MODAL_JUMP_FUZZ_COUNT', '1000'))
+
+
+#: [s] a test whose call takes longer than this belongs under the ``slow`` marker
+SLOW_SECONDS = 10.0
+_unmarked_slow: list = []
+
+
+def pytest_runtest_logreport(report):
+    """Note every test call longer than :data:`SLOW_SECONDS` that is not marked ``slow``."""
+    if report.when == 'call' and report.duration > SLOW_SECONDS and 'slow' not in report.keywords:
+        _unmarked_slow.append((report.nodeid, report.duration))
+
+
+def pytest_terminal_summary(terminalreporter):
+    """List the tests that took longer than :data:`SLOW_SECONDS` without the ``slow`` marker
+    (``make test-fast`` would run them), so that they get it.
+    """
+    if _unmarked_slow:
+        terminalreporter.write_sep('-', f'longer than {SLOW_SECONDS:g} s, not marked slow')
+        for nodeid, duration in _unmarked_slow:
+            terminalreporter.write_line(f'{duration:6.1f} s  {nodeid}')
