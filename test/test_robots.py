@@ -136,3 +136,18 @@ def test_python_construction_validates():
     with pytest.raises(ConfigError, match='foot_radius'):
         HopperLegParams(segment_length=0.1, segment_mass=0.1, k1=1.0, k2=1.0, foot_radius=0.0,
                         hip_limits=(-1.0, 1.0), knee_limits=(-2.0, -0.1))
+
+
+def test_stance_leg_per_leg(hopper, quadruped):
+    assert hopper.stance_leg('leg') == hopper.two_segment_leg()
+    fore, hind = quadruped.stance_leg('fore'), quadruped.stance_leg('hind')
+    assert fore == hind
+    # robot_quadruped.yaml: half of 1.2 kg trunk; mean of 2 x 0.06 and 2 x 0.04 kg; 2 x 2 N m/rad
+    assert (fore.m_t, fore.m_l, fore.l, fore.k1, fore.k2) == pytest.approx(
+        (0.6, 0.1, 0.1, 4.0, 4.0), rel=1e-15)
+    with pytest.raises(ConfigError, match="got 'leg'"):
+        quadruped.stance_leg('leg')
+    data = quadruped.to_dict()
+    data['leg']['shank_length'] = 0.12
+    with pytest.raises(ConfigError, match=r'leg\.shank_length: .*thigh_length = shank_length'):
+        robot_from_dict('quadruped', data).stance_leg('fore')

@@ -162,6 +162,12 @@ class HopperParams(Schema):
         return TwoSegmentLeg(m_t=self.trunk.mass, m_l=self.leg.segment_mass,
                              l=self.leg.segment_length, k1=self.leg.k1, k2=self.leg.k2, g=self.g)
 
+    def stance_leg(self, leg: str = 'leg') -> TwoSegmentLeg:
+        """The analytic stance model of ``leg`` (the hopper's only leg, ``'leg'``)."""
+        if leg not in self.legs:
+            raise ConfigError(f'leg: the hopper has the legs {self.legs} (got {leg!r})')
+        return self.two_segment_leg()
+
     @property
     def stiffness(self) -> np.ndarray:
         """Spring stiffness ``K = diag(k1, k2)`` [N m/rad] in paper coordinates."""
@@ -197,6 +203,30 @@ class QuadrupedParams(Schema):
     @property
     def lump(self) -> int:
         return self.leg.legs_per_pair
+
+    def stance_leg(self, leg: str) -> TwoSegmentLeg:
+        """Analytic stance model (000 §IV-A) of one lumped planar leg, ``'fore'`` or ``'hind'``.
+
+        The leg carries half the trunk (the controller's per-leg share).  ``TwoSegmentLeg``
+        has equal segment masses, so the lumped thigh and shank masses are replaced by their
+        mean; it needs thigh length = shank length.
+
+        Raises
+        ------
+        ConfigError
+            Unknown leg, or thigh and shank lengths differ.
+        """
+        if leg not in self.legs:
+            raise ConfigError(f'leg: the quadruped has the legs {self.legs} (got {leg!r})')
+        L = self.leg
+        if abs(L.thigh_length - L.shank_length) > 1e-12:
+            raise ConfigError('leg.shank_length: the analytic two-segment leg needs '
+                              f'thigh_length = shank_length (got {L.thigh_length:g}, '
+                              f'{L.shank_length:g})')
+        K = self.stiffness
+        return TwoSegmentLeg(m_t=0.5 * self.trunk.mass,
+                             m_l=0.5 * (self.lumped_thigh_mass + self.lumped_shank_mass),
+                             l=L.thigh_length, k1=float(K[0, 0]), k2=float(K[1, 1]), g=self.g)
 
     @property
     def lumped_thigh_mass(self) -> float:

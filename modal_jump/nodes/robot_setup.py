@@ -25,29 +25,6 @@ class RobotSetup:
     foot_radius: float = 0.0       # [m] sphere foot of the robot (point foot of the models)
 
 
-def _leg_model(params, leg: str):
-    """Stance model (analytic two-segment leg) of one leg of ``params``."""
-    for attr in ('stance_leg', 'leg_model'):
-        fn = getattr(params, attr, None)
-        if callable(fn):
-            return fn(leg)
-    fn = getattr(params, 'two_segment_leg', None)
-    if callable(fn):
-        return fn()
-    if getattr(params, 'name', '') == 'quadruped':
-        # Stop-gap until robots.py offers a per-leg stance model: each lumped leg carries
-        # half the trunk; TwoSegmentLeg has one segment mass and length, so the mean of
-        # thigh and shank is used (equal lengths in config/robot_quadruped.yaml).
-        from modal_jump.core.legs import TwoSegmentLeg
-        lp = params.leg
-        return TwoSegmentLeg(m_t=0.5 * params.trunk.mass,
-                             m_l=0.5 * (params.lumped_thigh_mass + params.lumped_shank_mass),
-                             l=0.5 * (lp.thigh_length + lp.shank_length),
-                             k1=params.lump * lp.k1, k2=params.lump * lp.k2, g=params.g)
-    raise ConfigError(f'{params.name}: no stance leg model (expected stance_leg(leg) or '
-                      'two_segment_leg())')
-
-
 def control_file(robot: str, path: str = '') -> str:
     """The controller gains of ``robot``: ``path`` if given, else the packaged
     ``<robot>_control.yaml`` (``hopper_control.yaml`` for a robot without its own file).
@@ -71,7 +48,7 @@ def load_setup(robot: str, robot_config: str = '', control_config: str = '') -> 
     legs = tuple(LEGS[robot])
     offsets = dict(getattr(params, 'hip_offsets', None) or {leg: 0.0 for leg in legs})
     control = load_control_config(control_file(robot, control_config))
-    models = {leg: StanceModalModel(_leg_model(params, leg)) for leg in legs}
+    models = {leg: StanceModalModel(params.stance_leg(leg)) for leg in legs}
     names = tuple(f'{leg}_{j}' for leg in legs for j in ('thigh', 'pulley'))
     foot_radius = float(getattr(params.leg, 'foot_radius', 0.0) or 0.0)
     return RobotSetup(robot, params, legs, names, offsets, control, models, foot_radius)
