@@ -57,7 +57,7 @@ def load_setup(robot: str, robot_config: str = '', control_config: str = '') -> 
 class RobotControl:
     """All legs' controllers behind one ``step(t, meas_by_leg) -> {leg: MotorCommand}``.
 
-    ``coordination='quadruped'`` (default for two legs): H4's
+    ``coordination='quadruped'`` (default for two legs): the
     :class:`modal_jump.core.control.QuadrupedController` (001 §V-E: pitch PD and internal
     tension as extra joint torques), gains from the control file's ``quadruped:`` section when
     the core's loader provides one (``ControlConfig.quadruped``), else
