@@ -120,7 +120,10 @@ def test_structural_errors(tmp_path, hopper, quadruped):
         robot_from_dict('hopper', {**quadruped.to_dict(), 'robot': 'quadruped'})
     data = quadruped.to_dict()
     data['trunk']['hip_spacing'] = 0.0
-    with pytest.raises(ConfigError, match='hip_spacing'):
+    with pytest.raises(ConfigError, match=r'trunk\.hip_spacing: must be > 0 \[m\]'):
+        robot_from_dict('quadruped', data)
+    del data['trunk']['hip_spacing']
+    with pytest.raises(ConfigError, match=r'trunk\.hip_spacing: missing value'):
         robot_from_dict('quadruped', data)
     with pytest.raises(ConfigError, match='unknown robot'):
         load_robot('biped')

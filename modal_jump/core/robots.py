@@ -50,8 +50,10 @@ def _name(where, key):
 # ---------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class TrunkParams(Schema):
-    """Trunk rigid body [kg, kg m^2, m].  ``hip_spacing`` (quadruped only, 0 for the hopper) is the
-    distance between the fore and hind hip along the trunk; the hips sit symmetrically about the
+    """Trunk rigid body [kg, kg m^2, m].
+
+    ``hip_spacing`` is the distance between the fore and hind hip along the trunk (quadruped
+    only; null, the default, for the one-legged hopper); the hips sit symmetrically about the
     trunk centre of mass.
     """
 
@@ -59,7 +61,7 @@ class TrunkParams(Schema):
     pitch_inertia: float = number('kg m^2', gt=0)
     length: float = number('m', gt=0)
     height: float = number('m', gt=0)
-    hip_spacing: float = number('m', ge=0, default=0.0)
+    hip_spacing: float | None = number('m', gt=0, nullable=True)
 
 
 @dataclass(frozen=True)
@@ -196,9 +198,9 @@ class QuadrupedParams(Schema):
     legs = LEGS['quadruped']
 
     def _cross_check(self, where):
-        if not self.trunk.hip_spacing > 0.0:
-            raise ConfigError(f'{_name(where, "trunk.hip_spacing")}: must be > 0 for the '
-                              f'quadruped (got {self.trunk.hip_spacing})')
+        if self.trunk.hip_spacing is None:
+            raise ConfigError(f'{_name(where, "trunk.hip_spacing")}: missing value (the '
+                              'quadruped has a fore and a hind hip)')
 
     @property
     def lump(self) -> int:
