@@ -165,7 +165,6 @@ def test_record(installed):
 
 
 @pytest.mark.ros
-@pytest.mark.slow
 @pytest.mark.parametrize('node', NODES)
 def test_node_starts_with_packaged_parameters(installed, node):
     """Each node starts from its default (packaged) configuration, publishes ``/diagnostics``
