@@ -13,13 +13,11 @@ and frame Jacobians in ``LOCAL_WORLD_ALIGNED`` (x, z rows of the world-aligned l
 """
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pinocchio as pin
 
 from modal_jump.core.legs import PantographLeg, TwoSegmentLeg
-from modal_jump.core.urdf import (MIN_INERTIA, URDF_DIR, hopper_urdf, pantograph_leg_urdf,
+from modal_jump.core.urdf import (MIN_INERTIA, hopper_urdf, pantograph_leg_urdf,
                                   quadruped_urdf, two_segment_leg_urdf)
 
 __all__ = ['PinocchioStanceLeg', 'FloatingBaseModel', 'two_segment_joint_map',
@@ -262,11 +260,12 @@ class FloatingBaseModel:
 
     @classmethod
     def load(cls, robot: str, g: float = 9.81) -> 'FloatingBaseModel':
-        """The committed ``modal_jump/urdf/<robot>.urdf`` (the file pybullet loads)."""
+        """The packaged ``<robot>.urdf`` (``package_data.urdf_path``; the file pybullet loads)."""
+        from modal_jump.core.package_data import urdf_path
         from modal_jump.core.robots import LEGS
         if robot not in LEGS:
             raise ValueError(f'robot: unknown robot {robot!r}')
-        return cls(Path(URDF_DIR, f'{robot}.urdf').read_text(encoding='utf-8'), LEGS[robot], g)
+        return cls(urdf_path(f'{robot}.urdf').read_text(encoding='utf-8'), LEGS[robot], g)
 
     # ------------------------------------------------------------------ coordinates
     def _vec(self, name, x, n=None):

@@ -33,6 +33,7 @@ import math
 from pathlib import Path
 
 from modal_jump.core.legs import PantographLeg, TwoSegmentLeg, paper_pantograph
+from modal_jump.core.package_data import search_dirs
 
 __all__ = ['MIN_INERTIA', 'two_segment_leg_urdf', 'pantograph_leg_urdf', 'hopper_urdf',
            'quadruped_urdf', 'generated_urdfs', 'write_urdfs', 'URDF_DIR']
@@ -40,7 +41,7 @@ __all__ = ['MIN_INERTIA', 'two_segment_leg_urdf', 'pantograph_leg_urdf', 'hopper
 MIN_INERTIA = 1e-7          # [kg m^2] floor of segment inertias (module doc)
 _SEG_RADIUS = 0.008         # [m] visual radius of the segment cylinders
 _BASE_RANGE = 1000.0        # [m] limits of the prismatic base joints (never reached)
-URDF_DIR = Path(__file__).resolve().parents[1] / 'urdf'
+URDF_DIR = search_dirs('urdf')[0]   # where package_data.urdf_path reads the URDFs
 
 
 def _f(x: float) -> str:
