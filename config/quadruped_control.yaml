@@ -4,11 +4,11 @@
 # one raises ConfigError naming the field.  Sections stance .. limits are per leg (as in
 # hopper_control.yaml); quadruped: is the coordination of 001 §V-E (multi_leg.py).
 # How these numbers were found, what they do and what does not work yet: docs/notes/quadruped.md
-# (bridge, 1-5 cm drops: 79-80 pronking hops in 20 s forward at +0.06-0.07 m/s, |pitch| < 4 deg,
-# trunk takeoff angle within ~1 deg RMS of its 0.22 rad target after the ramp).
+# (bridge, 0-8 cm drops: 60 s of pronking forward at +0.20 m/s, no fall, |pitch| < 7 deg,
+# trunk takeoff angle within ~1.5 deg RMS of its 0.4 rad target after the ramp).
 stance:
   k_y: 5.0            # [N m/rad] mode-angle potential, 001 eq. (21)
-  y_des: 0.12         # [rad] in the world frame (quadruped.stance_pitch_compensation); leans the
+  y_des: 0.22         # [rad] in the world frame (quadruped.stance_pitch_compensation); leans the
                       # stance forward (forward gait, with takeoff_angle_des; reached over quadruped.ramp_hops)
   theta_hat: 0.08     # [rad] push-off amplitude, 001 eq. (23); 0.15 falls in the bridge after 4 hops (notes)
   flight_damping: 0.01  # [N m s/rad] flight damping injection; 0.03 excites the 170 rad/s leg mode
@@ -25,8 +25,8 @@ foot_placement:
   q_nominal: [0.4, -0.4]    # [rad] matched touchdown q_TD = (0.539, -0.281) for a vertical mode
   k_alpha: -0.35            # [-] beta law; negative (d alpha_TO / d beta = -1.1 here, as for the hopper)
   beta0: 0.0
-  beta_max: 0.5
-  takeoff_angle_des: 0.22   # [rad] trunk-centre takeoff angle (the COM leaves ~9 deg lower: +3.5 deg)
+  beta_max: 0.8             # [rad] the forward gait runs at beta ~0.52 (0.5 clamped it)
+  takeoff_angle_des: 0.4    # [rad] trunk-centre takeoff angle (+0.20 m/s; the COM leaves lower)
   forward_speed_des: null
   gravity: 9.81
   gamma: 1.0
@@ -55,5 +55,12 @@ quadruped:
   max_length_offset: 0.03     # [m]
   sync_push_off: false
   common_plan: true           # one beta / one q_TD for both legs, planned when the last foot leaves
-  ramp_hops: 10               # [hops] y_des and takeoff_angle_des grow from 0 over the first 10 hops
+  ramp_hops: 40               # [hops] y_des and takeoff_angle_des grow from 0 over the first 40 hops
                               # (both at once from a drop falls in the first hop; notes)
+  min_takeoff_vz: 0.2         # [m/s] a takeoff slower upward (a foot bouncing off in a landing)
+                              # plans without a step of the beta law (its angle is meaningless)
+  k_alpha_p: -0.3             # [-] proportional term of the beta law (PI): damps the ~9-hop
+                              # oscillation of the takeoff angle that the integral law alone leaves
+  k_touchdown_speed: 0.2      # [rad s/m] push-off amplitude theta_hat + k (v_ref - |vz_TD|), same
+  touchdown_speed_ref: 0.6    # [m/s]     stance: a drop's fast landing pushes less (8 cm drops)
+  push_off_limit: 0.2         # [rad]

@@ -1,8 +1,8 @@
 """Planar quadruped pronk (001 §V-E): centroidal terms, wrench distribution, touchdown
 synchronisation, gains file, closed loop in the analysis simulation and in the pybullet bridge.
 
-The bridge test is issue 4's acceptance (>= 20 consecutive hops, |pitch| < 20 deg); the
-translation still drifts backward (docs/notes/quadruped.md), which the tests record, not hide.
+The bridge tests run the forward gait of ``config/quadruped_control.yaml`` from 0-8 cm drops
+(+0.20 m/s, docs/notes/quadruped.md); the in-place gait is the analysis-model test.
 """
 import dataclasses
 import math
@@ -215,7 +215,8 @@ def test_stance_set_point_in_the_world_frame(robot, cfg):
 
 def test_common_plan_one_beta_one_target(robot, cfg):
     """``common_plan``: when the last foot leaves, both legs get the plan of ONE step of the
-    001 §V-B law, beta = beta0 - k_alpha (alpha_TO - alpha_des), from the trunk-centre velocity
+    001 §V-B law, beta = beta0 - k_alpha (alpha_TO - alpha_des), in its PI form (the flight
+    is planned with beta - k_alpha_p (alpha_TO - alpha_des)), from the trunk-centre velocity
     and the mean hip height (an independent planner computes the same plan); nothing is
     re-planned while a leg is still on the ground."""
     from types import SimpleNamespace
@@ -237,11 +238,20 @@ def test_common_plan_one_beta_one_target(robot, cfg):
     qc._common_plan(1.0, meas, out)
     fp = cfg.foot_placement
     # first common takeoff: the ramp (ramp_hops) still has the target at 0
-    beta = -0.02 - fp.k_alpha * (math.atan2(v[0], v[1]) - 0.0)
+    err = math.atan2(v[0], v[1]) - 0.0
+    beta = -0.02 - fp.k_alpha * err                       # the law's integral (planners' beta)
+    # this flight is planned with the PI form: beta - k_alpha_p (alpha_TO - alpha_des)
+    beta_plan = beta - cfg.quadruped.k_alpha_p * err
+    assert cfg.quadruped.k_alpha_p != 0.0 and abs(beta_plan) < fp.beta_max
     ref = FootPlacementPlanner(qc.legs['fore'].model, fp)
     ref.set_desired_takeoff_angle(0.0)
     ref.beta = -0.02                                      # the mean of the two betas
-    plan = ref.on_takeoff(1.0, v, qc.legs['fore'].hop_index, takeoff_height=0.16)
+    ref.on_takeoff(1.0, v, qc.legs['fore'].hop_index, takeoff_height=0.16)
+    assert ref.beta == pytest.approx(beta, abs=1e-12)
+    ref.beta = beta_plan
+    plan = ref.on_takeoff(1.0, v, qc.legs['fore'].hop_index, takeoff_height=0.16,
+                          update_beta=False)
+    assert plan.beta == pytest.approx(beta_plan, abs=1e-12)
     for n in SIDES:
         assert qc.legs[n].planner.beta == pytest.approx(beta, abs=1e-12)
         # the matching iterates from each planner's previous q_TD (here the drop plan): the
@@ -249,6 +259,54 @@ def test_common_plan_one_beta_one_target(robot, cfg):
         np.testing.assert_allclose(qc.legs[n].target.q_td, plan.q_td, atol=1e-6)
     np.testing.assert_allclose(qc.legs['fore'].target.q_td, qc.legs['hind'].target.q_td, atol=1e-15)
     assert qc._beta == pytest.approx(beta, abs=1e-12)
+
+
+def test_common_plan_keeps_beta_on_a_sinking_takeoff(robot, cfg):
+    """``min_takeoff_vz``: a common takeoff with the trunk not rising faster than that (a foot
+    bouncing off in a landing, atan2(vx, vz < 0) ~ 180 deg) is planned with the current beta,
+    no step of the law; a rising one steps it."""
+    from types import SimpleNamespace
+    qc = make_quadruped_controller(robot, cfg)
+    q = np.asarray(qc.legs['fore'].target.q_td, float)
+    out = {n: SimpleNamespace(events=[SimpleNamespace(event='takeoff')]) for n in SIDES}
+    assert cfg.quadruped.min_takeoff_vz == pytest.approx(0.2)
+    for vz, steps in ((-0.1, False), (0.15, False), (0.5, True)):
+        b0 = qc.legs['fore'].planner.beta
+        meas = {n: dataclasses.replace(_meas(q), trunk_velocity=np.array([0.05, vz]),
+                                       trunk_z=0.16) for n in SIDES}
+        before = qc.legs['fore'].target
+        qc._common_plan(1.0, meas, out)
+        assert qc.legs['fore'].target is not before          # planned either way
+        moved = qc.legs['fore'].planner.beta != b0
+        assert moved == steps
+
+
+def test_touchdown_speed_sets_the_push_off_amplitude(robot, cfg):
+    """``k_touchdown_speed``: at the first touchdown of a flight both legs' push-off amplitude
+    becomes theta_hat + k (v_ref - |vz_TD|), clamped to +-push_off_limit; further touchdowns
+    of the same stance leave it; a step with both legs in flight re-arms it."""
+    from types import SimpleNamespace
+    c = cfg.quadruped
+    th0 = cfg.stance.theta_hat
+    qc = make_quadruped_controller(robot, cfg)
+    q = np.asarray(qc.legs['fore'].target.q_td, float)
+    td = {n: SimpleNamespace(events=[SimpleNamespace(event='touchdown')]) for n in SIDES}
+    for vz, expect in ((-1.0, th0 + c.k_touchdown_speed * (c.touchdown_speed_ref - 1.0)),
+                       (-0.3, th0 + c.k_touchdown_speed * (c.touchdown_speed_ref - 0.3)),
+                       (-5.0, -c.push_off_limit)):
+        for n in SIDES:
+            qc.legs[n].machine.phase = Phase.FLIGHT
+        qc._touchdown_amplitude({}, td)                      # all in flight: re-armed
+        qc.legs['fore'].machine.phase = Phase.STANCE
+        meas = {n: dataclasses.replace(_meas(q), trunk_velocity=np.array([0.1, vz]))
+                for n in SIDES}
+        qc._touchdown_amplitude(meas, td)
+        for n in SIDES:
+            assert qc.legs[n]._push_off_amplitude() == pytest.approx(expect, abs=1e-15)
+        again = {n: dataclasses.replace(m, trunk_velocity=np.array([0.1, -0.6]))
+                 for n, m in meas.items()}
+        qc._touchdown_amplitude(again, td)                   # same stance: unchanged
+        assert qc.legs['hind']._push_off_amplitude() == pytest.approx(expect, abs=1e-15)
 
 
 def test_forward_ramp(robot, cfg):
@@ -365,35 +423,57 @@ def _bridge_pronk(robot, cfg, drop, t_end):
     return takeoffs, np.asarray(pitch), st
 
 
+def _forward_figures(takeoffs, cfg, first):
+    """From the fore leg's takeoff records: forward speed [m/s] (trunk x between takeoff
+    ``first`` and the last; over whole hops, so it is the cycle average) and the trunk-centre
+    takeoff angles with the target each plan used (the ramp)."""
+    t0, x0 = takeoffs['fore'][first][0], takeoffs['fore'][first][3]
+    t1, x1 = takeoffs['fore'][-1][0], takeoffs['fore'][-1][3]
+    alpha = np.array([math.atan2(v[0], v[1]) for _, _, v, _ in takeoffs['fore']])
+    R = int(cfg.quadruped.ramp_hops)
+    target = cfg.foot_placement.takeoff_angle_des * np.minimum(1.0, np.arange(len(alpha)) / R)
+    return (x1 - x0) / (t1 - t0), alpha, target
+
+
 @pytest.mark.slow
 @pytest.mark.sim
-@pytest.mark.parametrize('drop', [0.02, 0.03, 0.05])
-def test_bridge_pronk_twenty_hops(robot, cfg, drop):
-    """Issue 4 acceptance in the pybullet bridge (URDF masses 0.12/0.08 kg): from 2, 3 and 5 cm
-    drops both legs pronk FORWARD for 10 s, >= 20 consecutive hops with |pitch| < 20 deg
-    (measured 39-40 hops, max 5.0 / 4.4 / 7.7 deg in the landing transient, < 2 deg at the
-    takeoffs from hop 20; 79-80 hops in 20 s), feet leaving together (median 6 ms, max 9-12
-    ms).  Takeoff angle (trunk centre, the beta law's variable) with its target ramped to
-    0.22 rad over 10 hops (and y_des to 0.12 rad): RMS error of the last 10 hops below that of
-    hops 0-9 and below 2.5 deg (measured 4.7-5.8 -> 1.0-1.6 deg), mean of hops 20.. within
-    1.5 deg of the target (+0.6 / +0.1 / +0.05 deg); trunk forward speed over hops 20..
-    >= 0.05 m/s (measured 0.084 / 0.069 / 0.068 m/s; notes)."""
+@pytest.mark.parametrize('drop', [0.0, 0.04, 0.08])
+def test_bridge_forward_pronk(robot, cfg, drop):
+    """Forward pronk in the pybullet bridge (URDF masses 0.12/0.08 kg) from 0, 4 and 8 cm
+    drops, 20 s: no fall, |pitch| < 15 deg (measured max 6.1-6.8 deg), >= 80 hops (measured
+    86-88), feet leaving together (median < 10 ms, max < 15 ms; measured 8 / 9-10 ms); after
+    the 40-hop ramp of the takeoff-angle target (0.4 rad) and y_des (0.22 rad) the trunk-centre
+    takeoff angle is within 2.5 deg RMS of its target over the last 10 hops (measured 1.3-1.7
+    deg) and the mean error from hop 45 on is < 1.5 deg (measured |.| <= 0.04 deg); forward
+    speed from hop 45 on >= 0.18 m/s (measured 0.202-0.206 m/s; the issue's 0.3 m/s is not
+    reached, docs/notes/quadruped.md)."""
     pytest.importorskip('pybullet')
-    takeoffs, pitch, st = _bridge_pronk(robot, cfg, drop, 10.0)
-    assert st.t > 9.999 and not st.body_contact          # no fall
-    assert np.max(np.abs(pitch)) < math.radians(20.0)
+    takeoffs, pitch, st = _bridge_pronk(robot, cfg, drop, 20.0)
+    assert st.t > 19.999 and not st.body_contact          # no fall
+    assert np.max(np.abs(pitch)) < math.radians(15.0)
     for n in SIDES:
-        assert len(takeoffs[n]) >= 35
+        assert len(takeoffs[n]) >= 80
     dto = [abs(a[0] - b[0]) for a, b in zip(takeoffs['fore'], takeoffs['hind'])]
     assert np.median(dto) < 0.010 and max(dto) < 0.015
-    alpha = np.array([math.atan2(v[0], v[1]) for _, _, v, _ in takeoffs['fore']])
-    target = cfg.foot_placement.takeoff_angle_des
-    R = int(cfg.quadruped.ramp_hops)
-    ramp = target * np.minimum(1.0, np.arange(len(alpha)) / R)   # target used at each takeoff
-    err = alpha - ramp
-    rms = [np.sqrt(np.mean(e ** 2)) for e in (err[:10], err[-10:])]
-    assert rms[1] < rms[0] and rms[1] < math.radians(2.5)
-    assert abs(np.mean(err[20:])) < math.radians(1.5)
-    t0, x0 = takeoffs['fore'][20][0], takeoffs['fore'][20][3]
-    t1, x1 = takeoffs['fore'][-1][0], takeoffs['fore'][-1][3]
-    assert (x1 - x0) / (t1 - t0) >= 0.05
+    speed, alpha, target = _forward_figures(takeoffs, cfg, 45)
+    err = alpha - target
+    assert np.sqrt(np.mean(err[-10:] ** 2)) < math.radians(2.5)
+    assert abs(np.mean(err[45:])) < math.radians(1.5)
+    assert speed >= 0.18
+
+
+@pytest.mark.slow
+@pytest.mark.sim
+def test_bridge_forward_pronk_one_minute_from_eight_cm():
+    """60 s from an 8 cm drop (the landing that fell before the touchdown-speed push-off
+    law): no fall, |pitch| < 15 deg (measured 6.75 deg), >= 250 hops (measured 263), forward
+    speed over the last half >= 0.18 m/s (measured 0.204 m/s)."""
+    pytest.importorskip('pybullet')
+    robot = load_robot('quadruped')
+    cfg = load_quadruped_control_config()
+    takeoffs, pitch, st = _bridge_pronk(robot, cfg, 0.08, 60.0)
+    assert st.t > 59.999 and not st.body_contact
+    assert np.max(np.abs(pitch)) < math.radians(15.0)
+    assert len(takeoffs['fore']) >= 250
+    speed, _, _ = _forward_figures(takeoffs, cfg, len(takeoffs['fore']) // 2)
+    assert speed >= 0.18

@@ -15,8 +15,10 @@ changing what they compute.  ``test/data/quadruped_replay.npz`` holds
   an encoder; exact binary fractions) and stored as int32 steps along time (the replay feeds
   exactly the stored values; they only need to be realistic, not equal to the simulation);
 * ``<variant>_*``: every output of the replay (below), computed by
-  ``python test/test_quadruped_replay.py --write`` with the code of commit c33ba15 (before
-  the optimisation).
+  ``python test/test_quadruped_replay.py --write`` (written with the plain-numpy code before
+  the float kernels, and rewritten when the gains file's forward gait changed: PI beta law,
+  touchdown-speed push-off, takeoff guard; the float kernels matched the numpy code to
+  1.3e-15 on the earlier reference).
 
 Outputs per step and leg: ``theta_des``, phase, safe flag, events (name and every field),
 diagnostics (which keys, their values, the reason string), ``last_tau_n(_prev)``,

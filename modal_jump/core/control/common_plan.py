@@ -17,6 +17,8 @@ from typing import Mapping
 
 import numpy as np
 
+from .foot_placement import takeoff_angle
+
 __all__ = ['CommonPlan', 'common_plan']
 
 
@@ -27,7 +29,8 @@ class CommonPlan:
 
 
 def common_plan(planners: Mapping, t: float, velocity, takeoff_height: float | None,
-                hop_index, beta: float | None = None) -> CommonPlan:
+                hop_index, beta: float | None = None, *, min_takeoff_vz: float = -math.inf,
+                k_alpha_p: float = 0.0) -> CommonPlan:
     """Plan every leg from one flight state with one ``beta`` (module notes; 001 §V-B).
 
     Parameters
@@ -44,6 +47,14 @@ def common_plan(planners: Mapping, t: float, velocity, takeoff_height: float | N
         Hop index the plans are labelled with.
     beta : float, optional
         [rad] common beta before this hop; default the mean of the planners' betas.
+    min_takeoff_vz : float
+        [m/s] a takeoff with ``vz <= min_takeoff_vz`` plans without a step of the law (a foot
+        bouncing off while the trunk still sinks has ``atan2(vx, vz < 0)`` near 180 deg; one
+        step would send beta to its clamp).  Default: every takeoff steps the law.
+    k_alpha_p : float
+        [-] proportional term (PI form of the 001 §V-B law, same sign as ``k_alpha``): this
+        flight is planned with ``beta - k_alpha_p (alpha_TO - alpha_des)`` (clamped to
+        ``beta_max``) while the returned beta stays the law's integral.  0: the paper's law.
 
     Returns
     -------
@@ -67,10 +78,23 @@ def common_plan(planners: Mapping, t: float, velocity, takeoff_height: float | N
     v = np.asarray(velocity, dtype=float).reshape(-1)
     if v.shape != (2,):
         raise ValueError(f'velocity: must have 2 entries (got {v.shape[0]})')
+    update = bool(v[1] > min_takeoff_vz)
     plans = {}
     for leg, p in planners.items():
         p.beta = float(beta)
         hop = hop_index[leg] if isinstance(hop_index, Mapping) else hop_index
-        plans[leg] = p.on_takeoff(t, v, int(hop), takeoff_height=takeoff_height)
+        plans[leg] = p.on_takeoff(t, v, int(hop), takeoff_height=takeoff_height,
+                                  update_beta=update)
     first = next(iter(planners.values()))
-    return CommonPlan(plans=plans, beta=float(first.beta))
+    beta_law = float(first.beta)
+    if k_alpha_p != 0.0 and update and np.all(np.isfinite(v)):
+        err = takeoff_angle(v) - first.desired_takeoff_angle(v)
+        bmax = first.config.beta_max
+        b = min(max(beta_law - k_alpha_p * err, -bmax), bmax)
+        for leg, p in planners.items():
+            hop = hop_index[leg] if isinstance(hop_index, Mapping) else hop_index
+            p.beta = b
+            plans[leg] = p.on_takeoff(t, v, int(hop), takeoff_height=takeoff_height,
+                                      update_beta=False)
+            p.beta = beta_law
+    return CommonPlan(plans=plans, beta=beta_law)

@@ -52,11 +52,12 @@ def _flag(data, key, where, default):
 
 def quadruped_config_from_dict(s: dict, where: str = 'quadruped'):
     """Validate the ``quadruped:`` section (coordination of 001 §V-E, ``multi_leg.py``)."""
-    from .multi_leg import _FLAGS, _NONNEG, QuadrupedConfig
-    check_unknown(s, _NONNEG + _FLAGS + ('pitch_ref',), where)
+    from .multi_leg import _FLAGS, _NONNEG, _SIGNED, QuadrupedConfig
+    check_unknown(s, _NONNEG + _FLAGS + _SIGNED + ('pitch_ref',), where)
     d = QuadrupedConfig()
     kw = {k: non_negative(s, k, where, default=getattr(d, k)) for k in _NONNEG if k in s}
     kw.update({k: _flag(s, k, where, getattr(d, k)) for k in _FLAGS if k in s})
+    kw.update({k: None if s[k] is None else get_float(s, k, where) for k in _SIGNED if k in s})
     if 'pitch_ref' in s:
         kw['pitch_ref'] = get_float(s, 'pitch_ref', where, low=-0.5, high=0.5, low_open=True,
                                     high_open=True)

@@ -53,6 +53,7 @@ import math
 
 import numpy as np
 
+from .common_plan import common_plan
 from .contact import _ground_force_f
 from .controller import LegMeasurement
 from .phases import Phase
@@ -82,7 +83,9 @@ def _hip_jacobian_f(ctl, q):
 
 _NONNEG = ('hip_offset', 'k_pitch', 'd_pitch', 'tension_gain', 'max_extra_force',
            'single_leg_gain', 'momentum_gain', 'trunk_mass', 'trunk_inertia',
-           'max_length_offset', 'ramp_hops')
+           'max_length_offset', 'ramp_hops', 'k_touchdown_speed',
+           'touchdown_speed_ref', 'push_off_limit')
+_SIGNED = ('k_alpha_p', 'min_takeoff_vz')     # any finite value (min_takeoff_vz: or null)
 _FLAGS = ('sync_push_off', 'moment_feedforward', 'common_velocity', 'stance_pitch_compensation',
           'sync_touchdown', 'common_plan')
 
@@ -110,6 +113,11 @@ class QuadrupedConfig:
     max_length_offset: float = 0.03  # [m] clamp of that leg-length change
     common_plan: bool = False       # one beta and one touchdown plan for both legs (pronk)
     ramp_hops: float = 0.0          # [hops] forward-gait ramp of y_des and alpha_des (0: off)
+    min_takeoff_vz: float | None = None  # [m/s] common takeoffs not faster upward keep beta
+    k_touchdown_speed: float = 0.0  # [rad s/m] push-off amplitude from the touchdown speed (0: off)
+    touchdown_speed_ref: float = 0.6  # [m/s] downward trunk speed at touchdown of the steady hop
+    push_off_limit: float = 0.2     # [rad] clamp |theta_hat| of that law
+    k_alpha_p: float = 0.0          # [-] proportional term of the common beta law (sign of k_alpha)
 
     def __post_init__(self):
         for name in _NONNEG:
@@ -123,6 +131,13 @@ class QuadrupedConfig:
         for name in _FLAGS:
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f'quadruped.{name}: must be true or false')
+        if isinstance(self.k_alpha_p, bool) or not (isinstance(self.k_alpha_p, (int, float))
+                                                    and math.isfinite(self.k_alpha_p)):
+            raise ValueError(f'quadruped.k_alpha_p: must be finite (got {self.k_alpha_p!r})')
+        v = self.min_takeoff_vz
+        if v is not None and (isinstance(v, bool) or not (isinstance(v, (int, float))
+                                                          and math.isfinite(v))):
+            raise ValueError(f'quadruped.min_takeoff_vz: must be finite or None (got {v!r})')
         if not (isinstance(self.pitch_ref, (int, float)) and math.isfinite(self.pitch_ref)
                 and abs(self.pitch_ref) < 0.5):
             raise ValueError(f'quadruped.pitch_ref: must be finite with |.| < 0.5 rad '
@@ -326,6 +341,7 @@ class QuadrupedController:
         self._len_dir = {}
         self._beta = None               # common beta before the last common plan
         self._common_hops = 0           # common takeoffs so far (ramp_hops)
+        self._td_done = False           # touchdown amplitude set in this flight
         # gains-file y_des and takeoff-angle target: the end points of the ramp
         self._ramp_ends = {n: (ctl.config.stance.y_des,
                                None if ctl.planner is None
@@ -553,7 +569,41 @@ class QuadrupedController:
                     out[other] = dataclasses.replace(cmd, events=out[other].events + cmd.events)
         if self.config.common_plan:
             self._common_plan(t, meas, out)
+        if self.config.k_touchdown_speed > 0.0:
+            self._touchdown_amplitude(meas, out)
         return out
+
+    def _touchdown_amplitude(self, meas: dict, out: dict) -> None:
+        """``k_touchdown_speed``: at the first touchdown of a flight set both legs' push-off
+        amplitude (eq. 23) to ``theta_hat + k (v_ref - |vz_TD|)``, clamped to
+        ``+-push_off_limit``: a landing faster than the steady hop's (a drop) pushes less or,
+        below zero, switches the motors against the mode and takes the excess out in the same
+        stance; a slow landing pushes more.  ``vz_TD`` is the trunk-centre vertical speed at
+        that step.  The amplitude rides on the legs' touchdown targets (``theta_hat`` of the
+        plan, read at push-off); a step with every leg in flight re-arms it.  Works with or
+        without planners in the controller (ROS split: the targets come from the
+        mode-matching node, the amplitude is set here, in the stance controller)."""
+        if all(ctl.phase == Phase.FLIGHT for ctl in self.legs.values()):
+            self._td_done = False                   # armed for this flight's touchdown
+            return
+        if self._td_done:
+            return
+        if not any(e.event == 'touchdown' for n in self.SIDES for e in out[n].events):
+            return
+        try:
+            vz = float(_trunk_centre_velocity_f(meas)[1])
+        except (ValueError, TypeError, AttributeError, KeyError):
+            return
+        c = self.config
+        self._td_done = True
+        for n, ctl in self.legs.items():
+            plan = ctl.target
+            if plan is None:
+                continue
+            base = ctl.config.stance.theta_hat
+            th = base + c.k_touchdown_speed * (c.touchdown_speed_ref - abs(vz))
+            th = min(max(th, -c.push_off_limit), c.push_off_limit)
+            ctl.set_touchdown_target(dataclasses.replace(plan, theta_hat=th))
 
     def _common_plan(self, t: float, meas: dict, out: dict) -> None:
         """``common_plan``: when the last foot leaves the ground, re-plan both legs from the
@@ -576,12 +626,14 @@ class QuadrupedController:
             return
         if self._beta is None:
             self._beta = float(np.mean([p.beta for p in planners]))
-        plans = {}
-        for n in self.SIDES:
-            pl = self.legs[n].planner
-            pl.beta = self._beta
-            plans[n] = pl.on_takeoff(t, v, self.legs[n].hop_index, takeoff_height=z)
-        self._beta = float(planners[0].beta)
+        c = self.config
+        res = common_plan({n: self.legs[n].planner for n in self.SIDES}, t, v, z,
+                          {n: self.legs[n].hop_index for n in self.SIDES}, beta=self._beta,
+                          min_takeoff_vz=(-math.inf if c.min_takeoff_vz is None
+                                          else c.min_takeoff_vz),
+                          k_alpha_p=c.k_alpha_p)
+        self._beta = res.beta
+        plans = res.plans
         for n in self.SIDES:
             self.set_touchdown_target(n, plans[n])
         self._common_hops += 1

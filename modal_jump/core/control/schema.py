@@ -138,6 +138,13 @@ class QuadrupedSchema(Schema):
     sync_push_off: bool = flag(default=False)
     common_plan: bool = flag(default=False)
     ramp_hops: float = number('hops', ge=0, default=0.0, doc='forward-gait ramp; 0: off')
+    min_takeoff_vz: float | None = number('m/s', nullable=True,
+                                          doc='slower upward takeoffs keep beta; null: off')
+    k_alpha_p: float = number('-', default=0.0, doc='proportional term of the common beta law')
+    k_touchdown_speed: float = number('rad s/m', ge=0, default=0.0,
+                                      doc='push-off amplitude from the touchdown speed; 0: off')
+    touchdown_speed_ref: float = number('m/s', ge=0, default=0.6)
+    push_off_limit: float = number('rad', ge=0, default=0.2)
 
 
 @dataclass(frozen=True, kw_only=True)
