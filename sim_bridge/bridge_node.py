@@ -38,7 +38,7 @@ from sensor_msgs.msg import JointState
 
 from modal_jump_msgs.msg import ContactState
 from modal_jump.nodes.diagnostics import DiagnosticsPublisher
-from modal_jump.nodes.params import Param, ParameterError, declare_config
+from modal_jump.nodes.params import Param, ParameterError, declare_config, parameter_errors
 from modal_jump.nodes.qos import (
     CLOCK_QOS, COMMAND_QOS, CONTACTS_QOS, QUIET_PUB, QUIET_SUB, STATE_PUB_QOS)
 from modal_jump.nodes.stamps import stamp_to_ns
@@ -183,17 +183,13 @@ class SimBridgeNode(Node):
         self.sim = None
         try:
             self.config = cfg = declare_config(self, PARAMS, BridgeConfig, self._on_config)
-            try:
+            with parameter_errors('robot_config'):
                 #: the validated robot parameters the simulation was built from
                 self.params = load_robot_params(cfg.robot, cfg.robot_config or None)
-            except (ValueError, OSError) as exc:       # ConfigError is a ValueError
-                raise ParameterError(f'robot_config: {exc}') from None
-            try:
+            with parameter_errors(''):          # the message names gui / substeps / height
                 self.sim = BridgeSim(cfg.robot, self.params, dt=cfg.control_period,
                                      substeps=cfg.substeps or None, gui=cfg.gui, seed=cfg.seed)
                 self._state: SimState = self.sim.reset(self.sim.drop_state(cfg.drop_height))
-            except ValueError as exc:                  # names gui / substeps / drop height
-                raise ParameterError(str(exc)) from None
         except Exception:
             self.destroy_node()             # leave no half-built node in the context
             raise

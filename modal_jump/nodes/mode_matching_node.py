@@ -30,7 +30,6 @@ from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from modal_jump.core.config import ConfigError
 from modal_jump.core.control import FootPlacementPlanner
 from modal_jump.core.control.common_plan import common_plan
 from modal_jump.core.control.multi_leg import trunk_centre_velocity
@@ -39,7 +38,7 @@ from modal_jump.core.matching import MatchingError
 from modal_jump.nodes.diagnostics import DiagnosticsPublisher
 from modal_jump.nodes.drain import DrainedSubscriptions
 from modal_jump.nodes.inputs import JointStateReader, odometry_fields
-from modal_jump.nodes.params import Param, ParameterError, declare_config
+from modal_jump.nodes.params import Param, declare_config, parameter_errors
 from modal_jump.nodes.qos import LATCHED_QOS, MODE_STATE_QOS, PHASE_EVENTS_QOS, STATE_DRAIN_SUB_QOS
 from modal_jump.nodes.stamps import ns_to_stamp, stamp_to_ns
 from modal_jump.nodes.startup import StartGate, run_node
@@ -100,10 +99,8 @@ class ModeMatchingNode(Node):
     def __init__(self, **kwargs):
         super().__init__('mode_matching_node', **kwargs)
         self.config = c = declare_config(self, PARAMS, ModeMatchingConfig, self._on_config)
-        try:
+        with parameter_errors('robot_config/control_config'):
             self.setup = load_setup(c.robot, c.robot_config, c.control_config)
-        except (ConfigError, OSError) as exc:
-            raise ParameterError(f'robot_config/control_config: {exc}') from None
         s = self.setup
         self.planners = {leg: FootPlacementPlanner(s.models[leg], s.control.foot_placement)
                          for leg in s.legs}

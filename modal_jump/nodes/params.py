@@ -6,6 +6,7 @@ runtime changes; :class:`ParameterError` names the parameter and its allowed ran
 """
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 from dataclasses import dataclass
@@ -14,7 +15,7 @@ from typing import Any, Callable, Sequence
 from rcl_interfaces.msg import (
     FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult)
 
-__all__ = ['ParameterError', 'Param', 'declare_config']
+__all__ = ['ParameterError', 'Param', 'declare_config', 'parameter_errors']
 
 
 class ParameterError(ValueError):
@@ -163,3 +164,26 @@ def declare_config(node, specs: Sequence[Param], cls,
 
     node.add_on_set_parameters_callback(_on_set)
     return state['config']
+
+
+@contextlib.contextmanager
+def parameter_errors(names: str, errors: tuple = (ValueError, OSError)):
+    """Turn ``errors`` raised inside the block into :class:`ParameterError` naming ``names``.
+
+    For start-up work that reads parameters (a configuration file named by one, a model built
+    from them): the node then ends with status 2 and the message, as for a value out of range.
+
+    Parameters
+    ----------
+    names : str
+        The parameter(s) behind the work, e.g. ``'robot_config/control_config'``; ``''`` keeps
+        the message as it is (it names the parameter itself).
+    errors : tuple of exception types
+        Default ``ValueError`` (``ConfigError`` is one) and ``OSError``.
+    """
+    try:
+        yield
+    except ParameterError:
+        raise
+    except errors as exc:
+        raise ParameterError(f'{names}: {exc}' if names else str(exc)) from None

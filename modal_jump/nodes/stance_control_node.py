@@ -43,12 +43,11 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from modal_jump.core.config import ConfigError
 from modal_jump.core.control import Phase, TouchdownPlan
 from modal_jump.core.leg_state import leg_measurements, planar_trunk_state
 from modal_jump.nodes.diagnostics import DiagnosticsPublisher
 from modal_jump.nodes.inputs import JointStateReader, odometry_fields
-from modal_jump.nodes.params import Param, ParameterError, declare_config
+from modal_jump.nodes.params import Param, declare_config, parameter_errors
 from modal_jump.nodes.qos import (
     COMMAND_QOS, LATCHED_QOS, PHASE_EVENTS_QOS, QUIET_PUB, QUIET_SUB, STATE_SUB_QOS)
 from modal_jump.nodes.stamps import ns_to_stamp, stamp_to_ns
@@ -123,14 +122,10 @@ class StanceControlNode(Node):
     def __init__(self, **kwargs):
         super().__init__('stance_control_node', **kwargs)
         self.config = c = declare_config(self, PARAMS, StanceControlConfig, self._on_config)
-        try:
+        with parameter_errors('robot_config/control_config'):
             self.setup = load_setup(c.robot, c.robot_config, c.control_config)
-        except (ConfigError, OSError) as exc:
-            raise ParameterError(f'robot_config/control_config: {exc}') from None
-        try:
+        with parameter_errors('coordination/control_config', (ValueError,)):
             self.control = RobotControl(self.setup, c.coordination)
-        except (ConfigError, ValueError) as exc:
-            raise ParameterError(f'coordination/control_config: {exc}') from None
         names = self.setup.joint_names
         log = self.get_logger()
         self.joint_reader = JointStateReader(
