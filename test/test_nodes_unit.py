@@ -119,6 +119,22 @@ def test_runtime_parameter_changes_validated_with_reason(ctx):
     assert desc.floating_point_range[0].step == 0.0 and desc.description
 
 
+def test_parameter_errors_name_the_parameter_behind_the_work():
+    from modal_jump.nodes.params import ParameterError, parameter_errors
+    with pytest.raises(ParameterError, match=r'^robot_config: x\.yaml: cannot read$'):
+        with parameter_errors('robot_config'):
+            raise OSError('x.yaml: cannot read')
+    with pytest.raises(ParameterError, match=r'^gui: no display$'):
+        with parameter_errors(''):
+            raise ValueError('gui: no display')
+    with pytest.raises(ParameterError, match=r'^window: must be'):
+        with parameter_errors('other'):             # already named: passed through as is
+            raise ParameterError('window: must be in [0.01, 600.0]')
+    with pytest.raises(KeyError):
+        with parameter_errors('robot_config'):      # not a configuration error
+            raise KeyError('bug')
+
+
 def test_invalid_parameter_exits_nonzero_with_name():
     env = dict(os.environ, ROS_DOMAIN_ID='159')
     r = subprocess.run([sys.executable, '-m', 'modal_jump.nodes.efficiency_node', '--ros-args',
