@@ -117,6 +117,10 @@ class ModeMatchingNode(Node):
                                  and set(s.legs) == {'fore', 'hind'})
         self.plan_rule = TakeoffPlanRule.for_setup(s)
         self._common_beta = None      # common plan: shared beta before the next hop's plan
+        # the common beta law's takeoff guard and proportional term (QuadrupedConfig)
+        vz_min = getattr(quad, 'min_takeoff_vz', None)
+        self._plan_law = {'min_takeoff_vz': -math.inf if vz_min is None else float(vz_min),
+                          'k_alpha_p': float(getattr(quad, 'k_alpha_p', 0.0))}
         self.reader = JointStateReader(s.joint_names, max_abs_position=c.max_abs_position,
                                        max_abs_velocity=c.max_abs_velocity,
                                        logger=self.get_logger(), label='/joint_states')
@@ -313,7 +317,8 @@ class ModeMatchingNode(Node):
                     p.set_desired_takeoff_angle(a)
             self._common_plans += 1
             common = common_plan(self.planners, stamp * 1e-9, trunk_centre_velocity(meas),
-                                 z - self.setup.foot_radius, hop, beta=self._common_beta)
+                                 z - self.setup.foot_radius, hop, beta=self._common_beta,
+                                 **self._plan_law)
             self._common_beta = common.beta
             plans = common.plans
             for leg, plan in plans.items():
