@@ -159,13 +159,14 @@ class ModeMatchingNode(Node):
                 0.01, self._check_gate, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def _check_gate(self) -> None:
-        if self.gate.poll():
-            self._gate_timer.cancel()
-            # The loop cannot have gone past state 0 (the stance node waits for the drop
-            # plan): its mode is the first one, as in a run where nobody had to wait.
-            if self._gated_sample is not None:
-                self._mode_state(self._gated_sample)
-            self._publish_drop_plan()
+        if self.gate.is_open or not self.gate.poll():
+            return                      # still closed, or a tick queued before the cancel
+        self._gate_timer.cancel()
+        # The loop cannot have gone past state 0 (the stance node waits for the drop
+        # plan): its mode is the first one, as in a run where nobody had to wait.
+        if self._gated_sample is not None:
+            self._mode_state(self._gated_sample)
+        self._publish_drop_plan()
 
     def _publish_drop_plan(self) -> None:
         # The drop plan: the first touchdown needs a target before any takeoff happened.
