@@ -685,13 +685,22 @@ def test_mode_matching_common_plan_once_per_hop_from_the_last_takeoff(ctx):
         hips = [hip_state(pose, twist, s.hip_offsets[leg]) for leg in s.legs]
         v = 0.5 * (np.asarray(hips[0][1]) + np.asarray(hips[1][1]))
         z = 0.5 * (hips[0][0] + hips[1][0]) - s.foot_radius
+        for leg in s.legs:          # one step of the law (the integral) ...
+            ref[leg].beta = beta
+            ref[leg].on_takeoff(k2 * 1e-3, v, hop, takeoff_height=z)
+        beta = ref[s.legs[0]].beta
+        # ... and the flight planned with its PI form (quadruped.k_alpha_p)
+        err = math.atan2(*v) - ref[s.legs[0]].desired_takeoff_angle(v)
+        b_max = s.control.foot_placement.beta_max
+        b_plan = min(max(beta - s.control.quadruped.k_alpha_p * err, -b_max), b_max)
         q = []
         for leg in s.legs:
+            ref[leg].beta = b_plan
+            q.extend(ref[leg].on_takeoff(k2 * 1e-3, v, hop, takeoff_height=z,
+                                         update_beta=False).q_td)
             ref[leg].beta = beta
-            q.extend(ref[leg].on_takeoff(k2 * 1e-3, v, hop, takeoff_height=z).q_td)
-        beta = ref[s.legs[0]].beta
         np.testing.assert_allclose(msg.joint_positions, q, rtol=0, atol=1e-12)  # same iteration
-        np.testing.assert_allclose(msg.angle_of_attack, beta, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(msg.angle_of_attack, b_plan, rtol=0, atol=1e-15)
         assert math.isclose(msg.takeoff_velocity_angle, math.atan2(*v), abs_tol=1e-12)
         assert {p.beta for p in node.planners.values()} == {beta}
     assert beta != 0.0                                   # the law stepped (alpha_TO != 0)
