@@ -35,6 +35,8 @@ def load_yaml(path: str | os.PathLike) -> dict:
             data = yaml.safe_load(fh)
     except OSError as exc:
         raise ConfigError(f'{path}: cannot read ({exc.strerror})') from exc
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f'{path}: not a text file (byte {exc.start} is not UTF-8)') from exc
     except yaml.YAMLError as exc:
         raise ConfigError(f'{path}: not valid YAML ({exc})') from exc
     if data is None:
