@@ -79,7 +79,7 @@ def _drive_windows(coupling, substeps=1, seconds=2.0):
 
 def test_spring_energy_identity_midpoint_vs_explicit():
     """Ledger identity over each 1/3 s of open-loop bouncing at 1 kHz (one physics step per
-    control period): midpoint coupling |W_m - W_j - dU| < 1 % of W_m+ (measured <= 0.14 %);
+    control period): midpoint coupling |W_m - W_j - dU| < 1 % of W_m+ (measured <= 0.06 %);
     the explicit coupling creates spring energy in every window (W_m - W_j - dU < 0, measured
     1.5-39 % of W_m+, 4.3 % over the run)."""
     res, wp = _drive_windows('midpoint')
@@ -148,12 +148,12 @@ def _hopper_cycles(substeps, seconds):
 @pytest.mark.slow
 def test_hop_cycle_identity_and_eta_step_convergence():
     """Closed-loop hopping in the bridge, steady cycles (from the 4th): the identity holds per
-    cycle to < 1 % of W_m+ at 2 physics steps per 1 ms period (measured <= 0.19 %; <= 0.86 % at
-    1 step); the median eta of the cycles (ledger, 000 eq. 25 at the physics step) changes by
-    < 1 % when the step is halved from 1/8 to 1/16 ms (measured 7.052 -> 7.099, 0.67 %; at
-    1 / 1/2 ms 6.31 / 6.57: the pybullet link integration is first order, test above)."""
-    res2, _ = _hopper_cycles(2, 3.0)
-    assert np.all(np.abs(res2[3:]) < 0.01)
+    cycle to < 1 % of W_m+ at the default 1 ms physics step (measured <= 0.06 %); the median
+    eta of the cycles (ledger, 000 eq. 25 at the physics step) changes by < 1 % when the step
+    is halved from 1/8 to 1/16 ms (measured 7.053 -> 7.100, 0.67 %; at 1 / 1/2 / 1/4 ms
+    6.24 / 6.60 / 6.90: the pybullet link integration is first order, test above)."""
+    res1, _ = _hopper_cycles(1, 3.0)
+    assert np.all(np.abs(res1[3:]) < 0.01)
     _, eta8 = _hopper_cycles(8, 6.0)               # 10 cycles: eta alternates by ~4 %
     _, eta16 = _hopper_cycles(16, 6.0)
     e8, e16 = np.median(eta8[3:]), np.median(eta16[3:])

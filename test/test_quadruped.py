@@ -440,12 +440,12 @@ def _forward_figures(takeoffs, cfg, first):
 @pytest.mark.parametrize('drop', [0.0, 0.04, 0.08])
 def test_bridge_forward_pronk(robot, cfg, drop):
     """Forward pronk in the pybullet bridge (URDF masses 0.12/0.08 kg) from 0, 4 and 8 cm
-    drops, 20 s: no fall, |pitch| < 15 deg (measured max 6.1-6.8 deg), >= 80 hops (measured
-    86-88), feet leaving together (median < 10 ms, max < 15 ms; measured 8 / 9-10 ms); after
-    the 40-hop ramp of the takeoff-angle target (0.4 rad) and y_des (0.22 rad) the trunk-centre
-    takeoff angle is within 2.5 deg RMS of its target over the last 10 hops (measured 1.3-1.7
-    deg) and the mean error from hop 45 on is < 1.5 deg (measured |.| <= 0.04 deg); forward
-    speed from hop 45 on >= 0.18 m/s (measured 0.202-0.206 m/s; the issue's 0.3 m/s is not
+    drops, 20 s: no fall, |pitch| < 15 deg (measured max 6.2-6.6 deg), >= 80 hops (measured
+    86-88), feet leaving together (median < 10 ms, max < 15 ms; measured 8 / 9 ms); after the
+    40-hop ramp of the takeoff-angle target (0.4 rad) and y_des (0.22 rad) the trunk-centre
+    takeoff angle is within 2.5 deg RMS of its target over the last 10 hops (measured 0.4-1.9
+    deg) and the mean error from hop 45 on is < 1.5 deg (measured |.| <= 0.11 deg); forward
+    speed from hop 45 on >= 0.18 m/s (measured 0.198-0.204 m/s; the issue's 0.3 m/s is not
     reached, docs/notes/quadruped.md)."""
     pytest.importorskip('pybullet')
     takeoffs, pitch, st = _bridge_pronk(robot, cfg, drop, 20.0)
@@ -466,8 +466,8 @@ def test_bridge_forward_pronk(robot, cfg, drop):
 @pytest.mark.sim
 def test_bridge_forward_pronk_one_minute_from_eight_cm():
     """60 s from an 8 cm drop (the landing that fell before the touchdown-speed push-off
-    law): no fall, |pitch| < 15 deg (measured 6.75 deg), >= 250 hops (measured 263), forward
-    speed over the last half >= 0.18 m/s (measured 0.204 m/s)."""
+    law): no fall, |pitch| < 15 deg (measured 6.6 deg), >= 250 hops (measured 263), forward
+    speed over the last half >= 0.18 m/s (measured 0.202 m/s)."""
     pytest.importorskip('pybullet')
     robot = load_robot('quadruped')
     cfg = load_quadruped_control_config()
