@@ -2,14 +2,17 @@
 
 Publishes (docs/ARCHITECTURE.md, TOPICS table; every header stamped with *simulated* time):
 
-* ``/joint_states`` (sensor_msgs/JointState): ``<leg>_thigh``, ``<leg>_pulley`` = paper
-  ``(q1, q2)``: position [rad], velocity [rad/s], effort = spring torque [Nm];
-* ``/motor_states`` (sensor_msgs/JointState): same names, motor position [rad], velocity
-  [rad/s];
-* ``/odom`` (nav_msgs/Odometry): trunk pose in ``odom`` (x, z, pitch about y), twist in the
-  ``trunk`` frame (REP 105 / nav_msgs convention);
-* ``/clock`` (rosgraph_msgs/Clock), ``/ground_truth/contacts`` (modal_jump_msgs/ContactState,
-  validation only), ``/diagnostics`` (diagnostic_msgs/DiagnosticArray).
+* ``/joint_states`` (sensor_msgs/JointState), one message per control step with every joint
+  the controller needs (:class:`modal_jump.nodes.inputs.StateLayout`): ``<leg>_thigh``,
+  ``<leg>_pulley`` = paper ``(q1, q2)`` (position [rad], velocity [rad/s], effort = spring
+  torque [Nm]); the motors ``<leg>_thigh_motor``, ``<leg>_pulley_motor`` (theta [rad],
+  theta-dot [rad/s], effort = the same spring torque); the planar base joints of the URDF
+  ``base_x``, ``base_z`` (, ``base_pitch``): trunk position and velocity, world frame;
+* at ``tools_rate`` (0 = off), for tools: ``/motor_states`` (sensor_msgs/JointState, the motors
+  under the link names), ``/odom`` (nav_msgs/Odometry: trunk pose in ``odom``, twist in the
+  ``trunk`` frame, REP 105), ``/ground_truth/contacts`` (modal_jump_msgs/ContactState,
+  validation only, while somebody subscribes);
+* ``/clock`` (rosgraph_msgs/Clock), ``/diagnostics`` (diagnostic_msgs/DiagnosticArray).
 
 Subscribes ``/motor_commands`` (sensor_msgs/JointState): motor positions ``theta_des`` [rad]
 matched *by name* (any order).  Mis-sized arrays, unknown / missing / duplicate names,
@@ -21,7 +24,11 @@ Lockstep (default): the bridge publishes the state of step k (stamp ``t_k = k dt
 advances physics, inside the subscription callback, only when a command with
 ``header.stamp == t_k`` arrives; a wall-clock watchdog re-publishes state k when no such
 command came within ``command_timeout``, so a lost message cannot deadlock the loop.
-Free-running: a wall timer at ``control_period`` steps with the latest command.
+Free-running (``lockstep:=false``, as a hardware driver): a wall timer at ``control_period``
+steps with the latest command.  A tick that finds no answer to the state it published last
+holds the previous command (``held_commands``); answers that come after the next tick are
+applied late (``late_commands``); ticks more than 1.5 periods apart count the periods lost
+(``missed_cycles``).  All counted on ``/diagnostics``.
 """
 from __future__ import annotations
 
@@ -41,6 +48,7 @@ from modal_jump.nodes.diagnostics import DiagnosticsPublisher
 from modal_jump.nodes.params import Param, ParameterError, declare_config, parameter_errors
 from modal_jump.nodes.qos import (
     CLOCK_QOS, COMMAND_QOS, CONTACTS_QOS, QUIET_PUB, QUIET_SUB, STATE_PUB_QOS)
+from modal_jump.nodes.robot_setup import state_layout
 from modal_jump.nodes.stamps import stamp_to_ns
 from modal_jump.nodes.startup import StartGate, run_node
 from modal_jump.nodes.wire import (ContactStateEncoder, JointStateEncoder, OdometryEncoder,
@@ -136,6 +144,7 @@ class BridgeConfig:
     substeps: int               # physics steps per control period (0 = from the config)
     diagnostics_period: float   # [s] wall
     clock_period: float         # [s] sim time between /clock messages (0 = every step)
+    tools_rate: float           # [Hz] sim time: /motor_states, /odom, contacts (0 = off)
     start_when: str             # '/topic:N,...' subscriptions before the first state
 
 
@@ -162,8 +171,11 @@ PARAMS = (
     Param('clock_period', 0.01, 'simulated time between /clock messages [s]; 0 = every '
           'control step (message stamps always carry the exact step time)', low=0.0,
           high=1.0, read_only=True),
+    Param('tools_rate', 0.0, 'rate of /motor_states, /odom and /ground_truth/contacts for '
+          'tools, by simulated time [Hz]; 0 = off (the controller reads /joint_states only)',
+          low=0.0, high=10000.0, read_only=True),
     Param('start_when', '', "publish the first state only once each listed state topic has "
-          "this many subscriptions, e.g. '/joint_states:4,/odom:3' (lockstep determinism "
+          "this many subscriptions, e.g. '/joint_states:4,/clock:1' (lockstep determinism "
           'must not depend on DDS discovery); empty: at once', read_only=True),
 )
 
@@ -194,13 +206,21 @@ class SimBridgeNode(Node):
             self.destroy_node()             # leave no half-built node in the context
             raise
         self.names = self.sim.motor_names
+        self.layout = state_layout(cfg.robot, self.names)
         self._dt_ns = int(round(cfg.control_period * 1e9))
+        # tools' topics every _tools_every steps (0 = never), by step index: deterministic
+        self._tools_every = (max(int(round(1.0 / (cfg.tools_rate * cfg.control_period))), 1)
+                             if cfg.tools_rate > 0 else 0)
         # /clock at clock_period (100 Hz default, as simulators publish it): every rclpy node
         # with use_sim_time pays for each /clock message; the state stamps stay exact.
         self._clock_ns = max(int(round(cfg.clock_period * 1e9)), 1)
         self._last_clock_ns = None
         self.counters = {'steps': 0, 'commands_accepted': 0, 'commands_rejected': 0,
                          'commands_clamped': 0, 'republished': 0}
+        if not cfg.lockstep:
+            self.counters.update({'commands_on_time': 0, 'held_commands': 0,
+                                  'late_commands': 0, 'missed_cycles': 0})
+        self._last_tick = None
         self.rejections: dict[str, int] = {}
         self.last_error = ''
         self.failed = ''                     # SimulationError text; the bridge stops
@@ -258,6 +278,7 @@ class SimBridgeNode(Node):
     def _prealloc_messages(self) -> None:
         # The state messages go out pre-encoded (modal_jump.nodes.wire): at 1 kHz rclpy's
         # message conversion costs more than the physics step.
+        self._enc_state = JointStateEncoder(self.layout.names)
         self._enc_joints = JointStateEncoder(self.names)
         self._enc_odom = OdometryEncoder('odom', 'trunk')
         self._enc_contacts = ContactStateEncoder(self.sim.foot_names)
@@ -274,18 +295,25 @@ class SimBridgeNode(Node):
         if last is None or stamp_ns - last >= self._clock_ns or stamp_ns < last:
             self._last_clock_ns = stamp_ns
             self.pub_clock.publish(encode_time(stamp_ns))
-        enc = self._enc_joints
-        self.pub_joints.publish(enc.encode(stamp_ns, s.q.tolist(), s.dq.tolist(),
-                                           s.tau.tolist()))
-        self.pub_motors.publish(enc.encode(stamp_ns, s.theta.tolist(), s.dtheta.tolist()))
         pose, twist = s.base_pose.tolist(), s.base_twist.tolist()
+        self.pub_joints.publish(self._enc_state.encode(stamp_ns, *self.layout.message_fields(
+            s.q.tolist(), s.dq.tolist(), s.tau.tolist(), s.theta.tolist(), s.dtheta.tolist(),
+            pose, twist)))
+        self._last_publish_wall = time.monotonic()
+        every = self._tools_every
+        if every and s.k % every == 0:
+            self._publish_tools(s, stamp_ns, pose, twist)
+
+    def _publish_tools(self, s: SimState, stamp_ns: int, pose: list, twist: list) -> None:
+        """``/motor_states``, ``/odom``, contacts: for tools, off the control path."""
+        self.pub_motors.publish(self._enc_joints.encode(stamp_ns, s.theta.tolist(),
+                                                        s.dtheta.tolist()))
         quat, v_body = planar_odometry(pose, twist)
         self.pub_odom.publish(self._enc_odom.encode(
             stamp_ns, (pose[0], 0.0, pose[1]), quat, v_body, (0.0, twist[2], 0.0)))
         if self.pub_contacts.get_subscription_count():   # validation only; ~10 µs a publish
             self.pub_contacts.publish(self._enc_contacts.encode(
                 stamp_ns, s.foot_contact.tolist(), s.normal_force.tolist()))
-        self._last_publish_wall = time.monotonic()
 
     # -- commands in -----------------------------------------------------------------
     def _reject(self, reason: str, message: str) -> None:
@@ -324,9 +352,9 @@ class SimBridgeNode(Node):
                 self._reject('stale_stamp', f'motor command: stamp {stamp} ns does not answer '
                                             f'the current state ({now} ns)')
                 return
-        elif stamp < self._last_cmd_ns:
-            self._reject('stale_stamp', f'motor command: stamp {stamp} ns older than the last '
-                                        f'accepted one ({self._last_cmd_ns} ns)')
+        elif stamp <= self._last_cmd_ns:
+            self._reject('stale_stamp', f'motor command: stamp {stamp} ns not newer than the '
+                                        f'last accepted one ({self._last_cmd_ns} ns)')
             return
         clamped_before = self.sim.stats.clamped
         if not self.sim.accept_command(theta):     # validated above; cannot normally fail
@@ -338,6 +366,10 @@ class SimBridgeNode(Node):
         self._last_cmd_ns = stamp
         if self.config.lockstep:
             self._advance()
+        elif stamp == now:
+            self.counters['commands_on_time'] += 1
+        else:
+            self.counters['late_commands'] += 1
 
     def _advance(self) -> None:
         try:
@@ -362,8 +394,17 @@ class SimBridgeNode(Node):
             self._publish_state()
 
     def _on_free_running_tick(self) -> None:
-        if not self.failed and self.gate.poll():
-            self._advance()
+        if self.failed or not self.gate.poll():
+            return
+        now = time.monotonic()
+        period = self.config.control_period
+        last = self._last_tick
+        self._last_tick = now
+        if last is not None and now - last > 1.5 * period:
+            self.counters['missed_cycles'] += int((now - last) / period + 0.5) - 1
+        if self._last_cmd_ns != self.stamp_ns and self._state.k > 0:
+            self.counters['held_commands'] += 1     # no answer in time: previous command holds
+        self._advance()
 
     # -- diagnostics -----------------------------------------------------------------
     def _status(self) -> tuple:

@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import pytest
 
-from modal_jump.cli.report import make_report
+from modal_jump.cli.report import make_report, read_run
 from modal_jump.nodes.recording import BagWriter
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -17,8 +17,13 @@ APEX = 0.30            # [m]
 ETA = 2.5
 
 
-def _write_run(bag_dir, n_hops=6, with_efficiency=True):
-    """A hopper run: parabolic flights, touchdown/push-off/takeoff events, targets, eta."""
+def _write_run(bag_dir, n_hops=6, with_efficiency=True, one_message=False):
+    """A hopper run: parabolic flights, touchdown/push-off/takeoff events, targets, eta.
+
+    ``one_message``: the robot state as one ``/joint_states`` per step (links, motors as
+    ``<joint>_motor``, trunk as ``base_x``, ``base_z``, ``base_pitch``), no ``/odom`` and
+    ``/motor_states``; else the separate streams.
+    """
     from rclpy.serialization import serialize_message
     from modal_jump_msgs.msg import Efficiency, PhaseEvent, TouchdownTarget
     from nav_msgs.msg import Odometry
@@ -31,7 +36,8 @@ def _write_run(bag_dir, n_hops=6, with_efficiency=True):
                        ('/efficiency', 'modal_jump_msgs/msg/Efficiency'),
                        ('/joint_states', 'sensor_msgs/msg/JointState'),
                        ('/motor_states', 'sensor_msgs/msg/JointState')):
-        bag.add_topic(topic, typ)
+        if not (one_message and topic in ('/odom', '/motor_states')):
+            bag.add_topic(topic, typ)
 
     def stamp(msg, t):
         msg.header.stamp.sec = int(t)
@@ -42,6 +48,15 @@ def _write_run(bag_dir, n_hops=6, with_efficiency=True):
         t = k * dt
         ph = (t % HOP_PERIOD) / HOP_PERIOD          # takeoff at ph = 0, flight until ph = 0.5
         z = APEX - (APEX - 0.2) * ((ph - 0.25) / 0.25) ** 2 if ph < 0.5 else 0.2
+        if one_message:
+            js = JointState(name=['q1', 'q2', 'q1_motor', 'q2_motor', 'base_x', 'base_z',
+                                  'base_pitch'])
+            stamp(js, t)
+            js.position = [0.0, 0.0, 0.0, 0.0, 0.1 * t, z, 0.0]
+            js.velocity = [0.5, -0.5, 0.25, 0.0, 0.1, 0.0, 0.0]
+            js.effort = [1.0, 2.0, 1.0, 2.0, 0.0, 0.0, 0.0]
+            bag.write('/joint_states', serialize_message(js), log_time_ns=int(t * 1e9))
+            continue
         o = Odometry()
         stamp(o, t)
         o.pose.pose.position.x = 0.1 * t
@@ -88,6 +103,26 @@ def test_report_numbers_and_figures(tmp_path):
         assert os.path.getsize(tmp_path / 'out' / f) > 5000
     page = (tmp_path / 'out' / 'index.html').read_text()
     assert page.count('<img ') == 6
+
+
+@pytest.mark.parametrize('one_message', [False, True], ids=['separate_streams', 'one_message'])
+def test_report_reads_both_state_layouts(tmp_path, one_message):
+    """The same run in both layouts gives the same trunk, power and summary numbers."""
+    _write_run(tmp_path / 'bag', one_message=one_message)
+    s = read_run(str(tmp_path / 'bag'))
+    n = int(6 * HOP_PERIOD / 0.002)
+    assert s.odom.shape == (n, 5) and s.power.shape == (n, 2)
+    t = np.arange(n) * 0.002
+    np.testing.assert_allclose(s.odom_t, t, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(s.odom[:, 0], 0.1 * s.odom_t, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(s.odom[:, 3], 0.1, rtol=0, atol=1e-15)
+    # P_j = 1 * 0.5 + 2 * (-0.5), P_m = 1 * 0.25 + 2 * 0 [W]
+    np.testing.assert_allclose(s.power, np.tile([-0.5, 0.25], (n, 1)), rtol=0, atol=1e-15)
+    r = make_report(str(tmp_path / 'bag'), str(tmp_path / 'out'))
+    assert r['missing'] == {} and len(r['figures']) == 6
+    assert r['hops'] == 6 and r['apex_median'] == pytest.approx(APEX, abs=1e-4)
+    assert r['forward_speed'] == pytest.approx(0.1, rel=1e-9)
+    assert ('/odom' in r['counts']) is not one_message
 
 
 def test_report_names_missing_topic_and_reads_truncated_bag(tmp_path):

@@ -28,71 +28,22 @@ from pathlib import Path
 
 import numpy as np
 
+from modal_jump.nodes import system
+
 ROOT = Path(__file__).resolve().parents[2]
 DEMO_DOMAIN_ID = 88
 
-#: (name, module, extra ROS arguments); started in this order, stopped in reverse
-PROCESSES = (
-    ('recorder_node', 'modal_jump.nodes.recorder_node', ()),
-    # Only the stance node runs on sim time (its stale-input watchdog must not trip while the
-    # lockstep loop waits); the others work from message stamps and need no /clock.
-    ('efficiency_node', 'modal_jump.nodes.efficiency_node', ()),
-    ('mode_matching_node', 'modal_jump.nodes.mode_matching_node', ()),
-    ('stance_control_node', 'modal_jump.nodes.stance_control_node',
-     ('-p', 'use_sim_time:=true')),
-    ('sim_bridge_node', 'sim_bridge.bridge_node', ('-p', 'robot:=quadruped', '-p', 'lockstep:=true')),
-)
-
-
-#: who subscribes to what (for the start gates below)
-SUBSCRIPTIONS = {
-    'recorder_node': ('/joint_states', '/motor_states', '/odom', '/phase_events',
-                      '/motor_commands', '/clock', '/ground_truth/contacts', '/mode_state',
-                      '/touchdown_target'),
-    'efficiency_node': ('/joint_states', '/motor_states', '/phase_events'),
-    'mode_matching_node': ('/joint_states', '/odom', '/phase_events'),
-    'stance_control_node': ('/joint_states', '/motor_states', '/odom', '/clock',
-                            '/touchdown_target'),
-    'sim_bridge_node': ('/motor_commands',),
-}
-#: process -> its publishers that must be matched before it starts (``start_when``)
-GATED = {'sim_bridge_node': ('/joint_states', '/motor_states', '/odom', '/clock',
-                             '/ground_truth/contacts'),
-         'stance_control_node': ('/phase_events', '/motor_commands'),
-         'mode_matching_node': ('/mode_state', '/touchdown_target')}
-
-
-#: [s] wall: the stance node's extra wait after its start gate (reader-side matching)
-START_DELAY = 0.3
-
-
-#: the demo's own monitor (:class:`_Monitor`) subscribes these too; it counts for the gates
-MONITOR_SUBSCRIPTIONS = ('/clock', '/phase_events')
-
-
-def start_gates(names, extra_subscriptions=()) -> dict:
-    """``{process: ('-p', 'start_when:=/topic:N,...')}``: the bridge publishes its first
-    state, and the stance node answers it, only when every started process subscribes (DDS
-    discovery then cannot decide which early messages a late node misses: determinism).
-    ``extra_subscriptions``: topics subscribed once more by a non-node (the demo monitor) —
-    without them that subscriber could stand in for a node that has not started yet.
-    """
-    out = {}
-    for gated, topics in GATED.items():
-        if gated not in names:
-            continue
-        counts = {t: sum(1 for n in names if t in SUBSCRIPTIONS.get(n, ()))
-                  + list(extra_subscriptions).count(t) for t in topics}
-        spec = ','.join(f'{t}:{n}' for t, n in counts.items())
-        out[gated] = ('-p', f'start_when:={spec}')
-        if gated == 'stance_control_node':
-            out[gated] += ('-p', f'start_delay:={START_DELAY}')
-    return out
+# The system (nodes, parameters, subscriptions, start gates): modal_jump.nodes.system
+PROCESSES = system.PROCESSES
+SUBSCRIPTIONS = system.SUBSCRIPTIONS
+GATED = system.GATED
+START_DELAY = system.START_DELAY
+MONITOR_SUBSCRIPTIONS = system.MONITOR_SUBSCRIPTIONS
+start_gates = system.start_gates
 
 
 def _params_file() -> str:
-    from modal_jump.core.package_data import config_path
-    return str(config_path('nodes.yaml'))
+    return system.params_file()
 
 
 def demo_env(domain_id: int) -> dict:
@@ -107,20 +58,32 @@ def demo_env(domain_id: int) -> dict:
 
 
 def start_processes(run_dir: Path, env: dict, bag_dir: Path, params: str | None = None,
-                    extra: dict | None = None, extra_subscriptions=()):
-    """Start every process of :data:`PROCESSES`; logs go to ``run_dir/<name>.log``."""
+                    extra: dict | None = None, extra_subscriptions=(), names=None,
+                    composed: bool = False):
+    """Start the nodes ``names`` (default: all of :data:`modal_jump.nodes.system.SYSTEM`) as
+    one process each, or with ``composed`` as one process (``python -m modal_jump.cli.run
+    --composed``, entry name ``composed``); logs go to ``run_dir/<name>.log``.  ``extra``:
+    ``{node: ROS arguments}`` appended to the node's own.
+    """
     params = params or _params_file()
+    names = list(names) if names is not None else system.node_names()
+    extra = {k: tuple(v) for k, v in (extra or {}).items()}
+    if 'recorder_node' in names:
+        extra['recorder_node'] = ('-p', f'output:={bag_dir}') + extra.get('recorder_node', ())
+    if composed:
+        cmd = [sys.executable, '-m', 'modal_jump.cli.run', '--composed', '--params-file',
+               params, '--extra-subscriptions', ','.join(extra_subscriptions)]
+        if 'recorder_node' not in names:
+            cmd.append('--no-recorder')
+        for name, args in extra.items():
+            cmd += [f'--set={name}:{a}' for a in args[1::2]]
+        runs = [('composed', cmd)]
+    else:
+        runs = [(name, [sys.executable, '-m', system.spec(name).module]
+                 + system.ros_arguments(name, names, params, extra.get(name, ()),
+                                        extra_subscriptions)) for name in names]
     procs = []
-    gates = start_gates([name for name, _, _ in PROCESSES], extra_subscriptions)
-    for name, module, args in PROCESSES:
-        cmd = [sys.executable, '-m', module, '--ros-args']
-        if name != 'sim_bridge_node':
-            cmd += ['--params-file', params]
-        cmd += list(args)
-        cmd += list(gates.get(name, ()))
-        if name == 'recorder_node':
-            cmd += ['-p', f'output:={bag_dir}']
-        cmd += list((extra or {}).get(name, ()))
+    for name, cmd in runs:
         log = open(run_dir / f'{name}.log', 'wb')
         procs.append((name, subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT,
                                              cwd=str(ROOT)), log))
@@ -203,30 +166,22 @@ def summarize_bag(bag: str, takeoff_angle_des: float = 0.0, ramp_hops: float = 0
     ``ramp_hops > 0`` the takeoff-angle target of the k-th plan (k = 1, 2, ..) is
     ``min(1, (k - 1) / ramp_hops) * takeoff_angle_des`` (mode-matching node's ramp).
     """
+    from modal_jump.cli.report import read_run
     from modal_jump.nodes.recording import bag_summary, read_messages
     info = bag_summary(bag)
-    t, x, z, pitch = [], [], [], []
+    # the trunk, one row per stamp: base joints of /joint_states, else /odom (report.read_run)
+    run = read_run(bag)
+    t, x, z = run.odom_t, run.odom[:, 0], run.odom[:, 1]
+    pitch = np.arctan2(np.sin(run.odom[:, 2]), np.cos(run.odom[:, 2]))
     events, targets, effs = [], [], []
-    for m in read_messages(bag, ['/odom', '/phase_events', '/touchdown_target', '/efficiency']):
+    for m in read_messages(bag, ['/phase_events', '/touchdown_target', '/efficiency']):
         msg = m.message
-        if m.topic == '/odom':
-            t.append(_stamp(msg))
-            x.append(msg.pose.pose.position.x)
-            z.append(msg.pose.pose.position.z)
-            o = msg.pose.pose.orientation
-            p = 2.0 * math.atan2(o.y, o.w)
-            pitch.append(math.atan2(math.sin(p), math.cos(p)))
-        elif m.topic == '/phase_events':
+        if m.topic == '/phase_events':
             events.append((_stamp(msg), msg.event, msg.hop_index, msg.leg))
         elif m.topic == '/touchdown_target':
             targets.append(msg)
         else:
             effs.append(msg)
-    t, x, z, pitch = map(np.asarray, (t, x, z, pitch))
-    if t.size:
-        # The bridge re-publishes a state when a command is late: keep one odom per stamp.
-        t, idx = np.unique(t, return_index=True)
-        x, z, pitch = x[idx], z[idx], pitch[idx]
     # Hops of the robot: takeoffs of the reference leg (the first leg that reported any;
     # 'fore' for the quadruped); the other legs are counted in hops_per_leg.
     legs = sorted({leg for _, _, _, leg in events})
@@ -333,7 +288,8 @@ def deterministic_content(bag: str, until_ns: int) -> dict:
 
 def format_summary(s: dict, wall: float) -> str:
     return '\n'.join([
-        'modal_jump closed-loop demo (quadruped, lockstep, nodes as separate processes)',
+        'modal_jump closed-loop demo (quadruped, lockstep, nodes '
+        + ('composed in one process)' if s.get('composed') else 'as separate processes)'),
         f'  simulated time        {s["sim_time"]:.2f} s   (wall {wall:.1f} s)',
         f'  hops                  {s["hops"]}   (per leg {s["hops_per_leg"]})',
         f'  apex height (median)  {s["apex_height_median"]:.3f} m   (trunk COM)',
@@ -353,8 +309,10 @@ def format_summary(s: dict, wall: float) -> str:
 
 def run_demo(sim_time: float = 20.0, wall_timeout: float = 165.0, runs_dir: str = 'runs',
              domain_id: int = DEMO_DOMAIN_ID, params_file: str | None = None,
-             quiet: bool = False) -> dict:
-    """Run the demo; returns the summary dict (also written to ``run_dir/summary.json``)."""
+             quiet: bool = False, composed: bool = False) -> dict:
+    """Run the demo; returns the summary dict (also written to ``run_dir/summary.json``).
+    ``composed``: every node in one process on one executor (``modal-jump run --composed``).
+    """
     say = (lambda s: None) if quiet else (lambda s: print(s, flush=True))
     stamp = datetime.datetime.now().strftime('%Y%m%d-%H%M%S')
     run_dir = Path(runs_dir) / stamp
@@ -367,11 +325,12 @@ def run_demo(sim_time: float = 20.0, wall_timeout: float = 165.0, runs_dir: str 
     env = demo_env(domain_id)
     params_file = params_file or _params_file()
     takeoff_angle_des, ramp = _takeoff_angle_from_params(params_file)
-    say(f'starting {len(PROCESSES)} processes (ROS_DOMAIN_ID={domain_id}), logs in {run_dir}')
+    how = 'composed in one process' if composed else f'{len(PROCESSES)} processes'
+    say(f'starting {how} (ROS_DOMAIN_ID={domain_id}), logs in {run_dir}')
     t_wall = time.monotonic()
     monitor = _Monitor(domain_id)
     procs = start_processes(run_dir, env, bag_dir, params_file,
-                            extra_subscriptions=MONITOR_SUBSCRIPTIONS)
+                            extra_subscriptions=MONITOR_SUBSCRIPTIONS, composed=composed)
     try:
         outcome = monitor.spin_until(sim_time, wall_timeout, procs, say)
     finally:
@@ -381,7 +340,7 @@ def run_demo(sim_time: float = 20.0, wall_timeout: float = 165.0, runs_dir: str 
     say(f'run ended: {outcome}; exit codes {codes}')
     summary = summarize_bag(str(bag_dir), takeoff_angle_des, ramp)
     summary.update({'outcome': outcome, 'exit_codes': codes, 'wall_time': wall,
-                    'run_dir': str(run_dir)})
+                    'run_dir': str(run_dir), 'composed': composed})
     with open(run_dir / 'summary.json', 'w', encoding='utf-8') as fh:
         json.dump(summary, fh, indent=2, default=str)
     say(format_summary(summary, wall))

@@ -10,13 +10,19 @@ figure                 content                                          topics
 ``phases.png``         phase timeline per leg (flight / stance / push-  ``/phase_events``
                        off), safe holds marked
 ``takeoff_angle.png``  measured takeoff-velocity angle per hop          ``/touchdown_target``
-                                                                        (else ``/odom`` + events)
-``apex.png``           apex height of the trunk per hop                 ``/odom``, ``/phase_events``
+                                                                        (else trunk + events)
+``apex.png``           apex height of the trunk per hop                 trunk, ``/phase_events``
 ``eta.png``            η per hop cycle (000 eq. 25)                     ``/efficiency``
-``power.png``          joint power τ·q̇ and motor power τ·θ̇, summed     ``/joint_states``,
-                       over the joints                                  ``/motor_states``
-``pitch.png``          trunk pitch and height over time                 ``/odom``
+``power.png``          joint power τ·q̇ and motor power τ·θ̇, summed     ``/joint_states``
+                       over the joints                                  (+ ``/motor_states``)
+``pitch.png``          trunk pitch and height over time                 trunk
 =====================  ===============================================  ==========================
+
+Two layouts of the robot state are read: the one message per step on ``/joint_states``
+(links, motors as ``<joint>_motor``, trunk as the base joints ``base_x``, ``base_z``,
+``base_pitch``; :class:`modal_jump.nodes.inputs.StateLayout`), and separate streams
+(``/joint_states`` links, ``/motor_states`` motors under the link names, ``/odom`` trunk).
+"trunk" above is the base joints of ``/joint_states`` if the bag has them, else ``/odom``.
 
 plus ``index.html`` showing them and a one-screen summary on stdout.  A figure whose topics the
 bag lacks is not drawn, and the summary names the missing topic.  Undecodable messages are
@@ -82,13 +88,64 @@ def _pitch(orientation) -> float:
     return math.atan2(math.sin(p), math.cos(p))
 
 
+def _odom_row(msg) -> tuple:
+    """``(x, z, pitch, vx, vz)`` of a ``nav_msgs/Odometry``, velocity in the world frame."""
+    pitch = _pitch(msg.pose.pose.orientation)
+    tw = msg.twist.twist.linear                      # trunk frame (nav_msgs convention)
+    c, sn = math.cos(pitch), math.sin(pitch)
+    return (msg.pose.pose.position.x, msg.pose.pose.position.z, pitch,
+            c * tw.x + sn * tw.z, -sn * tw.x + c * tw.z)
+
+
+def _state_rows(msg, joints: dict, trunk: dict) -> None:
+    """One ``/joint_states`` message into ``joints`` (stamp -> name -> (effort, velocity)) and,
+    with base joints (one message per step layout), ``trunk`` (stamp -> (x, z, pitch, vx, vz)).
+    """
+    names, eff, vel, pos = list(msg.name), list(msg.effort), list(msg.velocity), \
+        list(msg.position)
+    t = _stamp(msg)
+    if len(eff) == len(names) == len(vel):
+        joints[t] = {n: (e, v) for n, e, v in zip(names, eff, vel)}
+    if 'base_x' in names and 'base_z' in names and len(pos) == len(names) == len(vel):
+        i = {n: k for k, n in enumerate(names)}
+        ip = i.get('base_pitch')
+        trunk[t] = (pos[i['base_x']], pos[i['base_z']], pos[ip] if ip is not None else 0.0,
+                    vel[i['base_x']], vel[i['base_z']])
+
+
+def _power_rows(joints: dict, motors: dict) -> tuple:
+    """Stamps and ``(P_joint, P_motor)`` rows: ``sum tau qdot`` and ``sum tau thetadot`` over
+    the link joints, thetadot from ``<joint>_motor`` in the same message, else from
+    ``/motor_states`` of the same stamp.
+    """
+    from modal_jump.nodes.inputs import MOTOR_SUFFIX
+    ts, rows = [], []
+    for t in sorted(joints):
+        j = joints[t]
+        links = [n for n in j if n + MOTOR_SUFFIX in j]
+        if links:
+            mv = {n: j[n + MOTOR_SUFFIX][1] for n in links}
+        elif t in motors:
+            mo = motors[t]
+            links = [n for n in j if n in mo]
+            mv = {n: mo[n] for n in links}
+        else:
+            continue
+        ts.append(t)
+        rows.append((sum(j[n][0] * j[n][1] for n in links), sum(j[n][0] * mv[n] for n in links)))
+    return ts, rows
+
+
 def read_run(bag: str) -> RunSeries:
-    """Everything the report needs from ``bag`` in one streaming pass."""
+    """Everything the report needs from ``bag`` in one streaming pass (either layout of the
+    robot state, module notes).
+    """
     from modal_jump.nodes.recording import ReadStats, read_messages
 
     s = RunSeries()
     stats = ReadStats()
     odom: dict[float, tuple] = {}
+    trunk: dict[float, tuple] = {}     # stamp -> trunk row from the base joints
     joints: dict[float, dict] = {}     # stamp -> name -> (tau, dq)
     motors: dict[float, dict] = {}     # stamp -> name -> dtheta
     topics = ('/odom', '/phase_events', '/touchdown_target', '/efficiency', '/joint_states',
@@ -97,9 +154,7 @@ def read_run(bag: str) -> RunSeries:
         s.counts[m.topic] = s.counts.get(m.topic, 0) + 1
         msg = m.message
         if m.topic == '/odom':
-            tw = msg.twist.twist.linear
-            odom[_stamp(msg)] = (msg.pose.pose.position.x, msg.pose.pose.position.z,
-                                 _pitch(msg.pose.pose.orientation), tw.x, tw.z)
+            odom[_stamp(msg)] = _odom_row(msg)
         elif m.topic == '/phase_events':
             s.events.append((_stamp(msg), msg.leg, msg.event, int(msg.hop_index), int(msg.phase)))
         elif m.topic == '/touchdown_target':
@@ -109,27 +164,21 @@ def read_run(bag: str) -> RunSeries:
             if msg.cycle_duration > 0:
                 s.eta[int(msg.cycle_index)] = (float(msg.cycle_start), float(msg.eta_cycle))
         elif m.topic == '/joint_states':
-            eff, vel = list(msg.effort), list(msg.velocity)
-            if len(eff) == len(msg.name) == len(vel):
-                joints[_stamp(msg)] = {n: (e, v) for n, e, v in zip(msg.name, eff, vel)}
+            _state_rows(msg, joints, trunk)
         elif m.topic == '/motor_states':
             vel = list(msg.velocity)
             if len(vel) == len(msg.name):
                 motors[_stamp(msg)] = dict(zip(msg.name, vel))
     s.undecodable = dict(stats.undecodable)
     s.complete = stats.complete
-    if odom:
-        ts = sorted(odom)        # one state per stamp (the bridge may re-publish one)
+    base = trunk or odom
+    if base:
+        ts = sorted(base)        # one state per stamp (the bridge may re-publish one)
         s.odom_t = np.asarray(ts)
-        s.odom = np.asarray([odom[t] for t in ts], float)
-    common = sorted(set(joints) & set(motors))
-    rows = []
-    for t in common:
-        j, mo = joints[t], motors[t]
-        names = [n for n in j if n in mo]
-        rows.append((sum(j[n][0] * j[n][1] for n in names), sum(j[n][0] * mo[n] for n in names)))
+        s.odom = np.asarray([base[t] for t in ts], float)
+    ts, rows = _power_rows(joints, motors)
     if rows:
-        s.power_t = np.asarray(common)
+        s.power_t = np.asarray(ts)
         s.power = np.asarray(rows, float)
     s.events.sort()
     return s
@@ -238,16 +287,19 @@ def make_report(bag: str, out_dir: str) -> dict:
     hops = hop_table(s)
     os.makedirs(out_dir, exist_ok=True)
     have = {t for t, n in s.counts.items() if n > 0}
+    trunk = '/odom'                  # stands for either layout's trunk (read_run)
+    if s.odom_t.size:
+        have.add(trunk)
     plan = [
         ('phases.png', ('/phase_events',), lambda: _draw_phases(s)),
-        ('takeoff_angle.png', ('/phase_events', '/odom') if not s.targets else ('/phase_events',),
+        ('takeoff_angle.png', ('/phase_events', trunk) if not s.targets else ('/phase_events',),
          lambda: _draw_per_hop(hops, 'takeoff_angle', 180 / math.pi, 'α_TO [deg]',
                                'measured takeoff-velocity angle per hop')),
-        ('apex.png', ('/phase_events', '/odom'),
+        ('apex.png', ('/phase_events', trunk),
          lambda: _draw_per_hop(hops, 'apex', 1.0, 'apex [m]', 'trunk apex height per hop')),
         ('eta.png', ('/efficiency',), lambda: _draw_eta(s)),
-        ('power.png', ('/joint_states', '/motor_states'), lambda: _draw_power(s)),
-        ('pitch.png', ('/odom',), lambda: _draw_pitch(s)),
+        ('power.png', ('/joint_states',), lambda: _draw_power(s)),
+        ('pitch.png', (trunk,), lambda: _draw_pitch(s)),
     ]
     figures, missing = [], {}
     for name, needs, make in plan:
@@ -255,7 +307,8 @@ def make_report(bag: str, out_dir: str) -> dict:
         if name == 'eta.png' and not lack and not s.eta:
             lack = ['/efficiency (no completed cycle)']
         if name == 'power.png' and not lack and not s.power_t.size:
-            lack = ['/joint_states + /motor_states with common stamps']
+            lack = ['/joint_states with motors (<joint>_motor, or /motor_states of the same '
+                    'stamps)']
         if lack:
             missing[name] = lack
             continue

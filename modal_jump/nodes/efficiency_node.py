@@ -1,11 +1,11 @@
 """``efficiency_node``: 000 eq. (25) per hop cycle and over a sliding window.
 
-Subscribes ``/joint_states`` (link velocity qdot, spring torque tau = effort),
-``/motor_states`` (motor velocity thetadot) and ``/phase_events`` (touchdown = cycle
-boundary); publishes ``/efficiency`` (``modal_jump_msgs/Efficiency``, latched) after each
-completed cycle and at ``publish_rate`` with the window figures, and logs each cycle.
-Joint and motor states are paired by stamp (the bridge stamps both with the same sim time).
-The node needs no sim time (``use_sim_time`` false in the demo): it integrates with message
+Subscribes ``/joint_states`` (the robot state, :class:`~modal_jump.nodes.inputs.StateLayout`:
+link velocity qdot and spring torque tau = effort of ``<joint>``, motor velocity thetadot of
+``<joint>_motor``; other joints of the message are not read) and ``/phase_events``
+(touchdown = cycle boundary); publishes ``/efficiency`` (``modal_jump_msgs/Efficiency``,
+latched) after each completed cycle and at ``publish_rate`` with the window figures, and
+logs each cycle.  The node needs no sim time (``use_sim_time`` false in the demo): it integrates with message
 stamps; only its 10 Hz window updates and diagnostics run on the wall clock.
 """
 from __future__ import annotations
@@ -22,7 +22,7 @@ from sensor_msgs.msg import JointState
 from modal_jump.core.efficiency import EfficiencyMeter
 from modal_jump.nodes.diagnostics import DiagnosticsPublisher
 from modal_jump.nodes.drain import DrainedSubscriptions
-from modal_jump.nodes.inputs import JointStateReader
+from modal_jump.nodes.inputs import MOTOR_SUFFIX, JointStateReader
 from modal_jump.nodes.params import Param, declare_config
 from modal_jump.nodes.qos import LATCHED_QOS, PHASE_EVENTS_QOS, STATE_DRAIN_SUB_QOS
 from modal_jump.nodes.stamps import ns_to_stamp, stamp_to_ns
@@ -38,7 +38,6 @@ class EfficiencyConfig:
     publish_rate: float      # [Hz]
     min_motor_work: float    # [J]
     max_gap: float           # [s]
-    pair_tolerance: float    # [s]
     max_abs_velocity: float  # [rad/s]
     max_abs_effort: float    # [Nm]
     diagnostics_period: float  # [s]
@@ -48,8 +47,8 @@ class EfficiencyConfig:
 
 
 PARAMS = (
-    Param('joint_names', list(DEFAULT_JOINTS), 'joints summed in P_j and P_m (same names on '
-          '/joint_states and /motor_states)', read_only=True, min_length=1),
+    Param('joint_names', list(DEFAULT_JOINTS), 'link joints summed in P_j; P_m sums their '
+          "motors (name + '_motor'), both from /joint_states", read_only=True, min_length=1),
     Param('window', 2.0, 'sliding window of eta_window [s]', low=0.01, high=600.0),
     Param('publish_rate', 10.0, 'rate of window updates on /efficiency [Hz]', low=0.1,
           high=1000.0),
@@ -57,8 +56,6 @@ PARAMS = (
           low=0.0, high=1e3),
     Param('max_gap', 0.1, 'sample gaps longer than this are not integrated [s]', low=1e-4,
           high=10.0),
-    Param('pair_tolerance', 5e-4, 'max stamp difference joint/motor state to pair them [s]',
-          low=0.0, high=0.1),
     Param('max_abs_velocity', 500.0, 'joint/motor velocity above this is rejected [rad/s]',
           low=1.0, high=1e5, read_only=True),
     Param('max_abs_effort', 500.0, 'spring torque above this is rejected [Nm]', low=1e-3,
@@ -84,21 +81,15 @@ class EfficiencyNode(Node):
         c = self.config
         self.meter = EfficiencyMeter(window=c.window, min_motor_work=c.min_motor_work,
                                      max_gap=c.max_gap)
-        log = self.get_logger()
-        self.joint_reader = JointStateReader(
-            c.joint_names, require_effort=True, max_abs_position=1e9,
-            max_abs_velocity=c.max_abs_velocity, max_abs_effort=c.max_abs_effort,
-            logger=log, label='/joint_states', as_arrays=False)
-        self.motor_reader = JointStateReader(
-            c.joint_names, require_effort=False, max_abs_position=1e9,
-            max_abs_velocity=c.max_abs_velocity, logger=log, label='/motor_states',
-            as_arrays=False)
-        self._joint = None
-        self._motor = None
-        # recent samples, for pairing by stamp (a drained batch holds up to the QoS depth)
-        self._joints = collections.deque(maxlen=STATE_DRAIN_SUB_QOS.depth + 10)
-        self._motors = collections.deque(maxlen=STATE_DRAIN_SUB_QOS.depth + 10)
-        self._last_paired_ns = None
+        n = len(c.joint_names)
+        # links and their motors; the base joints of the message are ignored (finite only)
+        self.reader = JointStateReader(
+            tuple(c.joint_names) + tuple(j + MOTOR_SUFFIX for j in c.joint_names),
+            require_effort=True, max_abs_position=1e9, max_abs_velocity=c.max_abs_velocity,
+            max_abs_effort=c.max_abs_effort, logger=self.get_logger(), label='/joint_states',
+            as_arrays=False, ignore_unknown=True)
+        self._n = n
+        self._last_ns = None
         self._held = collections.deque()      # paired samples not integrated yet
         self._boundaries = []                 # touchdown stamps [ns] not applied yet, sorted
         self.late_boundaries = 0
@@ -107,12 +98,11 @@ class EfficiencyNode(Node):
         self.event_rejections = 0
         self.published = 0
         self.pub = self.create_publisher(Efficiency, '/efficiency', LATCHED_QOS)
-        # Deep best-effort buffers, read in batches every drain_period (and before each phase
-        # event): a busy moment must not drop samples of the integral, and the 2 kHz of state
+        # A deep best-effort buffer, read in batches every drain_period (and before each phase
+        # event): a busy moment must not drop samples of the integral, and the 1 kHz of state
         # messages must not cost an executor wake-up each (budget: < 5 % of a core).
         self.inputs = DrainedSubscriptions(self, c.drain_period)
-        self.inputs.add(JointState, '/joint_states', STATE_DRAIN_SUB_QOS, self.on_joint_state)
-        self.inputs.add(JointState, '/motor_states', STATE_DRAIN_SUB_QOS, self.on_motor_state)
+        self.inputs.add(JointState, '/joint_states', STATE_DRAIN_SUB_QOS, self.on_state)
         self.create_subscription(PhaseEvent, '/phase_events', self.on_phase_event,
                                  PHASE_EVENTS_QOS)
         self.timer = self.create_timer(1.0 / c.publish_rate, self.publish_window)
@@ -126,46 +116,18 @@ class EfficiencyNode(Node):
         self.timer.timer_period_ns = int(1e9 / c.publish_rate)
 
     # ------------------------------------------------------------------ callbacks
-    def on_joint_state(self, msg: JointState) -> None:
-        s = self.joint_reader.read(msg)
-        if s is not None:
-            self._joint = s
-            self._try_pair(s, self._motors)
-            self._joints.append(s)
-
-    def on_motor_state(self, msg: JointState) -> None:
-        s = self.motor_reader.read(msg)
-        if s is not None:
-            self._motor = s
-            self._try_pair(s, self._joints)
-            self._motors.append(s)
-
-    def _try_pair(self, new, others) -> None:
-        """Pair ``new`` with the other stream's sample of the same stamp (within
-        ``pair_tolerance``; the exact stamp preferred).  The last few unpaired samples of each
-        stream are kept, so the pairing does not depend on the order the two streams arrive
-        in (deterministic integral).
-        """
-        tol = self.config.pair_tolerance * 1e9
-        match = None
-        t_new = new.stamp_ns
-        for o in reversed(others):        # newest first; stamps never decrease (reader)
-            d = o.stamp_ns - t_new
-            if d == 0:
-                match = o
-                break
-            if d < -tol:
-                break                     # older ones are further away still
-            if match is None and abs(d) <= tol:
-                match = o
-        if match is None:
+    def on_state(self, msg: JointState | bytes) -> None:
+        """One robot state (message or CDR bytes): held for :meth:`_integrate`."""
+        s = self.reader.read(msg)
+        if s is None:
             return
-        j, m = (new, match) if new.effort is not None else (match, new)
-        t_ns = max(j.stamp_ns, m.stamp_ns)
-        if self._last_paired_ns is not None and t_ns <= self._last_paired_ns:
+        t_ns = s.stamp_ns
+        if self._last_ns is not None and t_ns <= self._last_ns:
             return  # a re-published state: already integrated
-        self._last_paired_ns = t_ns
-        self._held.append((t_ns, j.velocity, m.velocity, j.effort))
+        self._last_ns = t_ns
+        n = self._n
+        v = s.velocity
+        self._held.append((t_ns, v[:n], v[n:], s.effort[:n]))
         self._integrate(t_ns - int(round(self.config.event_delay * 1e9)))
 
     def _integrate(self, upto_ns: int) -> None:
@@ -213,8 +175,8 @@ class EfficiencyNode(Node):
             self._close_cycle(t_ns)
         else:
             bisect.insort(self._boundaries, t_ns)
-            if self._last_paired_ns is not None:
-                self._integrate(self._last_paired_ns
+            if self._last_ns is not None:
+                self._integrate(self._last_ns
                                 - int(round(self.config.event_delay * 1e9)))
 
     def _close_cycle(self, t_ns: int) -> None:
@@ -259,14 +221,13 @@ class EfficiencyNode(Node):
         return super().destroy_node()
 
     def _status(self):
-        rej = self.joint_reader.rejected + self.motor_reader.rejected
+        rej = self.reader.rejected
         last = self.meter.last_cycle
         values = {
             'samples': self.meter.samples, 'cycles': self.meter.cycles_completed,
             'eta_cycle': last.eta if last else math.nan,
             'eta_window': self.meter.window_figures().eta,
-            'rejected_joint_states': self.joint_reader.rejected,
-            'rejected_motor_states': self.motor_reader.rejected,
+            'rejected_joint_states': self.reader.rejected,
             'rejected_phase_events': self.event_rejections,
             'sample_gaps': self.meter.gaps, 'meter_errors': self.meter_errors,
             'late_boundaries': self.late_boundaries, 'held_samples': len(self._held),

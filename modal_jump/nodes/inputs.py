@@ -1,7 +1,13 @@
-"""Validated input: ``sensor_msgs/JointState`` by joint name, ``nav_msgs/Odometry`` fields.
+"""Validated input: ``sensor_msgs/JointState`` by joint name, the robot state stream, and
+``nav_msgs/Odometry`` fields.
 
-Both accept the message object or its serialized CDR bytes (a ``raw=True`` subscription,
+All accept the message object or its serialized CDR bytes (a ``raw=True`` subscription,
 decoded by :mod:`modal_jump.nodes.wire`).
+
+The robot state stream (:class:`StateLayout`, :class:`RobotStateReader`) is the one
+``sensor_msgs/JointState`` per control step on ``/joint_states``: the link joints, the motors
+as their own joints (``<joint>_motor``) and the planar base joints of the URDF, the way
+ros2_control's joint_state_broadcaster lists every joint of a series-elastic drive.
 """
 from __future__ import annotations
 
@@ -15,7 +21,8 @@ import numpy as np
 from modal_jump.nodes.stamps import stamp_to_ns
 from modal_jump.nodes.wire import WireError, decode_joint_state, decode_odometry
 
-__all__ = ['JointSample', 'JointStateReader', 'odometry_fields']
+__all__ = ['JointSample', 'JointStateReader', 'MOTOR_SUFFIX', 'StateLayout', 'RobotState',
+           'RobotStateReader', 'odometry_fields']
 
 
 @dataclass(frozen=True)
@@ -50,26 +57,33 @@ class JointStateReader:
         Joint names in the order the caller wants.
     require_effort : bool
         Whether ``effort`` must be present (link joint states: spring torque).
-    max_abs_position, max_abs_velocity, max_abs_effort : float
-        Range limits [rad], [rad/s], [Nm].
+    max_abs_position, max_abs_velocity, max_abs_effort : float or sequence of float
+        Range limits [rad], [rad/s], [Nm]; a sequence gives one limit per name of ``names``
+        (a stream that mixes revolute and prismatic joints).
     logger : rclpy logger, optional
     label : str
         Topic name used in messages.
     as_arrays : bool
         Fields of the returned samples as float arrays (default) or as tuples of floats
         (cheaper, for nodes that only do scalar arithmetic on them).
+    ignore_unknown : bool
+        Accept joints of the message that are not in ``names`` (a node that reads part of
+        the robot state); their values must still be finite.
     """
 
     def __init__(self, names: Sequence[str], *, require_effort: bool = False,
-                 max_abs_position: float = 2 * math.pi, max_abs_velocity: float = 200.0,
-                 max_abs_effort: float = 100.0, logger=None, label: str = 'joint_states',
-                 log_period: float = 1.0, as_arrays: bool = True):
+                 max_abs_position=2 * math.pi, max_abs_velocity=200.0,
+                 max_abs_effort=100.0, logger=None, label: str = 'joint_states',
+                 log_period: float = 1.0, as_arrays: bool = True,
+                 ignore_unknown: bool = False):
         self.names = tuple(names)
+        self.ignore_unknown = ignore_unknown
         if len(set(self.names)) != len(self.names) or not self.names:
             raise ValueError(f'{label}: joint names must be unique and non-empty')
         self._index_of = {n: i for i, n in enumerate(self.names)}
         self.require_effort = require_effort
-        self.limits = (float(max_abs_position), float(max_abs_velocity), float(max_abs_effort))
+        self.limits = tuple(self._limit(v, label) for v in (max_abs_position, max_abs_velocity,
+                                                             max_abs_effort))
         self.logger = logger
         self.label = label
         self.log_period = log_period
@@ -77,8 +91,16 @@ class JointStateReader:
         self.rejections: collections.Counter = collections.Counter()
         self.accepted = 0
         self.last: JointSample | None = None
-        self._order_cache: tuple | None = None   # (names tuple, permutation array)
-        self._identity_cache = (None, False)      # (id of perm, perm is the identity)
+        # (names tuple, permutation array, limits in message order, perm is the identity)
+        self._order_cache: tuple | None = None
+
+    def _limit(self, value, label: str):
+        if isinstance(value, (int, float)):
+            return float(value)
+        lims = tuple(float(v) for v in value)
+        if len(lims) != len(self.names):
+            raise ValueError(f'{label}: {len(lims)} limits for {len(self.names)} joint names')
+        return lims
 
     @property
     def rejected(self) -> int:
@@ -91,6 +113,11 @@ class JointStateReader:
                               throttle_duration_sec=self.log_period)
         return None
 
+    def _out_of_range(self, fname: str, data, lim: float) -> None:
+        if not all(map(math.isfinite, data)):
+            return self._reject('non_finite', f'{fname} contains NaN/inf')
+        return self._reject('range', f'{fname} outside +-{lim}')
+
     def _permutation(self, names) -> np.ndarray | str:
         key = tuple(names)
         cache = self._order_cache
@@ -99,21 +126,21 @@ class JointStateReader:
         if len(set(key)) != len(key):
             return 'duplicate joint names'
         unknown = [n for n in key if n not in self._index_of]
-        if unknown:
+        if unknown and not self.ignore_unknown:
             return f'unknown joint name {unknown[0]!r}'
-        if len(key) != len(self.names):
-            missing = [n for n in self.names if n not in key]
+        missing = [n for n in self.names if n not in key]
+        if missing:
             return f'missing joint name {missing[0]!r}'
         pos_in_msg = {n: i for i, n in enumerate(key)}
         perm = np.array([pos_in_msg[n] for n in self.names], dtype=np.intp)
-        self._order_cache = (key, perm)
+        # per-name limits in message order (scalars as they are; an ignored joint: finite)
+        lims = tuple(lim if isinstance(lim, float) else
+                     tuple(lim[self._index_of[n]] if n in self._index_of else math.inf
+                           for n in key) for lim in self.limits)
+        identity = len(key) == len(self.names) and bool(np.array_equal(perm,
+                                                                        np.arange(len(perm))))
+        self._order_cache = (key, perm, lims, identity)
         return perm
-
-    def _identity(self, perm) -> bool:
-        key = id(perm)
-        if self._identity_cache[0] != key:
-            self._identity_cache = (key, bool(np.array_equal(perm, np.arange(len(perm)))))
-        return self._identity_cache[1]
 
     def read(self, msg) -> JointSample | None:
         """Validate ``msg`` — a ``sensor_msgs/JointState`` or its serialized bytes (a
@@ -142,22 +169,24 @@ class JointStateReader:
         if isinstance(perm, str):
             return self._reject('names', perm)
         n = len(names)
-        lim_p, lim_v, lim_e = self.limits
+        _, _, (lim_p, lim_v, lim_e), identity = self._order_cache
         fields = [('position', position, lim_p), ('velocity', velocity, lim_v)]
         if self.require_effort:
             fields.append(('effort', effort, lim_e))
         out = []
-        identity = self._identity(perm)
         for fname, data, lim in fields:
             if len(data) != n:
                 return self._reject('length', f'{fname} has {len(data)} entries for {n} names')
             # One comparison per value catches NaN, inf and out-of-range (NaN <= lim is
             # False); the reason is sorted out only for a rejected message.
-            for x in data:
-                if not -lim <= x <= lim:
-                    if not all(map(math.isfinite, data)):
-                        return self._reject('non_finite', f'{fname} contains NaN/inf')
-                    return self._reject('range', f'{fname} outside +-{lim}')
+            if type(lim) is float:
+                for x in data:
+                    if not -lim <= x <= lim:
+                        return self._out_of_range(fname, data, lim)
+            else:
+                for x, b in zip(data, lim):
+                    if not -b <= x <= b:
+                        return self._out_of_range(fname, data, b)
             if self.as_arrays:
                 a = np.array(data, dtype=float)
                 out.append(a if identity else a[perm])
@@ -173,6 +202,133 @@ class JointStateReader:
         self.last = sample
         self.accepted += 1
         return sample
+
+
+#: suffix of a motor's joint name: the motor of ``fore_thigh`` is ``fore_thigh_motor``
+MOTOR_SUFFIX = '_motor'
+
+
+@dataclass(frozen=True)
+class StateLayout:
+    """Joint names of the robot state message, in message order.
+
+    ``links`` (``<leg>_thigh``, ``<leg>_pulley`` = paper q1, q2): position [rad], velocity
+    [rad/s], effort = spring torque ``K (theta - q)`` [Nm].  ``motors`` (``<link>_motor``):
+    motor position theta [rad], velocity [rad/s], effort = the same spring torque (the load
+    the drive feels).  ``base`` (the URDF's planar base joints, ``base_x``, ``base_z``
+    [, ``base_pitch``]): trunk position [m, m, rad] and velocity [m/s, m/s, rad/s] in the
+    world frame, effort 0 (unactuated).
+    """
+
+    links: tuple
+    motors: tuple
+    base: tuple
+
+    @classmethod
+    def of(cls, link_names, base_names) -> 'StateLayout':
+        links = tuple(link_names)
+        return cls(links, tuple(n + MOTOR_SUFFIX for n in links), tuple(base_names))
+
+    @property
+    def names(self) -> tuple:
+        return self.links + self.motors + self.base
+
+    def message_fields(self, q, dq, tau, theta, dtheta, base_pose, base_twist) -> tuple:
+        """``(position, velocity, effort)`` lists of the message from the robot's vectors
+        (``base_pose``/``base_twist`` = (x, z, pitch) / (vx, vz, pitch rate), world frame;
+        the hopper's base has no pitch joint, its entry is left out).
+        """
+        nb = len(self.base)
+        tau = list(tau)
+        return (list(q) + list(theta) + list(base_pose)[:nb],
+                list(dq) + list(dtheta) + list(base_twist)[:nb],
+                tau + tau + [0.0] * nb)
+
+
+@dataclass(frozen=True)
+class RobotState:
+    """A validated robot state message, split by :class:`StateLayout`."""
+
+    stamp_ns: int
+    q: object              # link positions [rad] (array, or tuple with as_arrays=False)
+    dq: object             # link velocities [rad/s]
+    tau: object            # spring torques [Nm]
+    theta: object          # motor positions [rad]
+    dtheta: object         # motor velocities [rad/s]
+    pose: object           # trunk (x, z, pitch) [m, m, rad], world frame
+    twist: object          # trunk (vx, vz, pitch rate) [m/s, m/s, rad/s], world frame
+
+    @property
+    def t(self) -> float:
+        """Stamp [s]."""
+        return self.stamp_ns * 1e-9
+
+
+class RobotStateReader:
+    """Validate the robot state ``sensor_msgs/JointState`` (:class:`StateLayout`) by name.
+
+    The rules of :class:`JointStateReader` (names matched in any order, lengths, NaN/inf,
+    ranges, stamps never backwards; rejections counted by reason in :attr:`rejections`),
+    with one range per joint: link and motor positions ``max_abs_position`` [rad],
+    velocities ``max_abs_velocity`` [rad/s], efforts ``max_abs_effort`` [Nm]; the trunk
+    position ``max_abs_base_position`` [m] (pitch ``max_abs_position``), its speed
+    ``max_abs_trunk_speed`` [m/s] (pitch rate ``max_abs_velocity``).
+
+    :meth:`read` returns a :class:`RobotState` (arrays, or tuples with ``as_arrays=False``)
+    or ``None``.
+    """
+
+    def __init__(self, layout: StateLayout, *, max_abs_position: float = 2 * math.pi,
+                 max_abs_velocity: float = 200.0, max_abs_effort: float = 100.0,
+                 max_abs_trunk_speed: float = 50.0, max_abs_base_position: float = 1e6,
+                 logger=None, label: str = '/joint_states', log_period: float = 1.0,
+                 as_arrays: bool = True):
+        self.layout = layout
+        n_j = len(layout.links) + len(layout.motors)
+        base_pos = [max_abs_base_position, max_abs_base_position, max_abs_position]
+        base_vel = [max_abs_trunk_speed, max_abs_trunk_speed, max_abs_velocity]
+        nb = len(layout.base)
+        self.reader = JointStateReader(
+            layout.names, require_effort=True,
+            max_abs_position=[max_abs_position] * n_j + base_pos[:nb],
+            max_abs_velocity=[max_abs_velocity] * n_j + base_vel[:nb],
+            max_abs_effort=[max_abs_effort] * (n_j + nb), logger=logger, label=label,
+            log_period=log_period, as_arrays=as_arrays)
+        self.as_arrays = as_arrays
+        n = len(layout.links)
+        self._cuts = (n, 2 * n, 2 * n + nb)
+        self._pad = (0.0,) * (3 - nb)
+        self.last: RobotState | None = None
+
+    @property
+    def rejections(self) -> collections.Counter:
+        return self.reader.rejections
+
+    @property
+    def rejected(self) -> int:
+        return self.reader.rejected
+
+    @property
+    def accepted(self) -> int:
+        return self.reader.accepted
+
+    def read(self, msg) -> RobotState | None:
+        """Validate ``msg`` (message or CDR bytes); a :class:`RobotState` or ``None``."""
+        s = self.reader.read(msg)
+        if s is None:
+            return None
+        a, b, c = self._cuts
+        p, v, e = s.position, s.velocity, s.effort
+        pose, twist = p[b:c], v[b:c]
+        if self._pad:
+            if self.as_arrays:
+                pose = np.concatenate((pose, self._pad))
+                twist = np.concatenate((twist, self._pad))
+            else:
+                pose, twist = tuple(pose) + self._pad, tuple(twist) + self._pad
+        state = RobotState(s.stamp_ns, p[:a], v[:a], e[:a], p[a:b], v[a:b], pose, twist)
+        self.last = state
+        return state
 
 
 def odometry_fields(msg) -> tuple:

@@ -11,9 +11,12 @@
   from the trunk-centre velocity and the mean hip height at that stamp with one shared beta
   (core :func:`modal_jump.core.control.common_plan.common_plan`, as ``QuadrupedController``).
 
-Determinism: the plan uses the odometry whose stamp equals the takeoff event's stamp.  The
-event (from the stance node) and that odometry (from the bridge) come from different
-publishers, so either may arrive first: an event whose odometry is not in yet is kept
+Input: ``/joint_states``, the robot state (:class:`~modal_jump.nodes.inputs.StateLayout`):
+link positions for the modes, the trunk (planar base joints) for the plans.
+
+Determinism: the plan uses the trunk state whose stamp equals the takeoff event's stamp.  The
+event (from the stance node) and that state (from the bridge) come from different
+publishers, so either may arrive first: an event whose state is not in yet is kept
 pending and planned when it arrives (or, if it was lost, from the latest earlier stamp,
 counted as ``inexact_plans``).
 """
@@ -26,18 +29,17 @@ from dataclasses import dataclass
 
 import numpy as np
 from modal_jump_msgs.msg import ModeState, PhaseEvent, TouchdownTarget
-from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from modal_jump.core.control import FootPlacementPlanner
 from modal_jump.core.control.common_plan import common_plan
 from modal_jump.core.control.multi_leg import trunk_centre_velocity
-from modal_jump.core.leg_state import hip_state, planar_trunk_state
+from modal_jump.core.leg_state import hip_state
 from modal_jump.core.matching import MatchingError
 from modal_jump.nodes.diagnostics import DiagnosticsPublisher
 from modal_jump.nodes.drain import DrainedSubscriptions
-from modal_jump.nodes.inputs import JointStateReader, odometry_fields
+from modal_jump.nodes.inputs import RobotStateReader
 from modal_jump.nodes.params import Param, declare_config, parameter_errors
 from modal_jump.nodes.qos import LATCHED_QOS, MODE_STATE_QOS, PHASE_EVENTS_QOS, STATE_DRAIN_SUB_QOS
 from modal_jump.nodes.stamps import ns_to_stamp, stamp_to_ns
@@ -77,7 +79,7 @@ PARAMS = (
           low=0.1, high=100.0, read_only=True),
     Param('max_abs_velocity', 500.0, 'joint velocities beyond this are rejected [rad/s]',
           low=1.0, high=1e5, read_only=True),
-    Param('max_abs_trunk_speed', 50.0, 'odometry speeds beyond this are rejected [m/s]',
+    Param('max_abs_trunk_speed', 50.0, 'trunk speeds beyond this are rejected [m/s]',
           low=0.1, high=1e3, read_only=True),
     Param('diagnostics_period', 1.0, 'period of /diagnostics [s]', low=0.05, high=60.0,
           read_only=True),
@@ -121,20 +123,22 @@ class ModeMatchingNode(Node):
         vz_min = getattr(quad, 'min_takeoff_vz', None)
         self._plan_law = {'min_takeoff_vz': -math.inf if vz_min is None else float(vz_min),
                           'k_alpha_p': float(getattr(quad, 'k_alpha_p', 0.0))}
-        self.reader = JointStateReader(s.joint_names, max_abs_position=c.max_abs_position,
+        self.reader = RobotStateReader(s.layout, max_abs_position=c.max_abs_position,
                                        max_abs_velocity=c.max_abs_velocity,
+                                       max_abs_effort=math.inf,
+                                       max_abs_trunk_speed=c.max_abs_trunk_speed,
                                        logger=self.get_logger(), label='/joint_states')
-        # odometry by stamp, so the takeoff plan uses the state of the takeoff step
-        self._odom = collections.OrderedDict()
-        self._odom_keep = 2 * STATE_DRAIN_SUB_QOS.depth   # > one drained batch
+        # trunk (pose, twist) by stamp, so the takeoff plan uses the state of the takeoff step
+        self._trunk = collections.OrderedDict()
+        self._trunk_keep = 2 * STATE_DRAIN_SUB_QOS.depth   # > one drained batch
         self._last_mode_slot = None     # last /mode_state slot index (stamp * mode_rate)
         self._mode_backlog = collections.deque()   # validated states whose mode is due
         self._mode_delay_ns = int(round(c.event_delay * 1e9))
         self._plan_history = []         # (valid from stamp [ns], {leg: y of the plan})
-        self._pending = None          # (stamp_ns, hop) of a takeoff waiting for its odometry
+        self._pending = None          # (stamp_ns, hop) of a takeoff waiting for its trunk state
         self.counts = {'plans': 0, 'plan_failures': 0, 'match_iterations': 0,
                        'inexact_plans': 0,
-                       'rejected_odom': 0, 'rejected_events': 0, 'mode_errors': 0,
+                       'rejected_events': 0, 'mode_errors': 0,
                        'mode_states': 0}
         self.pub_mode = self.create_publisher(ModeState, '/mode_state', MODE_STATE_QOS)
         self.pub_target = self.create_publisher(TouchdownTarget, '/touchdown_target', LATCHED_QOS)
@@ -142,8 +146,7 @@ class ModeMatchingNode(Node):
         # a dropped sample would shift them (determinism).  Read in batches (every
         # drain_period and before each phase event): no executor wake-up per 1 kHz message.
         self.inputs = DrainedSubscriptions(self, c.drain_period)
-        self.inputs.add(JointState, '/joint_states', STATE_DRAIN_SUB_QOS, self.on_joint_state)
-        self.inputs.add(Odometry, '/odom', STATE_DRAIN_SUB_QOS, self.on_odom)
+        self.inputs.add(JointState, '/joint_states', STATE_DRAIN_SUB_QOS, self.on_state)
         self.create_subscription(PhaseEvent, '/phase_events', self.on_phase_event,
                                  PHASE_EVENTS_QOS)
         self._msg_modes = {leg: ModeState(leg=leg) for leg in s.legs}
@@ -196,30 +199,19 @@ class ModeMatchingNode(Node):
         self._apply_set_points(c)
 
     # ------------------------------------------------------------------ inputs
-    def on_odom(self, msg: Odometry | bytes) -> None:
-        try:
-            stamp, p, o, v, w = odometry_fields(msg)
-            pose, twist = planar_trunk_state((p[0], p[2]), o, (v[0], v[2]), w[1])
-            if np.any(np.abs(twist[:2]) > self.config.max_abs_trunk_speed):
-                raise ValueError('trunk speed out of range')
-            if self._odom and stamp < next(reversed(self._odom)):
-                raise ValueError('stamp went backwards')
-        except (ValueError, TypeError, AttributeError) as exc:
-            self.counts['rejected_odom'] += 1
-            self.get_logger().error(f'/odom: rejected message: {exc}', throttle_duration_sec=1.0)
+    def on_state(self, msg: JointState | bytes) -> None:
+        """One robot state (message or CDR bytes): trunk kept by stamp, mode when due."""
+        s = self.reader.read(msg)
+        if s is None:
             return
-        self._odom[stamp] = (pose, twist)
-        while len(self._odom) > self._odom_keep:
-            self._odom.popitem(last=False)
+        stamp = s.stamp_ns
+        self._trunk[stamp] = (s.pose, s.twist)
+        while len(self._trunk) > self._trunk_keep:
+            self._trunk.popitem(last=False)
         if self._pending is not None and stamp >= self._pending[0]:
             t_ns, hop = self._pending
             self._pending = None
             self._plan(t_ns, hop)
-
-    def on_joint_state(self, msg: JointState | bytes) -> None:
-        s = self.reader.read(msg)
-        if s is None:
-            return
         if not self.gate.is_open:
             self._gated_sample = s      # published when the gate opens (state 0)
             return
@@ -228,7 +220,7 @@ class ModeMatchingNode(Node):
         # cannot change the y_des of the states before or after it (determinism).
         backlog = self._mode_backlog
         backlog.append(s)
-        upto = s.stamp_ns - self._mode_delay_ns
+        upto = stamp - self._mode_delay_ns
         while backlog and backlog[0].stamp_ns <= upto:
             self._mode_state(backlog.popleft())
 
@@ -250,7 +242,7 @@ class ModeMatchingNode(Node):
         ys = self._plan_y_at(s.stamp_ns)
         for i, leg in enumerate(self.setup.legs):
             try:
-                info = self.planners[leg].current_mode(s.position[2 * i:2 * i + 2],
+                info = self.planners[leg].current_mode(s.q[2 * i:2 * i + 2],
                                                        ys.get(leg, 0.0))
             except (ValueError, ArithmeticError) as exc:
                 self.counts['mode_errors'] += 1
@@ -267,7 +259,7 @@ class ModeMatchingNode(Node):
             self.counts['mode_states'] += 1
 
     def on_phase_event(self, msg: PhaseEvent) -> None:
-        # The odometry of this event's stamp is (almost always) waiting in the drained queue:
+        # The state of this event's stamp is (almost always) waiting in the drained queue:
         # take it first, so the plan is made now and not at the next drain.
         self.inputs.drain()
         try:
@@ -281,30 +273,30 @@ class ModeMatchingNode(Node):
             return
         if self.plan_rule.feed(leg, event, phase, hop) is None:
             return
-        if self._pending is not None:        # its odometry never came: plan it now
+        if self._pending is not None:        # its state never came: plan it now
             t_ns, h = self._pending
             self._pending = None
             self._plan(t_ns, h)
-        if stamp in self._odom:
+        if stamp in self._trunk:
             self._plan(stamp, hop)
-        elif self._odom and next(reversed(self._odom)) > stamp:
+        elif self._trunk and next(reversed(self._trunk)) > stamp:
             self._plan(stamp, hop)           # lost (later stamps are in): nearest earlier
         else:
-            self._pending = (stamp, hop)     # not arrived yet: planned in on_odom
+            self._pending = (stamp, hop)     # not arrived yet: planned in on_state
 
     def _plan(self, stamp: int, hop: int) -> None:
-        """Plan hop ``hop`` from the odometry of ``stamp`` (or the latest earlier one)."""
-        odom = self._odom.get(stamp)
-        if odom is None:
-            earlier = [k for k in self._odom if k <= stamp]
+        """Plan hop ``hop`` from the trunk state of ``stamp`` (or the latest earlier one)."""
+        trunk = self._trunk.get(stamp)
+        if trunk is None:
+            earlier = [k for k in self._trunk if k <= stamp]
             if not earlier:
                 self.counts['rejected_events'] += 1
-                self.get_logger().error(f'takeoff at {stamp} ns: no odometry of that time, '
+                self.get_logger().error(f'takeoff at {stamp} ns: no trunk state of that time, '
                                         'no plan', throttle_duration_sec=1.0)
                 return
             self.counts['inexact_plans'] += 1
-            odom = self._odom[earlier[-1]]
-        pose, twist = odom
+            trunk = self._trunk[earlier[-1]]
+        pose, twist = trunk
         plans = {}
         hips = {leg: hip_state(pose, twist, self.setup.hip_offsets.get(leg, 0.0))
                 for leg in self.planners}
@@ -382,7 +374,7 @@ class ModeMatchingNode(Node):
         values['drain_overflows'] = self.inputs.overflows
         values['rejected_joint_states'] = self.reader.rejected
         values.update({f'beta.{leg}': p.beta for leg, p in self.planners.items()})
-        bad = self.counts['plan_failures'] or self.reader.rejected or self.counts['rejected_odom']
+        bad = self.counts['plan_failures'] or self.reader.rejected
         return (DiagnosticsPublisher.WARN if bad else DiagnosticsPublisher.OK,
                 'ok' if not bad else 'rejections or matching failures', values)
 

@@ -9,8 +9,23 @@ from dataclasses import dataclass
 from modal_jump.core.config import ConfigError
 from modal_jump.core.package_data import config_path
 
-__all__ = ['RobotSetup', 'load_setup', 'control_file', 'RobotControl', 'TakeoffPlanRule',
-           'uses_common_plan', 'ramp_hops', 'ramp_fraction']
+__all__ = ['BASE_JOINTS', 'state_layout', 'RobotSetup', 'load_setup', 'control_file',
+           'RobotControl', 'TakeoffPlanRule', 'uses_common_plan', 'ramp_hops', 'ramp_fraction']
+
+
+#: the planar base joints of each robot's URDF (``modal_jump/urdf/<robot>.urdf``), in the
+#: order of the robot state message (the hopper's trunk does not pitch)
+BASE_JOINTS = {'quadruped': ('base_x', 'base_z', 'base_pitch'), 'hopper': ('base_x', 'base_z')}
+
+
+def state_layout(robot: str, link_names):
+    """The :class:`~modal_jump.nodes.inputs.StateLayout` of ``robot``'s state message: the
+    link joints ``link_names``, their motors, the base joints of :data:`BASE_JOINTS`.
+    """
+    from modal_jump.nodes.inputs import StateLayout
+    if robot not in BASE_JOINTS:
+        raise ConfigError(f'robot: must be one of {sorted(BASE_JOINTS)} (got {robot!r})')
+    return StateLayout.of(link_names, BASE_JOINTS[robot])
 
 
 @dataclass
@@ -23,6 +38,11 @@ class RobotSetup:
     control: object                # ControlConfig
     models: dict                   # leg -> StanceModalModel
     foot_radius: float = 0.0       # [m] sphere foot of the robot (point foot of the models)
+
+    @property
+    def layout(self):
+        """Joint names of the robot state message (:func:`state_layout`)."""
+        return state_layout(self.robot, self.joint_names)
 
 
 def control_file(robot: str, path: str = '') -> str:

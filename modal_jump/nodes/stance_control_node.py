@@ -1,19 +1,19 @@
 """``stance_control_node``: state machine, stance law (001 eq. 22), push-off (eq. 23), flight
 posture; the single publisher of the motor commands.
 
-Inputs (validated by name, :class:`~modal_jump.nodes.inputs.JointStateReader`):
-``/joint_states`` (q, qdot, tau), ``/motor_states`` (theta), ``/odom`` (trunk), and
-``/touchdown_target`` (latest ``q_TD`` per leg, from the mode-matching node).
+Inputs (validated by name, :class:`~modal_jump.nodes.inputs.RobotStateReader`):
+``/joint_states``, one message per control step with the links (q, qdot, tau), the motors
+(theta, ``<joint>_motor``) and the trunk (planar base joints), and ``/touchdown_target``
+(latest ``q_TD`` per leg, from the mode-matching node).
 
-Lockstep: the bridge stamps joint states, motor states and odometry of step k with t_k.  When
-all three with the same stamp have arrived the node steps the core controller once and
-publishes ``/motor_commands`` with ``header.stamp = t_k`` (and the same values on
-``/stance_control/commands``).  A state that was answered already (the bridge re-publishes it
-if our command got lost) is answered again with the same command, without stepping.
+Each state (stamp t_k) is answered by one controller step and one ``/motor_commands`` with
+``header.stamp = t_k`` (and the same values on ``/stance_control/commands``).  A state that
+was answered already (the lockstep bridge re-publishes it if our command got lost) is answered
+again with the same command, without stepping.
 
-Stale input: if one of the three streams has not delivered for ``stale_timeout`` (node clock)
-the node publishes ``safe_hold``, answers states with the hold command (last command, or the
-configured safe posture) and publishes ``resume`` when all streams are fresh again.
+Stale input: if no valid state has arrived for ``stale_timeout`` (node clock) the node
+publishes ``safe_hold``, answers states with the hold command (last command, or the
+configured safe posture) and publishes ``resume`` when states come again.
 
 Phase events go to ``/phase_events`` with the leg name in ``PhaseEvent.leg`` ('' for the
 whole-robot events ``safe_hold`` and ``resume``).
@@ -37,16 +37,15 @@ from dataclasses import dataclass
 
 import numpy as np
 from modal_jump_msgs.msg import PhaseEvent, TouchdownTarget
-from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from modal_jump.core.control import Phase, TouchdownPlan
-from modal_jump.core.leg_state import leg_measurements, planar_trunk_state
+from modal_jump.core.leg_state import leg_measurements
 from modal_jump.nodes.diagnostics import DiagnosticsPublisher
-from modal_jump.nodes.inputs import JointStateReader, odometry_fields
+from modal_jump.nodes.inputs import RobotStateReader
 from modal_jump.nodes.params import Param, declare_config, parameter_errors
 from modal_jump.nodes.qos import (
     COMMAND_QOS, LATCHED_QOS, PHASE_EVENTS_QOS, QUIET_PUB, QUIET_SUB, STATE_SUB_QOS)
@@ -92,7 +91,7 @@ PARAMS = (
           low=1.0, high=1e5, read_only=True),
     Param('max_abs_effort', 500.0, 'spring torques beyond this are rejected [Nm]', low=1e-3,
           high=1e6, read_only=True),
-    Param('max_abs_trunk_speed', 50.0, 'odometry speeds beyond this are rejected [m/s]',
+    Param('max_abs_trunk_speed', 50.0, 'trunk speeds beyond this are rejected [m/s]',
           low=0.1, high=1e3, read_only=True),
     Param('diagnostics_period', 1.0, 'period of /diagnostics [s]', low=0.05, high=60.0,
           read_only=True),
@@ -127,29 +126,24 @@ class StanceControlNode(Node):
         with parameter_errors('coordination/control_config', (ValueError,)):
             self.control = RobotControl(self.setup, c.coordination)
         names = self.setup.joint_names
-        log = self.get_logger()
-        self.joint_reader = JointStateReader(
-            names, require_effort=True, max_abs_position=c.max_abs_position,
-            max_abs_velocity=c.max_abs_velocity, max_abs_effort=c.max_abs_effort, logger=log,
+        self.reader = RobotStateReader(
+            self.setup.layout, max_abs_position=c.max_abs_position,
+            max_abs_velocity=c.max_abs_velocity, max_abs_effort=c.max_abs_effort,
+            max_abs_trunk_speed=c.max_abs_trunk_speed, logger=self.get_logger(),
             label='/joint_states')
-        self.motor_reader = JointStateReader(
-            names, max_abs_position=c.max_abs_position, max_abs_velocity=c.max_abs_velocity,
-            logger=log, label='/motor_states')
-        self.watchdogs = {k: StaleWatchdog(c.stale_timeout) for k in ('joints', 'motors', 'odom')}
+        self.watchdog = StaleWatchdog(c.stale_timeout)
         limits = self.setup.control.limits
         n_legs = len(self.setup.legs)
         # The per-leg limits of the core, tiled over the legs (joint order of `names`).
         self._lower = np.tile(limits.lower, n_legs)
         self._upper = np.tile(limits.upper, n_legs)
         self._hold = np.tile(limits.safe_posture, n_legs)
-        self._joint = None
-        self._motor = None
-        self._odom = None            # (stamp_ns, pose, twist)
+        self._state = None           # the latest valid RobotState
         self._answered_ns = None
         self._last_cmd = None        # ndarray, last published theta_des
         self.safe_hold = False
         self.counts = {'commands': 0, 'republished_answers': 0, 'safe_commands': 0,
-                       'rejected_odom': 0, 'rejected_targets': 0, 'guard_replaced': 0,
+                       'rejected_targets': 0, 'guard_replaced': 0,
                        'controller_safe': 0, 'stale_trips': 0, 'target_waits': 0,
                        'target_timeouts': 0}
         # Awaited touchdown target: None, or [stamp_ns of the takeoff (None = any target,
@@ -164,13 +158,9 @@ class StanceControlNode(Node):
         self.pub_array = self.create_publisher(Float64MultiArray, '/stance_control/commands',
                                                COMMAND_QOS, event_callbacks=QUIET_PUB)
         self.pub_events = self.create_publisher(PhaseEvent, '/phase_events', PHASE_EVENTS_QOS)
-        # The 1 kHz state streams arrive as CDR bytes (raw): modal_jump.nodes.wire decodes
-        # them in a fraction of rclpy's message conversion (the callbacks accept messages too).
-        self.create_subscription(JointState, '/joint_states', self.on_joint_state, STATE_SUB_QOS,
-                                 event_callbacks=QUIET_SUB, raw=True)
-        self.create_subscription(JointState, '/motor_states', self.on_motor_state, STATE_SUB_QOS,
-                                 event_callbacks=QUIET_SUB, raw=True)
-        self.create_subscription(Odometry, '/odom', self.on_odom, STATE_SUB_QOS,
+        # The 1 kHz state stream arrives as CDR bytes (raw): modal_jump.nodes.wire decodes it
+        # in a fraction of rclpy's message conversion (the callback accepts messages too).
+        self.create_subscription(JointState, '/joint_states', self.on_state, STATE_SUB_QOS,
                                  event_callbacks=QUIET_SUB, raw=True)
         self.create_subscription(TouchdownTarget, '/touchdown_target', self.on_target,
                                  LATCHED_QOS)
@@ -190,39 +180,16 @@ class StanceControlNode(Node):
 
     def _on_config(self, c: StanceControlConfig) -> None:
         self.config = c
-        for w in self.watchdogs.values():
-            w.timeout_ns = int(round(c.stale_timeout * 1e9))
+        self.watchdog.timeout_ns = int(round(c.stale_timeout * 1e9))
 
     # ------------------------------------------------------------------ inputs
-    def on_joint_state(self, msg: JointState) -> None:
-        s = self.joint_reader.read(msg)
+    def on_state(self, msg: JointState | bytes) -> None:
+        """One robot state (message or CDR bytes): validated, then answered."""
+        s = self.reader.read(msg)
         if s is not None:
-            self._joint = s
-            self._fed('joints')
+            self._state = s
+            self._fed()
             self._maybe_step()
-
-    def on_motor_state(self, msg: JointState) -> None:
-        s = self.motor_reader.read(msg)
-        if s is not None:
-            self._motor = s
-            self._fed('motors')
-            self._maybe_step()
-
-    def on_odom(self, msg: Odometry | bytes) -> None:
-        try:
-            stamp, p, o, v, w = odometry_fields(msg)
-            pose, twist = planar_trunk_state((p[0], p[2]), o, (v[0], v[2]), w[1])
-            if np.any(np.abs(twist[:2]) > self.config.max_abs_trunk_speed):
-                raise ValueError('trunk speed out of range')
-            if self._odom is not None and stamp < self._odom[0]:
-                raise ValueError('stamp went backwards')
-        except (ValueError, TypeError, AttributeError) as exc:
-            self.counts['rejected_odom'] += 1
-            self.get_logger().error(f'/odom: rejected message: {exc}', throttle_duration_sec=1.0)
-            return
-        self._odom = (stamp, pose, twist)
-        self._fed('odom')
-        self._maybe_step()
 
     def on_target(self, msg: TouchdownTarget) -> None:
         try:
@@ -269,30 +236,26 @@ class StanceControlNode(Node):
             self._maybe_step(new_input=False)
 
     # ------------------------------------------------------------------ watchdog
-    def _fed(self, stream: str) -> None:
-        self.watchdogs[stream].feed(self._now_ns())
-        if self.safe_hold and not any(w.stale for w in self.watchdogs.values()):
+    def _fed(self) -> None:
+        self.watchdog.feed(self._now_ns())
+        if self.safe_hold and not self.watchdog.stale:
             self.safe_hold = False
             self.get_logger().info('input fresh again: resuming control')
             self._publish_event('resume', self._latest_stamp_ns())
 
     def check_stale(self) -> None:
         now = self._now_ns()
-        tripped = [k for k, w in self.watchdogs.items() if w.check(now) == 'stale']
-        if tripped and not self.safe_hold:
+        if self.watchdog.check(now) == 'stale' and not self.safe_hold:
             self.safe_hold = True
             self.counts['stale_trips'] += 1
-            self.get_logger().warn(f'stale input ({", ".join(tripped)}) for more than '
+            self.get_logger().warn(f'stale input (/joint_states) for more than '
                                    f'{self.config.stale_timeout} s: motors hold')
             stamp = self._latest_stamp_ns()
             self._publish_event('safe_hold', stamp)
             self._publish_command(self._hold_command(), stamp)
 
     def _latest_stamp_ns(self) -> int:
-        stamps = [s.stamp_ns for s in (self._joint, self._motor) if s is not None]
-        if self._odom is not None:
-            stamps.append(self._odom[0])
-        return max(stamps) if stamps else 0
+        return self._state.stamp_ns if self._state is not None else 0
 
     def _hold_command(self) -> np.ndarray:
         return self._last_cmd if self._last_cmd is not None else self._hold
@@ -302,12 +265,10 @@ class StanceControlNode(Node):
         """Step on a complete state.  ``new_input`` False (target arrived, timers): only a
         state still waiting is answered, an answered one is not re-answered.
         """
-        j, m, o = self._joint, self._motor, self._odom
-        if j is None or m is None or o is None:
+        st = self._state
+        if st is None:
             return
-        t_ns = j.stamp_ns
-        if m.stamp_ns != t_ns or o[0] != t_ns:
-            return
+        t_ns = st.stamp_ns
         if self._answered_ns is not None and t_ns <= self._answered_ns:
             if (new_input and t_ns == self._answered_ns and self._last_cmd is not None):
                 self.counts['republished_answers'] += 1
@@ -335,8 +296,8 @@ class StanceControlNode(Node):
             self.counts['safe_commands'] += 1
             theta = self._hold_command()
         else:
-            meas = leg_measurements(t_ns * 1e-9, self.setup.legs, j.position, j.velocity,
-                                    m.position, j.effort, o[1], o[2], self.setup.hip_offsets,
+            meas = leg_measurements(t_ns * 1e-9, self.setup.legs, st.q, st.dq, st.theta,
+                                    st.tau, st.pose, st.twist, self.setup.hip_offsets,
                                     self.setup.foot_radius)
             cmds = self.control.step(t_ns * 1e-9, meas)
             theta = np.concatenate([cmds[leg].theta_des for leg in self.setup.legs])
@@ -391,11 +352,9 @@ class StanceControlNode(Node):
         self.pub_events.publish(msg)
 
     def _status(self):
-        rej = self.joint_reader.rejected + self.motor_reader.rejected + \
-            self.counts['rejected_odom'] + self.counts['rejected_targets']
+        rej = self.reader.rejected + self.counts['rejected_targets']
         values = dict(self.counts)
-        values.update({'rejected_joint_states': self.joint_reader.rejected,
-                       'rejected_motor_states': self.motor_reader.rejected,
+        values.update({'rejected_joint_states': self.reader.rejected,
                        'safe_hold': self.safe_hold})
         for leg, ph in self.control.phases().items():
             values[f'phase.{leg}'] = Phase(ph).name
