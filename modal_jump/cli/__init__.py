@@ -22,6 +22,7 @@ SUBCOMMAND_MODULES = (
     'modal_jump.cli.record',    # record                        (ROS bags)
     'modal_jump.cli.bag',       # bag info | recover            (MCAP files)
     'modal_jump.cli.report',    # report BAG --out DIR          (figures of a run)
+    'modal_jump.cli.run',       # run [--composed]              (the ROS system)
 )
 
 
