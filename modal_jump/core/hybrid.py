@@ -153,6 +153,15 @@ class HopperPhysics:
         self.n = 8 + 4 + 1 + len(ENERGY_NAMES)
         self.i_anchor = 12
         self.i_energy = 13
+        ch = self.chain
+        if ch.N != 4 or ch.A.shape[1] != 2 or np.any(ch.phi0 != 0.0):
+            raise ValueError('HopperPhysics: needs the single-leg chain of hopper_chain')
+        # float copies of the chain constants for the per-evaluation kernel (dynamics_fast)
+        self._bodies = [(float(m), float(a0), float(a1)) for m, (a0, a1) in zip(ch.m, ch.A)]
+        self._amap = [[float(v) for v in row] for row in ch.G[:, 2:]]
+        self._foot_c = (float(ch.F[0, 0]), float(ch.F[0, 1]))
+        self._MI = (ch.G[:, 2:].T @ (ch.I[:, None] * ch.G[:, 2:])).tolist()
+        self._mtot = float(np.sum(ch.m))
 
     # -- layout -----------------------------------------------------------------------------
     @staticmethod
@@ -252,19 +261,66 @@ class HopperPhysics:
         return fn, ft, -terms[1], terms[2]
 
     # -- vector field -----------------------------------------------------------------------
+    def dynamics_fast(self, X, V):
+        """``PlanarChain.dynamics_terms`` of the single-leg chain in plain floats:
+        ``(M (4, 4), h (4,), (Fx, Fz, vfx, vfz), Jfx (4,), Jfz (4,))`` (equal to round-off,
+        ``test_hybrid`` checks it; ~5x cheaper, it runs at every solver evaluation)."""
+        x, z, q1, q2 = X.tolist()
+        dx, dz, dq1, dq2 = V.tolist()
+        (g00, g01), (g10, g11) = self._amap
+        p0, p1 = g00 * q1 + g01 * q2, g10 * q1 + g11 * q2
+        w0, w1 = g00 * dq1 + g01 * dq2, g10 * dq1 + g11 * dq2
+        s0, c0, s1, c1 = math.sin(p0), math.cos(p0), math.sin(p1), math.cos(p1)
+        ww0, ww1 = w0 * w0, w1 * w1
+        g = self.chain.g
+        m02 = m03 = m12 = m13 = m22 = m23 = m33 = 0.0
+        h0 = h1 = h2 = h3 = 0.0
+        for m, a0, a1 in self._bodies:
+            u0 = a0 * c0 * g00 + a1 * c1 * g10
+            u1 = a0 * c0 * g01 + a1 * c1 * g11
+            v0 = a0 * s0 * g00 + a1 * s1 * g10
+            v1 = a0 * s0 * g01 + a1 * s1 * g11
+            m02 += m * u0
+            m03 += m * u1
+            m12 += m * v0
+            m13 += m * v1
+            m22 += m * (u0 * u0 + v0 * v0)
+            m23 += m * (u0 * u1 + v0 * v1)
+            m33 += m * (u1 * u1 + v1 * v1)
+            ax = -(a0 * s0 * ww0 + a1 * s1 * ww1)
+            az = a0 * c0 * ww0 + a1 * c1 * ww1 + g
+            h0 += m * ax
+            h1 += m * az
+            h2 += m * (u0 * ax + v0 * az)
+            h3 += m * (u1 * ax + v1 * az)
+        (i00, i01), (i10, i11) = self._MI
+        mt = self._mtot
+        M = np.array([[mt, 0.0, m02, m03], [0.0, mt, m12, m13],
+                      [m02, m12, m22 + i00, m23 + i01], [m03, m13, m23 + i10, m33 + i11]])
+        f0, f1 = self._foot_c
+        fu0 = f0 * c0 * g00 + f1 * c1 * g10
+        fu1 = f0 * c0 * g01 + f1 * c1 * g11
+        fv0 = f0 * s0 * g00 + f1 * s1 * g10
+        fv1 = f0 * s0 * g01 + f1 * s1 * g11
+        Fx = x + f0 * s0 + f1 * s1
+        Fz = z - f0 * c0 - f1 * c1
+        vfx = dx + fu0 * dq1 + fu1 * dq2
+        vfz = dz + fv0 * dq1 + fv1 * dq2
+        return (M, np.array([h0, h1, h2, h3]), (Fx, Fz, vfx, vfz),
+                np.array([1.0, 0.0, fu0, fu1]), np.array([0.0, 1.0, fv0, fv1]))
+
     def rhs(self, y, theta_des, modes, slip_sign):
         """``dy/dt`` with the motor command ``theta_des`` (2,) [rad] in the given modes."""
         X, V, th, dth = y[0:4], y[4:8], y[8:10], y[10:12]
-        ch = self.chain
-        M, h, Fx, Fz, Jfx, Jfz = ch.dynamics_terms(X, V)
+        M, h, terms, Jfx, Jfz = self.dynamics_fast(X, V)
         q, dq = X[2:4], V[2:4]
         tau = self.K * (th - q)
         Q = -h
         Q[2:4] += tau - self.d * dq
-        vfx, vfz = float(Jfx[0] @ V), float(Jfz[0] @ V)
-        fn, ft = self._contact(y, modes[0], slip_sign[0], (Fx[0], Fz[0], vfx, vfz))
+        vfx, vfz = terms[2], terms[3]
+        fn, ft = self._contact(y, modes[0], slip_sign[0], terms)
         if modes[0] != FREE:
-            Q = Q + Jfz[0] * fn + Jfx[0] * ft
+            Q = Q + Jfz * fn + Jfx * ft
         acc = np.linalg.solve(M, Q)
         th_des = np.minimum(np.maximum(theta_des, self.theta_lo), self.theta_hi)
         tau_m = -self.kp * (th - th_des) - self.kd * dth
@@ -419,6 +475,7 @@ class HybridHop:
     alpha_td: float = math.nan
     y_rms: float = math.nan
     y_max_dev: float = math.nan
+    tau_n_max: float = math.nan          # [N m] largest tau_n (eq. 20) under the stance law
     energy: dict = dataclasses.field(default_factory=dict)
     delta_spring: float = math.nan
     delta_mechanical: float = math.nan
@@ -647,13 +704,13 @@ class HybridHopperSim:
         return st
 
     def _mode_deviation(self, grid, Yg):
-        """``y(q) - y_des`` at the grid points of a stance-law segment [rad]."""
+        """``(y(q) - y_des, tau_n)`` at the grid points of a stance-law segment [rad, N m]."""
         ctl, phys = self.controller, self.physics
         out = []
         for k in range(grid.size):
             m = phys.measurement(grid[k], Yg[:, k])
-            mj = ctl.law.model.mode(m.q, ctl.law._w_sel)
-            out.append(float(np.asarray(mj.y).reshape(-1)[0]) - ctl._y_des(m))
+            terms = ctl.law.evaluate(m.q, ctl._theta0, y_des=ctl._y_des(m), Z_ref=ctl._Z_ref)
+            out.append((terms.y - ctl._y_des(m), terms.tau_n))
         return out
 
     def _on_controller_event(self, ev, hop, t, y, apex, y_dev, cycle0):
@@ -678,8 +735,9 @@ class HybridHopperSim:
             hop.x_takeoff = float(y[0])
             if y_dev:
                 d = np.asarray(y_dev)
-                hop.y_rms = float(np.sqrt(np.mean(d * d)))
-                hop.y_max_dev = float(np.max(np.abs(d)))
+                hop.y_rms = float(np.sqrt(np.mean(d[:, 0] ** 2)))
+                hop.y_max_dev = float(np.max(np.abs(d[:, 0])))
+                hop.tau_n_max = float(np.max(d[:, 1]))
             self._close_cycle(hop, cycle0, t, y)
             self.hops.append(hop)
         return None

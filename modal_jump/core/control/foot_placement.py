@@ -18,7 +18,10 @@ amplitude ``theta_hat`` of eq. (23) becomes a second repetitive law,
 ``theta_hat(l+1) = theta_hat(l) + k_theta_hat (vz_TO^des - vz_TO(l))``, clamped to
 ``[0, theta_hat_max]``.  The vertical takeoff speed fixes the apex above the takeoff height
 (``vz^2 / 2 g``), so a forward lean, which changes how much of the push-off goes into the
-vertical, cannot pump energy into the hop.  The plan carries the amplitude to the stance
+vertical, cannot pump energy into the hop.  The amplitude is clamped to
+``[-theta_hat_max, theta_hat_max]``: a negative amplitude switches the motors *against* the
+mode direction and takes energy out (the stance law's rest-position shift ``theta(PO) -
+theta0`` injects energy of its own when the touchdown mode is far from ``y_des``).  The plan carries the amplitude to the stance
 controller (``TouchdownPlan.theta_hat``; None: the controller's constant).
 """
 from __future__ import annotations
@@ -252,7 +255,7 @@ class FootPlacementPlanner:
             if self.regulates_apex:
                 self.theta_hat = float(np.clip(
                     self.theta_hat + c.k_theta_hat * (c.vz_takeoff_des - float(v[1])),
-                    0.0, c.theta_hat_max))
+                    -c.theta_hat_max, c.theta_hat_max))
         dz = 0.0
         res = None
         try:
