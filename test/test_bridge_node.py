@@ -108,8 +108,10 @@ def _stamps(msgs):
 
 def test_lockstep_advances_exactly_one_step_per_command(ros):
     make_bridge, probe, spin_until, executor = ros
-    # clock_period 0: /clock at every step, so /clock == state stamp can be checked per step
-    bridge = make_bridge(robot='quadruped', lockstep=True, drop_height=0.02, clock_period=0.0)
+    # clock_period 0: /clock at every step, so /clock == state stamp can be checked per step;
+    # tools_rate 1 kHz: /motor_states, /odom and contacts at every step too
+    bridge = make_bridge(robot='quadruped', lockstep=True, drop_height=0.02, clock_period=0.0,
+                         tools_rate=1000.0)
     names = bridge.names
     assert names == ('fore_thigh', 'fore_pulley', 'hind_thigh', 'hind_pulley')
     # the probe may join after the first publish: the watchdog re-publishes state 0
@@ -144,12 +146,21 @@ def test_lockstep_advances_exactly_one_step_per_command(ros):
     assert max(_stamps(probe.joints)) == 25 * DT_NS
     assert bridge.counters['steps'] == 25 and bridge.counters['commands_rejected'] == 0
 
-    # contents equal the direct simulation bit for bit (names, order, units)
+    # contents equal the direct simulation bit for bit (names, order, units): one message
+    # with links, motors (<joint>_motor) and the URDF's planar base joints
     js, ms = probe.joints[-1], probe.motors[-1]
-    assert list(js.name) == list(names) and list(ms.name) == list(names)
-    np.testing.assert_array_equal(js.position, ref_state.q)        # [rad] paper q1, q2
-    np.testing.assert_array_equal(js.velocity, ref_state.dq)       # [rad/s]
-    np.testing.assert_array_equal(js.effort, ref_state.tau)        # [Nm] spring torque
+    motors = [n + '_motor' for n in names]
+    assert list(js.name) == list(names) + motors + ['base_x', 'base_z', 'base_pitch']
+    assert list(ms.name) == list(names)
+    np.testing.assert_array_equal(js.position[:4], ref_state.q)        # [rad] paper q1, q2
+    np.testing.assert_array_equal(js.velocity[:4], ref_state.dq)       # [rad/s]
+    np.testing.assert_array_equal(js.effort[:4], ref_state.tau)        # [Nm] spring torque
+    np.testing.assert_array_equal(js.position[4:8], ref_state.theta)   # [rad] motors
+    np.testing.assert_array_equal(js.velocity[4:8], ref_state.dtheta)  # [rad/s]
+    np.testing.assert_array_equal(js.effort[4:8], ref_state.tau)       # the drives' load
+    np.testing.assert_array_equal(js.position[8:], ref_state.base_pose)   # x, z [m], pitch
+    np.testing.assert_array_equal(js.velocity[8:], ref_state.base_twist)  # world frame
+    np.testing.assert_array_equal(js.effort[8:], 0.0)                    # unactuated
     np.testing.assert_array_equal(ms.position, ref_state.theta)
     np.testing.assert_array_equal(ms.velocity, ref_state.dtheta)
     spin_until(lambda: _stamps(probe.odom)[-1] == 25 * DT_NS and
@@ -233,12 +244,36 @@ def test_start_gate_holds_state_zero_until_the_subscribers_are_matched(ros):
         probe.node.destroy_subscription(sub)
 
 
-def test_free_running_steps_without_commands(ros):
+def test_free_running_steps_without_commands_and_counts_the_held_ones(ros):
+    """Free-running (a hardware driver): steps on the wall clock; a tick without an answer
+    to the last state holds the previous command and counts it; an answer in time counts as
+    on time.  The hopper's state message has no pitch joint.
+    """
     make_bridge, probe, spin_until, _ = ros
     bridge = make_bridge(robot='hopper', lockstep=False)
     spin_until(lambda: bridge.counters['steps'] >= 20 and probe.joints, '20 free steps')
     stamps = _stamps(probe.joints)
     assert stamps == sorted(stamps) and all(s % DT_NS == 0 for s in stamps)
+    assert list(probe.joints[-1].name) == ['leg_thigh', 'leg_pulley', 'leg_thigh_motor',
+                                           'leg_pulley_motor', 'base_x', 'base_z']
+    c = bridge.counters
+    assert c['held_commands'] >= 19 and c['commands_on_time'] == 0
+    assert not probe.motors and not probe.odom        # tools_rate 0: off
+    spin_until(lambda: probe.pub.get_subscription_count() >= 1, 'command matched')
+    theta = list(probe.joints[-1].position[2:4])
+    steps = c['steps']
+    spin_until(lambda: c['steps'] > steps, 'one more step')
+    probe.command(bridge.names, theta, bridge.stamp_ns)       # answers the current state
+    spin_until(lambda: c['commands_on_time'] + c['late_commands'] >= 1, 'command accepted')
+    assert c['commands_accepted'] == c['commands_on_time'] + c['late_commands'] == 1
+
+
+def test_tools_topics_at_tools_rate_by_step_index(ros):
+    make_bridge, probe, spin_until, _ = ros
+    bridge = make_bridge(robot='hopper', lockstep=False, tools_rate=100.0)
+    spin_until(lambda: len(probe.odom) >= 3 and len(probe.motors) >= 3, 'three tools states')
+    assert all(t % (10 * DT_NS) == 0 for t in _stamps(probe.odom) + _stamps(probe.motors))
+    assert bridge.counters['steps'] >= 20
 
 
 def test_parse_motor_command_by_name():

@@ -51,6 +51,25 @@ def _js(names, pos, vel=None, eff=None, sec=0, nsec=0):
     return m
 
 
+def _rs(layout, k_ms, q, dq=None, tau=None, theta=None, dtheta=None, pose=(0.0, 0.3, 0.0),
+        twist=(0.0, 0.0, 0.0), order=None, stamp_ns=None):
+    """A robot state JointState (``StateLayout``: links, motors, base) with stamp ``k_ms``
+    ms, its joints in ``order`` (indices into ``layout.names``) if given.
+    """
+    n = len(layout.links)
+    q = np.asarray(q, float)
+    dq = np.zeros(n) if dq is None else dq
+    tau = np.zeros(n) if tau is None else tau
+    theta = q if theta is None else theta
+    dtheta = np.zeros(n) if dtheta is None else dtheta
+    pos, vel, eff = layout.message_fields(q, dq, tau, theta, dtheta, pose, twist)
+    names = list(layout.names)
+    if order is not None:
+        names, pos, vel, eff = ([x[i] for i in order] for x in (names, pos, vel, eff))
+    t_ns = k_ms * 1_000_000 if stamp_ns is None else stamp_ns
+    return _js(names, pos, vel, eff, *divmod(t_ns, 10**9))
+
+
 # --------------------------------------------------------------------------- JointStateReader
 def test_reader_orders_by_name_and_rejects_malformed():
     from modal_jump.nodes.inputs import JointStateReader
@@ -157,12 +176,15 @@ def test_efficiency_node_cycles_match_batch(ctx):
     dq = np.stack([np.cos(w * t), 0.5 * np.cos(w * t + 0.3)] * 2, axis=1)
     dth = 0.4 * np.stack([np.cos(w * t + 1.0), np.cos(w * t)] * 2, axis=1)
     tau = np.stack([np.sin(w * t), np.sin(w * t + 0.2)] * 2, axis=1)
-    order = [3, 1, 0, 2]   # motor states arrive in another joint order
+    from modal_jump.nodes.robot_setup import state_layout
+    layout = state_layout('quadruped', JOINTS)
+    # joints in another order than the bridge's, motors mixed between the links
+    order = [6, 3, 1, 4, 0, 10, 2, 8, 5, 9, 7]
     td = {200: 1, 533: 2, 866: 3}
     for i, ti in enumerate(t):
         sec, nsec = divmod(int(round(ti * 1e9)), 10**9)
-        node.on_joint_state(_js(JOINTS, [0] * 4, dq[i], tau[i], sec, nsec))
-        node.on_motor_state(_js([JOINTS[k] for k in order], [0] * 4, dth[i][order], None, sec, nsec))
+        node.on_state(_rs(layout, 0, [0] * 4, dq[i], tau[i], dtheta=dth[i], order=order,
+                          stamp_ns=int(round(ti * 1e9))))
         if i in td:
             ev = PhaseEvent(event='touchdown', hop_index=td[i])
             ev.header.stamp.sec, ev.header.stamp.nanosec = sec, nsec
@@ -177,28 +199,16 @@ def test_efficiency_node_cycles_match_batch(ctx):
     np.testing.assert_allclose(published[-1].positive_motor_work_cycle,
                                ref.positive_motor_work, rtol=1e-12)
     assert published[-1].cycle_index == 1
-    assert node.joint_reader.rejected == 0 and node.motor_reader.rejected == 0
+    assert node.reader.rejected == 0 and node.reader.accepted == len(t)
 
 
 # --------------------------------------------------------------------------- stance node
 def _state(node, k, q=None, dq=None, theta=None, tau=None, z=0.3, vx=0.0, vz=0.0):
-    """Feed one complete state (joints, motors, odom) with stamp k ms."""
-    from nav_msgs.msg import Odometry
-    names = list(node.setup.joint_names)
-    n = len(names)
+    """Feed one robot state (links, motors, trunk in one message) with stamp k ms."""
+    n = len(node.setup.joint_names)
     q = np.full(n, 0.3) * np.tile([1, -1], n // 2) if q is None else q
-    theta = q if theta is None else theta
-    dq = np.zeros(n) if dq is None else dq
-    tau = np.zeros(n) if tau is None else tau
-    sec, nsec = divmod(k * 1_000_000, 10**9)
-    node.on_joint_state(_js(names, q, dq, tau, sec, nsec))
-    node.on_motor_state(_js(names, theta, np.zeros(n), None, sec, nsec))
-    o = Odometry()
-    o.header.stamp.sec, o.header.stamp.nanosec = sec, nsec
-    o.pose.pose.position.z = z
-    o.pose.pose.orientation.w = 1.0
-    o.twist.twist.linear.x, o.twist.twist.linear.z = vx, vz
-    node.on_odom(o)
+    node.on_state(_rs(node.setup.layout, k, q, dq, tau, theta, pose=(0.0, z, 0.0),
+                      twist=(vx, vz, 0.0)))
 
 
 class _Capture:
@@ -235,14 +245,18 @@ def test_stance_node_rejects_bad_input_and_never_commands_nonsense(ctx):
     from modal_jump.nodes.stance_control_node import StanceControlNode
     node = _make(ctx, StanceControlNode)
     cap = _Capture(node)
-    names = list(node.setup.joint_names)
+    names = list(node.setup.layout.names)
+    n = len(names)
     _state(node, 1)
     n0 = len(cap.cmds)
-    node.on_joint_state(_js(names, [math.nan] * 4, [0] * 4, [0] * 4, 0, 2_000_000))
-    node.on_joint_state(_js(names[:3], [0] * 3, [0] * 3, [0] * 3, 0, 2_000_000))
-    node.on_joint_state(_js(names, [0] * 4, [0] * 4, [0] * 3, 0, 2_000_000))
+    node.on_state(_js(names, [math.nan] * n, [0] * n, [0] * n, 0, 2_000_000))
+    node.on_state(_js(names[:-1], [0] * (n - 1), [0] * (n - 1), [0] * (n - 1), 0, 2_000_000))
+    node.on_state(_js(names, [0] * n, [0] * n, [0] * (n - 1), 0, 2_000_000))
+    node.on_state(_js(names, [0] * n, [0] * (n - 3) + [60.0, 0, 0], [0] * n, 0, 2_000_000))
     assert len(cap.cmds) == n0                      # nothing answered on rejected input
-    assert node.joint_reader.rejected == 3
+    assert node.reader.rejected == 4
+    assert dict(node.reader.rejections) == {'non_finite': 1, 'names': 1, 'length': 1,
+                                            'range': 1}   # trunk speed 60 > 50 m/s
     _state(node, 2, q=np.array([0.3, -0.3, 0.3, -0.3])[[0, 1, 2, 3]])
     assert len(cap.cmds) == n0 + 1
     _assert_commands_ok(node, cap.cmds)
@@ -307,7 +321,6 @@ def _random_joint_state(rng, names, need_effort):
 @pytest.mark.fuzz
 def test_fuzz_malformed_messages(ctx, fuzz_count):
     from modal_jump_msgs.msg import PhaseEvent, TouchdownTarget
-    from nav_msgs.msg import Odometry
     from modal_jump.nodes.efficiency_node import EfficiencyNode
     from modal_jump.nodes.mode_matching_node import ModeMatchingNode
     from modal_jump.nodes.stance_control_node import StanceControlNode
@@ -320,23 +333,13 @@ def test_fuzz_malformed_messages(ctx, fuzz_count):
     targets = []
     mm.pub_target.publish = targets.append
     names = list(stance.setup.joint_names)
+    state_names = list(stance.setup.layout.names)     # links, motors, trunk: one message
     N = fuzz_count
     for i in range(N):
-        js = _random_joint_state(rng, names, True)
-        ms = _random_joint_state(rng, names, False)
-        stance.on_joint_state(js)
-        stance.on_motor_state(ms)
-        eff.on_joint_state(js)
-        eff.on_motor_state(ms)
-        mm.on_joint_state(js)
-        o = Odometry()
-        o.header.stamp.sec = int(rng.integers(0, 3))
-        o.pose.pose.position.z = float(rng.choice([0.3, np.nan, 1e9]))
-        o.pose.pose.orientation.w = float(rng.choice([1.0, 0.0, np.inf]))
-        o.pose.pose.orientation.x = float(rng.choice([0.0, 0.5]))
-        o.twist.twist.linear.x = float(rng.choice([0.1, np.nan, 1e4]))
-        stance.on_odom(o)
-        mm.on_odom(o)
+        js = _random_joint_state(rng, state_names, True)
+        stance.on_state(js)
+        eff.on_state(js)
+        mm.on_state(js)
         if i % 10 == 0:
             t = TouchdownTarget(joint_names=list(rng.permutation(names))[:rng.integers(0, 5)],
                                 joint_positions=rng.normal(size=rng.integers(0, 5)).tolist())
@@ -350,8 +353,7 @@ def test_fuzz_malformed_messages(ctx, fuzz_count):
     for m in targets:
         assert np.all(np.isfinite(m.joint_positions))
     # Counters match what was rejected: every message is either accepted or counted.
-    for r in (stance.joint_reader, stance.motor_reader, eff.joint_reader, eff.motor_reader,
-              mm.reader):
+    for r in (stance.reader, eff.reader, mm.reader):
         assert r.accepted + r.rejected == N
         assert r.rejected > N // 2
     assert stance.counts['guard_replaced'] == 0
@@ -378,7 +380,6 @@ def test_fuzz_malformed_bytes_on_the_raw_subscriptions(ctx, fuzz_count):
     truncated and garbage byte strings per stream — no exception escapes, every message is
     accepted or counted, no bad command is published.
     """
-    from nav_msgs.msg import Odometry
     from rclpy.serialization import serialize_message
     from modal_jump.nodes.efficiency_node import EfficiencyNode
     from modal_jump.nodes.mode_matching_node import ModeMatchingNode
@@ -390,32 +391,18 @@ def test_fuzz_malformed_bytes_on_the_raw_subscriptions(ctx, fuzz_count):
     cap = _Capture(stance)
     mm.pub_mode.publish = lambda m: None
     mm.pub_target.publish = lambda m: None
-    names = list(stance.setup.joint_names)
-    good_odom = Odometry()
-    good_odom.pose.pose.orientation.w = 1.0
+    names = list(stance.setup.layout.names)           # links, motors, trunk: one message
     N = fuzz_count
-    n_odom_bad = 0
     for i in range(N):
         js = _corrupt(rng, serialize_message(_random_joint_state(rng, names, True)))
-        ms = _corrupt(rng, serialize_message(_random_joint_state(rng, names, False)))
-        good_odom.header.stamp.sec = i * 10 // N
-        od = _corrupt(rng, serialize_message(good_odom))
-        stance.on_joint_state(js)
-        stance.on_motor_state(ms)
-        eff.on_joint_state(js)
-        eff.on_motor_state(ms)
-        mm.on_joint_state(js)
-        before = stance.counts['rejected_odom']
-        stance.on_odom(od)
-        mm.on_odom(od)
-        n_odom_bad += stance.counts['rejected_odom'] - before
+        stance.on_state(js)
+        eff.on_state(js)
+        mm.on_state(js)
     _assert_commands_ok(stance, cap.cmds)
-    for r in (stance.joint_reader, stance.motor_reader, eff.joint_reader, eff.motor_reader,
-              mm.reader):
+    for r in (stance.reader, eff.reader, mm.reader):
         assert r.accepted + r.rejected == N
         assert r.rejections['malformed'] > N // 10       # the decoder's errors are counted
         assert r.accepted > 0
-    assert 0 < n_odom_bad < N and mm.counts['rejected_odom'] == n_odom_bad
     assert stance.counts['guard_replaced'] == 0
 
 
@@ -572,19 +559,16 @@ def test_mode_matching_takeoff_target_ramp_quadruped_parameter_hopper(ctx):
     assert {p.desired_takeoff_angle() for p in hop.planners.values()} == {0.3}
 
 
-def _odom(k_ms, vx, vz, z=0.3):
-    from nav_msgs.msg import Odometry
-    o = Odometry()
-    o.header.stamp.sec, o.header.stamp.nanosec = divmod(k_ms * 1_000_000, 10**9)
-    o.pose.pose.position.z = z
-    o.pose.pose.orientation.w = 1.0
-    o.twist.twist.linear.x, o.twist.twist.linear.z = vx, vz
-    return o
+def _trunk(node, k_ms, vx, vz, z=0.3):
+    """A robot state of stamp ``k_ms`` with this trunk (world frame, no pitch)."""
+    n = len(node.setup.joint_names)
+    return _rs(node.setup.layout, k_ms, np.full(n, 0.3) * np.tile([1, -1], n // 2),
+               pose=(0.0, z, 0.0), twist=(vx, vz, 0.0))
 
 
 def test_mode_matching_plans_from_the_takeoff_stamp_whatever_the_arrival_order(ctx):
-    """The takeoff event may arrive before the odometry of its stamp (other publisher): the
-    plan waits for it, and equals the plan of a node that got the odometry first.
+    """The takeoff event may arrive before the state of its stamp (other publisher): the
+    plan waits for it, and equals the plan of a node that got the state first.
     """
     from modal_jump_msgs.msg import PhaseEvent
     from modal_jump.nodes.mode_matching_node import ModeMatchingNode
@@ -601,15 +585,15 @@ def test_mode_matching_plans_from_the_takeoff_stamp_whatever_the_arrival_order(c
     vel = {k: (0.05 * k, 0.8 - 0.01 * k) for k in range(1, 10)}
     early, late = nodes
     for k in range(1, 7):
-        early.on_odom(_odom(k, *vel[k]))
-        late.on_odom(_odom(k, *vel[k]))
+        early.on_state(_trunk(early, k, *vel[k]))
+        late.on_state(_trunk(late, k, *vel[k]))
     early.on_phase_event(ev)                  # event first: pending
     assert got[0] == []
-    early.on_odom(_odom(7, *vel[7]))          # its odometry: planned now
-    late.on_odom(_odom(7, *vel[7]))
-    late.on_phase_event(ev)                   # odometry first
+    early.on_state(_trunk(early, 7, *vel[7]))     # its state: planned now
+    late.on_state(_trunk(late, 7, *vel[7]))
+    late.on_phase_event(ev)                   # state first
     for n in nodes:
-        n.on_odom(_odom(8, *vel[8]))
+        n.on_state(_trunk(n, 8, *vel[8]))
     assert len(got[0]) == len(got[1]) == 1
     a, b = got[0][0], got[1][0]
     assert a.header.stamp.nanosec == b.header.stamp.nanosec == 7_000_000
@@ -670,7 +654,7 @@ def test_mode_matching_common_plan_once_per_hop_from_the_last_takeoff(ctx):
         for p in ref.values():      # ramp: plan k uses (k - 1) / ramp_hops of the file's target
             p.set_desired_takeoff_angle(min(1.0, (hop - 1) / n_ramp) * a_end)
         for k in range(k1 - 3, k2 + 2):
-            node.on_odom(_odom(k, vx + 1e-3 * k, 0.6 - 1e-3 * k, z=0.25 + 1e-4 * k))
+            node.on_state(_trunk(node, k, vx + 1e-3 * k, 0.6 - 1e-3 * k, z=0.25 + 1e-4 * k))
         for leg in s.legs:
             node.on_phase_event(_leg_event(leg, 'touchdown', S, hop - 1, k1 - 5))
         node.on_phase_event(_leg_event('hind', 'takeoff', F, hop, k1))
@@ -737,7 +721,9 @@ def test_start_gates_count_every_subscriber_and_bad_specs_name_the_entry():
     spec = {k: parse_start_when(v[v.index('-p') + 1].split(':=', 1)[1]) for k, v in g.items()}
     # /phase_events: mode matching, efficiency, recorder + the demo monitor
     assert spec['stance_control_node'] == {'/phase_events': 4, '/motor_commands': 2}
-    assert spec['sim_bridge_node']['/joint_states'] == 4 and spec['sim_bridge_node']['/odom'] == 3
+    # /joint_states: the three nodes and the recorder; /clock: stance node, recorder, monitor
+    assert spec['sim_bridge_node'] == {'/joint_states': 4, '/clock': 3}
+    assert spec['mode_matching_node'] == {'/mode_state': 1, '/touchdown_target': 2}
     assert 'start_delay:=0.3' in g['stance_control_node']
 
 

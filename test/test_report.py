@@ -149,7 +149,8 @@ def test_report_names_missing_topic_and_reads_truncated_bag(tmp_path):
 
 def test_foxglove_layout_panels_and_topics():
     """config/foxglove_layout.json: every panel of the tree is configured, every path names a
-    topic of the graph and a field of its message type."""
+    topic of the graph and a field of its message type.
+    """
     import re
 
     from modal_jump.core.package_data import config_path

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import datetime
+import math
 import os
 import sys
 import time
@@ -53,11 +54,20 @@ def run_composed(names, params: str | None = None, extra: dict | None = None,
         0 after SIGINT or the duration; 1 if the bridge stopped on a simulation error; 2 on
         an invalid start-up parameter (named on stderr).
     """
+    import signal
+
     import rclpy
     from rclpy.executors import ExternalShutdownException
+    from rclpy.signals import SignalHandlerOptions
     from modal_jump.nodes.params import ParameterError
-    from modal_jump.nodes.startup import make_executor, spin_until_shutdown
-    rclpy.init()
+    from modal_jump.nodes.startup import make_executor
+    # SIGINT/SIGTERM only set a flag: the loop ends after the current spin_once, no
+    # KeyboardInterrupt lands inside a node's callback, the context stays valid for the
+    # nodes' destroy_node (the recorder closes its bag there).
+    stop = []
+    handlers = {sig: signal.signal(sig, lambda *_: stop.append(1))
+                for sig in (signal.SIGINT, signal.SIGTERM)}
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     ex = make_executor()
     nodes = []
     status = 0
@@ -69,8 +79,9 @@ def run_composed(names, params: str | None = None, extra: dict | None = None,
             node = cls(cli_args=args)
             nodes.append(node)
             ex.add_node(node)
-        deadline = None if duration is None else time.monotonic() + duration
-        spin_until_shutdown(ex, deadline=deadline)
+        deadline = math.inf if duration is None else time.monotonic() + duration
+        while not stop and time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ParameterError as exc:
@@ -83,6 +94,8 @@ def run_composed(names, params: str | None = None, extra: dict | None = None,
                 status = 1
             node.destroy_node()
         rclpy.try_shutdown()
+        for sig, handler in handlers.items():
+            signal.signal(sig, handler)
     return status
 
 
