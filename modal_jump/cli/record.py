@@ -24,13 +24,14 @@ def register(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     import rclpy
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from rclpy.parameter import Parameter
 
     from modal_jump.cli import emit
     from modal_jump.nodes.params import ParameterError
     from modal_jump.nodes.recorder_node import RecorderNode, default_output_dir
     from modal_jump.nodes.recording import bag_summary
+    from modal_jump.nodes.startup import (
+        close_executor, init_process, make_executor, spin_until_shutdown)
 
     if args.duration is not None and not args.duration > 0:
         print('modal-jump record: --duration must be > 0', flush=True)
@@ -40,27 +41,26 @@ def run(args: argparse.Namespace) -> int:
     if args.topics:
         overrides.append(Parameter('topics', value=list(args.topics)))
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    rclpy.init()
-    node = None
+    # SIGINT/SIGTERM end the loop between callbacks (startup.ShutdownSignals), so the bag is
+    # closed on a valid context.
+    stop = init_process()
+    node = ex = None
     try:
         try:
             node = RecorderNode(parameter_overrides=overrides)
         except ParameterError as exc:
             print(f'modal-jump record: invalid parameter: {exc}', flush=True)
             return 2
-        ex = SingleThreadedExecutor()
+        ex = make_executor('single')
         ex.add_node(node)
         deadline = None if args.duration is None else time.monotonic() + args.duration
-        try:
-            while rclpy.ok() and (deadline is None or time.monotonic() < deadline):
-                ex.spin_once(timeout_sec=0.1)
-        except (KeyboardInterrupt, ExternalShutdownException):
-            pass
-        ex.remove_node(node)
+        spin_until_shutdown(ex, stop=stop, deadline=deadline)
     finally:
+        close_executor(ex, node)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+        stop.restore()
     s = bag_summary(node.bag.path)
     lines = [f'bag: {s.path} ({s.message_count} messages, complete={s.complete})']
     lines += [f'  {t}: {n} ({s.types.get(t, "")})' for t, n in sorted(s.counts.items())]

@@ -1,27 +1,45 @@
-"""Starting and running a node: start gates, executors and the Jazzy ``main()`` idiom.
+"""Starting, running and stopping a node: start gates, executors, the Jazzy ``main()`` idiom.
 
 * :class:`StartGate` holds a node's first output until its own publishers have as many
   matched subscriptions as its ``start_when`` parameter asks (``'/topic:N,...'``; lockstep
   determinism must not depend on how fast DDS discovery is).
 * :func:`make_executor` and :func:`spin_until_shutdown`: the executor kind of a process
   (``'events'`` default, ``'single'``; node parameter ``executor``, env ``MJ_EXECUTOR``).
-* :func:`run_node`: init, build the node, spin, clean up; exit status 2 on an invalid
-  start-up parameter.
+* :class:`ShutdownSignals` and :func:`init_process`: SIGINT/SIGTERM only *request* the
+  shutdown; the spin loop carries it out between callbacks (see "Shutdown" below).
+* :func:`run_node`: init, build the node, spin, clean up; exit status 0 after SIGINT/SIGTERM,
+  2 on an invalid start-up parameter.
+
+Shutdown
+--------
+rclpy's own signal handlers (``rclpy.init()`` on the default context) shut the context down
+from the signal, at any moment, and then raise ``KeyboardInterrupt`` wherever the main thread
+is.  A timer or subscription callback that is running at that moment fails in ``publish`` or
+``get_subscription_count`` (``RCLError: ... context is invalid``) or is interrupted, and the
+events executor logs ``[FATAL] Exception in 'timers' callback``.  Here the process is
+initialised without them (``SignalHandlerOptions.NO``) and a Python handler only records the
+signal; :func:`spin_until_shutdown` sees it after the current ``spin_once`` (at most
+``period`` later), so no callback ever runs against a shut-down context, and the clean-up
+(executor, ``destroy_node``, ``rclpy.try_shutdown``) happens in that order on a valid context.
 """
 from __future__ import annotations
 
 import os
+import signal
 import sys
+import threading
 import time
 from typing import Any, Callable, Mapping
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
+from rclpy.signals import SignalHandlerOptions
 
 from modal_jump.nodes.params import Param, ParameterError
 
 __all__ = ['parse_start_when', 'StartGate', 'EXECUTORS', 'default_executor_kind',
-           'make_executor', 'spin_until_shutdown', 'run_node']
+           'make_executor', 'spin_until_shutdown', 'ShutdownSignals', 'init_process',
+           'close_executor', 'run_node']
 
 #: executor kinds for :func:`make_executor` (node parameter / ``--executor`` / ``MJ_EXECUTOR``)
 EXECUTORS = ('events', 'single')
@@ -130,17 +148,120 @@ def make_executor(kind: str | None = None, context=None):
     return SingleThreadedExecutor(context=context)
 
 
-def spin_until_shutdown(executor, context=None, period: float = 0.1) -> None:
-    """Spin until the context shuts down (SIGINT/SIGTERM via rclpy's signal handlers).
+def spin_until_shutdown(executor, context=None, period: float = 0.1,
+                        stop: 'ShutdownSignals | None' = None,
+                        deadline: float | None = None) -> None:
+    """Spin until the context shuts down, ``stop`` records a signal or ``deadline`` passes.
 
+    Parameters
+    ----------
+    executor : rclpy executor
+        From :func:`make_executor`.
+    context : rclpy.context.Context, optional
+        Default: the default context.
+    period : float
+        [s] wall, the ``spin_once`` timeout: how late a signal or the deadline is seen.
+    stop : ShutdownSignals, optional
+        Ends the loop once it has recorded SIGINT/SIGTERM (:func:`init_process`).
+    deadline : float, optional
+        [s] ``time.monotonic()`` at which to stop.
+
+    Notes
+    -----
     Why not ``executor.spin()``: rclpy 7.1.6's EventsExecutor ``spin()`` (no timeout)
     dispatched nothing and did not return on SIGINT here (timers never fired, SIGKILL needed;
     measured in a two-process experiment, see docs/notes/bench.md).  ``spin_once(timeout)``
     dispatches normally and returns at least every ``period`` s, so shutdown is seen.
     """
     ctx = context or rclpy.get_default_context()
-    while ctx.ok():
+    while ctx.ok() and not (stop is not None and stop.requested):
+        if deadline is not None and time.monotonic() >= deadline:
+            return
         executor.spin_once(timeout_sec=period)
+
+
+def close_executor(executor, node=None) -> None:
+    """Take ``node`` off ``executor`` and shut the executor down (before ``destroy_node``:
+    no callback of the node can run once this returns).
+    """
+    if executor is None:
+        return
+    if node is not None:
+        executor.remove_node(node)
+    executor.shutdown()
+
+
+# --------------------------------------------------------------------------- signals
+class ShutdownSignals:
+    """SIGINT and SIGTERM recorded as a shutdown request instead of acting at once.
+
+    The handler only stores the first signal number (later ones are counted and otherwise
+    ignored: the shutdown is under way; SIGKILL still ends a process that hangs).  Python runs
+    it in the main thread between byte codes, so it never interrupts a callback half-way and
+    never invalidates a context under one.  Use as a context manager (handlers installed on
+    entry, the previous ones restored on exit) or with :meth:`install` / :meth:`restore`.
+
+    Attributes
+    ----------
+    signum : int or None
+        The first signal received, ``None`` before.
+    count : int
+        Signals received in all.
+    """
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self):
+        self.signum: int | None = None
+        self.count = 0
+        self._previous: dict = {}
+
+    @property
+    def requested(self) -> bool:
+        """A signal asked for shutdown."""
+        return self.signum is not None
+
+    def _handle(self, signum, frame) -> None:
+        self.count += 1
+        if self.signum is None:
+            self.signum = signum
+
+    def install(self) -> 'ShutdownSignals':
+        """Install the handler for :data:`SIGNALS` (main thread only; elsewhere a no-op:
+        Python delivers signals to the main thread only).
+        """
+        if threading.current_thread() is threading.main_thread():
+            for sig in self.SIGNALS:
+                self._previous[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def restore(self) -> None:
+        """Put back the handlers found by :meth:`install`."""
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+        self._previous = {}
+
+    def __enter__(self) -> 'ShutdownSignals':
+        return self.install()
+
+    def __exit__(self, *exc) -> None:
+        self.restore()
+
+
+def init_process(args=None) -> ShutdownSignals:
+    """``rclpy.init`` of a process's default context without rclpy's signal handlers, and a
+    :class:`ShutdownSignals` installed in their place (installed first, so a signal during
+    ``rcl_init`` is recorded too).  Stop with :func:`spin_until_shutdown` (``stop=``), then
+    :func:`close_executor`, ``destroy_node``, ``rclpy.try_shutdown()`` and
+    :meth:`ShutdownSignals.restore`.
+    """
+    stop = ShutdownSignals().install()
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except BaseException:
+        stop.restore()
+        raise
+    return stop
 
 
 # --------------------------------------------------------------------------- main
@@ -159,11 +280,13 @@ def run_node(factory: Callable[[], Any], args=None,
              exit_status: Callable[[Any], int] | None = None) -> int:
     """Jazzy ``main()``: init, build the node, spin, clean up; returns the exit status.
 
-    ``rclpy.init()`` returns None on Jazzy (no context manager).  SIGINT/SIGTERM shut the
-    context down (rclpy's signal handlers), which ends :func:`spin_until_shutdown` (or raises
-    ``ExternalShutdownException`` / ``KeyboardInterrupt``); ``destroy_node`` runs in
-    ``finally`` so nodes can close files.  The executor is the node parameter ``executor``
-    ('events' default, 'single'; env ``MJ_EXECUTOR`` changes the default).
+    ``rclpy.init()`` returns None on Jazzy (no context manager).  SIGINT/SIGTERM are recorded
+    by :class:`ShutdownSignals` (:func:`init_process`), at any moment from here on, also
+    while the factory still builds the node; the loop then ends after the current
+    ``spin_once`` and the node is taken off the executor and destroyed on a valid context
+    (``destroy_node`` may close files and log), then the context is shut down.  The
+    executor is the node parameter ``executor`` ('events' default, 'single'; env
+    ``MJ_EXECUTOR`` changes the default).
 
     Parameters
     ----------
@@ -178,26 +301,29 @@ def run_node(factory: Callable[[], Any], args=None,
     Returns
     -------
     int
-        2 when a start-up parameter is invalid (:class:`ParameterError` from the factory;
-        the message on stderr names the parameter and its allowed range), else as above.
+        0 after SIGINT/SIGTERM; 2 when a start-up parameter is invalid
+        (:class:`ParameterError` from the factory; the message on stderr names the parameter
+        and its allowed range); else as ``exit_status`` says.
     """
-    rclpy.init(args=args)
-    node = None
+    stop = init_process(args)
+    node = ex = None
     status = 0
     try:
         node = factory()
         ex = make_executor(_executor_parameter(node))
         ex.add_node(node)
-        spin_until_shutdown(ex)
+        spin_until_shutdown(ex, stop=stop)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ParameterError as exc:
         print(f'invalid parameter: {exc}', file=sys.stderr)
         status = 2
     finally:
+        close_executor(ex, node)
         if node is not None:
             if status == 0 and exit_status is not None:
                 status = int(exit_status(node))
             node.destroy_node()
         rclpy.try_shutdown()
+        stop.restore()
     return status
