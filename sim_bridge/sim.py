@@ -34,7 +34,6 @@ import os
 import sys
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Mapping, Sequence
 
 import numpy as np
@@ -367,8 +366,9 @@ def physics_from_params(params, **overrides) -> PhysicsSettings:
 # ---------------------------------------------------------------------------------------
 
 class _MidpointMotors:
-    """Motor step of the ``'midpoint'`` coupling: the law of
-    :class:`modal_jump.core.actuator.SeriesElasticActuator` (001 §III-B, eq. 2)::
+    """Motor step of the ``'midpoint'`` coupling (implicit midpoint rule, 001 §III-B).
+
+    The law of :class:`modal_jump.core.actuator.SeriesElasticActuator` (001 §III-B, eq. 2)::
 
         B theta_dd = tau_m - tau,   tau_m = -K_P (theta - theta_des) - K_D theta_d,
         tau = K (theta - q)
@@ -860,6 +860,7 @@ class BridgeSim:
         q = self._q                        # read at the end of the previous step
         p_from_u, tu_from_p = self._paper_from_urdf, self._urdf_torque_from_paper
         tau = self._state.tau              # K (theta - q) at the current state
+        theta_prev = theta
         for i in range(self.substeps):
             if i:
                 q_i = p_from_u @ [s[0] for s in self._get_legs()]
@@ -916,6 +917,7 @@ class BridgeSim:
         theta_des = self._theta_des.tolist()
         q, dq = self._q, self._state.dq
         dq_prev, dq_prev2 = self._dq_prev, self._dq_prev2
+        theta_prev, tau = theta, None      # bound by the first sub-step (substeps >= 1)
         for i in range(self.substeps):
             if i:
                 js = self._get_legs()
