@@ -25,7 +25,7 @@ STAT = ('4242 (py thon) x) S 1 4242 4242 0 -1 4194304 1000 0 0 0 1234 567 0 0 20
 
 def test_sections_well_formed():
     titles = [t for t, _ in SECTIONS]
-    assert len(SECTIONS) == 4 and len(set(titles)) == len(titles)
+    assert len(SECTIONS) == 9 and len(set(titles)) == len(titles)
     for title, fn in SECTIONS:
         assert isinstance(title, str) and title
         assert callable(fn)
@@ -118,3 +118,32 @@ def test_latency_and_rtf_from_synthetic_records():
                                   np.full(9, 3 * ms))
     with pytest.raises(ValueError, match='distinct'):
         rtf_from_records(states[:1])
+
+
+def test_deadline_figures_from_synthetic_free_running_records():
+    """States every 1 ms (source time = stamp); commands received 0.4 ms after their state,
+    except every 10th at 1.5 ms (after the next state: late), one never answered.
+    """
+    from modal_jump.cli.bench_system import deadline_figures
+    ms = 1_000_000
+    states = [(k * ms, k * ms, k * ms + 50_000) for k in range(101)]
+    commands = [(k * ms, 0, k * ms + (1_500_000 if k % 10 == 0 else 400_000))
+                for k in range(100) if k != 55]
+    f = deadline_figures(states, commands)
+    assert f['states'] == 100 and f['answered'] == 99      # the last state has no deadline
+    assert f['within_deadline_percent'] == pytest.approx(100.0 * (100 - 10 - 1) / 100,
+                                                         rel=1e-12)
+    assert f['latency_median_us'] == pytest.approx(400.0, rel=1e-12)
+    assert f['latency_max_us'] == pytest.approx(1500.0, rel=1e-12)
+
+
+def test_ratios_side_by_side_from_the_sections_of_the_run(monkeypatch):
+    import math
+    monkeypatch.setattr(bench_system, '_RESULTS', {
+        'plain_loop': {'rtf': 4.0}, 'composed': {'rtf': 2.0}, 'separate': {'rtf': 1.0},
+        'efficiency': {'cpu_share_percent': 3.0, 'receive_floor_percent': 2.0,
+                       'node_over_floor': 1.5}})
+    r = bench_system.bench_ratios()
+    assert r['rtf_composed_over_plain_loop'] == 0.5 and r['rtf_separate_over_plain_loop'] == 0.25
+    assert math.isnan(r['rtf_separate_recorder']) and r['faster_lockstep_mode'] == 'composed'
+    assert r['efficiency_over_bare_subscriber'] == 1.5

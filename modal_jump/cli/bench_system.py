@@ -299,46 +299,106 @@ class _LoopProbe:
 LOOP_PROCESSES = ('efficiency_node', 'mode_matching_node', 'stance_control_node',
                   'sim_bridge_node')
 
+#: figures of the sections run so far in this process (for :func:`bench_ratios`)
+_RESULTS: dict = {}
 
-def bench_closed_loop(n: int = 20000, warmup_sim: float = 0.3, start_timeout: float = 25.0,
-                      max_wall: float = 20.0):
-    """Bridge + three nodes as processes, lockstep 1 kHz: RTF (target >= 2) and latency.
 
-    Measures ``n`` control cycles (at least 500; ``--quick`` passes 50) after start-up and
-    ``warmup_sim`` [s] of simulated time, or ``max_wall`` [s] wall, whichever ends first.
+def deadline_figures(states, commands, dt_ns: int = DT_NS) -> dict:
+    """Free-running deadline figures from message timestamps.
+
+    A state's command is in time when it is received (probe reception, as the bridge would
+    receive it) before the next state is published (its DDS source timestamp): the 1 ms of
+    a 1 kHz driver.  Latency = command received - state published.
+
+    Returns
+    -------
+    dict
+        ``states``, ``answered``, ``within_deadline_percent`` (of all states but the last),
+        ``latency_{median,p99,p999,max}_us``.
     """
-    cycles = max(int(n), 500)
-    measure = float(max_wall)
+    first = {}
+    for stamp, src, _ in states:
+        if stamp not in first or src < first[stamp]:
+            first[stamp] = src
+    got = {}
+    for stamp, _, recv in commands:
+        if stamp in first and (stamp not in got or recv < got[stamp]):
+            got[stamp] = recv
+    stamps = sorted(first)[:-1]
+    ok = sum(1 for t in stamps if t in got and t + dt_ns in first
+             and got[t] < first[t + dt_ns])
+    lat = np.asarray([got[t] - first[t] for t in stamps if t in got], dtype=float) * 1e-3
+    out = {'states': len(stamps), 'answered': int(lat.size),
+           'within_deadline_percent': 100.0 * ok / max(len(stamps), 1)}
+    if lat.size:
+        out.update({'latency_median_us': float(np.median(lat)),
+                    'latency_p99_us': float(np.percentile(lat, 99)),
+                    'latency_p999_us': float(np.percentile(lat, 99.9)),
+                    'latency_max_us': float(np.max(lat))})
+    return out
+
+
+def _loop_run(names, composed: bool, cycles: int, max_wall: float, warmup_sim: float,
+              start_timeout: float, extra: dict | None = None):
+    """Start ``names`` (processes or composed), record states/commands for ``cycles`` cycles
+    or ``max_wall`` s after ``warmup_sim`` s of sim time; ``(probe, wall, codes, run_dir,
+    diag0)``.
+    """
     domain = _domain(BENCH_DOMAIN_ID)
     probe = _LoopProbe(domain)
     run_dir = Path(tempfile.mkdtemp(prefix='modal_jump_bench_loop_'))
     procs, stop = [], None
     try:
-        procs, stop = launch(LOOP_PROCESSES, run_dir, domain)
+        procs, stop = launch(names, run_dir, domain, extra=extra, composed=composed,
+                             extra_subscriptions=('/joint_states',))
         if not probe.spin_until(lambda: probe.last_stamp >= warmup_sim * 1e9, start_timeout,
                                 procs):
-            raise RuntimeError(f'no lockstep state beyond {warmup_sim} s sim time within '
+            raise RuntimeError(f'no state beyond {warmup_sim} s sim time within '
                                f'{start_timeout} s (logs: {run_dir})')
         probe.recording = True
         diag0 = {k: dict(v) for k, v in probe.diag.items()}
         t0 = time.monotonic()
         k_end = probe.last_stamp + cycles * DT_NS
-        probe.spin_until(lambda: probe.last_stamp >= k_end or time.monotonic() - t0 >= measure,
-                         measure + 5.0, procs)
+        probe.spin_until(lambda: probe.last_stamp >= k_end or time.monotonic() - t0 >= max_wall,
+                         max_wall + 5.0, procs)
         probe.recording = False
         wall = time.monotonic() - t0
         probe.spin_until(lambda: False, 1.2, procs)     # one more diagnostics period
     finally:
         codes = stop() if stop is not None else {}
         probe.close()
+    return probe, wall, codes, run_dir, diag0
+
+
+def _finish(figs: dict, codes: dict, run_dir: Path) -> dict:
+    bad = {k: v for k, v in codes.items() if v not in (0, None)}
+    if bad:
+        figs['nonzero_exit_codes'] = f'{bad} (logs: {run_dir})'
+    else:
+        shutil.rmtree(run_dir, ignore_errors=True)     # logs kept only when something failed
+    return figs
+
+
+def bench_closed_loop(n: int = 20000, warmup_sim: float = 0.3, start_timeout: float = 25.0,
+                      max_wall: float = 15.0, composed: bool = False, recorder: bool = False):
+    """Bridge + three nodes (+ recorder) in lockstep at 1 kHz, as separate processes or
+    composed in one: RTF (target >= 2, with the recorder >= 1.5) and latency.
+
+    Measures ``n`` control cycles (at least 500; ``--quick`` passes 50) after start-up and
+    ``warmup_sim`` [s] of simulated time, or ``max_wall`` [s] wall, whichever ends first.
+    """
     from modal_jump.cli.soak import missed_cycles
+    names = (('recorder_node',) if recorder else ()) + LOOP_PROCESSES
+    probe, wall, codes, run_dir, diag0 = _loop_run(names, composed, max(int(n), 500),
+                                                   max_wall, warmup_sim, start_timeout)
     pub, rec = latency_from_records(probe.states, probe.commands)
     if pub.size == 0:
         raise RuntimeError(f'no answered state seen in {wall:.1f} s (logs: {run_dir})')
     rtf = rtf_from_records(probe.states)
+    target = 1.5 if recorder else 2.0
     distinct = len({s for s, _, _ in probe.states})
     figs = {'wall_s': wall, 'states_seen': distinct, 'commands_seen': len(probe.commands),
-            'rtf': rtf, 'target_rtf': 2.0, 'rtf_over_target': rtf / 2.0,
+            'rtf': rtf, 'target_rtf': target, 'rtf_over_target': rtf / target,
             'state_to_command_publish_median_us': float(np.median(pub)) * 1e-3,
             'state_to_command_publish_p99_us': float(np.percentile(pub, 99)) * 1e-3,
             'state_to_command_received_median_us': float(np.median(rec)) * 1e-3,
@@ -350,18 +410,65 @@ def bench_closed_loop(n: int = 20000, warmup_sim: float = 0.3, start_timeout: fl
         figs['command_to_next_state_publish_p99_us'] = float(np.percentile(back, 99)) * 1e-3
     for key, val in missed_cycles(diag0, probe.diag).items():
         figs[key] = val
-    bad = {k: v for k, v in codes.items() if v not in (0, None)}
-    if bad:
-        figs['nonzero_exit_codes'] = f'{bad} (logs: {run_dir})'
-    else:
-        shutil.rmtree(run_dir, ignore_errors=True)     # logs kept only when something failed
-    return figs
+    figs['load_average_1min'] = os.getloadavg()[0]
+    key = 'composed' if composed else ('separate_recorder' if recorder else 'separate')
+    _RESULTS[key] = figs
+    return _finish(figs, codes, run_dir)
+
+
+def bench_closed_loop_composed(n: int = 20000):
+    """:func:`bench_closed_loop` with every node in one process on one executor."""
+    return bench_closed_loop(n, composed=True)
+
+
+def bench_closed_loop_recorder(n: int = 20000):
+    """:func:`bench_closed_loop`, separate processes with the recorder (target RTF >= 1.5)."""
+    return bench_closed_loop(n, recorder=True)
+
+
+#: ROS arguments of the free-running measurement: the bridge on the wall clock, and the
+#: stance node without the lockstep-only wait for each hop's target (a driver does not wait)
+FREE_RUNNING_ARGS = {'sim_bridge_node': ('-p', 'lockstep:=false'),
+                     'stance_control_node': ('-p', 'target_timeout:=0.0')}
+
+
+def bench_free_running(n: int = 60000, warmup_sim: float = 2.0, start_timeout: float = 25.0,
+                       composed: bool = False):
+    """Free-running 1 kHz (bridge on the wall clock, as a hardware driver), separate
+    processes with the recorder, ``n`` cycles (60 s; at least 2000): the share of commands
+    received before the next state (deadline 1 ms; target >= 99.5 %), the latency
+    distribution (target p99 < 1 ms), missed cycles, held commands, safe holds (target 0).
+    """
+    from modal_jump.cli.soak import missed_cycles
+    cycles = max(int(n), 2000)
+    names = ('recorder_node',) + LOOP_PROCESSES
+    probe, wall, codes, run_dir, diag0 = _loop_run(
+        names, composed, cycles, cycles * 1e-3 + 2.0, warmup_sim, start_timeout,
+        extra=FREE_RUNNING_ARGS)
+    figs = {'wall_s': wall}
+    figs.update(deadline_figures(probe.states, probe.commands))
+    figs['target_within_deadline_percent'] = 99.5
+    figs['target_latency_p99_us'] = 1000.0
+    miss = missed_cycles(diag0, probe.diag)
+    figs.update(miss)
+    bridge = probe.diag.get('sim_bridge_node', {})
+    b0 = diag0.get('sim_bridge_node', {})
+    for k in ('commands_on_time',):
+        if k in bridge:
+            figs[f'sim_bridge_node.{k}'] = int(float(bridge[k])) - int(float(b0.get(k, 0)))
+    steps = miss.get('sim_bridge_node.steps', 0)
+    if steps:
+        figs['bridge_held_percent'] = 100.0 * miss.get('sim_bridge_node.held_commands', 0) / steps
+        figs['bridge_step_rate_hz'] = steps / wall
+    figs['rtf'] = rtf_from_records(probe.states)
+    figs['load_average_1min'] = os.getloadavg()[0]
+    _RESULTS['free_running'] = figs
+    return _finish(figs, codes, run_dir)
 
 
 def bare_subscriber(period: float = 0.05) -> None:
-    """Process body of the efficiency bench's floor: ``/joint_states`` and ``/motor_states``
-    read exactly as the efficiency node reads them (drained every ``period``), nothing done
-    with them.  Ends on SIGINT.
+    """Process body of the efficiency bench's floor: ``/joint_states`` read exactly as the
+    efficiency node reads it (drained every ``period``), nothing done with it.  Ends on SIGINT.
     """
     import rclpy
     from sensor_msgs.msg import JointState
@@ -372,8 +479,7 @@ def bare_subscriber(period: float = 0.05) -> None:
     rclpy.init()
     node = rclpy.create_node('bench_bare_subscriber')
     inputs = DrainedSubscriptions(node, period)
-    for topic in ('/joint_states', '/motor_states'):
-        inputs.add(JointState, topic, STATE_DRAIN_SUB_QOS, lambda b: None)
+    inputs.add(JointState, '/joint_states', STATE_DRAIN_SUB_QOS, lambda b: None)
     ex = make_executor()
     ex.add_node(node)
     try:
@@ -389,11 +495,11 @@ def bare_subscriber(period: float = 0.05) -> None:
 # --------------------------------------------------------------------------- 4. efficiency CPU
 def bench_efficiency_cpu(n: int = 10000, rate: float = 1000.0, start_timeout: float = 20.0,
                          publish_clock: bool = True):
-    """``efficiency_node`` process fed 1 kHz ``/joint_states`` + ``/motor_states`` (+ ``/clock``,
-    which the node no longer subscribes: wall clock as in the demo, and a touchdown every
-    0.4 s); CPU share of one core
-    from ``/proc/<pid>/stat`` over ``n`` state pairs (at least 2000, at most 15 s).
-    Target < 5 %.
+    """``efficiency_node`` process fed the 1 kHz robot state ``/joint_states`` (the quadruped's
+    links, motors and base joints in one message; + ``/clock``, which the node does not
+    subscribe, and a touchdown every 0.4 s); CPU share of one core from ``/proc/<pid>/stat``
+    over ``n`` states (at least 2000, at most 15 s), next to a bare subscriber of the same
+    stream read the same way (the floor).  Target < 5 %.
     """
     import rclpy
     from modal_jump_msgs.msg import PhaseEvent
@@ -404,7 +510,9 @@ def bench_efficiency_cpu(n: int = 10000, rate: float = 1000.0, start_timeout: fl
     measure = min(max(int(n), 2000) / rate, 15.0)
     domain = _domain(EFFICIENCY_DOMAIN_ID)
     ros_env()
-    names = ['fore_thigh', 'fore_pulley', 'hind_thigh', 'hind_pulley']
+    from modal_jump.nodes.robot_setup import state_layout
+    layout = state_layout('quadruped', ['fore_thigh', 'fore_pulley', 'hind_thigh',
+                                        'hind_pulley'])
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=domain)
     node = rclpy.create_node('bench_efficiency_feeder', context=ctx)
@@ -413,7 +521,6 @@ def bench_efficiency_cpu(n: int = 10000, rate: float = 1000.0, start_timeout: fl
     bare = None
     try:
         pub_j = node.create_publisher(JointState, '/joint_states', STATE_PUB_QOS)
-        pub_m = node.create_publisher(JointState, '/motor_states', STATE_PUB_QOS)
         pub_c = node.create_publisher(Clock, '/clock', 10)
         pub_e = node.create_publisher(PhaseEvent, '/phase_events', PHASE_EVENTS_QOS)
         procs, stop = launch(('efficiency_node',), run_dir, domain)
@@ -425,7 +532,7 @@ def bench_efficiency_cpu(n: int = 10000, rate: float = 1000.0, start_timeout: fl
             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         tick = os.sysconf('SC_CLK_TCK')
         end = time.monotonic() + start_timeout
-        while pub_j.get_subscription_count() < 2 or pub_m.get_subscription_count() < 2:
+        while pub_j.get_subscription_count() < 2:
             if proc.poll() is not None:
                 raise RuntimeError(f'efficiency_node exited {proc.poll()} (log: {run_dir})')
             if bare.poll() is not None:
@@ -445,8 +552,7 @@ def bench_efficiency_cpu(n: int = 10000, rate: float = 1000.0, start_timeout: fl
         from modal_jump.cli.soak import diagnostic_values
         node.create_subscription(DiagnosticArray, '/diagnostics',
                                  lambda m: diag.update(diagnostic_values(m)), DIAGNOSTICS_QOS)
-        js = JointState(name=list(names))
-        ms = JointState(name=list(names))
+        js = JointState(name=list(layout.names))
         clk = Clock()
         ev = PhaseEvent(event='touchdown')
         w = 2.0 * math.pi * 2.5                     # [rad/s] a 2.5 Hz "hop"
@@ -460,18 +566,18 @@ def bench_efficiency_cpu(n: int = 10000, rate: float = 1000.0, start_timeout: fl
             sec, nsec = divmod(k * DT_NS, 1_000_000_000)
             t = k * 1e-3
             s, c = math.sin(w * t), math.cos(w * t)
-            for m in (js, ms):
-                m.header.stamp.sec, m.header.stamp.nanosec = sec, nsec
+            js.header.stamp.sec, js.header.stamp.nanosec = sec, nsec
             clk.clock.sec, clk.clock.nanosec = sec, nsec
-            js.position = [0.3 * s, -0.3 * s, 0.3 * s, -0.3 * s]
-            js.velocity = [0.3 * w * c, -0.3 * w * c, 0.3 * w * c, -0.3 * w * c]
-            js.effort = [0.2 * c, -0.2 * c, 0.2 * c, -0.2 * c]
-            ms.position = [0.35 * s, -0.35 * s, 0.35 * s, -0.35 * s]
-            ms.velocity = [0.35 * w * c, -0.35 * w * c, 0.35 * w * c, -0.35 * w * c]
+            q = [0.3 * s, -0.3 * s, 0.3 * s, -0.3 * s]
+            pos, vel, eff = layout.message_fields(
+                q, [0.3 * w * c, -0.3 * w * c, 0.3 * w * c, -0.3 * w * c],
+                [0.2 * c, -0.2 * c, 0.2 * c, -0.2 * c], [1.15 * x for x in q],
+                [0.35 * w * c, -0.35 * w * c, 0.35 * w * c, -0.35 * w * c],
+                (0.01 * t, 0.3 + 0.05 * s, 0.0), (0.01, 0.05 * w * c, 0.0))
+            js.position, js.velocity, js.effort = pos, vel, eff
             if publish_clock:
                 pub_c.publish(clk)
             pub_j.publish(js)
-            pub_m.publish(ms)
             if k % 400 == 0:
                 ev.header.stamp.sec, ev.header.stamp.nanosec = sec, nsec
                 ev.hop_index = hop
@@ -518,23 +624,101 @@ def bench_efficiency_cpu(n: int = 10000, rate: float = 1000.0, start_timeout: fl
     share = (cpu1 - cpu0) / tick / wall
     floor = (bare1 - bare0) / tick / wall
     fed = (k - k0) / wall
-    return {'window_s': wall, 'fed_rate_hz': fed, 'cpu_share_one_core': share,
+    figs = {'window_s': wall, 'fed_rate_hz': fed, 'cpu_share_one_core': share,
             'cpu_share_percent': 100.0 * share, 'target_percent': 5.0,
             'share_over_target': 100.0 * share / 5.0,
-            'cpu_us_per_state_pair': (cpu1 - cpu0) / tick / max(k - k0, 1) * 1e6,
+            'cpu_us_per_state': (cpu1 - cpu0) / tick / max(k - k0, 1) * 1e6,
             'cpu_share_idle_percent': 100.0 * idle,
-            # what receiving the same 2 kHz costs a subscriber that does nothing (DDS
+            # what receiving the same 1 kHz costs a subscriber that does nothing (DDS
             # threads + take): the part no node code can remove
             'receive_floor_percent': 100.0 * floor,
             'node_work_above_floor_percent': 100.0 * (share - floor),
-            'state_pairs_fed': k,
+            'node_over_floor': share / floor if floor > 0 else math.inf,
+            'states_fed': k,
             'samples_integrated_by_node': int(float(diag.get('efficiency_node', {}).get(
-                'samples', -1)))}
+                'samples', -1))),
+            'load_average_1min': os.getloadavg()[0]}
+    _RESULTS['efficiency'] = figs
+    return figs
+
+
+# --------------------------------------------------------------------------- plain loop
+def bench_plain_loop(n: int = 3000):
+    """The limit of the closed loop: bridge physics and the quadruped controller of the
+    stance node (:class:`~modal_jump.nodes.robot_setup.RobotControl`, drop plan as target)
+    called in one Python loop, no ROS; RTF over ``n`` steps (at least 500) after a 5 cm drop.
+    """
+    from modal_jump.core.leg_state import leg_measurements
+    from modal_jump.nodes.robot_setup import RobotControl, load_setup
+    from modal_jump.core.control import FootPlacementPlanner
+    from sim_bridge.sim import BridgeSim
+    steps = max(int(n), 500)
+    setup = load_setup('quadruped')
+    control = RobotControl(setup)
+    for leg in setup.legs:
+        planner = FootPlacementPlanner(setup.models[leg], setup.control.foot_placement)
+        control.set_touchdown_target(leg, planner.initial_plan(0.0))
+    pc = time.perf_counter
+    with BridgeSim('quadruped') as sim:
+        s = sim.reset(sim.drop_state(0.05))
+        t_sim = t_ctl = 0.0
+        t_start = pc()
+        for _ in range(steps):
+            t0 = pc()
+            meas = leg_measurements(s.t, setup.legs, s.q, s.dq, s.theta, s.tau, s.base_pose,
+                                    s.base_twist, setup.hip_offsets, setup.foot_radius)
+            cmds = control.step(s.t, meas)
+            theta = np.concatenate([cmds[leg].theta_des for leg in setup.legs])
+            t1 = pc()
+            s = sim.step(theta)
+            t_sim += pc() - t1
+            t_ctl += t1 - t0
+        wall = pc() - t_start
+        dt = sim.dt
+    figs = {'steps': steps, 'rtf': steps * dt / wall,
+            'physics_step_mean_us': 1e6 * t_sim / steps,
+            'controller_step_mean_us': 1e6 * t_ctl / steps,
+            'load_average_1min': os.getloadavg()[0]}
+    _RESULTS['plain_loop'] = figs
+    return figs
+
+
+def bench_ratios(n: int = 0):
+    """The sections above side by side (this run): RTF of the plain loop (the limit), the
+    composed system, separate processes, separate processes with the recorder, each over the
+    plain loop; efficiency node CPU over the bare subscriber's.  Missing ones: NaN.  ``n``
+    is not used (the sections' common signature).
+    """
+    def rtf(key):
+        figs = _RESULTS.get(key) or {}
+        return float(figs.get('rtf', math.nan))
+    limit = rtf('plain_loop')
+    out = {}
+    for key in ('plain_loop', 'composed', 'separate', 'separate_recorder'):
+        out[f'rtf_{key}'] = rtf(key)
+        out[f'rtf_{key}_over_plain_loop'] = rtf(key) / limit if limit > 0 else math.nan
+    fr = _RESULTS.get('free_running') or {}
+    out['free_running_within_deadline_percent'] = float(fr.get('within_deadline_percent',
+                                                               math.nan))
+    out['free_running_latency_p99_us'] = float(fr.get('latency_p99_us', math.nan))
+    eff = _RESULTS.get('efficiency') or {}
+    out['efficiency_cpu_percent'] = float(eff.get('cpu_share_percent', math.nan))
+    out['bare_subscriber_cpu_percent'] = float(eff.get('receive_floor_percent', math.nan))
+    out['efficiency_over_bare_subscriber'] = float(eff.get('node_over_floor', math.nan))
+    sep, comp = rtf('separate'), rtf('composed')
+    if sep > 0 and comp > 0:
+        out['faster_lockstep_mode'] = 'composed' if comp > sep else 'separate processes'
+    return out
 
 
 SECTIONS = [
     ('controller step (contact + state machine + stance law)', bench_controller_step),
     ('bridge physics alone (quadruped, fixed command)', bench_bridge_physics),
+    ('plain loop: physics + quadruped controller, no ROS (the limit)', bench_plain_loop),
+    ('closed loop: composed in one process, lockstep 1 kHz', bench_closed_loop_composed),
     ('closed loop: bridge + 3 nodes as processes, lockstep 1 kHz', bench_closed_loop),
+    ('closed loop: processes + recorder, lockstep 1 kHz', bench_closed_loop_recorder),
+    ('free-running 1 kHz: processes + recorder, deadline 1 ms', bench_free_running),
     ('efficiency node CPU share at 1 kHz input', bench_efficiency_cpu),
+    ('side by side (this run)', bench_ratios),
 ]

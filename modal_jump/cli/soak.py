@@ -133,7 +133,8 @@ def summarize_rss(times, rss, warmup: float = 0.0) -> RssSummary:
 
 #: counters of the lockstep loop that mean "a cycle was not answered in time"
 MISS_KEYS = {
-    'sim_bridge_node': ('republished', 'commands_rejected'),
+    'sim_bridge_node': ('republished', 'commands_rejected', 'held_commands', 'late_commands',
+                        'missed_cycles'),
     'stance_control_node': ('republished_answers', 'safe_commands', 'stale_trips'),
 }
 
@@ -177,8 +178,10 @@ def ros_env() -> None:
         os.environ['AMENT_PREFIX_PATH'] = sys.prefix
 
 
-def launch(names, run_dir: Path, domain_id: int, extra: dict | None = None):
-    """Start the demo's processes called ``names`` with the demo's own launcher.
+def launch(names, run_dir: Path, domain_id: int, extra: dict | None = None,
+           composed: bool = False, extra_subscriptions=()):
+    """Start the nodes called ``names`` (:mod:`modal_jump.nodes.system`) with the demo's own
+    launcher, one process each or with ``composed`` all in one.
 
     Returns ``(procs, stop)``: the ``(name, Popen, log)`` list of
     :func:`modal_jump.cli.demo_system.start_processes` and a function that stops them (SIGINT,
@@ -193,14 +196,9 @@ def launch(names, run_dir: Path, domain_id: int, extra: dict | None = None):
     env = ds.demo_env(domain_id)
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
-    # start_processes() starts every entry of demo_system.PROCESSES; narrow it for this call
-    # only (no second copy of the command lines).
-    saved = ds.PROCESSES
-    ds.PROCESSES = tuple(p for p in saved if p[0] in names)
-    try:
-        procs = ds.start_processes(run_dir, env, run_dir / 'bag', extra=extra)
-    finally:
-        ds.PROCESSES = saved
+    ordered = [p[0] for p in ds.PROCESSES if p[0] in names]
+    procs = ds.start_processes(run_dir, env, run_dir / 'bag', extra=extra, names=ordered,
+                               composed=composed, extra_subscriptions=extra_subscriptions)
     return procs, (lambda: ds.stop_processes(procs))
 
 
