@@ -3,7 +3,7 @@
 Layout (as ``ros2 bag record -s mcap``)::
 
     <bag_dir>/<name>_0.mcap     profile "ros2", schema encoding "ros2msg", message encoding "cdr"
-    <bag_dir>/metadata.yaml     written on a clean close (rosbag2 bag information, version 8)
+    <bag_dir>/metadata.yaml     written on a clean close (rosbag2 bag information, version 9)
 
 Schemas are the *complete* message definitions (rosbag2's ``ros2msg`` encoding): the type's
 ``.msg`` text first, then every dependency preceded by a line of 80 ``=`` and
@@ -15,6 +15,13 @@ Writing uses :class:`mcap.writer.Writer` with the profile, schema and message en
 (``raw=True``) instead of re-encoding a Python object: what is recorded is byte-for-byte
 what was on the wire, and the recorder does no per-message Python encoding at 1 kHz.
 
+Per topic, as rosbag2 (Jazzy) records it: the QoS profiles its publishers offered (metadata
+``offered_qos_profiles``: a YAML sequence with policy names, ``history: keep_last``,
+``reliability: reliable``, durations as ``sec``/``nsec``; :func:`qos_profiles_yaml`) and the
+RIHS01 type hash (``type_description_hash``).  The MCAP channel carries both in its metadata
+(keys ``offered_qos_profiles``, the YAML text, and ``topic_type_hash``), so ``ros2 bag play``
+can offer the recorded QoS again and readers can check the type.
+
 Crash safety: :meth:`BagWriter.flush` closes the open chunk and flushes the file, so after
 a SIGKILL only data since the last flush is lost; :func:`read_messages` reads such a
 truncated file up to its last complete record.
@@ -24,6 +31,7 @@ Reading needs no rclpy (``mcap`` + ``mcap_ros2`` decoders).
 from __future__ import annotations
 
 import io
+import json
 import os
 import re
 import sys
@@ -31,13 +39,15 @@ import time
 from dataclasses import dataclass, field
 from typing import Iterable, Iterator
 
+import yaml
 from mcap.records import Channel, Message, Schema
 from mcap.stream_reader import StreamReader
 from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.writer import CompressionType, Writer as McapWriter
 
 __all__ = [
-    'message_definition', 'BagWriter', 'BagMessage', 'ReadStats', 'read_messages', 'bag_summary',
+    'message_definition', 'type_hash', 'qos_profiles_yaml', 'parse_qos_profiles',
+    'METADATA_VERSION', 'BagWriter', 'BagMessage', 'ReadStats', 'read_messages', 'bag_summary',
     'find_bag_file', 'recover_bag', 'RecoveredBag', 'DEFAULT_TOPICS',
 ]
 
@@ -145,6 +155,80 @@ def message_definition(type_name: str, share_dirs: list[str] | None = None) -> s
     return '\n'.join(parts) + '\n'
 
 
+def type_hash(type_name: str, share_dirs: list[str] | None = None) -> str:
+    """RIHS01 hash of ``type_name`` (``pkg/msg/Type``) from its installed type description
+    (``share/<pkg>/msg/<Type>.json``, written by rosidl next to the ``.msg``); the same
+    string rmw reports for the type's endpoints (``TopicEndpointInfo.topic_type_hash``).
+
+    Raises
+    ------
+    FileNotFoundError
+        No type description of the type is installed.
+    """
+    pkg, _, name = _normalise(type_name).split('/')
+    for d in share_dirs or _share_dirs():
+        path = os.path.join(d, pkg, 'msg', name + '.json')
+        if os.path.isfile(path):
+            with open(path, encoding='utf-8') as fh:
+                hashes = json.load(fh).get('type_hashes', [])
+            for entry in hashes:
+                if entry.get('type_name') == f'{pkg}/msg/{name}':
+                    return str(entry['hash_string'])
+    raise FileNotFoundError(f'{type_name}: no {name}.json with its type hash under '
+                            f'share/{pkg}/msg')
+
+
+#: rosbag2 bag information version written (Jazzy: 9, QoS policies by name)
+METADATA_VERSION = 9
+
+
+class _Dumper(yaml.SafeDumper):
+    """Block YAML as yaml-cpp writes it: sequences indented under their key, null as ``~``,
+    every value written out (no anchors and aliases for equal durations).
+    """
+
+    def increase_indent(self, flow=False, indentless=False):
+        return super().increase_indent(flow, False)
+
+    def ignore_aliases(self, data) -> bool:
+        return True
+
+
+_Dumper.add_representer(type(None), lambda d, _: d.represent_scalar('tag:yaml.org,2002:null', '~'))
+
+
+def _dump(data) -> str:
+    return yaml.dump(data, Dumper=_Dumper, sort_keys=False, default_flow_style=False,
+                     allow_unicode=True, width=1 << 16)
+
+
+def qos_profiles_yaml(profiles: list) -> str:
+    """rosbag2's text of an ``offered_qos_profiles`` list (MCAP channel metadata).
+
+    Parameters
+    ----------
+    profiles : list of dict
+        One dict per publisher, keys in rosbag2's order: ``history``, ``depth``,
+        ``reliability``, ``durability``, ``deadline``, ``lifespan``, ``liveliness``,
+        ``liveliness_lease_duration`` (durations ``{'sec': int, 'nsec': int}``),
+        ``avoid_ros_namespace_conventions``; policies by name (``keep_last``,
+        ``reliable``, ``transient_local``, ``automatic``; ``unknown`` where rmw does not
+        tell, e.g. a remote publisher's history).
+
+    Returns
+    -------
+    str
+        Block YAML, ``[]`` for no profiles.
+    """
+    return _dump(list(profiles)) if profiles else '[]'
+
+
+def parse_qos_profiles(text: str) -> list:
+    """Inverse of :func:`qos_profiles_yaml` (``''`` -> ``[]``)."""
+    data = yaml.safe_load(text) if text and text.strip() else []
+    return list(data or [])
+
+
 # --------------------------------------------------------------------------- writing
 class BagWriter:
     """Write serialized (CDR) messages to ``<bag_dir>/<name>_0.mcap``.
@@ -181,13 +265,31 @@ class BagWriter:
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
         self.types: dict[str, str] = {}
+        #: topic -> offered QoS profiles (dicts, :func:`qos_profiles_yaml`)
+        self.offered_qos: dict[str, list] = {}
+        #: topic -> RIHS01 type hash ('' if unknown)
+        self.type_hashes: dict[str, str] = {}
         self.counts: dict[str, int] = {}
         self.first_ns: int | None = None
         self.last_ns: int | None = None
         self.closed = False
 
-    def add_topic(self, topic: str, type_name: str, definition: str | None = None) -> int:
-        """Register ``topic`` of ``type_name`` (schema embedded once per type); channel id."""
+    def add_topic(self, topic: str, type_name: str, definition: str | None = None,
+                  offered_qos: list | None = None, type_hash_str: str | None = None) -> int:
+        """Register ``topic`` of ``type_name`` (schema embedded once per type); channel id.
+
+        Parameters
+        ----------
+        topic, type_name : str
+            ``type_name`` as ``pkg/msg/Type`` (or ``pkg/Type``).
+        definition : str, optional
+            Complete ``ros2msg`` definition (default: :func:`message_definition`).
+        offered_qos : list of dict, optional
+            The publishers' QoS profiles (:func:`qos_profiles_yaml`), in the channel metadata
+            and ``metadata.yaml``; :meth:`set_offered_qos` updates the latter.
+        type_hash_str : str, optional
+            RIHS01 hash; default :func:`type_hash` of the installed type ('' if none).
+        """
         type_name = _normalise(type_name)
         if topic in self._channels:
             return self._channels[topic]
@@ -196,12 +298,28 @@ class BagWriter:
             text = definition if definition is not None else message_definition(type_name)
             sid = self._w.register_schema(type_name, SchemaEncoding.ROS2, text.encode())
             self._schemas[type_name] = sid
-        cid = self._w.register_channel(topic=topic, message_encoding=MessageEncoding.CDR,
-                                       schema_id=sid)
+        if type_hash_str is None:
+            try:
+                type_hash_str = type_hash(type_name)
+            except FileNotFoundError:
+                type_hash_str = ''
+        profiles = list(offered_qos or [])
+        cid = self._w.register_channel(
+            topic=topic, message_encoding=MessageEncoding.CDR, schema_id=sid,
+            metadata={'offered_qos_profiles': qos_profiles_yaml(profiles),
+                      'topic_type_hash': type_hash_str})
         self._channels[topic] = cid
         self.types[topic] = type_name
         self.counts[topic] = 0
+        self.offered_qos[topic] = profiles
+        self.type_hashes[topic] = type_hash_str
         return cid
+
+    def set_offered_qos(self, topic: str, profiles: list) -> None:
+        """The offered profiles of ``topic`` for ``metadata.yaml`` (e.g. after another
+        publisher appeared; the channel metadata keeps those given to :meth:`add_topic`).
+        """
+        self.offered_qos[topic] = list(profiles)
 
     def write(self, topic: str, data: bytes, log_time_ns: int | None = None,
               publish_time_ns: int | None = None) -> None:
@@ -247,43 +365,33 @@ class BagWriter:
             self._write_metadata()
 
     def _write_metadata(self) -> None:
+        """``metadata.yaml`` as rosbag2 (Jazzy) writes it, bag information version 9."""
         start = self.first_ns or 0
         dur = (self.last_ns - self.first_ns) if self.first_ns is not None else 0
-        lines = [
-            'rosbag2_bagfile_information:',
-            '  version: 8',
-            '  storage_identifier: mcap',
-            f'  duration:\n    nanoseconds: {dur}',
-            f'  starting_time:\n    nanoseconds_since_epoch: {start}',
-            f'  message_count: {self.message_count}',
-            '  topics_with_message_count:',
-        ]
-        for topic, type_name in self.types.items():
-            lines += [
-                '    - topic_metadata:',
-                f'        name: {topic}',
-                f'        type: {type_name}',
-                '        serialization_format: cdr',
-                '        offered_qos_profiles: ""',
-                '        type_description_hash: ""',
-                f'      message_count: {self.counts[topic]}',
-            ]
         fname = os.path.basename(self.path)
-        lines += [
-            '  compression_format: ""',
-            '  compression_mode: ""',
-            '  relative_file_paths:',
-            f'    - {fname}',
-            '  files:',
-            f'    - path: {fname}',
-            f'      starting_time:\n        nanoseconds_since_epoch: {start}',
-            f'      duration:\n        nanoseconds: {dur}',
-            f'      message_count: {self.message_count}',
-            '  custom_data: ~',
-            '  ros_distro: jazzy',
-        ]
+        topics = [{'topic_metadata': {
+                       'name': topic, 'type': type_name, 'serialization_format': 'cdr',
+                       'offered_qos_profiles': list(self.offered_qos.get(topic, [])),
+                       'type_description_hash': self.type_hashes.get(topic, '')},
+                   'message_count': self.counts[topic]}
+                  for topic, type_name in self.types.items()]
+        info = {
+            'version': METADATA_VERSION,
+            'storage_identifier': 'mcap',
+            'duration': {'nanoseconds': dur},
+            'starting_time': {'nanoseconds_since_epoch': start},
+            'message_count': self.message_count,
+            'topics_with_message_count': topics,
+            'compression_format': '',
+            'compression_mode': '',
+            'relative_file_paths': [fname],
+            'files': [{'path': fname, 'starting_time': {'nanoseconds_since_epoch': start},
+                       'duration': {'nanoseconds': dur}, 'message_count': self.message_count}],
+            'custom_data': None,
+            'ros_distro': 'jazzy',
+        }
         with open(os.path.join(self.bag_dir, 'metadata.yaml'), 'w', encoding='utf-8') as fh:
-            fh.write('\n'.join(lines) + '\n')
+            fh.write(_dump({'rosbag2_bagfile_information': info}))
 
 
 # --------------------------------------------------------------------------- reading
@@ -304,6 +412,7 @@ class BagSummary:
     types: dict = field(default_factory=dict)
     schemas: dict = field(default_factory=dict)   # type -> (encoding, definition text)
     message_encodings: dict = field(default_factory=dict)
+    channel_metadata: dict = field(default_factory=dict)  # topic -> MCAP channel metadata
 
     @property
     def message_count(self) -> int:
@@ -427,6 +536,7 @@ def bag_summary(path: str) -> BagSummary:
             sc = schemas.get(rec.schema_id)
             out.types[rec.topic] = sc.name if sc else ''
             out.message_encodings[rec.topic] = rec.message_encoding
+            out.channel_metadata[rec.topic] = dict(rec.metadata or {})
             out.counts.setdefault(rec.topic, 0)
         elif isinstance(rec, Message):
             ch = channels.get(rec.channel_id)
@@ -490,7 +600,10 @@ def recover_bag(path: str) -> RecoveredBag:
                 if sc is None:
                     continue   # no declared channel or schema: nothing to name it by
                 if ch.topic not in writer.types:
-                    writer.add_topic(ch.topic, sc.name, sc.data.decode('utf-8', 'replace'))
+                    meta = ch.metadata or {}
+                    writer.add_topic(ch.topic, sc.name, sc.data.decode('utf-8', 'replace'),
+                                     parse_qos_profiles(meta.get('offered_qos_profiles', '')),
+                                     meta.get('topic_type_hash'))
                 writer.write(ch.topic, rec.data, rec.log_time, rec.publish_time)
     finally:
         writer.close()
