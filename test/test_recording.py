@@ -13,8 +13,8 @@ from modal_jump.nodes.recording import BagWriter, bag_summary, message_definitio
 
 
 def _domain(request) -> int:
-    # Own domain per test (121..139), stable across runs.
-    return 121 + zlib.crc32(request.node.nodeid.encode()) % 19
+    # Own domain per test (190..199), stable across runs.
+    return 190 + zlib.crc32(request.node.nodeid.encode()) % 10
 
 
 def test_message_definition_is_complete_rosbag2_style():
@@ -182,4 +182,6 @@ def test_cli_record_duration(tmp_path, request):
     assert r.returncode == 0, r.stderr
     import json
     payload = json.loads(r.stdout.strip().splitlines()[-1])
-    assert payload['complete'] and payload['counts'] == {'/phase_events': 0}
+    # No publisher of /phase_events in this domain: as rosbag2, the topic (its QoS, its type
+    # hash) is only added to the bag once a publisher offers it.
+    assert payload['complete'] and payload['counts'] == {}

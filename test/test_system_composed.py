@@ -127,9 +127,9 @@ def test_composed_system_hops(system):
     assert all(e.eta_cycle > 0 for e in done if math.isfinite(e.eta_cycle))
     assert any(math.isfinite(e.eta_cycle) for e in done)
 
-    # The bag holds exactly what the recorder received.
+    # The bag holds exactly what the recorder received (close() takes what is still queued).
     rec = n['rec']
-    received = dict(rec.received)
     rec.close()
+    received = dict(rec.received)
     s = bag_summary(rec.bag.path)
     assert s.complete and s.counts == received

@@ -1,12 +1,31 @@
-"""``recorder_node``: record topics into an MCAP bag that rosbag2 reads.
+"""``recorder_node``: record topics into an MCAP bag that rosbag2 reads, losing nothing.
 
-Subscribes each topic with ``raw=True`` and writes the received CDR bytes unchanged
-(:class:`modal_jump.nodes.recording.BagWriter`; schemas = complete ``ros2msg`` definitions).
-Every ``flush_period`` (steady clock, independent of sim time) the open chunk is closed
-and the file flushed, so a SIGKILL loses at most that much.  SIGINT/SIGTERM end the spin
-(rclpy's signal handlers); :meth:`destroy_node` then writes the summary and footer, so the
-file is complete and holds exactly the messages counted in :attr:`RecorderNode.received`.
-Topics whose type is not in the TOPICS table are subscribed as soon as the graph shows them.
+* **QoS of the publishers** (as rosbag2): a topic is subscribed once the graph shows its
+  publishers, reliable only if every publisher offers reliable and transient-local only if
+  every one offers it (:func:`adapted_qos`; a reliable request would not match a best-effort
+  publisher, a best-effort one would let DDS drop samples of a reliable publisher); history
+  keep-last ``depth`` (1000: a burst must not overwrite unread samples).  The graph is
+  checked every ``discovery_period``: when publishers come or go and the adapted QoS
+  changes, the topic is subscribed again with it (counted as ``resubscribed``).
+* **What the bag holds**: the CDR bytes as received (``raw``, no re-encoding; schemas are
+  complete ``ros2msg`` definitions), log time = rmw reception time, publish time = the
+  publisher's source time; per topic the publishers' offered QoS profiles and the RIHS01 type
+  hash, in the MCAP channel metadata and ``metadata.yaml``
+  (:mod:`modal_jump.nodes.recording`).
+* **Loss accounting** per topic: messages received and written, and messages lost = gaps in
+  the publisher's publication sequence numbers (rmw message info) while the topic has one
+  publisher (with several, rclpy 7.1.6 gives no publisher id to tell their sequences apart:
+  reported as ``unknown``).  On ``/diagnostics``; WARN when a reliable topic lost any.
+* **Taking messages**: the subscriptions are read in batches by one steady-clock timer every
+  ``take_period`` with their message info, not one executor callback per message (at 1 kHz
+  the executor's per-message dispatch costs more than writing; rclpy 7.1.6's EventsExecutor
+  cannot deliver message info to callbacks at all).  The DDS reader queue (``depth``) holds
+  what arrives between two takes.
+* **Crash safety**: every ``flush_period`` (steady clock) the open chunk is closed and the
+  file flushed, so a SIGKILL loses at most that much.  SIGINT/SIGTERM end the spin
+  (:func:`modal_jump.nodes.startup.run_node`); :meth:`RecorderNode.destroy_node` takes what
+  is still queued, then writes the summary, footer and ``metadata.yaml``, so the file is
+  complete and holds exactly the messages counted as received.
 """
 from __future__ import annotations
 
@@ -15,7 +34,7 @@ import importlib
 import os
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -23,31 +42,16 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from modal_jump.nodes.diagnostics import DiagnosticsPublisher
 from modal_jump.nodes.params import Param, declare_config
-from modal_jump.nodes.qos import (
-    COMMAND_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, MODE_STATE_QOS, PHASE_EVENTS_QOS, STATE_SUB_QOS)
+from modal_jump.nodes.recording import DEFAULT_TOPICS, BagWriter, type_hash
 from modal_jump.nodes.startup import run_node
-from modal_jump.nodes.recording import DEFAULT_TOPICS, BagWriter
 
-def _deep(profile: QoSProfile, depth: int = 1000) -> QoSProfile:
-    """Same policies with a deep history: a burst must not overwrite unread samples."""
-    return QoSProfile(history=profile.history, depth=max(profile.depth, depth),
-                      reliability=profile.reliability, durability=profile.durability)
+__all__ = ['RecorderNode', 'RecorderConfig', 'TopicRecord', 'adapted_qos', 'qos_profile_dict',
+           'default_output_dir', 'message_class', 'main']
 
 
-#: subscription QoS per topic, compatible with the publishers of the TOPICS table
-TOPIC_QOS = {
-    '/joint_states': STATE_SUB_QOS, '/motor_states': STATE_SUB_QOS, '/odom': STATE_SUB_QOS,
-    '/clock': STATE_SUB_QOS, '/ground_truth/contacts': STATE_SUB_QOS,
-    '/motor_commands': COMMAND_QOS, '/stance_control/commands': COMMAND_QOS,
-    '/phase_events': PHASE_EVENTS_QOS, '/touchdown_target': LATCHED_QOS,
-    '/mode_state': MODE_STATE_QOS, '/efficiency': LATCHED_QOS, '/diagnostics': DIAGNOSTICS_QOS,
-}
-TOPIC_QOS = {k: _deep(v) for k, v in TOPIC_QOS.items()}
-
-
-def adapted_qos(publishers) -> QoSProfile:
-    """QoS matching every offered profile (as rosbag2 does): reliable / transient-local only
-    if all publishers offer it.
+def adapted_qos(publishers, depth: int = 1000) -> QoSProfile:
+    """Subscription QoS matching every offered profile (as rosbag2 does): reliable /
+    transient-local only if all ``publishers`` (``TopicEndpointInfo``) offer it.
     """
     rel = ReliabilityPolicy.RELIABLE
     dur = DurabilityPolicy.TRANSIENT_LOCAL
@@ -56,11 +60,30 @@ def adapted_qos(publishers) -> QoSProfile:
             rel = ReliabilityPolicy.BEST_EFFORT
         if info.qos_profile.durability != DurabilityPolicy.TRANSIENT_LOCAL:
             dur = DurabilityPolicy.VOLATILE
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=rel,
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=rel,
                       durability=dur)
 
 
+def _duration(d) -> dict:
+    sec, nsec = divmod(int(d.nanoseconds), 1_000_000_000)
+    return {'sec': sec, 'nsec': nsec}
+
+
+def qos_profile_dict(profile: QoSProfile) -> dict:
+    """An offered QoS profile as rosbag2 serializes it (policy names, durations as
+    ``sec``/``nsec``; :func:`modal_jump.nodes.recording.qos_profiles_yaml`).
+    """
+    return {'history': profile.history.short_key, 'depth': int(profile.depth),
+            'reliability': profile.reliability.short_key,
+            'durability': profile.durability.short_key,
+            'deadline': _duration(profile.deadline), 'lifespan': _duration(profile.lifespan),
+            'liveliness': profile.liveliness.short_key,
+            'liveliness_lease_duration': _duration(profile.liveliness_lease_duration),
+            'avoid_ros_namespace_conventions': bool(profile.avoid_ros_namespace_conventions)}
+
+
 def default_output_dir(root: str = 'runs') -> str:
+    """``<root>/<YYYYmmdd-HHMMSS>/bag``."""
     stamp = datetime.datetime.now().strftime('%Y%m%d-%H%M%S')
     return os.path.join(root, stamp, 'bag')
 
@@ -80,6 +103,8 @@ class RecorderConfig:
     compression: str
     discovery_period: float  # [s]
     diagnostics_period: float  # [s]
+    take_period: float      # [s] steady clock
+    depth: int              # [messages] subscription queue per topic
 
 
 PARAMS = (
@@ -90,81 +115,251 @@ PARAMS = (
     Param('chunk_size', 1 << 20, 'chunk size [bytes]', low=1024, high=1 << 28, read_only=True),
     Param('compression', 'zstd', 'chunk compression', choices=('zstd', 'lz4', 'none'),
           read_only=True),
-    Param('discovery_period', 0.2, 'graph poll for topics of unknown type [s]', low=0.01,
+    Param('discovery_period', 0.2, 'graph check for new topics and publishers [s]', low=0.01,
           high=10.0, read_only=True),
     Param('diagnostics_period', 1.0, 'period of /diagnostics [s]', low=0.05, high=60.0,
+          read_only=True),
+    Param('take_period', 0.01, 'queued messages are taken and written this often [s]',
+          low=0.001, high=0.5, read_only=True),
+    Param('depth', 1000, 'subscription queue per topic [messages] (keep-last): must hold '
+          'what arrives in take_period plus the longest stall', low=10, high=100000,
           read_only=True),
 )
 
 
+@dataclass
+class TopicRecord:
+    """What the recorder knows about one topic.
+
+    Attributes
+    ----------
+    received, written : int
+        Messages taken from the subscription, and written to the bag.
+    lost : int
+        Gaps in the publication sequence numbers while the topic had one publisher.
+    lost_known : bool
+        False once the topic had several publishers at a time (their sequences interleave).
+    """
+
+    topic: str
+    type_name: str = ''
+    qos: QoSProfile | None = None
+    publishers: tuple = ()
+    profiles: dict = field(default_factory=dict)   # publisher gid -> offered profile dict
+    received: int = 0
+    written: int = 0
+    lost: int = 0
+    lost_known: bool = True
+    last_seq: int | None = None
+    resubscribed: int = 0
+    full_takes: int = 0   # takes that emptied a full queue (keep-last may have dropped)
+
+    @property
+    def reliable(self) -> bool:
+        return self.qos is not None and self.qos.reliability == ReliabilityPolicy.RELIABLE
+
+    def sequence(self, seq: int | None) -> None:
+        """Account for one message's publication sequence number (``None``/0: unknown)."""
+        if not seq or not self.lost_known:
+            return
+        if self.last_seq is not None and seq > self.last_seq + 1:
+            self.lost += seq - self.last_seq - 1
+        self.last_seq = seq        # smaller: a new publisher (restarted) starts again
+
+
 class RecorderNode(Node):
+    """Record the ``topics`` parameter into an MCAP bag; ``kwargs`` go to
+    :class:`rclpy.node.Node`.
+    """
+
     def __init__(self, **kwargs):
         super().__init__('recorder_node', **kwargs)
         self.config = c = declare_config(self, PARAMS, RecorderConfig)
         self.bag = BagWriter(c.output or default_output_dir(), chunk_size=c.chunk_size,
                              compression=c.compression)
         self.get_logger().info(f'recording {len(c.topics)} topics to {self.bag.path}')
-        self.received: dict[str, int] = {}
-        self._pending = []
-        self._subs = []
-        for topic in c.topics:
-            type_name = DEFAULT_TOPICS.get(topic)
-            if type_name is None:
-                self._pending.append(topic)
-            else:
-                self._subscribe(topic, type_name)
+        self.records = {t: TopicRecord(t) for t in c.topics}
+        self._subs: dict = {}       # topic -> [handle, msg_type]
+        self._impl = None
+        try:
+            from rclpy.impl.implementation_singleton import rclpy_implementation
+            from rclpy.type_support import check_is_valid_msg_type
+            if hasattr(rclpy_implementation, 'Subscription'):
+                self._impl = rclpy_implementation
+                self._check_type = check_is_valid_msg_type
+        except ImportError:   # pragma: no cover - other rclpy
+            self._impl = None
         steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.take_timer = self.create_timer(c.take_period, self.take, clock=steady)
         self.flush_timer = self.create_timer(c.flush_period, self.bag.flush, clock=steady)
-        if self._pending:
-            self.discovery_timer = self.create_timer(c.discovery_period, self._discover,
-                                                     clock=steady)
+        self.discovery_timer = self.create_timer(c.discovery_period, self.discover,
+                                                 clock=steady)
         self.diagnostics = DiagnosticsPublisher(self, self._status, c.diagnostics_period)
+        self.discover()
 
-    def _subscribe(self, topic: str, type_name: str, qos: QoSProfile | None = None) -> None:
-        self.bag.add_topic(topic, type_name)
-        self.received[topic] = 0
-        write = self.bag.write
-        received = self.received
+    @property
+    def received(self) -> dict:
+        """Messages received per topic, for the topics recorded so far."""
+        return {t: r.received for t, r in self.records.items() if r.type_name}
 
-        def callback(data: bytes, topic=topic) -> None:
-            write(topic, data, time.time_ns())
-            received[topic] += 1
+    # -- graph -------------------------------------------------------------------------
+    def discover(self) -> None:
+        """Subscribe topics whose publishers appeared; subscribe again where the adapted QoS
+        changed; keep the offered profiles of every publisher seen for the metadata.
+        """
+        for topic, rec in self.records.items():
+            infos = self.get_publishers_info_by_topic(topic)
+            if not infos:
+                continue
+            gids = tuple(sorted(bytes(i.endpoint_gid) for i in infos))
+            if gids == rec.publishers:
+                continue
+            rec.publishers = gids
+            if len(infos) > 1:
+                rec.lost_known = False
+            for info in infos:
+                rec.profiles[bytes(info.endpoint_gid)] = qos_profile_dict(info.qos_profile)
+            qos = adapted_qos(infos, self.config.depth)
+            if topic not in self._subs:
+                self._start(rec, infos, qos)
+                continue
+            self.bag.set_offered_qos(topic, list(rec.profiles.values()))
+            if (qos.reliability, qos.durability) != (rec.qos.reliability, rec.qos.durability):
+                self.get_logger().warn(
+                    f'{topic}: publishers now offer {qos.reliability.short_key}/'
+                    f'{qos.durability.short_key}: subscribing again with it')
+                self.take()
+                self._destroy_sub(topic)
+                self._subscribe(rec, qos)
+                rec.resubscribed += 1
+                rec.last_seq = None
 
-        self._subs.append(self.create_subscription(
-            message_class(type_name), topic, callback,
-            qos or TOPIC_QOS.get(topic, _deep(STATE_SUB_QOS)), raw=True))
-
-    def _discover(self) -> None:
-        if not self._pending:
+    def _start(self, rec: TopicRecord, infos, qos: QoSProfile) -> None:
+        type_name = infos[0].topic_type
+        expected = DEFAULT_TOPICS.get(rec.topic)
+        if expected and expected != type_name:
+            self.get_logger().warn(f'{rec.topic}: the graph has {type_name}, the topic table '
+                                   f'{expected}: recording {type_name}')
+        hashes = {str(i.topic_type_hash) for i in infos}
+        rihs = sorted(h for h in hashes if h.startswith('RIHS01_'))
+        if rihs:
+            type_hash_str = rihs[0]
+        else:
+            try:
+                type_hash_str = type_hash(type_name)
+            except FileNotFoundError:
+                type_hash_str = ''
+        try:
+            msg_type = message_class(type_name)
+            self.bag.add_topic(rec.topic, type_name, offered_qos=list(rec.profiles.values()),
+                               type_hash_str=type_hash_str)
+        except (ImportError, AttributeError, FileNotFoundError) as exc:
+            self.get_logger().error(f'{rec.topic}: cannot record {type_name}: {exc}',
+                                    throttle_duration_sec=10.0)
+            rec.publishers = ()
             return
-        graph = dict(self.get_topic_names_and_types())
-        for topic in list(self._pending):
-            types = graph.get(topic)
-            if types:
-                qos = adapted_qos(self.get_publishers_info_by_topic(topic))
-                self._subscribe(topic, types[0], qos)
-                self._pending.remove(topic)
-                self.get_logger().info(f'recording {topic} ({types[0]})')
+        rec.type_name = type_name
+        self._subscribe(rec, qos, msg_type)
+        self.get_logger().info(f'recording {rec.topic} ({type_name}, '
+                               f'{qos.reliability.short_key}/{qos.durability.short_key})')
 
+    def _subscribe(self, rec: TopicRecord, qos: QoSProfile, msg_type=None) -> None:
+        msg_type = msg_type or message_class(rec.type_name)
+        rec.qos = qos
+        if self._impl is None:   # pragma: no cover - other rclpy: a callback per message
+            def callback(data) -> None:
+                self._write(rec, data, None)
+            sub = self.create_subscription(msg_type, rec.topic, callback, qos, raw=True)
+            self._subs[rec.topic] = [sub, None]
+            return
+        self._check_type(msg_type)       # imports the type support, as create_subscription
+        with self.handle:
+            handle = self._impl.Subscription(self.handle, msg_type, rec.topic,
+                                             qos.get_c_qos_profile())
+        self._subs[rec.topic] = [handle, msg_type]
+
+    def _destroy_sub(self, topic: str) -> None:
+        handle, msg_type = self._subs.pop(topic)
+        if msg_type is None:     # pragma: no cover - ordinary subscription
+            self.destroy_subscription(handle)
+        else:
+            handle.destroy_when_not_in_use()
+
+    # -- messages ----------------------------------------------------------------------
+    def take(self) -> int:
+        """Take and write every queued message of every topic; returns how many."""
+        total = 0
+        for topic, (handle, msg_type) in list(self._subs.items()):
+            if msg_type is None:     # pragma: no cover - ordinary subscription
+                continue
+            rec = self.records[topic]
+            n = 0
+            while n < self.config.depth:     # a flood must not hold the executor forever
+                with handle:
+                    r = handle.take_message(msg_type, True)
+                if r is None:
+                    break
+                self._write(rec, r[0], r[1])
+                n += 1
+            if n >= self.config.depth:
+                rec.full_takes += 1
+            total += n
+        return total
+
+    def _write(self, rec: TopicRecord, data: bytes, info: dict | None) -> None:
+        rec.received += 1
+        recv_ns = src_ns = None
+        if info:
+            rec.sequence(info.get('publication_sequence_number'))
+            recv_ns = info.get('received_timestamp') or None
+            src_ns = info.get('source_timestamp') or None
+        self.bag.write(rec.topic, data, recv_ns or time.time_ns(), src_ns)
+        rec.written += 1
+
+    # -- diagnostics -------------------------------------------------------------------
     def _status(self):
-        values = {'messages': self.bag.message_count, 'topics': len(self.received),
-                  'waiting_for_type': len(self._pending), 'file': self.bag.path}
+        values = {'messages': self.bag.message_count, 'topics': len(self._subs),
+                  'waiting_for_publishers': len(self.records) - len(self._subs),
+                  'file': self.bag.path}
+        lossy = []
+        for topic, rec in self.records.items():
+            if not rec.type_name:
+                continue
+            lost = rec.lost if rec.lost_known else 'unknown'
+            values.update({
+                f'{topic}.received': rec.received, f'{topic}.written': rec.written,
+                f'{topic}.lost': lost,
+                f'{topic}.qos': f'{rec.qos.reliability.short_key}/{rec.qos.durability.short_key}',
+                f'{topic}.publishers': len(rec.publishers)})
+            if rec.resubscribed:
+                values[f'{topic}.resubscribed'] = rec.resubscribed
+            if rec.full_takes:
+                values[f'{topic}.full_takes'] = rec.full_takes
+            if rec.reliable and (rec.lost or rec.written != rec.received):
+                lossy.append(f'{topic} ({rec.received - rec.written + rec.lost})')
+        if lossy:
+            return DiagnosticsPublisher.WARN, 'lost on reliable topics: ' + ', '.join(lossy), \
+                values
         return DiagnosticsPublisher.OK, 'recording', values
 
+    # -- shutdown ----------------------------------------------------------------------
     def close(self) -> None:
-        if not self.bag.closed:
-            self.bag.close()
-            text = f'closed {self.bag.path}: {self.bag.message_count} messages'
-            if self.context.ok():
-                self.get_logger().info(text)
-            else:  # after SIGINT/SIGTERM the context (and /rosout) is gone
-                print(f'[recorder_node] {text}', file=sys.stderr, flush=True)
+        """Take what is still queued, then write summary, footer and ``metadata.yaml``."""
+        if self.bag.closed:
+            return
+        self.take()
+        for topic in list(self._subs):
+            self._destroy_sub(topic)
+        self.bag.close()
+        lost = {t: r.lost for t, r in self.records.items() if r.lost}
+        text = f'closed {self.bag.path}: {self.bag.message_count} messages' + \
+            (f', lost (sequence gaps) {lost}' if lost else '')
+        if self.context.ok():
+            self.get_logger().info(text)
+        else:  # the context (and /rosout) is gone already
+            print(f'[recorder_node] {text}', file=sys.stderr, flush=True)
 
     def destroy_node(self) -> None:
-        # Stop callbacks first so the count in the file equals `received`.
-        for sub in self._subs:
-            self.destroy_subscription(sub)
-        self._subs = []
         self.close()
         super().destroy_node()
 
