@@ -133,3 +133,34 @@ def test_composed_system_hops(system):
     received = dict(rec.received)
     s = bag_summary(rec.bag.path)
     assert s.complete and s.counts == received
+
+
+@pytest.mark.slow
+def test_composed_and_separate_processes_record_identical_messages(tmp_path, request):
+    """``modal-jump run --composed`` (every node in one process, one executor) and separate
+    processes, same seed and parameters, lockstep: per topic the same distinct (stamp,
+    decoded payload) pairs up to 1.2 s of simulated time (as the determinism test of two
+    separate-process runs, ``demo_system.deterministic_content``).
+    """
+    from modal_jump.cli import demo_system
+    domain = 166 + 2 * (zlib.crc32(request.node.nodeid.encode()) % 2)
+    contents = []
+    for run, composed in enumerate((True, False)):
+        s = demo_system.run_demo(sim_time=1.3, wall_timeout=200.0,
+                                 runs_dir=str(tmp_path / f'run{run}'), domain_id=domain + run,
+                                 quiet=True, composed=composed)
+        assert s['outcome'] == 'done', s
+        assert s['complete'] and set(s['exit_codes'].values()) == {0}, s['exit_codes']
+        contents.append(demo_system.deterministic_content(s['bag'], until_ns=1_200_000_000))
+    a, b = contents
+    assert set(a) == set(b)
+    assert len(a['/motor_commands']) >= 1100 and len(a['/touchdown_target']) >= 2
+    for topic in demo_system.SAMPLED_TOPICS:          # best-effort monitoring: common stamps
+        if topic in a:
+            sa, sb = dict(a[topic]), dict(b[topic])
+            common = sorted(set(sa) & set(sb))
+            assert len(common) >= 0.9 * max(len(sa), len(sb)), (topic, len(sa), len(sb))
+            a[topic] = [(k, sa[k]) for k in common]
+            b[topic] = [(k, sb[k]) for k in common]
+    for topic in sorted(a):
+        assert a[topic] == b[topic], f'{topic}: composed and separate runs differ'

@@ -13,9 +13,9 @@ def test_processes_hop_record_and_stop_cleanly(tmp_path, request):
     params = None
     if os.environ.get('MJ_NODES_PARAMS'):
         params = os.environ['MJ_NODES_PARAMS']
-    domain = 170 + zlib.crc32(request.node.nodeid.encode()) % 10
+    domain = 170 + zlib.crc32(request.node.nodeid.encode()) % 4
     s = demo_system.run_demo(sim_time=1.5, wall_timeout=200.0, runs_dir=str(tmp_path),
-                             domain_id=domain, params_file=params, quiet=True)
+                             domain_id=domain, params_file=params, quiet=True, composed=False)
     assert s['outcome'] == 'done', s
     # SIGINT ends every node with status 0 (Jazzy main idiom); the bag is complete.
     assert all(code == 0 for code in s['exit_codes'].values()), s['exit_codes']
@@ -46,13 +46,13 @@ def test_lockstep_runs_with_the_same_seed_record_identical_messages(tmp_path, re
     per-cycle fields — both carry wall-clock-timer content).
     """
     from modal_jump.cli import demo_system
-    # a domain id per run (200..219): a process of run 0 still winding down cannot reach run 1
-    domain = 200 + 2 * (zlib.crc32(request.node.nodeid.encode()) % 10)
+    # a domain id per run (174..179): a process of run 0 still winding down cannot reach run 1
+    domain = 174 + 2 * (zlib.crc32(request.node.nodeid.encode()) % 3)
     contents = []
     for run in range(2):
         s = demo_system.run_demo(sim_time=1.3, wall_timeout=200.0,
                                  runs_dir=str(tmp_path / f'run{run}'), domain_id=domain + run,
-                                 quiet=True)
+                                 quiet=True, composed=False)
         assert s['outcome'] == 'done', s
         assert s['complete']
         contents.append(demo_system.deterministic_content(s['bag'], until_ns=1_200_000_000))
