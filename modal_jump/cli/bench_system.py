@@ -492,6 +492,112 @@ def bare_subscriber(period: float = 0.05) -> None:
         rclpy.try_shutdown()
 
 
+def echo_answerer() -> None:
+    """Process body of the DDS floor: answers every ``/joint_states`` (raw bytes) at once by
+    publishing the same bytes on ``/motor_commands`` — the stance node with nothing computed.
+    Ends on SIGINT.
+    """
+    import rclpy
+    from sensor_msgs.msg import JointState
+
+    from modal_jump.nodes.qos import COMMAND_QOS, QUIET_PUB, QUIET_SUB, STATE_SUB_QOS
+    from modal_jump.nodes.startup import make_executor, spin_until_shutdown
+    rclpy.init()
+    node = rclpy.create_node('bench_echo_answerer')
+    pub = node.create_publisher(JointState, '/motor_commands', COMMAND_QOS,
+                                event_callbacks=QUIET_PUB)
+    node.create_subscription(JointState, '/joint_states', pub.publish, STATE_SUB_QOS,
+                             event_callbacks=QUIET_SUB, raw=True)
+    ex = make_executor()
+    ex.add_node(node)
+    try:
+        spin_until_shutdown(ex)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+def bench_dds_floor(n: int = 10000, start_timeout: float = 20.0, max_wall: float = 10.0):
+    """The floor of the lockstep topology with nothing computed: this process plays the
+    bridge (publishes the robot state message of the quadruped, 11 joints, pre-encoded, and
+    the next one as soon as the answer to the last one is in), an echo process plays the
+    stance node (:func:`echo_answerer`), two bare drained subscribers play efficiency and
+    mode matching (:func:`bare_subscriber`).  Cycles per second over ``n`` cycles (at least
+    500) or ``max_wall`` s: the RTF no Python node code can beat in this process layout.
+    """
+    import rclpy
+    from sensor_msgs.msg import JointState
+
+    from modal_jump.cli.demo_system import stop_processes
+    from modal_jump.nodes.qos import COMMAND_QOS, QUIET_PUB, QUIET_SUB, STATE_PUB_QOS
+    from modal_jump.nodes.robot_setup import state_layout
+    from modal_jump.nodes.startup import make_executor
+    from modal_jump.nodes.wire import JointStateEncoder, decode_joint_state
+    cycles = max(int(n), 500)
+    domain = _domain(BENCH_DOMAIN_ID)
+    ros_env()
+    layout = state_layout('quadruped', ['fore_thigh', 'fore_pulley', 'hind_thigh',
+                                        'hind_pulley'])
+    enc = JointStateEncoder(layout.names)
+    fields = layout.message_fields([0.3, -0.3, 0.3, -0.3], [0.0] * 4, [0.0] * 4,
+                                   [0.3, -0.3, 0.3, -0.3], [0.0] * 4, (0.0, 0.3, 0.0),
+                                   (0.0, 0.0, 0.0))
+    env = demo_env(domain)
+    body = ('from modal_jump.cli.bench_system import {0}; {0}()')
+    children = [(name, subprocess.Popen([sys.executable, '-c', body.format(fn)], env=env,
+                                        cwd=str(ROOT), stdout=subprocess.DEVNULL,
+                                        stderr=subprocess.DEVNULL), open(os.devnull, 'wb'))
+                for name, fn in (('echo', 'echo_answerer'), ('bare1', 'bare_subscriber'),
+                                 ('bare2', 'bare_subscriber'))]
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    node = rclpy.create_node('bench_floor_bridge', context=ctx)
+    state = {'k': 0, 'done': 0, 't0': None}
+    try:
+        pub = node.create_publisher(JointState, '/joint_states', STATE_PUB_QOS,
+                                    event_callbacks=QUIET_PUB)
+
+        def on_command(b):
+            k = decode_joint_state(b).stamp_ns // DT_NS
+            if k != state['k']:
+                return
+            state['k'] = k + 1
+            if state['t0'] is None:
+                state['t0'] = time.monotonic()
+            else:
+                state['done'] += 1
+            pub.publish(enc.encode(state['k'] * DT_NS, *fields))
+
+        node.create_subscription(JointState, '/motor_commands', on_command, COMMAND_QOS,
+                                 event_callbacks=QUIET_SUB, raw=True)
+        ex = make_executor(context=ctx)
+        ex.add_node(node)
+        end = time.monotonic() + start_timeout
+        while pub.get_subscription_count() < 3 or state['t0'] is None:
+            if time.monotonic() > end:
+                raise RuntimeError(f'floor: echo and readers not matched in {start_timeout} s')
+            if state['t0'] is None and pub.get_subscription_count() >= 3:
+                pub.publish(enc.encode(0, *fields))          # state 0 until answered
+            ex.spin_once(timeout_sec=0.02)
+        t_end = state['t0'] + max_wall
+        while state['done'] < cycles and time.monotonic() < t_end:
+            ex.spin_once(timeout_sec=0.1)
+        wall = time.monotonic() - state['t0']
+        ex.shutdown()
+    finally:
+        stop_processes(children)
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+    rate = state['done'] / wall
+    figs = {'cycles': state['done'], 'wall_s': wall, 'cycles_per_s': rate,
+            'rtf_floor': rate * DT_NS * 1e-9, 'cycle_us': 1e6 / rate if rate else math.inf,
+            'load_average_1min': os.getloadavg()[0]}
+    _RESULTS['dds_floor'] = figs
+    return figs
+
+
 # --------------------------------------------------------------------------- 4. efficiency CPU
 def bench_efficiency_cpu(n: int = 10000, rate: float = 1000.0, start_timeout: float = 20.0,
                          publish_clock: bool = True):
@@ -693,7 +799,8 @@ def bench_ratios(n: int = 0):
         figs = _RESULTS.get(key) or {}
         return float(figs.get('rtf', math.nan))
     limit = rtf('plain_loop')
-    out = {}
+    out = {'rtf_dds_floor_separate_processes': float(
+        (_RESULTS.get('dds_floor') or {}).get('rtf_floor', math.nan))}
     for key in ('plain_loop', 'composed', 'separate', 'separate_recorder'):
         out[f'rtf_{key}'] = rtf(key)
         out[f'rtf_{key}_over_plain_loop'] = rtf(key) / limit if limit > 0 else math.nan
@@ -715,6 +822,7 @@ SECTIONS = [
     ('controller step (contact + state machine + stance law)', bench_controller_step),
     ('bridge physics alone (quadruped, fixed command)', bench_bridge_physics),
     ('plain loop: physics + quadruped controller, no ROS (the limit)', bench_plain_loop),
+    ('DDS floor: state -> echo answer, 2 bare readers, nothing computed', bench_dds_floor),
     ('closed loop: composed in one process, lockstep 1 kHz', bench_closed_loop_composed),
     ('closed loop: bridge + 3 nodes as processes, lockstep 1 kHz', bench_closed_loop),
     ('closed loop: processes + recorder, lockstep 1 kHz', bench_closed_loop_recorder),

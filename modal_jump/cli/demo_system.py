@@ -1,12 +1,15 @@
-"""Closed-loop demo: the quadruped bridge in lockstep and the four nodes as separate processes.
+"""Closed-loop demo: the quadruped bridge in lockstep and the four nodes with the recorder.
 
-``python -m modal_jump.cli.demo_system`` (``make demo`` calls :func:`main` through
-``modal_jump.cli.demo``):
+``python -m modal_jump.cli.demo_system [--separate]`` (``make demo`` calls :func:`run_demo`
+through ``modal_jump.cli.demo``):
 
 1. starts ``recorder_node``, ``efficiency_node``, ``mode_matching_node``,
-   ``stance_control_node`` and ``sim_bridge_node`` (quadruped, lockstep) as separate
-   processes (``sys.executable -m <module>``), parameters from ``config/nodes.yaml``, DDS
-   confined to this machine (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``) on a demo domain;
+   ``stance_control_node`` and ``sim_bridge_node`` (quadruped, lockstep; the system of
+   :mod:`modal_jump.nodes.system`) composed in one process on one executor
+   (``python -m modal_jump.cli.run --composed``, the faster mode in ``make bench``:
+   :data:`DEMO_COMPOSED`), or with ``--separate`` one process each
+   (``sys.executable -m <module>``); parameters from ``config/nodes.yaml``, DDS confined to
+   this machine (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``) on a demo domain;
 2. lets the robot hop for ``--sim-time`` seconds of simulated time (watching ``/clock``);
 3. stops everything (SIGINT, wait, then SIGTERM, then SIGKILL), the recorder last so the
    bag is complete;
@@ -32,6 +35,10 @@ from modal_jump.nodes import system
 
 ROOT = Path(__file__).resolve().parents[2]
 DEMO_DOMAIN_ID = 88
+#: the demo's default mode: composed (one process, one executor) ran the lockstep loop
+#: faster than separate processes in ``make bench`` (docs/notes/bench.md); both record the
+#: same messages (test_system_composed.py)
+DEMO_COMPOSED = True
 
 # The system (nodes, parameters, subscriptions, start gates): modal_jump.nodes.system
 PROCESSES = system.PROCESSES
@@ -309,7 +316,7 @@ def format_summary(s: dict, wall: float) -> str:
 
 def run_demo(sim_time: float = 20.0, wall_timeout: float = 165.0, runs_dir: str = 'runs',
              domain_id: int = DEMO_DOMAIN_ID, params_file: str | None = None,
-             quiet: bool = False, composed: bool = False) -> dict:
+             quiet: bool = False, composed: bool = DEMO_COMPOSED) -> dict:
     """Run the demo; returns the summary dict (also written to ``run_dir/summary.json``).
     ``composed``: every node in one process on one executor (``modal-jump run --composed``).
     """
@@ -378,9 +385,11 @@ def main(argv=None) -> int:
                    default=int(os.environ.get('MODAL_JUMP_DEMO_DOMAIN_ID', DEMO_DOMAIN_ID)))
     p.add_argument('--params-file', default=None,
                    help='node parameters (default: config/nodes.yaml)')
+    p.add_argument('--separate', action='store_true',
+                   help='one process per node (default: composed in one process)')
     args = p.parse_args(argv)
     s = run_demo(args.sim_time, args.wall_timeout, args.runs_dir, args.domain_id,
-                 args.params_file)
+                 args.params_file, composed=not args.separate)
     ok = s['outcome'] == 'done' and s['complete']
     return 0 if ok else 1
 
