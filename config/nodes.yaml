@@ -19,38 +19,38 @@ mode_matching_node:
     max_abs_velocity: 500.0   # [rad/s]
     max_abs_trunk_speed: 50.0 # [m/s]
     diagnostics_period: 1.0   # [s]
-    drain_period: 0.05        # [s] /joint_states, /odom read in batches (0: per message)
+    drain_period: 0.05        # [s] /joint_states (robot state) read in batches (0: per message)
 
 stance_control_node:
   ros__parameters:
     robot: quadruped
     robot_config: ""
     control_config: ""
-    stale_timeout: 0.02       # [s] node clock: no joint/motor/odom input this long -> hold
+    stale_timeout: 0.02       # [s] node clock: no valid /joint_states this long -> hold
     watchdog_period: 0.005    # [s]
     max_abs_position: 6.283185307179586
     max_abs_velocity: 500.0
     max_abs_effort: 500.0     # [Nm]
-    max_abs_trunk_speed: 50.0
+    max_abs_trunk_speed: 50.0 # [m/s] base_x, base_z velocities
     diagnostics_period: 1.0
     target_timeout: 1.0       # [s] wall: wait this long for the touchdown target of a hop
     drop_plan_timeout: 10.0   # [s] wall: ... and this long for the first (drop) target
-                              # (deterministic lockstep); 0 = never wait
+                              # (deterministic lockstep); 0 = never wait (free-running:
+                              # modal-jump run --free-running, make bench, set it to 0.0)
     coordination: quadruped   # quadruped (QuadrupedController) | independent (per-leg)
 
 efficiency_node:
   ros__parameters:
-    joint_names: [fore_thigh, fore_pulley, hind_thigh, hind_pulley]
+    joint_names: [fore_thigh, fore_pulley, hind_thigh, hind_pulley]   # links; motors: <name>_motor
     window: 2.0               # [s] sliding window of eta_window
     publish_rate: 10.0        # [Hz]
     min_motor_work: 1.0e-6    # [J] below: eta undefined (NaN)
     max_gap: 0.1              # [s] gaps longer than this are not integrated
-    pair_tolerance: 0.0005    # [s] joint/motor state stamps paired within this
     max_abs_velocity: 500.0
     max_abs_effort: 500.0
     diagnostics_period: 1.0
     cycle_leg: fore           # touchdowns of this leg bound the hop cycles ('' = any leg)
-    drain_period: 0.05        # [s] /joint_states, /motor_states read in batches (0: per message)
+    drain_period: 0.05        # [s] /joint_states (robot state) read in batches (0: per message)
 
 recorder_node:
   ros__parameters:

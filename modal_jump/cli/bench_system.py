@@ -33,6 +33,7 @@ import numpy as np
 
 from modal_jump.cli.demo_system import ROOT, demo_env
 from modal_jump.cli.soak import launch, read_cpu_ticks, ros_env
+from modal_jump.nodes import system
 
 __all__ = ['SECTIONS', 'bench_controller_step', 'bench_bridge_physics', 'bench_closed_loop',
            'bench_efficiency_cpu', 'latency_from_records', 'bridge_side_from_records',
@@ -426,10 +427,8 @@ def bench_closed_loop_recorder(n: int = 20000):
     return bench_closed_loop(n, recorder=True)
 
 
-#: ROS arguments of the free-running measurement: the bridge on the wall clock, and the
-#: stance node without the lockstep-only wait for each hop's target (a driver does not wait)
-FREE_RUNNING_ARGS = {'sim_bridge_node': ('-p', 'lockstep:=false'),
-                     'stance_control_node': ('-p', 'target_timeout:=0.0')}
+#: ROS arguments of the free-running measurement (:mod:`modal_jump.nodes.system`)
+FREE_RUNNING_ARGS = system.FREE_RUNNING_ARGS
 
 
 def bench_free_running(n: int = 60000, warmup_sim: float = 2.0, start_timeout: float = 25.0,

@@ -126,7 +126,8 @@ def _command(args) -> int:
         print(f'modal-jump run: {exc}', file=sys.stderr)
         return 2
     if args.free_running:
-        extra['sim_bridge_node'] = extra.get('sim_bridge_node', ()) + ('-p', 'lockstep:=false')
+        for name, more in system.FREE_RUNNING_ARGS.items():
+            extra[name] = more + extra.get(name, ())
     if args.bag and 'recorder_node' in names:
         extra['recorder_node'] = extra.get('recorder_node', ()) + ('-p', f'output:={args.bag}')
     subs = tuple(s for s in (args.extra_subscriptions or '').split(',') if s)
@@ -147,7 +148,8 @@ def _add_arguments(p: argparse.ArgumentParser) -> None:
                         'per node)')
     p.add_argument('--no-recorder', action='store_true', help='leave the recorder out')
     p.add_argument('--free-running', action='store_true',
-                   help='bridge on the wall clock (lockstep:=false), as a hardware driver')
+                   help='bridge on the wall clock (lockstep:=false), as a hardware driver; '
+                        'the stance node does not wait for targets (system.FREE_RUNNING_ARGS)')
     p.add_argument('--duration', type=float, default=None, help='wall time [s] (default: '
                    'until Ctrl-C)')
     p.add_argument('--params-file', default=None, help='default: config/nodes.yaml')

@@ -19,7 +19,7 @@ import importlib
 from dataclasses import dataclass
 
 __all__ = ['NodeSpec', 'SYSTEM', 'PROCESSES', 'SUBSCRIPTIONS', 'GATED', 'START_DELAY',
-           'MONITOR_SUBSCRIPTIONS', 'node_names', 'spec', 'start_gates', 'ros_arguments',
+           'MONITOR_SUBSCRIPTIONS', 'FREE_RUNNING_ARGS', 'node_names', 'spec', 'start_gates', 'ros_arguments',
            'node_factory', 'params_file']
 
 
@@ -84,6 +84,10 @@ PROCESSES = tuple((s.name, s.module, s.arguments) for s in SYSTEM)
 SUBSCRIPTIONS = {s.name: s.subscriptions for s in SYSTEM}
 #: node -> its publishers that must be matched before it starts (``start_when``)
 GATED = {s.name: s.gated for s in SYSTEM if s.gated}
+#: free-running (a hardware driver's timing): the bridge steps on the wall clock, the stance
+#: node answers every state at once (no lockstep-only wait for each hop's target)
+FREE_RUNNING_ARGS = {'sim_bridge_node': ('-p', 'lockstep:=false'),
+                     'stance_control_node': ('-p', 'target_timeout:=0.0')}
 #: [s] wall: the stance node's extra wait after its start gate (reader-side matching)
 START_DELAY = 0.3
 #: the demo's own monitor subscribes these too; it counts for the gates
