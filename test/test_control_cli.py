@@ -20,8 +20,13 @@ def test_hop_json(capsys, tmp_path):
     assert data['summary']['hops'] == 4 and len(data['per_hop']) == 4
     row = data['per_hop'][-1]
     for key in ('apex_height', 'takeoff_angle_deg', 'beta_deg', 'stance_duration',
-                'deflection_angle_deg'):
+                'deflection_angle_deg', 'forward_speed', 'mean_forward_speed', 'eta',
+                'energy_identity_residual', 'stance_law_fraction', 'theta_hat'):
         assert key in row
+    for key in ('converged', 'takeoff_angle_error_after_30_deg', 'steady_apex_variation',
+                'steady_forward_speed', 'wall_time_s'):
+        assert key in data['summary']
+    assert data['summary']['converged'] is False          # 4 hops cannot show convergence
     assert png.exists() and png.stat().st_size > 1000
 
 
@@ -35,10 +40,14 @@ def test_hop_bad_arguments(capsys):
     assert code == 2 and '--hops' in err
     code, _, err = _run(capsys, ['hop', '--takeoff-angle', 'nan'])
     assert code == 2 and '--takeoff-angle' in err
+    code, _, err = _run(capsys, ['hop', '--rtol', '1'])
+    assert code == 2 and '--rtol' in err
     with pytest.raises(SystemExit):
         cli.main(['hop', '--takeoff-angle', '1', '--forward-speed', '0.1'])
 
 
 def test_poincare_bad_arguments(capsys):
-    code, _, err = _run(capsys, ['poincare', '--perturb', '-0.1'])
+    code, _, err = _run(capsys, ['poincare', '--perturb', '0.7'])
     assert code == 2 and '--perturb' in err
+    code, _, err = _run(capsys, ['poincare', '--settle-hops', '1'])
+    assert code == 2 and '--settle-hops' in err

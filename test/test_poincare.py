@@ -1,12 +1,26 @@
-"""Poincaré return map (001 §VI) of the analysis hopper (issue 3 acceptance)."""
+"""Poincaré return map (001 §VI, Fig. 8-9) of the event-accurate analysis hopper."""
+import dataclasses
+import math
+
 import numpy as np
 import pytest
 
 from modal_jump.core.control import load_control_config
-from modal_jump.core.poincare import (HopperReturnMap, analyse,
-                                      jacobian_central, jacobian_regression,
-                                      perturbed_model_leg)
+from modal_jump.core.package_data import config_path
+from modal_jump.core.poincare import (STATE_NAMES, STEP_SCALE, HybridReturnMap, analyse,
+                                      chi_of, jacobian_central, jacobian_regression,
+                                      newton_fixed_point, perturbed_model_leg)
 from modal_jump.core.robots import load_robot
+
+
+def _robot():
+    return load_robot('hopper', config_path('robot_hopper_analysis.yaml'))
+
+
+def _config(angle_deg):
+    cfg = load_control_config(config_path('hopper_analysis_control.yaml'))
+    return dataclasses.replace(cfg, foot_placement=dataclasses.replace(
+        cfg.foot_placement, takeoff_angle_des=math.radians(angle_deg)))
 
 
 def test_jacobian_estimators_on_a_linear_map():
@@ -16,46 +30,66 @@ def test_jacobian_estimators_on_a_linear_map():
     b = rng.normal(size=14)
     P = lambda s: A @ s + b      # noqa: E731
     s0 = rng.normal(size=14)
-    np.testing.assert_allclose(jacobian_central(P, s0), A, rtol=1e-9, atol=1e-9)
-    np.testing.assert_allclose(jacobian_regression(P, s0), A, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(jacobian_central(P, s0, STEP_SCALE), A, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(jacobian_regression(P, s0, STEP_SCALE), A, rtol=1e-9, atol=1e-9)
     # quadratic map: the antithetic pairs cancel the curvature exactly
     Q = lambda s: A @ s + 0.5 * s * s       # noqa: E731
-    np.testing.assert_allclose(jacobian_regression(Q, s0), A + np.diag(s0), rtol=1e-8, atol=1e-8)
+    np.testing.assert_allclose(jacobian_regression(Q, s0, STEP_SCALE), A + np.diag(s0),
+                               rtol=1e-8, atol=1e-8)
+
+
+def test_newton_finds_the_fixed_point_of_an_affine_map():
+    rng = np.random.default_rng(2)
+    A = rng.normal(size=(5, 5)) * 0.2
+    b = rng.normal(size=5)
+    P = lambda s: A @ s + b      # noqa: E731
+    s, res, hist = newton_fixed_point(P, np.zeros(5), A, steps=2)
+    np.testing.assert_allclose(s, np.linalg.solve(np.eye(5) - A, b), rtol=1e-12, atol=1e-12)
+    assert res < 1e-12 and hist[0] > hist[-1]
 
 
 def test_perturbed_model_leg_alternates_signs():
-    leg = load_robot('hopper').two_segment_leg()
+    leg = _robot().two_segment_leg()
     p = perturbed_model_leg(leg, 0.1, +1)
     assert np.isclose(p.k1, 1.1 * leg.k1) and np.isclose(p.k2, 0.9 * leg.k2)
     assert np.isclose(p.m_t, 1.1 * leg.m_t) and p.l == leg.l
     m = perturbed_model_leg(leg, 0.1, -1)
     assert np.isclose(m.k1, 0.9 * leg.k1) and np.isclose(m.m_t, 0.9 * leg.m_t)
+    n = perturbed_model_leg(leg, -0.1, +1)           # a negative fraction: the other signs
+    assert np.isclose(n.k1, m.k1) and np.isclose(n.k2, m.k2) and np.isclose(n.m_t, m.m_t)
     with pytest.raises(ValueError):
         perturbed_model_leg(leg, 1.5)
 
 
+def test_chi_has_the_components_of_001_fig8():
+    s = np.arange(14.0)
+    chi = chi_of(s)
+    assert len(chi) == 8 and chi[0] == 0.0 and chi[1:] == tuple(s[:7])
+
+
 def test_return_map_is_deterministic_and_rejects_bad_states():
-    P = HopperReturnMap(load_robot('hopper'), load_control_config())
-    s = np.array([0.29, 0.36, -0.18, 0.0, 1.0, -11.7, 3.5, 0.24, -0.27, -0.44, 0.44, 0.27,
-                  -0.32, 0.036])
+    P = HybridReturnMap(_robot(), _config(10.0))
+    s, _ = P.settle(1)
+    assert s.shape == (len(STATE_NAMES),) and np.all(np.isfinite(s))
     a, b = P(s), P(s)
     np.testing.assert_array_equal(a, b)
-    assert np.all(np.isfinite(a)) and a.shape == (14,)
+    assert np.all(np.isfinite(a)) and a.shape == (len(STATE_NAMES),)
     with pytest.raises(ValueError):
-        P(np.full(14, np.nan))
+        P(np.full(len(STATE_NAMES), np.nan))
 
 
 @pytest.mark.slow
-def test_fixed_point_exponentially_stable_nominal_and_with_model_error():
-    """Acceptance: all eigenvalue magnitudes < 1 at the nominal fixed point and with the
-    controller's joint stiffness and trunk mass off by +-10 % (alternating signs)."""
-    robot, cfg = load_robot('hopper'), load_control_config()
-    nominal = analyse(robot, cfg, settle_hops=20, fp_iter=2, n_samples=20)
-    assert nominal.stable, nominal.magnitudes
-    assert nominal.residual < 2.0          # in units of the difference steps
-    for sign in (1, -1):
-        r = analyse(robot, cfg, perturb=0.1, sign=sign, settle_hops=25, fp_iter=2, n_samples=20)
+def test_forward_fixed_point_converged_and_exponentially_stable():
+    """Acceptance (001 Fig. 8/9): the fixed point of the forward cycle near 24 deg, nominal
+    and with the controller's model off by +-10 %: residual far below a difference step,
+    eigenvalue magnitudes that agree within 0.02 over steps spread by a factor of 10 and
+    between central differences and the regression fit, all below one; iterated deviations
+    decay without differences."""
+    robot, cfg = _robot(), _config(24.0)
+    for perturb, sign in ((0.0, 1), (0.1, 1), (0.1, -1)):
+        r = analyse(robot, cfg, perturb=perturb, sign=sign, settle_hops=40, decay_hops=10)
+        assert r.residual < 0.05, (r.label, r.residual)
+        assert abs(math.degrees(r.takeoff_angle) - 24.0) < 0.1
+        assert r.spread < 0.02, (r.label, r.spread)
         assert r.stable, (r.label, r.magnitudes)
-        # the fixed point moves but stays a hopping cycle (vz > 0 at takeoff)
-        assert r.fixed_point[4] > 0.3
-        assert r.residual < 2.0
+        assert r.decay[-1] < 0.5 * r.decay[0], (r.label, r.decay)

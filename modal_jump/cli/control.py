@@ -1,25 +1,39 @@
 """``modal-jump hop`` and ``modal-jump poincare``: the 001 §V controller on the analysis hopper.
 
-* ``hop [--hops N] [--forward-speed V | --takeoff-angle DEG] [--json] [--plot FILE.png]``
-  runs the hopper from a drop and reports per hop: apex height, takeoff angle, angle of
-  attack beta, stance duration and the angle between the early-stance hip path and w_des
-  (001 Fig. 4a).
-* ``poincare [--perturb FRACTION] [--json]``: fixed point of the takeoff-to-takeoff return
-  map, eigenvalue magnitudes of its Jacobian, nominal and with the controller's model off by
-  +-FRACTION (joint stiffness and trunk mass, alternating signs, 001 Fig. 9).
+Both run the event-accurate hybrid simulation (``modal_jump.core.hybrid``) of the analysis
+hopper (``config/robot_hopper_analysis.yaml``, gains ``config/hopper_analysis_control.yaml``;
+``--robot-config`` / ``--config`` select others, e.g. ``robot_hopper.yaml`` and
+``hopper_control.yaml`` of the ROS hopper).
+
+* ``hop [--hops N] [--takeoff-angle DEG | --forward-speed V] [--controller continuous|sampled]
+  [--json] [--plot FILE.png]``: hops from a drop and reports per hop the located takeoff
+  angle, apex, forward speed, angle of attack and push-off amplitude, the fraction of the
+  stance under eq. (22), eq. (25) efficiency and the energy identity of the cycle; the plot
+  shows 001 Fig. 5 (stick figure of the last cycle), Fig. 6 (limit cycle) and Fig. 7
+  (takeoff angle per hop).
+* ``poincare [--takeoff-angle DEG] [--perturb F] [--json] [--plot FILE.png]``: fixed point
+  of the takeoff-to-takeoff return map, its Jacobian by central differences (three step
+  sizes) and by regression, eigenvalues, and the decay of iterated deviations (001 Fig. 8,
+  9); ``--perturb F`` adds the cases with the controller's model off by +F and -F (joint
+  stiffness and trunk mass, alternating signs), ``--perturb 0`` the nominal case only.
 """
 from __future__ import annotations
 
 import dataclasses
 import math
 import sys
+import time
 
 import numpy as np
 
 from modal_jump.cli import emit
 from modal_jump.core.config import ConfigError
 
-__all__ = ['register']
+__all__ = ['register', 'DEFAULT_ROBOT', 'DEFAULT_GAINS']
+
+#: packaged files of the analysis hopper's forward cycle
+DEFAULT_ROBOT = 'robot_hopper_analysis.yaml'
+DEFAULT_GAINS = 'hopper_analysis_control.yaml'
 
 
 def register(subparsers) -> None:
@@ -31,166 +45,245 @@ def register(subparsers) -> None:
     g.add_argument('--takeoff-angle', type=float, metavar='DEG',
                    help='desired takeoff velocity angle alpha_v,TO^des [deg]')
     p.add_argument('--drop-height', type=float, default=0.05, help='initial foot height [m]')
-    p.add_argument('--config', help='controller gains (default config/hopper_control.yaml)')
-    p.add_argument('--robot-config', help='robot parameters (default config/robot_hopper.yaml)')
+    p.add_argument('--controller', choices=('continuous', 'sampled'), default='continuous',
+                   help='phase law in the vector field with located transitions (default), or '
+                        'LegController.step every 1 ms with a zero-order hold (as the ROS system)')
+    p.add_argument('--rtol', type=float, default=1e-6, help='solver relative tolerance')
+    _files(p)
     p.add_argument('--json', action='store_true', help='one JSON object on stdout')
-    p.add_argument('--plot', metavar='FILE.png', help='plot hip height, angles and beta')
+    p.add_argument('--plot', metavar='FILE.png',
+                   help='001 Fig. 5 (stick figure), Fig. 6 (limit cycle), Fig. 7 (takeoff angle)')
     p.set_defaults(func=run_hop)
 
     p = subparsers.add_parser('poincare', help='Poincaré return map stability (001 §VI)')
+    p.add_argument('--takeoff-angle', type=float, default=24.0, metavar='DEG',
+                   help='takeoff angle of the cycle [deg] (default 24, 001 Fig. 8)')
     p.add_argument('--perturb', type=float, default=0.1, metavar='FRACTION',
-                   help='model error of the controller, +- this fraction (default 0.1; 0: nominal only)')
-    p.add_argument('--method', choices=('regression', 'central'), default='regression',
-                   help='Jacobian estimate (default: least squares over random central pairs)')
-    p.add_argument('--config', help='controller gains (default config/hopper_control.yaml)')
-    p.add_argument('--robot-config', help='robot parameters (default config/robot_hopper.yaml)')
+                   help='controller model error: also the cases +F and -F (default 0.1; '
+                        '0: nominal only; a negative F swaps the alternation)')
+    p.add_argument('--settle-hops', type=int, default=40, help='hops before the fixed point')
+    _files(p)
     p.add_argument('--json', action='store_true', help='one JSON object on stdout')
+    p.add_argument('--plot', metavar='FILE.png', help='001 Fig. 8 / 9: deviations per hop')
     p.set_defaults(func=run_poincare)
+
+
+def _files(p):
+    p.add_argument('--config', help=f'controller gains (default config/{DEFAULT_GAINS})')
+    p.add_argument('--robot-config', help=f'robot parameters (default config/{DEFAULT_ROBOT})')
 
 
 def _load(args):
     from modal_jump.core.control import load_control_config
+    from modal_jump.core.package_data import config_path
     from modal_jump.core.robots import load_robot
-    return load_robot('hopper', args.robot_config), load_control_config(args.config)
+    return (load_robot('hopper', args.robot_config or config_path(DEFAULT_ROBOT)),
+            load_control_config(args.config or config_path(DEFAULT_GAINS)))
 
 
 def _finite(x):
     return None if x is None or not math.isfinite(x) else float(x)
 
 
+def _deg(x):
+    return None if x is None or not math.isfinite(x) else math.degrees(x)
+
+
+def _with_target(cfg, takeoff_angle_deg=None, forward_speed=None):
+    fp = cfg.foot_placement
+    if takeoff_angle_deg is not None:
+        if not (math.isfinite(takeoff_angle_deg) and abs(takeoff_angle_deg) < 30.0):
+            raise ConfigError(f'--takeoff-angle: must be within +-30 deg (got {takeoff_angle_deg})')
+        fp = dataclasses.replace(fp, takeoff_angle_des=math.radians(takeoff_angle_deg),
+                                 forward_speed_des=None)
+    if forward_speed is not None:
+        if not (math.isfinite(forward_speed) and abs(forward_speed) <= 1.0):
+            raise ConfigError(f'--forward-speed: must be within +-1 m/s (got {forward_speed})')
+        fp = dataclasses.replace(fp, forward_speed_des=forward_speed)
+    return dataclasses.replace(cfg, foot_placement=fp)
+
+
+def hop_rows(hops) -> list:
+    """Per-hop JSON rows of ``HybridHopperSim.hops``."""
+    rows = []
+    for k, h in enumerate(hops):
+        dt = h.t_takeoff - h.t_start
+        prev_x = hops[k - 1].x_takeoff if k else math.nan
+        rows.append({
+            'hop': h.hop_index,
+            'takeoff_angle_deg': _deg(h.takeoff_angle),
+            'apex_height': _finite(h.apex_height),
+            'forward_speed': _finite(h.takeoff_velocity[0]),
+            'mean_forward_speed': _finite((h.x_takeoff - prev_x) / dt if k else math.nan),
+            'vz_takeoff': _finite(h.takeoff_velocity[1]),
+            'beta_deg': _deg(h.beta),
+            'theta_hat': _finite(h.theta_hat),
+            'stance_duration': _finite(h.stance_duration),
+            'stance_law_fraction': _finite(h.stance_law_fraction),
+            'push_off_by_threshold': bool(math.isfinite(h.t_push_off)),
+            'mode_angle_rms_deg': _deg(h.y_rms),
+            'tau_n_max': _finite(h.tau_n_max),
+            'eta': _finite(h.eta),
+            'energy_identity_residual': _finite(h.identity_residual),
+            'energy_balance_residual': _finite(h.balance_residual),
+            'deflection_angle_deg': _deg(h.deflection_angle_velocity),
+            'deflection_angle_mode_deg': _deg(h.deflection_angle),
+        })
+    return rows
+
+
+def hop_summary(hops, alpha_des, requested: int) -> dict:
+    """Acceptance figures: error after hop 30, apex steadiness over the last 20 hops."""
+    n = len(hops)
+    a = np.array([h.takeoff_angle for h in hops])
+    apex = np.array([h.apex_height for h in hops])
+    last = slice(max(0, n - 20), n)
+    err_after = (float(np.max(np.abs(a[30:] - alpha_des))) if n > 30 else
+                 float(np.max(np.abs(a[n // 2:] - alpha_des))) if n else math.nan)
+    ap = apex[last]
+    var = float(np.max(np.abs(np.diff(ap)) / ap[1:])) if ap.size > 1 else math.nan
+    fell = n < requested
+    vx = np.array([h.takeoff_velocity[0] for h in hops[last]])
+    xs = [h.x_takeoff for h in hops]
+    ts = [h.t_takeoff for h in hops]
+    k0 = max(0, n - 21)
+    mean_speed = (xs[-1] - xs[k0]) / (ts[-1] - ts[k0]) if n > 1 else math.nan
+    ident = [h.identity_residual for h in hops[last]]
+    conv = bool(not fell and n > 30 and math.degrees(err_after) < 0.5 and var < 0.01)
+    return {'hops': n, 'requested_hops': requested, 'fell': fell, 'converged': conv,
+            'takeoff_angle_des_deg': math.degrees(alpha_des),
+            'takeoff_angle_error_after_30_deg': _deg(err_after),
+            'steady_takeoff_angle_deg': _deg(float(np.mean(a[last])) if n else math.nan),
+            'steady_apex_height': _finite(float(np.mean(ap)) if ap.size else math.nan),
+            'steady_apex_variation': _finite(var),
+            'steady_forward_speed': _finite(float(mean_speed)),
+            'steady_takeoff_vx': _finite(float(np.mean(vx)) if vx.size else math.nan),
+            'steady_eta': _finite(float(np.mean([h.eta for h in hops[last]])) if n else math.nan),
+            'max_energy_identity_residual': _finite(max(ident) if ident else math.nan),
+            'stance_law_fraction': _finite(float(np.mean([h.stance_law_fraction
+                                                          for h in hops[last]])) if n else math.nan),
+            'mode_angle_rms_deg': _deg(float(np.mean([h.y_rms for h in hops[last]])) if n else math.nan)}
+
+
 def run_hop(args) -> int:
     from modal_jump.core.control import FootPlacementPlanner, LegController
-    from modal_jump.core.hopper import drop_state, make_hopper_sim
+    from modal_jump.core.hybrid import HybridParams, hybrid_drop_state, make_hybrid_hopper
     from modal_jump.core.stance import StanceModalModel
 
     if args.hops < 1:
         raise ConfigError(f'--hops: must be >= 1 (got {args.hops})')
     if not (math.isfinite(args.drop_height) and 0.0 <= args.drop_height <= 0.5):
         raise ConfigError(f'--drop-height: must be in [0, 0.5] m (got {args.drop_height})')
+    if not (math.isfinite(args.rtol) and 1e-10 <= args.rtol <= 1e-3):
+        raise ConfigError(f'--rtol: must be in [1e-10, 1e-3] (got {args.rtol})')
     robot, cfg = _load(args)
-    fp = cfg.foot_placement
-    if args.takeoff_angle is not None:
-        if not (math.isfinite(args.takeoff_angle) and abs(args.takeoff_angle) < 30.0):
-            raise ConfigError(f'--takeoff-angle: must be within +-30 deg (got {args.takeoff_angle})')
-        fp = dataclasses.replace(fp, takeoff_angle_des=math.radians(args.takeoff_angle),
-                                 forward_speed_des=None)
-    if args.forward_speed is not None:
-        if not (math.isfinite(args.forward_speed) and abs(args.forward_speed) <= 1.0):
-            raise ConfigError(f'--forward-speed: must be within +-1 m/s (got {args.forward_speed})')
-        fp = dataclasses.replace(fp, forward_speed_des=args.forward_speed)
-    cfg = dataclasses.replace(cfg, foot_placement=fp)
+    cfg = _with_target(cfg, args.takeoff_angle, args.forward_speed)
     leg = robot.two_segment_leg()
     model = StanceModalModel(leg)
-    planner = FootPlacementPlanner(model, fp)
+    planner = FootPlacementPlanner(model, cfg.foot_placement)
     ctl = LegController(model, cfg, planner)
-    sim = make_hopper_sim(robot, ctl)
-    q0 = planner.initial_plan().q_td
-    sim.run(drop_state(leg, q0, args.drop_height), n_takeoffs=args.hops,
-            t_end=2.0 * args.hops + 1.0, record_trace=bool(args.plot))
-    hops = sim.hops['leg']
-    rows = [{'hop': h.hop_index, 'apex_height': _finite(h.apex_height),
-             'takeoff_angle_deg': _finite(math.degrees(h.takeoff_angle)),
-             'beta_deg': _finite(math.degrees(h.beta)),
-             'stance_duration': _finite(h.stance_duration),
-             'forward_speed': _finite(h.takeoff_velocity[0]),
-             'deflection_angle_deg': _finite(math.degrees(h.deflection_angle_velocity)),
-             'deflection_angle_mode_deg': _finite(math.degrees(h.deflection_angle))}
-            for h in hops]
-    steady = hops[len(hops) // 2:] if len(hops) >= 4 else hops
-    apex = np.array([h.apex_height for h in steady])
-    var = float(np.max(np.abs(np.diff(apex)) / apex[1:])) if apex.size > 1 else math.nan
-    alpha_des = [planner.desired_takeoff_angle(h.takeoff_velocity) for h in steady]
-    err = [abs(h.takeoff_angle - a) for h, a in zip(steady, alpha_des)]
-    summary = {'hops': len(hops), 'requested_hops': args.hops, 'fell': len(hops) < args.hops,
-               'steady_apex_height': _finite(float(np.mean(apex)) if apex.size else math.nan),
-               'steady_apex_variation': _finite(var),
-               'steady_takeoff_angle_error_deg': _finite(math.degrees(max(err)) if err else math.nan),
-               'max_deflection_angle_deg': _finite(max((r['deflection_angle_deg'] or 0.0)
-                                                       for r in rows[1:]) if len(rows) > 1 else math.nan)}
+    sim = make_hybrid_hopper(robot, ctl, HybridParams(rtol=args.rtol, atol=args.rtol * 1e-2,
+                                                      controller=args.controller))
+    st = hybrid_drop_state(sim.physics, planner.initial_plan().q_td, args.drop_height)
+    t0 = time.perf_counter()
+    sim.run(st, n_takeoffs=args.hops, t_end=2.0 * args.hops + 1.0,
+            record_trace=2 if args.plot else 0)
+    wall = time.perf_counter() - t0
+    hops = sim.hops
+    rows = hop_rows(hops)
+    alpha_des = cfg.foot_placement.takeoff_angle_des
+    summary = hop_summary(hops, alpha_des, args.hops)
+    summary['wall_time_s'] = wall
+    summary['controller'] = args.controller
     payload = {'command': 'hop', 'summary': summary, 'per_hop': rows}
-    lines = [f'{"hop":>4} {"apex [m]":>9} {"alpha_TO [deg]":>15} {"beta [deg]":>11} '
-             f'{"stance [s]":>10} {"defl [deg]":>10}']
+    lines = [f'{"hop":>4} {"alpha_TO [deg]":>14} {"apex [m]":>9} {"vx [m/s]":>9} '
+             f'{"beta [deg]":>10} {"theta^":>7} {"law":>5} {"eta":>6} {"identity":>9}']
+
     def f(v):
         return math.nan if v is None else v
     for r in rows:
-        lines.append(f'{r["hop"]:4d} {f(r["apex_height"]):9.4f} '
-                     f'{f(r["takeoff_angle_deg"]):15.2f} {f(r["beta_deg"]):11.2f} '
-                     f'{f(r["stance_duration"]):10.3f} {f(r["deflection_angle_deg"]):10.2f}')
-    lines.append(f'hops: {summary["hops"]}/{args.hops}   steady apex {summary["steady_apex_height"]} m, '
-                 f'hop-to-hop variation {100 * f(summary["steady_apex_variation"]):.2f} %, '
-                 f'takeoff angle error {summary["steady_takeoff_angle_error_deg"]} deg')
+        lines.append(f'{r["hop"]:4d} {f(r["takeoff_angle_deg"]):14.3f} {f(r["apex_height"]):9.4f} '
+                     f'{f(r["forward_speed"]):9.3f} {f(r["beta_deg"]):10.2f} '
+                     f'{f(r["theta_hat"]):7.3f} {f(r["stance_law_fraction"]):5.2f} '
+                     f'{f(r["eta"]):6.3f} {f(r["energy_identity_residual"]):9.1e}')
+    lines.append(f'hops: {summary["hops"]}/{args.hops}   takeoff angle '
+                 f'{f(summary["steady_takeoff_angle_deg"]):.2f} deg (target '
+                 f'{math.degrees(alpha_des):.2f}, error after hop 30 '
+                 f'{f(summary["takeoff_angle_error_after_30_deg"]):.3f} deg), apex '
+                 f'{f(summary["steady_apex_height"]):.4f} m (variation '
+                 f'{100 * f(summary["steady_apex_variation"]):.2f} %), forward speed '
+                 f'{f(summary["steady_forward_speed"]):.3f} m/s, '
+                 f'{"converged" if summary["converged"] else "NOT converged"}, {wall:.1f} s')
     if args.plot:
-        _plot(args.plot, sim, rows)
+        from modal_jump.cli.control_plots import plot_hop
+        plot_hop(args.plot, sim, rows, math.degrees(alpha_des))
         payload['plot'] = args.plot
         lines.append(f'plot: {args.plot}')
     emit(args, payload, '\n'.join(lines))
     return 0 if len(hops) >= args.hops else 1
 
 
-def _plot(path, sim, rows):
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
-    T = np.array([r[0] for r in sim.trace])
-    X = np.array([r[1] for r in sim.trace])
-    fig, ax = plt.subplots(3, 1, figsize=(9, 8))
-    ax[0].plot(T, X[:, 1])
-    ax[0].set_ylabel('hip height [m]')
-    ax[0].set_xlabel('t [s]')
-    k = [r['hop'] for r in rows]
-    ax[1].plot(k, [r['takeoff_angle_deg'] for r in rows], 'o-', label='alpha_v,TO')
-    ax[1].plot(k, [r['beta_deg'] for r in rows], 's-', label='beta')
-    ax[1].set_ylabel('[deg]')
-    ax[1].legend()
-    ax[2].plot(X[:, 2], X[:, 3], lw=0.5)
-    ax[2].set_xlabel('q1 [rad]')
-    ax[2].set_ylabel('q2 [rad]')
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-
-
 class _Progress:
-    """Progress bar on a terminal's stderr (none when not a TTY or under --json)."""
+    """Map-evaluation counter on a terminal's stderr (none when not a TTY or under --json)."""
 
     def __init__(self, enabled: bool, label: str):
         self.enabled = enabled and sys.stderr.isatty()
         self.label = label
 
-    def __call__(self, i, n):
-        if not self.enabled:
-            return
-        w = 30
-        k = int(w * i / n)
-        sys.stderr.write(f'\r{self.label:>8} [{"#" * k}{"." * (w - k)}] {i}/{n}')
-        if i == n:
+    def __call__(self, i, n=None):
+        if self.enabled:
+            sys.stderr.write(f'\r{self.label:>8}: {i} map evaluations')
+            sys.stderr.flush()
+
+    def done(self):
+        if self.enabled:
             sys.stderr.write('\n')
-        sys.stderr.flush()
 
 
 def run_poincare(args) -> int:
-    from modal_jump.core.poincare import analyse
+    from modal_jump.core.poincare import PAPER_CHI, PAPER_CHI_NAMES, analyse, chi_of
 
-    if not (math.isfinite(args.perturb) and 0.0 <= args.perturb < 0.5):
-        raise ConfigError(f'--perturb: must be in [0, 0.5) (got {args.perturb})')
+    if not (math.isfinite(args.perturb) and abs(args.perturb) < 0.5):
+        raise ConfigError(f'--perturb: must be in (-0.5, 0.5) (got {args.perturb})')
+    if args.settle_hops < 5:
+        raise ConfigError(f'--settle-hops: must be >= 5 (got {args.settle_hops})')
     robot, cfg = _load(args)
+    cfg = _with_target(cfg, args.takeoff_angle)
     quiet = bool(args.json)
-    results = [analyse(robot, cfg, method=args.method,
-                       progress=_Progress(not quiet, 'nominal'))]
-    if args.perturb > 0:
-        for sign in (1, -1):
-            label = f'{"+" if sign > 0 else "-"}{args.perturb:.0%}'
-            results.append(analyse(robot, cfg, perturb=args.perturb, sign=sign,
-                                   method=args.method, progress=_Progress(not quiet, label)))
+    cases = [(0.0, 1)]
+    if args.perturb:
+        cases += [(args.perturb, 1), (args.perturb, -1)]
+    results = []
+    t0 = time.perf_counter()
+    for frac, sign in cases:
+        prog = _Progress(not quiet, 'nominal' if not frac else f'{frac * sign:+.0%}')
+        results.append(analyse(robot, cfg, perturb=frac, sign=sign,
+                               settle_hops=args.settle_hops, progress=prog))
+        prog.done()
+    wall = time.perf_counter() - t0
     stable = all(r.stable for r in results)
-    payload = {'command': 'poincare', 'exponentially_stable': stable, 'method': args.method,
+    payload = {'command': 'poincare', 'exponentially_stable': stable,
+               'takeoff_angle_des_deg': args.takeoff_angle, 'wall_time_s': wall,
                'cases': [r.to_dict() for r in results]}
     lines = []
     for r in results:
-        mags = ', '.join(f'{m:.3f}' for m in r.magnitudes[:6])
-        lines.append(f'{r.label:>8}: max |eig| = {r.magnitudes[0]:.3f} '
-                     f'({"stable" if r.stable else "NOT stable"}); largest: {mags}; '
-                     f'fixed-point residual {r.residual:.2g} (in difference steps)')
-    lines.append('exponentially stable in all cases' if stable else 'NOT stable in every case')
+        chi = chi_of(r.fixed_point)
+        lines.append(f'{r.label:>8}: takeoff angle {math.degrees(r.takeoff_angle):.2f} deg, '
+                     f'fixed-point residual {r.residual:.1e} (in steps)')
+        lines.append('          chi*  = (' + ', '.join(f'{v:.3g}' for v in chi) + ')')
+        lines.append('          paper = (' + ', '.join(f'{v:.3g}' for v in PAPER_CHI) + ')  '
+                     + '(' + ', '.join(PAPER_CHI_NAMES) + ')')
+        for k, ev in r.eigenvalues.items():
+            lines.append(f'          {k:>14}: max |eig| {np.max(np.abs(ev)):.4f}; '
+                         + ', '.join(f'{abs(x):.3f}' for x in ev[:5]))
+        lines.append(f'          eigenvalue spread over steps and methods {r.spread:.4f}; '
+                     f'iterated deviation ' + ' '.join(f'{d:.2g}' for d in r.decay[:8]))
+    lines.append(('exponentially stable in all cases' if stable else 'NOT stable in every case')
+                 + f' ({wall:.0f} s)')
+    if args.plot:
+        from modal_jump.cli.control_plots import plot_poincare
+        plot_poincare(args.plot, results)
+        payload['plot'] = args.plot
+        lines.append(f'plot: {args.plot}')
     emit(args, payload, '\n'.join(lines))
     return 0 if stable else 1

@@ -41,6 +41,7 @@ and ``f . v_foot`` the power of the ground force (<= 0 over a contact: a passive
 """
 from __future__ import annotations
 
+import collections
 import dataclasses
 import math
 
@@ -50,10 +51,10 @@ from scipy.integrate import solve_ivp
 from .control.controller import LegMeasurement
 from .control.phases import EVENT_PUSH_OFF, EVENT_TAKEOFF, EVENT_TOUCHDOWN, Phase
 from .efficiency import efficiency
-from .hopper import GroundParams, hopper_chain, ground_from_robot
+from .hopper import GroundParams, _deflection_angles, ground_from_robot, hopper_chain
 
 __all__ = ['FREE', 'STICK', 'SLIP', 'ENERGY_NAMES', 'HopperPhysics', 'HybridState',
-           'HybridParams', 'HybridHop', 'HybridHopperSim', 'make_hybrid_hopper',
+           'HybridParams', 'HybridHop', 'HopBook', 'HybridHopperSim', 'make_hybrid_hopper',
            'hybrid_drop_state']
 
 #: contact modes of a foot
@@ -476,6 +477,8 @@ class HybridHop:
     y_rms: float = math.nan
     y_max_dev: float = math.nan
     tau_n_max: float = math.nan          # [N m] largest tau_n (eq. 20) under the stance law
+    deflection_angle: float = math.nan   # [rad] early-stance hip path vs the mode y_td (Fig. 4a)
+    deflection_angle_velocity: float = math.nan  # [rad] the same vs the touchdown velocity
     energy: dict = dataclasses.field(default_factory=dict)
     delta_spring: float = math.nan
     delta_mechanical: float = math.nan
@@ -526,6 +529,131 @@ def hybrid_drop_state(physics: HopperPhysics, q0, drop_height: float,
     return HybridState(0.0, y, modes, sgn)
 
 
+class HopBook:
+    """The task side of the simulation: per-hop figures from the located events and the
+    samples of each integrated segment (dm_control's ``Task`` beside its ``Physics``).
+
+    ``keep_trace_hops``: number of most recent hops whose state samples are kept for
+    figures (0: none).  The sampled power of every cycle is kept until its takeoff, when
+    eq. (25) is evaluated with ``efficiency.efficiency``.
+    """
+
+    def __init__(self, physics: HopperPhysics, controller, keep_trace_hops: int = 0):
+        self.physics = physics
+        self.controller = controller
+        self.hops: list[HybridHop] = []
+        self.keep = int(keep_trace_hops)
+        self.traces = collections.deque(maxlen=max(self.keep, 1))
+        self._t, self._Y, self._ph = [], [], []
+
+    def start(self, t, y):
+        self.cur = HybridHop(hop_index=len(self.hops), t_start=t)
+        self.cycle0 = (t, y.copy())
+        self.apex = -math.inf
+        self.y_dev = []
+        self.path = []
+        self.foot_td = None
+        self.power = ([], [], [])
+
+    def on_segment(self, grid, Yg, apex_values, y_end):
+        """Samples ``Yg`` (n, k) at ``grid`` of one segment, the located flight maxima."""
+        ctl, phys = self.controller, self.physics
+        for v in apex_values:
+            self.apex = max(self.apex, float(v))
+        self.apex = max(self.apex, float(y_end[1]))
+        if not grid.size:
+            return
+        pj, pm = phys.powers(Yg)
+        self.power[0].append(grid)
+        self.power[1].append(pj)
+        self.power[2].append(pm)
+        if self.keep:
+            self._t.append(grid)
+            self._Y.append(Yg)
+            self._ph.append(np.full(grid.size, int(ctl.phase)))
+        if ctl.phase == Phase.STANCE and ctl._theta0 is not None:
+            for k in range(grid.size):
+                m = phys.measurement(grid[k], Yg[:, k])
+                terms = ctl.law.evaluate(m.q, ctl._theta0, y_des=ctl._y_des(m),
+                                         Z_ref=ctl._Z_ref)
+                self.y_dev.append((terms.y - ctl._y_des(m), terms.tau_n))
+                if self.foot_td is not None:
+                    self.path.append(Yg[0:2, k] - self.foot_td)
+
+    def on_physical_event(self, kind, t):
+        if kind == 'contact' and not math.isfinite(self.cur.t_contact):
+            self.cur.t_contact = t
+        elif kind == 'release':
+            self.cur.t_release = t
+        self.cur.n_events += 1
+
+    def on_controller_event(self, ev, t, y) -> bool:
+        """Book one controller event; True if it closed a hop (takeoff)."""
+        ctl, hop = self.controller, self.cur
+        hop.n_events += 1
+        if ev.event == EVENT_TOUCHDOWN:
+            hop.t_touchdown = t
+            hop.apex_height = self.apex
+            v = y[4:6]
+            hop.alpha_td = math.atan2(-v[0], -v[1])
+            tgt = ctl.target
+            if tgt is not None:
+                hop.beta, hop.y_td = tgt.beta, tgt.y
+            hop.theta_hat = ctl._push_off_amplitude()
+            self.foot_td = self.physics.foot(y)[0]
+            self.path = []
+            return False
+        if ev.event == EVENT_PUSH_OFF:
+            hop.t_push_off = t
+            return False
+        hop.t_takeoff = t
+        v = y[4:6]
+        hop.takeoff_velocity = (float(v[0]), float(v[1]))
+        hop.takeoff_angle = math.atan2(v[0], v[1])
+        hop.takeoff_height = float(y[1])
+        hop.x_takeoff = float(y[0])
+        if self.y_dev:
+            d = np.asarray(self.y_dev)
+            hop.y_rms = float(np.sqrt(np.mean(d[:, 0] ** 2)))
+            hop.y_max_dev = float(np.max(np.abs(d[:, 0])))
+            hop.tau_n_max = float(np.max(d[:, 1]))
+        if len(self.path) >= 3 and math.isfinite(hop.y_td):
+            hop.deflection_angle, hop.deflection_angle_velocity = _deflection_angles(
+                self.path, hop.y_td, hop.alpha_td)
+        self._close_cycle(hop, t, y)
+        self.hops.append(hop)
+        if self.keep:
+            self.traces.append((np.concatenate(self._t), np.concatenate(self._Y, axis=1),
+                                np.concatenate(self._ph)))
+            self._t, self._Y, self._ph = [], [], []
+        self.start(t, y)
+        return True
+
+    def _close_cycle(self, hop, t1, y1):
+        phys = self.physics
+        t0, y0 = self.cycle0
+        e0, e1 = phys.energies(y0), phys.energies(y1)
+        hop.energy = {k: e1[k] - e0[k] for k in ENERGY_NAMES}
+        hop.delta_spring = phys.spring_energy(y1) - phys.spring_energy(y0)
+        hop.delta_mechanical = phys.mechanical_energy(y1) - phys.mechanical_energy(y0)
+        e = hop.energy
+        hop.eta_quadrature = (e['joint_pos'] / e['motor_spring_pos']
+                              if e['motor_spring_pos'] > 0 else math.nan)
+        if self.power[0]:
+            T = np.concatenate(self.power[0])
+            pj, pm = np.concatenate(self.power[1]), np.concatenate(self.power[2])
+            hop.eta = efficiency(pj, pm, T).eta
+        hop.t_start = t0
+
+    def trace(self):
+        """``(t, Y, phase)`` of the kept hops (concatenated), or None."""
+        if not self.traces:
+            return None
+        return (np.concatenate([a for a, _, _ in self.traces]),
+                np.concatenate([b for _, b, _ in self.traces], axis=1),
+                np.concatenate([c for _, _, c in self.traces]))
+
+
 class HybridHopperSim:
     """Closed loop of :class:`HopperPhysics` and a ``LegController`` (module notes).
 
@@ -541,14 +669,22 @@ class HybridHopperSim:
         self.physics = physics
         self.controller = controller
         self.params = params or HybridParams()
-        self.hops: list[HybridHop] = []
         self.events: list[tuple] = []       # (t, kind, source)
-        self.trace = None
+        self.event_states: list = []        # y at each event (before the jump of a contact)
+        self.book = HopBook(physics, controller)
         self.n_rhs = 0
         self._theta_hold = None
         self._sparsity = physics.jac_sparsity()
 
-    # -- closed-loop vector field -----------------------------------------------------------
+    @property
+    def hops(self) -> list:
+        return self.book.hops
+
+    @property
+    def trace(self):
+        return self.book.trace()
+
+    # -- closed-loop vector field and guards ----------------------------------------------
     def _command(self, t, y):
         if self.params.controller == 'sampled':
             return self._theta_hold
@@ -563,205 +699,119 @@ class HybridHopperSim:
             return phys.rhs(y, self._command(t, y), modes, sgn)
         return f
 
-    def _controller_guards(self, t_gate_open: bool):
+    def _controller_guards(self, y, gate_open: bool):
         """Event functions of the controller's current phase (continuous mode)."""
         ctl, phys = self.controller, self.physics
         out = []
-        n = len(ctl.guards(phys.measurement(0.0, self._y_now)))
-        for k in range(n):
-            ev_name, _, gated = ctl.guards(phys.measurement(0.0, self._y_now))[k]
-            if gated and not t_gate_open:
+        for k, (name, _, gated) in enumerate(ctl.guards(phys.measurement(0.0, y))):
+            if gated and not gate_open:
                 continue
 
             def g(t, y, k=k):
                 return ctl.guards(phys.measurement(t, y))[k][1]
-            out.append((g, 1, ev_name))
+            out.append((g, 1, ('controller', name)))
         return out
+
+    def _segment(self, st: HybridState, t_seg: float, gate_open: bool):
+        """Integrate from ``st`` to ``t_seg`` or the first located event; returns the
+        solution and which event (``(source, kind)``) ended it, or None."""
+        p = self.params
+        if p.controller == 'continuous':
+            self.controller.restart(self.physics.measurement(st.t, st.y))
+        events = [(g, d, ('physics', kind)) for g, d, kind in
+                  self.physics.guards(st.modes, st.slip_sign)]
+        if p.controller == 'continuous':
+            events += self._controller_guards(st.y, gate_open)
+        fns = []
+        for g, d, _ in events:
+            g.terminal, g.direction = True, d
+            fns.append(g)
+        fns.append(_apex_event())
+        extra = {'jac_sparsity': self._sparsity} if p.method in ('BDF', 'Radau') else {}
+        sol = solve_ivp(self._fun(st.modes, st.slip_sign), (st.t, t_seg), st.y,
+                        method=p.method, rtol=p.rtol, atol=self._atol, max_step=p.max_step,
+                        events=fns, dense_output=True, **extra)
+        if sol.status < 0:
+            raise FloatingPointError(f'hybrid simulation failed at t = {st.t:.5f} s: '
+                                     f'{sol.message}')
+        t1 = float(sol.t[-1])
+        fired = None
+        if sol.status == 1:
+            for k, (_, _, what) in enumerate(events):
+                if sol.t_events[k].size and abs(sol.t_events[k][-1] - t1) <= 1e-12 * max(1.0, t1):
+                    fired = what
+                    break
+        return sol, fired
 
     # -- main loop --------------------------------------------------------------------------
     def run(self, state: HybridState, *, n_takeoffs: int | None = None,
-            t_end: float | None = None, record_trace: bool = False,
+            t_end: float | None = None, record_trace: bool | int = False,
             stop_on_fall: bool = True) -> HybridState:
         """Integrate the closed loop from ``state`` until ``n_takeoffs`` controller takeoffs
         (the returned state is then *at* the located takeoff, the Poincaré section) or
-        ``t_end`` [s].  Per-hop figures in :attr:`hops`, events in :attr:`events`."""
+        ``t_end`` [s].  Per-hop figures in :attr:`hops`, events in :attr:`events`.
+
+        ``record_trace``: keep the state samples (``params.sample_dt``) of the last hops for
+        figures (True: all hops, an integer: that many)."""
         if n_takeoffs is None and t_end is None:
             raise ValueError('run: give n_takeoffs or t_end')
         p = self.params
-        phys, ctl = self.physics, self.controller
+        phys, ctl, book = self.physics, self.controller, self.book
+        book.keep = (10 ** 9 if record_trace is True else int(record_trace))
+        if book.keep:
+            book.traces = collections.deque(maxlen=book.keep)
+        self._atol = phys.atol(p.atol)
         st = state.copy()
         ctl.start(st.t)
+        book.start(st.t, st.y)
         n_to = 0
-        hop = HybridHop(hop_index=len(self.hops), t_start=st.t)
-        cycle0 = (st.t, st.y.copy())
-        apex = -math.inf
-        trace_t, trace_y, trace_phase = [], [], []
-        y_dev = []
-        atol = phys.atol(p.atol)
-        t_stop_all = math.inf if t_end is None else float(t_end)
-        if p.controller == 'sampled':
-            cmd = ctl.step(st.t, phys.measurement(st.t, st.y))
-            self._theta_hold = cmd.theta_des.copy()
-            t_next_tick = st.t + p.control_dt
-        while True:
-            if st.t >= t_stop_all - 1e-12:
-                break
-            self._y_now = st.y
-            # segment end: t_end, the next control tick, or the controller's gate time
-            t_seg = t_stop_all
+        t_stop = math.inf if t_end is None else float(t_end)
+        sampled = p.controller == 'sampled'
+        if sampled:
+            self._theta_hold = ctl.step(st.t, phys.measurement(st.t, st.y)).theta_des.copy()
+            t_tick = st.t + p.control_dt
+        while st.t < t_stop - 1e-12:
             gate = ctl.machine.gate_time()
             gate_open = gate is None or st.t >= gate - 1e-12
-            if p.controller == 'continuous' and not gate_open:
-                t_seg = min(t_seg, gate)
-            if p.controller == 'sampled':
-                t_seg = min(t_seg, t_next_tick)
-            events = [(g, d, ('physics', kind)) for g, d, kind in phys.guards(st.modes, st.slip_sign)]
-            if p.controller == 'continuous':
-                events += [(g, d, ('controller', name))
-                           for g, d, name in self._controller_guards(gate_open)]
-            fns = []
-            for g, d, _ in events:
-                g.terminal = True
-                g.direction = d
-                fns.append(g)
-            vz_ev = _apex_event()
-            fns.append(vz_ev)
-            extra = {'jac_sparsity': self._sparsity} if p.method in ('BDF', 'Radau') else {}
-            sol = solve_ivp(self._fun(st.modes, st.slip_sign), (st.t, t_seg), st.y,
-                            method=p.method, rtol=p.rtol, atol=atol, max_step=p.max_step,
-                            events=fns, dense_output=True, **extra)
-            if sol.status < 0:
-                raise FloatingPointError(f'hybrid simulation failed at t = {st.t:.5f} s: '
-                                         f'{sol.message}')
+            t_seg = t_stop
+            if sampled:
+                t_seg = min(t_seg, t_tick)
+            elif not gate_open:
+                t_seg = min(t_seg, gate)          # the guard opens there: restart
+            sol, fired = self._segment(st, t_seg, gate_open)
             t1, y1 = float(sol.t[-1]), sol.y[:, -1].copy()
-            # record samples (trace, y tracking, eq. (25) power) on the fixed grid
             grid = _grid(st.t, t1, p.sample_dt)
-            if grid.size:
-                Yg = sol.sol(grid)
-                if record_trace:
-                    trace_t.append(grid)
-                    trace_y.append(Yg)
-                    trace_phase.append(np.full(grid.size, int(ctl.phase)))
-                if ctl.phase == Phase.STANCE and ctl._theta0 is not None:
-                    y_dev.extend(self._mode_deviation(grid, Yg))
-            # apex (flight maxima of the hip height)
-            for ta, ya in zip(sol.t_events[-1], sol.y_events[-1]):
-                apex = max(apex, float(ya[1]))
-            apex = max(apex, float(y1[1]))
-            # which terminal event ended the segment
-            fired = None
-            for k, (_, _, what) in enumerate(events):
-                if sol.t_events[k].size and abs(sol.t_events[k][-1] - t1) <= 1e-12 * max(1, abs(t1)):
-                    fired = what
-                    break
+            Yg = sol.sol(grid) if grid.size and sol.sol is not None else np.zeros((phys.n, 0))
+            book.on_segment(grid, Yg, [ya[1] for ya in sol.y_events[-1]], y1)
             st = HybridState(t1, y1, st.modes, st.slip_sign)
-            if fired is not None:
-                src, kind = fired
-                self.events.append((t1, kind, src))
-                hop.n_events += 1
-                if src == 'physics':
-                    y2, modes, sgn = phys.apply(kind, t1, y1, st.modes, st.slip_sign)
-                    st = HybridState(t1, y2, modes, sgn)
-                    if kind == 'contact' and not math.isfinite(hop.t_contact):
-                        hop.t_contact = t1
-                    elif kind == 'release':
-                        hop.t_release = t1
-                else:
-                    m = phys.measurement(t1, y1)
-                    ev = ctl.fire(t1, m, kind)
-                    done = self._on_controller_event(ev, hop, t1, y1, apex, y_dev, cycle0)
-                    if ev.event == EVENT_TAKEOFF:
-                        n_to += 1
-                        cycle0 = (t1, y1.copy())
-                        hop = HybridHop(hop_index=len(self.hops), t_start=t1)
-                        apex = -math.inf
-                        y_dev = []
-                        if n_takeoffs is not None and n_to >= n_takeoffs:
-                            break
-                    del done
-            elif p.controller == 'sampled' and abs(t1 - t_next_tick) <= 1e-12:
-                m = phys.measurement(t1, y1)
-                cmd = ctl.step(t1, m)
+            controller_events = []
+            if fired is not None and fired[0] == 'physics':
+                self.events.append((t1, fired[1], 'physics'))
+                self.event_states.append(y1)
+                book.on_physical_event(fired[1], t1)
+                y2, modes, sgn = phys.apply(fired[1], t1, y1, st.modes, st.slip_sign)
+                st = HybridState(t1, y2, modes, sgn)
+            elif fired is not None:
+                controller_events.append(ctl.fire(t1, phys.measurement(t1, y1), fired[1]))
+            elif sampled and abs(t1 - t_tick) <= 1e-12:
+                cmd = ctl.step(t1, phys.measurement(t1, y1))
                 self._theta_hold = cmd.theta_des.copy()
-                t_next_tick = t1 + p.control_dt
-                for ev in cmd.events:
-                    self.events.append((t1, ev.event, 'controller'))
-                    self._on_controller_event(ev, hop, t1, y1, apex, y_dev, cycle0)
-                    if ev.event == EVENT_TAKEOFF:
-                        n_to += 1
-                        cycle0 = (t1, y1.copy())
-                        hop = HybridHop(hop_index=len(self.hops), t_start=t1)
-                        apex = -math.inf
-                        y_dev = []
-                if n_takeoffs is not None and n_to >= n_takeoffs:
-                    break
+                t_tick = t1 + p.control_dt
+                controller_events.extend(cmd.events)
+            for ev in controller_events:
+                self.events.append((t1, ev.event, 'controller'))
+                self.event_states.append(y1)
+                if book.on_controller_event(ev, t1, y1):
+                    n_to += 1
+            if n_takeoffs is not None and n_to >= n_takeoffs:
+                break
             if stop_on_fall and not self._healthy(st):
                 break
-        self._trace_parts = (trace_t, trace_y, trace_phase)
-        if record_trace and trace_t:
-            self.trace = (np.concatenate(trace_t), np.concatenate(trace_y, axis=1),
-                          np.concatenate(trace_phase))
         return st
 
-    def _mode_deviation(self, grid, Yg):
-        """``(y(q) - y_des, tau_n)`` at the grid points of a stance-law segment [rad, N m]."""
-        ctl, phys = self.controller, self.physics
-        out = []
-        for k in range(grid.size):
-            m = phys.measurement(grid[k], Yg[:, k])
-            terms = ctl.law.evaluate(m.q, ctl._theta0, y_des=ctl._y_des(m), Z_ref=ctl._Z_ref)
-            out.append((terms.y - ctl._y_des(m), terms.tau_n))
-        return out
-
-    def _on_controller_event(self, ev, hop, t, y, apex, y_dev, cycle0):
-        ctl = self.controller
-        if ev.event == EVENT_TOUCHDOWN:
-            hop.t_touchdown = t
-            hop.apex_height = apex
-            v = y[4:6]
-            hop.alpha_td = math.atan2(-v[0], -v[1])
-            tgt = ctl.target
-            if tgt is not None:
-                hop.beta, hop.y_td = tgt.beta, tgt.y
-            hop.theta_hat = ctl._push_off_amplitude()
-        elif ev.event == EVENT_PUSH_OFF:
-            hop.t_push_off = t
-        elif ev.event == EVENT_TAKEOFF:
-            hop.t_takeoff = t
-            v = y[4:6]
-            hop.takeoff_velocity = (float(v[0]), float(v[1]))
-            hop.takeoff_angle = math.atan2(v[0], v[1])
-            hop.takeoff_height = float(y[1])
-            hop.x_takeoff = float(y[0])
-            if y_dev:
-                d = np.asarray(y_dev)
-                hop.y_rms = float(np.sqrt(np.mean(d[:, 0] ** 2)))
-                hop.y_max_dev = float(np.max(np.abs(d[:, 0])))
-                hop.tau_n_max = float(np.max(d[:, 1]))
-            self._close_cycle(hop, cycle0, t, y)
-            self.hops.append(hop)
-        return None
-
-    def _close_cycle(self, hop, cycle0, t1, y1):
-        phys = self.physics
-        t0, y0 = cycle0
-        e0, e1 = phys.energies(y0), phys.energies(y1)
-        hop.energy = {k: e1[k] - e0[k] for k in ENERGY_NAMES}
-        hop.delta_spring = phys.spring_energy(y1) - phys.spring_energy(y0)
-        hop.delta_mechanical = phys.mechanical_energy(y1) - phys.mechanical_energy(y0)
-        e = hop.energy
-        hop.eta_quadrature = e['joint_pos'] / e['motor_spring_pos'] if e['motor_spring_pos'] > 0 else math.nan
-        hop.t_start = t0
-
-    def efficiency_of(self, hop: HybridHop, dt: float | None = None) -> float:
-        """Eq. (25) of ``hop``'s cycle from power sampled on a grid of ``dt`` [s] (default
-        ``params.sample_dt``) with ``efficiency.efficiency`` (needs ``record_trace``)."""
-        if self.trace is None:
-            raise RuntimeError('efficiency_of: run with record_trace=True')
-        T, Y, _ = self.trace
-        sel = (T >= hop.t_start) & (T <= hop.t_takeoff)
-        pj, pm = self.physics.powers(Y[:, sel])
-        return efficiency(pj, pm, T[sel]).eta
+    def efficiency_of(self, hop: HybridHop) -> float:
+        """Eq. (25) of ``hop``'s cycle from the sampled power (``efficiency.efficiency``)."""
+        return hop.eta
 
     def _healthy(self, st: HybridState) -> bool:
         y = st.y

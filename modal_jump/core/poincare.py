@@ -1,24 +1,30 @@
-"""Poincaré return map of the hopping cycle (001 §VI, Fig. 8-9).
+"""Poincaré return map of the forward hopping cycle (001 §VI, Fig. 8-9), event-accurate.
 
-Section: the controller's takeoff event (push-off -> flight), located inside the control
-interval (``hopper.HopperSim``, event location).  The map ``P`` takes the state on the section
-to the state on the section one hop later.
+Section: the controller's takeoff event (001: "the takeoff condition as Poincaré section"),
+located as the root of its guard function by the hybrid simulation (``core/hybrid.py``), so
+the map ``P`` (state on the section -> state on the section one hop later) is a smooth
+function of the state: every event inside the hop is located the same way, none is taken at
+a sample.
 
-State on the section (``SectionState.vector``), the horizontal position dropped (translation
-invariance)::
+State on the section (``STATE_NAMES``), right after the takeoff event was processed::
 
-    s = (z, q1, q2, vx, vz, dq1, dq2, theta1, theta2, dtheta1, dtheta2, cmd1, cmd2, beta)
+    s = (z, q1, q2, vx, vz, dq1, dq2, theta1, theta2, dtheta1, dtheta2, u, beta, theta_hat)
 
 hip height [m], link angles [rad], hip velocity [m/s], link rates [rad/s], motor positions
-[rad] and rates [rad/s], the last motor command (memory of the rate limiter) [rad] and the
-angle of attack of the repetitive law [rad] (controller state).  001 Fig. 8 lists 8
-components (trunk and joint positions and velocities) because it treats theta as the input
-(singular perturbation); our plant integrates the motor dynamics, so they are state too.
+[rad] and rates [rad/s], the foot's tangential anchor relative to the foot ``u`` [m] (the
+stretch of the ground's tangential spring; 0 unless the foot sticks), and the controller's
+memory: the angle of attack ``beta`` and the push-off amplitude ``theta_hat`` [rad] of the
+repetitive laws (001 §V-B and the apex regulation).  The horizontal position is dropped
+(translation invariance).  001 Fig. 8 lists 8 components ``chi = (x, z, q1, q2, vx, vz,
+dq1, dq2)``: the trunk (base) and joint positions and velocities, with the motor positions
+treated as inputs (singular perturbation, 001 §III-B); :data:`PAPER_CHI` and
+:func:`chi_of` give that part of ours for the comparison.
 
-The Jacobian is computed by central differences with per-component steps; the fixed point by
-fixed-point iteration (the map is contracting when the cycle is stable), optionally refined
-by Newton steps ``s <- s + (I - J)^{-1} (P(s) - s)``.  Exponential stability: all eigenvalue
-magnitudes of ``J`` below one (001 §VI; ``J`` has one eigenvalue ~0 along the flow).
+Jacobian: central differences with per-component steps (:data:`STEP_SCALE` times a
+factor), or a least-squares fit over random antithetic pairs; eigenvalues are compared
+across step factors spread over a factor of 10 and between the two methods.  The fixed point
+comes from hopping from a drop, then Newton steps ``s <- s - (J - I)^-1 (P(s) - s)``.
+Exponential stability: all eigenvalue magnitudes below one.
 """
 from __future__ import annotations
 
@@ -29,87 +35,100 @@ from typing import Callable
 import numpy as np
 
 from .control import FootPlacementPlanner, LegController, Phase
-from .hopper import HopperState, make_hopper_sim
+from .hybrid import FREE, STICK, HybridParams, HybridState, hybrid_drop_state, make_hybrid_hopper
 from .stance import StanceModalModel
 
-__all__ = ['STATE_NAMES', 'DEFAULT_STEPS', 'HopperReturnMap', 'PoincareResult',
-           'perturbed_model_leg', 'jacobian_central', 'jacobian_regression', 'find_fixed_point', 'analyse']
+__all__ = ['STATE_NAMES', 'STEP_SCALE', 'PAPER_CHI', 'PAPER_CHI_NAMES', 'HybridReturnMap',
+           'PoincareResult', 'perturbed_model_leg', 'jacobian_central', 'jacobian_regression',
+           'newton_fixed_point', 'chi_of', 'analyse']
 
 STATE_NAMES = ('z', 'q1', 'q2', 'vx', 'vz', 'dq1', 'dq2', 'theta1', 'theta2', 'dtheta1',
-               'dtheta2', 'cmd1', 'cmd2', 'beta')
-#: central-difference steps per component (units of the component).  The sampled hybrid
-#: closed loop is only piecewise smooth: events are located by linear interpolation, but
-#: residual jumps of ~1e-3 (velocities) remain when an event crosses a sample boundary
-#: (docs/notes/control.md).  The steps are therefore chosen ~10x larger than a smooth map
-#: would need, so that this jitter contributes < ~0.03 to each Jacobian entry, while staying
-#: in the linear range (hop-to-hop deviations of the settled cycle are of the same size).
-DEFAULT_STEPS = np.array([2e-3, 5e-3, 5e-3, 2e-2, 2e-2, 0.2, 0.2, 5e-3, 5e-3, 0.2, 0.2,
-                          5e-3, 5e-3, 5e-3])
+               'dtheta2', 'u', 'beta', 'theta_hat')
+#: typical size of each component's hop-to-hop deviation; difference steps are
+#: ``factor * STEP_SCALE`` (units of the components)
+STEP_SCALE = np.array([1e-3, 5e-3, 5e-3, 1e-2, 1e-2, 0.1, 0.1, 5e-3, 5e-3, 0.1, 0.1, 1e-4,
+                       5e-3, 5e-3])
+#: 001 Fig. 8: fixed point of the paper's forward cycle, (x, z, q1, q2, vx, vz, dq1, dq2)
+PAPER_CHI = (0.0, -0.02, 0.77, -0.89, 0.64, 1.41, -19.55, 40.48)
+PAPER_CHI_NAMES = ('x', 'z', 'q1', 'q2', 'vx', 'vz', 'dq1', 'dq2')
+
+
+def chi_of(s) -> tuple:
+    """The 8 components of 001 Fig. 8 from a section state: ``(x = 0, z, q1, q2, vx, vz,
+    dq1, dq2)`` (x is 0 by translation invariance)."""
+    s = np.asarray(s, dtype=float)
+    return (0.0,) + tuple(float(v) for v in s[0:7])
 
 
 def perturbed_model_leg(leg, fraction: float, sign: int = 1):
-    """The controller's model leg with joint stiffness and trunk mass off by ``fraction``,
-    signs alternating (001 Fig. 9): ``k1 (1 + s f), k2 (1 - s f), m_t (1 + s f)``."""
-    if not (math.isfinite(fraction) and 0.0 <= fraction < 1.0):
-        raise ValueError(f'perturb: must be in [0, 1) (got {fraction})')
-    s = 1.0 if sign >= 0 else -1.0
-    return leg.with_params(k1=leg.k1 * (1 + s * fraction), k2=leg.k2 * (1 - s * fraction),
-                           m_t=leg.m_t * (1 + s * fraction))
+    """The controller's model leg with joint stiffness and trunk inertia off by ``fraction``,
+    signs alternating (001 Fig. 9): ``k1 (1 + s f), k2 (1 - s f), m_t (1 + s f)``; ``fraction``
+    may be negative (the opposite alternation)."""
+    if not (math.isfinite(fraction) and abs(fraction) < 1.0):
+        raise ValueError(f'perturb: must be in (-1, 1) (got {fraction})')
+    s = (1.0 if sign >= 0 else -1.0) * fraction
+    return leg.with_params(k1=leg.k1 * (1 + s), k2=leg.k2 * (1 - s), m_t=leg.m_t * (1 + s))
 
 
-class HopperReturnMap:
-    """``P(s)`` for the analysis hopper (module notes).
+class HybridReturnMap:
+    """``P(s)`` of the analysis hopper on the takeoff section (module notes).
 
     Parameters
     ----------
     robot
-        ``robots.load_robot('hopper')`` (the plant).
+        ``robots.load_robot('hopper', ...)`` (the plant).
     config : ControlConfig
-        Controller settings.
     model_leg
-        Leg model of the controller (default: the plant's; see :func:`perturbed_model_leg`).
-    sim_params : hopper.SimParams, optional
+        Leg model of the controller (default the plant's; :func:`perturbed_model_leg`).
+    params : hybrid.HybridParams
     max_time : float
         [s] a hop longer than this is a failure (``RuntimeError``).
     """
 
-    def __init__(self, robot, config, model_leg=None, sim_params=None, max_time: float = 2.0):
+    def __init__(self, robot, config, model_leg=None, params: HybridParams | None = None,
+                 max_time: float = 2.0):
         self.robot = robot
         self.plant_leg = robot.two_segment_leg()
         self.model_leg = model_leg or self.plant_leg
         self.model = StanceModalModel(self.model_leg)
         self.config = config
-        self.sim_params = sim_params
+        self.params = params or HybridParams()
         self.max_time = max_time
+        self.modes = (FREE,)
+        self.slip_sign = (1.0,)
         self.n_evaluations = 0
 
-    def _controller(self):
+    def controller(self) -> LegController:
         planner = FootPlacementPlanner(self.model, self.config.foot_placement)
         return LegController(self.model, self.config, planner)
 
-    def _sim(self, ctl):
-        return make_hopper_sim(self.robot, ctl, self.sim_params, leg=self.plant_leg)
+    def simulator(self, ctl):
+        return make_hybrid_hopper(self.robot, ctl, self.params, leg=self.plant_leg)
 
-    def settle(self, n_hops: int = 30, drop_height: float = 0.05):
-        """Run from a drop for ``n_hops`` takeoffs; returns the section vector at the last one."""
-        from .hopper import drop_state
-        ctl = self._controller()
-        sim = self._sim(ctl)
-        q0 = ctl.planner.initial_plan().q_td
-        st = sim.run(drop_state(self.plant_leg, q0, drop_height), n_takeoffs=n_hops,
-                     t_end=n_hops * self.max_time)
-        if len(sim.hops['leg']) < n_hops:
-            raise RuntimeError(f'settle: the hopper made only {len(sim.hops["leg"])} hops')
-        return self._vector(st, ctl)
+    def vector(self, st: HybridState, ctl) -> np.ndarray:
+        """Section vector of a simulator state at a takeoff (module notes)."""
+        y = st.y
+        sim_phys = self._phys
+        u = 0.0
+        if st.modes[0] == STICK:
+            foot, _ = sim_phys.foot(y)
+            u = float(y[sim_phys.i_anchor] - foot[0])
+        th = ctl.planner.theta_hat
+        return np.concatenate([[y[1]], y[2:4], y[4:6], y[6:8], y[8:10], y[10:12], [u],
+                               [ctl.planner.beta, th if th is not None else math.nan]])
 
-    @staticmethod
-    def _vector(st: HopperState, ctl) -> np.ndarray:
-        if not math.isnan(st.anchor[0]):
-            # foot still touching at the section: the anchor offset would be state too; the
-            # tangential spring is then nearly relaxed, so we drop it (documented)
-            pass
-        return np.concatenate([[st.X[1]], st.X[2:4], st.V[:2], st.V[2:4], st.theta, st.dtheta,
-                               ctl._theta_cmd, [ctl.planner.beta]])
+    def settle(self, n_hops: int = 40, drop_height: float = 0.05):
+        """Hop ``n_hops`` times from a drop; returns ``(s, sim)`` at the last takeoff (and
+        fixes the contact mode of the section, :attr:`modes`)."""
+        ctl = self.controller()
+        sim = self.simulator(ctl)
+        self._phys = sim.physics
+        st = hybrid_drop_state(sim.physics, ctl.planner.initial_plan().q_td, drop_height)
+        st = sim.run(st, n_takeoffs=n_hops, t_end=n_hops * self.max_time)
+        if len(sim.hops) < n_hops:
+            raise RuntimeError(f'settle: the hopper made only {len(sim.hops)} hops')
+        self.modes, self.slip_sign = st.modes, st.slip_sign
+        return self.vector(st, ctl), sim
 
     def __call__(self, s) -> np.ndarray:
         """One hop from the section state ``s`` to the next section state."""
@@ -117,29 +136,37 @@ class HopperReturnMap:
         if s.shape != (len(STATE_NAMES),) or not np.all(np.isfinite(s)):
             raise ValueError(f'section state: need {len(STATE_NAMES)} finite values')
         self.n_evaluations += 1
-        ctl = self._controller()
-        ctl.planner.beta = float(s[13])
+        ctl = self.controller()
+        sim = self.simulator(ctl)
+        phys = self._phys = sim.physics
+        ctl.planner.beta = float(s[12])
+        if ctl.planner.theta_hat is not None:
+            ctl.planner.theta_hat = float(s[13])
         X = np.array([0.0, s[0], s[1], s[2]])
         V = np.array([s[3], s[4], s[5], s[6]])
-        st = HopperState(0.0, X, V, s[7:9].copy(), s[9:11].copy(), np.full(1, np.nan))
-        # controller just after the takeoff event: flight, plan from the takeoff velocity
+        y = phys.pack(X, V, s[7:9], s[9:11])
+        if self.modes[0] == STICK:
+            foot, _ = phys.foot(y)
+            y[phys.i_anchor] = foot[0] + s[11]
+        st = HybridState(0.0, y, self.modes, self.slip_sign)
+        # the controller just after the takeoff event: flight, the plan of this takeoff
         ctl.reset(Phase.FLIGHT, hop_index=1, t_phase_start=0.0)
         plan = ctl.planner.on_takeoff(0.0, V[:2], 1, takeoff_height=float(s[0]),
                                       update_beta=False)
         ctl.set_touchdown_target(plan)
-        ctl._theta_cmd = s[11:13].copy()
-        ctl._t_cmd = 0.0
-        sim = self._sim(ctl)
         out = sim.run(st, n_takeoffs=1, t_end=self.max_time)
-        if len(sim.hops['leg']) < 1:
+        if len(sim.hops) < 1:
             raise RuntimeError('return map: no takeoff within max_time (the hopper fell)')
-        return self._vector(out, ctl)
+        if out.modes != self.modes:
+            raise RuntimeError(f'return map: contact mode at the section changed '
+                               f'({self.modes} -> {out.modes}); the section is not smooth here')
+        return self.vector(out, ctl)
 
 
-def jacobian_central(P: Callable, s, steps=None, progress: Callable | None = None) -> np.ndarray:
+def jacobian_central(P: Callable, s, steps, progress: Callable | None = None) -> np.ndarray:
     """Central-difference Jacobian ``dP/ds`` (column ``j`` from ``P(s +- h_j e_j)``)."""
     s = np.asarray(s, dtype=float)
-    h = DEFAULT_STEPS if steps is None else np.asarray(steps, dtype=float)
+    h = np.asarray(steps, dtype=float)
     n = s.shape[0]
     J = np.empty((n, n))
     for j in range(n):
@@ -151,19 +178,16 @@ def jacobian_central(P: Callable, s, steps=None, progress: Callable | None = Non
     return J
 
 
-def jacobian_regression(P: Callable, s, steps=None, n_samples: int | None = None,
+def jacobian_regression(P: Callable, s, steps, n_samples: int | None = None,
                         rng: np.random.Generator | None = None,
                         progress: Callable | None = None) -> np.ndarray:
     """Jacobian by least squares over symmetric random perturbations (antithetic pairs).
 
     ``dP = J ds`` is fitted to ``n_samples`` pairs ``P(s +- d_k)``, ``d_k = steps * u_k`` with
-    ``u_k`` uniform on the unit cube corners (Rademacher signs).  Every pair is a central
-    difference along a random direction, so the fit keeps the second-order accuracy of
-    central differences, while the event-timing jitter of the sampled hybrid loop (module
-    notes) is averaged over ``n_samples >= n`` directions instead of entering each column once.
-    """
+    ``u_k`` Rademacher signs.  Every pair is a central difference along a random direction,
+    so the fit keeps second-order accuracy (exact for affine and quadratic maps)."""
     s = np.asarray(s, dtype=float)
-    h = DEFAULT_STEPS if steps is None else np.asarray(steps, dtype=float)
+    h = np.asarray(steps, dtype=float)
     n = s.shape[0]
     m = 2 * n if n_samples is None else int(n_samples)
     if m < n:
@@ -176,107 +200,155 @@ def jacobian_regression(P: Callable, s, steps=None, n_samples: int | None = None
         Y[k] = (P(s + D[k]) - P(s - D[k])) / 2.0
         if progress is not None:
             progress(k + 1, m)
-    # Y = D J^T  ->  J^T = lstsq(D, Y); columns scaled by h for conditioning
     Jt_scaled, *_ = np.linalg.lstsq(U, Y, rcond=None)
     return (Jt_scaled / h[:, None]).T
 
 
-def find_fixed_point(P: Callable, s0, *, tol: float = 1e-6, max_iter: int = 40,
-                     scale=None):
-    """Fixed-point iteration ``s <- P(s)`` until ``max |P(s) - s| / scale < tol``.
+def newton_fixed_point(P: Callable, s0, J, *, steps: int = 3, scale=None, active=None):
+    """Newton steps on ``P(s) - s = 0`` with the Jacobian estimate ``J`` (kept fixed).
 
-    Returns ``(s, residual, iterations)``; the residual is the scaled infinity norm."""
+    ``active`` (bool mask): components solved for (a component with a zero row and column,
+    e.g. the anchor of a free foot, is left as it is).  Returns ``(s, residual, history)``
+    with the residual ``max |P(s) - s| / scale`` of the returned point."""
     s = np.asarray(s0, dtype=float)
-    sc = np.ones_like(s) if scale is None else np.asarray(scale, dtype=float)
-    res = math.inf
-    for it in range(1, max_iter + 1):
-        s_new = P(s)
-        res = float(np.max(np.abs(s_new - s) / sc))
-        s = s_new
-        if res < tol:
-            return s, res, it
-    return s, res, max_iter
+    n = s.shape[0]
+    sc = np.ones(n) if scale is None else np.asarray(scale, dtype=float)
+    act = np.ones(n, dtype=bool) if active is None else np.asarray(active, dtype=bool)
+    A = (J - np.eye(n))[np.ix_(act, act)]
+    r = P(s) - s
+    res = float(np.max(np.abs(r[act]) / sc[act]))
+    hist = [res]
+    for _ in range(int(steps)):
+        ds = np.zeros(n)
+        ds[act] = -np.linalg.solve(A, r[act])
+        cand = s + ds
+        r_c = P(cand) - cand
+        res_c = float(np.max(np.abs(r_c[act]) / sc[act]))
+        hist.append(res_c)
+        if not res_c < res:
+            break
+        s, r, res = cand, r_c, res_c
+    return s, res, hist
 
 
 @dataclasses.dataclass
 class PoincareResult:
-    """``fixed_point`` (14,), ``residual`` (scaled ``|P(s*) - s*|``), ``jacobian`` (14, 14),
-    ``eigenvalues`` (complex), ``magnitudes`` (descending), ``stable`` (all < 1),
-    ``label`` ('nominal', '+10%', ...), ``evaluations`` (map calls)."""
+    """Fixed point, Jacobians and eigenvalues of one case (nominal / model error)."""
     label: str
     fixed_point: np.ndarray
-    residual: float
-    jacobian: np.ndarray
-    eigenvalues: np.ndarray
-    magnitudes: np.ndarray
-    stable: bool
+    residual: float                 # max |P(s*) - s*| / STEP_SCALE
+    residual_abs: np.ndarray        # |P(s*) - s*| per component
+    eigenvalues: dict               # method label -> complex eigenvalues (sorted by magnitude)
+    jacobians: dict
+    spread: float                   # max difference of sorted magnitudes over all methods
+    decay: list                     # max_j |delta chi_j| / STEP_SCALE per hop of P iterated
+    deviations: np.ndarray          # (hops, n) deviations s_k - s* of the iteration
+    takeoff_angle: float            # [rad] at the fixed point
     evaluations: int
 
+    @property
+    def magnitudes(self) -> np.ndarray:
+        return np.abs(self.eigenvalues['central x1'])
+
+    @property
+    def max_magnitude(self) -> float:
+        return float(self.magnitudes[0])
+
+    @property
+    def stable(self) -> bool:
+        return bool(max(float(np.max(np.abs(v))) for v in self.eigenvalues.values()) < 1.0)
+
     def to_dict(self) -> dict:
-        return {'label': self.label,
-                'fixed_point': dict(zip(STATE_NAMES, (float(v) for v in self.fixed_point))),
-                'residual': self.residual,
-                'eigenvalue_magnitudes': [float(v) for v in self.magnitudes],
-                'max_magnitude': float(self.magnitudes[0]),
-                'exponentially_stable': bool(self.stable),
-                'map_evaluations': self.evaluations}
+        chi = chi_of(self.fixed_point)
+        return {
+            'label': self.label,
+            'fixed_point': dict(zip(STATE_NAMES, (float(v) for v in self.fixed_point))),
+            'chi': dict(zip(PAPER_CHI_NAMES, chi)),
+            'chi_paper': dict(zip(PAPER_CHI_NAMES, PAPER_CHI)),
+            'takeoff_angle_deg': math.degrees(self.takeoff_angle),
+            'residual_in_steps': self.residual,
+            'residual': dict(zip(STATE_NAMES, (float(v) for v in self.residual_abs))),
+            'eigenvalue_magnitudes': {k: [float(abs(x)) for x in v]
+                                      for k, v in self.eigenvalues.items()},
+            'eigenvalues': {k: [[float(x.real), float(x.imag)] for x in v]
+                            for k, v in self.eigenvalues.items()},
+            'max_magnitude': {k: float(np.max(np.abs(v))) for k, v in self.eigenvalues.items()},
+            'eigenvalue_spread': self.spread,
+            'exponentially_stable': self.stable,
+            'iterated_deviation': [float(v) for v in self.decay],
+            'map_evaluations': self.evaluations,
+        }
 
 
-def _newton_refine(P, s, J, res, scale, steps):
-    """Newton steps on ``P(s) - s = 0`` with a fixed Jacobian estimate; keeps the best point."""
-    A = J - np.eye(J.shape[0])
-    best_s, best_res = s, res
-    for _ in range(int(steps)):
-        r = P(best_s) - best_s
-        cur = float(np.max(np.abs(r) / scale))
-        if cur < best_res:
-            best_res = cur
-        try:
-            cand = best_s - np.linalg.solve(A, r)
-        except np.linalg.LinAlgError:
-            break
-        if not np.all(np.isfinite(cand)):
-            break
-        r_c = P(cand) - cand
-        res_c = float(np.max(np.abs(r_c) / scale))
-        if res_c >= best_res:
-            break
-        best_s, best_res = cand, res_c
-    return best_s, best_res
+def _sorted_eig(J):
+    ev = np.linalg.eigvals(J)
+    return ev[np.argsort(-np.abs(ev), kind='stable')]
 
 
-def analyse(robot, config, *, perturb: float = 0.0, sign: int = 1, s0=None, settle_hops: int = 30,
-            fp_tol: float = 0.05, fp_iter: int = 10, label: str | None = None,
-            progress: Callable | None = None, sim_params=None, method: str = 'regression',
-            n_samples: int | None = None, newton_steps: int = 3) -> PoincareResult:
-    """Fixed point, Jacobian and eigenvalue magnitudes of the return map (001 §VI).
+def analyse(robot, config, *, perturb: float = 0.0, sign: int = 1, settle_hops: int = 40,
+            factors=(0.3, 1.0, 3.0), regression_samples: int | None = None,
+            newton_steps: int = 3, decay_hops: int = 12, label: str | None = None,
+            params: HybridParams | None = None,
+            progress: Callable | None = None) -> PoincareResult:
+    """Fixed point, Jacobians and eigenvalues of the return map (001 §VI, Fig. 8-9).
 
-    The fixed point comes from ``fp_iter`` plain iterations ``s <- P(s)`` (contracting, but
-    slowly when the largest eigenvalue is near 1), then up to ``newton_steps`` Newton steps
-    ``s <- s - (J - I)^-1 (P(s) - s)`` with the estimated Jacobian ``J``; the residual reported
-    is that of the final point.
+    The fixed point: ``settle_hops`` hops from a drop, then Newton steps with the central
+    Jacobian of step factor 1.  At the final point: central-difference Jacobians for each
+    step ``factor * STEP_SCALE`` (``factors`` spread over a factor of 10) and the regression
+    fit at factor 1; their eigenvalue magnitudes (sorted) are compared (``spread``).  Then
+    ``P`` is iterated ``decay_hops`` times from ``s* + delta`` (``delta = 10 STEP_SCALE`` in
+    every joint and trunk component) without any differences (001 Fig. 8/9).
 
-    ``perturb``/``sign``: controller model error (:func:`perturbed_model_leg`); ``s0``: start of
-    the fixed-point iteration (default: the state after ``settle_hops`` hops from a drop).
+    ``perturb``/``sign``: controller model error (:func:`perturbed_model_leg`).
     """
     leg = robot.two_segment_leg()
     model_leg = perturbed_model_leg(leg, perturb, sign) if perturb else leg
-    P = HopperReturnMap(robot, config, model_leg, sim_params)
-    if s0 is None:
-        s0 = P.settle(settle_hops)
-    # residual in units of the difference steps: the jitter floor is ~0.05-0.1 of a step
-    s, res, _ = find_fixed_point(P, s0, tol=fp_tol, max_iter=fp_iter, scale=DEFAULT_STEPS)
-    if method == 'central':
-        J = jacobian_central(P, s, progress=progress)
-    elif method == 'regression':
-        J = jacobian_regression(P, s, n_samples=n_samples, progress=progress)
-    else:
-        raise ValueError(f"method: 'central' or 'regression' (got {method!r})")
-    s, res = _newton_refine(P, s, J, res, DEFAULT_STEPS, newton_steps)
-    ev = np.linalg.eigvals(J)
-    mags = np.sort(np.abs(ev))[::-1]
+    P = HybridReturnMap(robot, config, model_leg, params)
+    s0, _ = P.settle(settle_hops)
+    n = len(STATE_NAMES)
+    active = np.ones(n, dtype=bool)
+    if P.modes[0] != STICK:
+        active[11] = False            # the anchor of a free or slipping foot is no state
+    if P.controller().planner.theta_hat is None or not math.isfinite(s0[13]):
+        active[13] = False
+        s0[13] = 0.0
+    steps_base = STEP_SCALE * active + (~active) * 1.0
+    cnt = [0]
+
+    def tick(i, m):
+        if progress is not None:
+            cnt[0] += 1
+            progress(cnt[0], None)
+
+    J1 = jacobian_central(P, s0, steps_base, progress=tick)
+    J1[:, ~active] = 0.0
+    s, res, _ = newton_fixed_point(P, s0, J1, steps=newton_steps, scale=STEP_SCALE,
+                                   active=active)
+    r_abs = np.abs(P(s) - s)
+    eigs, jacs = {}, {}
+    for f in factors:
+        J = jacobian_central(P, s, f * steps_base, progress=tick)
+        J[:, ~active] = 0.0
+        key = f'central x{f:g}'
+        jacs[key], eigs[key] = J, _sorted_eig(J)
+    J = jacobian_regression(P, s, steps_base, n_samples=regression_samples, progress=tick)
+    J[:, ~active] = 0.0
+    jacs['regression x1'], eigs['regression x1'] = J, _sorted_eig(J)
+    mags = np.array([np.abs(v) for v in eigs.values()])
+    spread = float(np.max(mags.max(axis=0) - mags.min(axis=0)))
+    # decay of iterated deviations (no differences)
+    delta = np.zeros(n)
+    delta[:7] = 10.0 * STEP_SCALE[:7]
+    x = s + delta
+    devs = []
+    for _ in range(decay_hops):
+        x = P(x)
+        devs.append(x - s)
+    devs = np.array(devs)
+    decay = [float(np.max(np.abs(d[:7]) / STEP_SCALE[:7])) for d in devs]
     if label is None:
-        label = 'nominal' if not perturb else f'{"+" if sign >= 0 else "-"}{perturb:.0%}'
-    return PoincareResult(label=label, fixed_point=s, residual=res, jacobian=J, eigenvalues=ev,
-                          magnitudes=mags, stable=bool(mags[0] < 1.0),
+        label = 'nominal' if not perturb else f'{perturb * (1 if sign >= 0 else -1):+.0%}'
+    return PoincareResult(label=label, fixed_point=s, residual=res, residual_abs=r_abs,
+                          eigenvalues=eigs, jacobians=jacs, spread=spread, decay=decay,
+                          deviations=devs, takeoff_angle=math.atan2(s[3], s[4]),
                           evaluations=P.n_evaluations)

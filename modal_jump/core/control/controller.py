@@ -390,6 +390,16 @@ class LegController:
         push-off (None in flight).  For a simulator that integrates the closed loop
         continuously and locates the transitions as roots of :meth:`guards`.
         """
+        try:
+            return self._phase_law(meas)
+        except (ValueError, ArithmeticError):
+            # singular leg or failed model evaluation: hold the last law output (the safe
+            # command of step()); counted, and the phase does not change
+            self.n_safe += 1
+            hold = self._theta_cmd if self._theta_cmd is not None else self.limits.safe_posture
+            return np.array(hold, dtype=float), None
+
+    def _phase_law(self, meas):
         m = meas
         phase = self.phase
         terms = None
@@ -409,13 +419,26 @@ class LegController:
             theta = self.law.motor_positions(m.q, terms.tau_des)
             self._stance_cmd = theta
         out, _ = self.limits.apply(theta)
+        self._theta_cmd = out
         return out, terms
 
-    def law_terms(self, m: LegMeasurement):
-        """Eq. (20)/(22) terms at ``m`` with ``theta0 = q(TD)`` (continuous orientation of Z)."""
+    def law_terms(self, m: LegMeasurement, update: bool = False):
+        """Eq. (20)/(22) terms at ``m`` with ``theta0 = q(TD)``.
+
+        The orientation of ``Z`` follows the reference ``Z_ref`` (see
+        :meth:`StanceLaw.oriented_nullspace`); with ``update`` the reference moves to this
+        evaluation.  A continuous-time caller keeps the reference fixed between its restarts
+        (``update=False``), so the law and its guards are functions of the state alone and
+        not of the order in which a solver evaluates them."""
         terms = self.law.evaluate(m.q, self._theta0, y_des=self._y_des(m), Z_ref=self._Z_ref)
-        self._Z_ref = terms.Z
+        if update or self._Z_ref is None:
+            self._Z_ref = terms.Z
         return terms
+
+    def restart(self, meas: LegMeasurement) -> None:
+        """Move the orientation reference of ``Z`` to ``meas`` (continuous-time restarts)."""
+        if self.phase != Phase.FLIGHT and self._theta0 is not None:
+            self.law_terms(meas, update=True)
 
     def guards(self, meas: LegMeasurement, terms=None) -> tuple:
         """Guard functions of the current phase at ``meas``: ``((event, g, gated), ...)``,

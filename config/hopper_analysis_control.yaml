@@ -1,0 +1,38 @@
+# Gains of the modal-matching jumping controller (001 §V) for the forward cycle of the analysis
+# hopper (config/robot_hopper_analysis.yaml), the defaults of `modal-jump hop` and `poincare`.
+# Loaded by modal_jump.core.control.load_control_config(path); every value is validated.
+# How these numbers were found and what they do: docs/notes/control.md ("Forward cycle").
+stance:
+  k_y: 5.0            # [N m/rad] stiffness of the mode-angle potential, 001 eq. (21)
+  y_des: 0.0          # [rad] its equilibrium (symmetric TD/TO directions, 001 §V-C)
+  theta_hat: 0.08     # [rad] push-off switching amplitude, 001 eq. (23): the first hop's
+                      # (then the apex regulation, foot_placement.vz_takeoff_des)
+  flight_damping: 0.03  # [N m s/rad] flight-phase damping injection (not in 001)
+state_machine:
+  touchdown_height: 0.002   # [m] foot height that counts as touchdown
+  takeoff_height: 0.01      # [m] foot clearly off the ground (hysteresis)
+  touchdown_force: null     # [N] force-based touchdown off (flight force estimate is unreliable)
+  takeoff_force: 0.5        # [N] estimated normal force that counts as zero
+  eps_tau_n: 3.0            # [N m] push-off threshold on tau_n, 001 eq. (20) (~0.8 of its peak)
+  min_stance_time: 0.02     # [s]
+  min_flight_time: 0.02     # [s]
+  debounce: 1
+foot_placement:
+  q_nominal: [0.4, -0.4]    # [rad] configuration kept in the matching nullspace
+  k_alpha: 0.1              # [-] repetitive beta law gain, 001's sign (k_alpha > 0)
+  beta0: 0.0                # [rad]
+  beta_max: 1.0             # [rad] (25 deg forward needs beta ~ 38 deg)
+  takeoff_angle_des: 0.0    # [rad] alpha_v,TO^des
+  forward_speed_des: null   # [m/s] alternative set point: alpha_des = atan2(V, vz_TO)
+  vz_takeoff_des: 1.41      # [m/s] apex regulation: vertical takeoff speed (001 Fig. 8: 1.41)
+  k_theta_hat: 0.1          # [rad s/m] gain of the theta_hat law
+  theta_hat_max: 1.0        # [rad] |theta_hat| clamp
+  gravity: 9.81             # [m/s^2]
+  gamma: 1.0
+  tol: 1.0e-9               # [rad]
+  max_iter: 50
+limits:
+  lower: [-1.5, -2.0]       # [rad] motor command box (inside the actuator limits of robot_hopper.yaml)
+  upper: [2.0, 1.5]
+  max_rate: [40.0, 40.0]    # [rad/s]
+  safe_posture: [0.4, -0.4] # [rad] command before the first valid measurement

@@ -1,0 +1,39 @@
+# The analysis hopper of 001 §VI for the event-accurate simulation and the forward limit cycle
+# (modal-jump hop / poincare): robot_hopper.yaml with springs three times stiffer and equal.
+# Why (docs/notes/control.md, "Plant of the forward cycle"): with k = 4 / 5 N m/rad the 1.1 kg
+# hopper compresses its 0.3 m leg by a third in stance, where the selected stance eigenvector
+# flips between the two modes and the mode angle y(q) drifts by -2.3 rad/m along the
+# compression (k2 / k1 = 1.25), so the stance law (001 eq. 22) cannot act over the compression.
+# Here the stance compression stays below 4 cm and y(q) is nearly constant along it.
+# Loaded by modal_jump.core.robots.load_robot('hopper', config_path('robot_hopper_analysis.yaml')).
+# Schema: modal_jump.core.robots.HopperParams (type, unit and allowed range of every field:
+# HopperParams.describe()); unknown keys are refused.
+robot: hopper
+g: 9.81
+trunk:
+  mass: 1.0               # m_t [kg]
+  pitch_inertia: 2.0e-3   # [kg m^2] only for the URDF (the trunk does not rotate)
+  length: 0.12            # [m] box for visual / collision
+  height: 0.05            # [m]
+leg:
+  segment_length: 0.15    # l [m], thigh = shank
+  segment_mass: 0.05      # m_l [kg] each, light as 000 §IV-A asks (m_l << m_t)
+  k1: 12.0                # hip spring [N m/rad]
+  k2: 12.0                # pulley spring [N m/rad]; k1 = k2: the stance mode is close to the leg axis
+  foot_radius: 0.01       # [m] sphere at the shank tip (point foot)
+  hip_limits: [-1.6, 1.6]     # URDF leg_hip = q1 [rad]
+  knee_limits: [-2.9, -0.05]  # URDF leg_knee = q2 - q1 [rad]; knee bends forward, never straight
+actuator:                 # per motor (thigh, pulley), 001 §III-B
+  motor_inertia: [1.0e-3, 1.0e-3]   # B [kg m^2]
+  # sqrt((kp + k) / B) ~ 320 rad/s vs. stance modes ~ 15-30 rad/s: the motor settles >10x faster
+  # (singular perturbation, eps = 1/kp = 0.01 rad/Nm); omega dt = 0.32 at 1 kHz
+  kp: [100.0, 100.0]      # [N m/rad]
+  kd: [0.5, 0.5]          # [N m s/rad], damping ratio ~0.8
+  theta_min: [-2.5, -3.0] # [rad] motor limits in paper coordinates (theta1, theta2)
+  theta_max: [2.5, 2.0]
+  torque_max: [8.0, 8.0]  # [N m]
+ground:
+  friction: 1.0
+  restitution: 0.0
+  contact_stiffness: 30000.0 # [N/m] ~0.4 mm sag under the weight
+  contact_damping: 300.0   # [N s/m] about critical for the robot mass
