@@ -389,17 +389,14 @@ class HopperSim:
         Stops at ``t_end`` or after ``n_takeoffs`` takeoff events of ``leg_for_takeoffs``
         (default the first leg); the returned state is then *at* the located takeoff instant
         (the Poincaré section).  Returns the final state; per-hop figures in ``self.hops``.
+
+        Physics (``integrate``), control (``_control``, zero-order hold over ``control_dt``)
+        and event location live here; the hop bookkeeping is :class:`_HopLog`'s.
         """
-        name0 = leg_for_takeoffs or self.leg_names[0]
-        n_to = 0
-        cur = {n: HopRecord(hop_index=0) for n in self.leg_names}
-        apex = {n: -math.inf for n in self.leg_names}
-        td_info = {n: None for n in self.leg_names}
+        log = _HopLog(self, leg_for_takeoffs or self.leg_names[0])
         h = self.params.control_dt
-        meas = self.measurements(st)
-        cmds = self._control(st.t, meas)
+        cmds = self._control(st.t, self.measurements(st))
         theta_cmd = np.concatenate([cmds[n].theta_des for n in self.leg_names])
-        prev_meas = meas
         trace = [] if record_trace else None
         section_state = None
         while True:
@@ -410,59 +407,17 @@ class HopperSim:
             meas = self.measurements(st)
             new = self._control(st.t, meas)
             theta_new = np.concatenate([new[n].theta_des for n in self.leg_names])
-            located = None
-            for k, n in enumerate(self.leg_names):
-                hp, hv = meas[n].trunk_z, meas[n].trunk_velocity
-                if cur[n].t_touchdown != cur[n].t_touchdown:   # in flight: track apex
-                    apex[n] = max(apex[n], hp)
-                for ev in new[n].events:
-                    s = ev.fraction
-                    t_ev = st_prev.t + s * h
-                    if located is None or t_ev < located[0]:
-                        located = (t_ev, s)
-                    self.events.append((n, ev.event, t_ev))
-                    rec = cur[n]
-                    if ev.event == EVENT_TOUCHDOWN:
-                        rec.t_touchdown = t_ev
-                        rec.apex_height = apex[n]
-                        v = meas[n].trunk_velocity
-                        rec.alpha_td = math.atan2(-v[0], -v[1])
-                        tgt = self._target(n)
-                        if tgt is not None:
-                            rec.beta, rec.mode_angle_td = tgt.beta, tgt.y
-                            rec.alpha_td_pred = tgt.alpha_td
-                        td_info[n] = {'foot': self._foot_xz(st, k), 'hip0': None, 'path': []}
-                    elif ev.event == EVENT_PUSH_OFF:
-                        rec.t_push_off = t_ev
-                    elif ev.event == EVENT_TAKEOFF:
-                        rec.t_takeoff = t_ev
-                        v = meas[n].trunk_velocity
-                        rec.takeoff_velocity = (float(v[0]), float(v[1]))
-                        rec.takeoff_angle = math.atan2(v[0], v[1])
-                        if td_info[n] is not None:
-                            rec.deflection_angle, rec.deflection_angle_velocity = \
-                                _deflection_angles(td_info[n]['path'], rec.mode_angle_td,
-                                                   rec.alpha_td)
-                        self.hops[n].append(rec)
-                        cur[n] = HopRecord(hop_index=rec.hop_index + 1)
-                        apex[n] = -math.inf
-                        td_info[n] = None
-                        if n == name0:
-                            n_to += 1
-                if td_info[n] is not None and cur[n].t_push_off != cur[n].t_push_off:
-                    hp2, _ = self.hip_states(st)[k]
-                    td_info[n]['path'].append(hp2 - td_info[n]['foot'])
+            located = log.book(st_prev, st, meas, new, h)
+            done = n_takeoffs is not None and log.n_takeoffs >= n_takeoffs
             if located is not None and self.params.locate_events and located[1] < 1.0:
                 # re-integrate the interval with the new command from the crossing on
-                t_ev, s = located
-                st_mid = self.integrate(st_prev, theta_cmd, s * h)
-                if n_takeoffs is not None and n_to >= n_takeoffs:
+                st_mid = self.integrate(st_prev, theta_cmd, located[1] * h)
+                if done:
                     section_state = st_mid
-                st = self.integrate(st_mid, theta_new, (1.0 - s) * h)
-            elif n_takeoffs is not None and n_to >= n_takeoffs:
+                st = self.integrate(st_mid, theta_new, (1.0 - located[1]) * h)
+            elif done:
                 section_state = st
             theta_cmd = theta_new
-            prev_meas = meas
             if trace is not None:
                 trace.append((st.t, st.X.copy(), st.theta.copy(), theta_cmd.copy(),
                               tuple(int(new[n].phase) for n in self.leg_names),
@@ -494,6 +449,70 @@ class HopperSim:
         if self.hip_points is not None and abs(st.X[2]) > 1.0:
             return False
         return True
+
+
+class _HopLog:
+    """Hop bookkeeping of :meth:`HopperSim.run` (the task beside the physics): per-leg
+    records from the controller events of each control step, apex tracking, the early-stance
+    hip path for the deflection angles, the takeoff count of the section leg."""
+
+    def __init__(self, sim: HopperSim, section_leg: str):
+        self.sim = sim
+        self.section_leg = section_leg
+        self.n_takeoffs = 0
+        self.cur = {n: HopRecord(hop_index=0) for n in sim.leg_names}
+        self.apex = {n: -math.inf for n in sim.leg_names}
+        self.td_info = {n: None for n in sim.leg_names}
+
+    def book(self, st_prev, st, meas, cmds, h):
+        """Record the events of one control step; returns ``(t_event, fraction)`` of the
+        earliest one (None without events)."""
+        sim = self.sim
+        located = None
+        for k, n in enumerate(sim.leg_names):
+            rec = self.cur[n]
+            if rec.t_touchdown != rec.t_touchdown:            # in flight: track apex
+                self.apex[n] = max(self.apex[n], meas[n].trunk_z)
+            for ev in cmds[n].events:
+                t_ev = st_prev.t + ev.fraction * h
+                if located is None or t_ev < located[0]:
+                    located = (t_ev, ev.fraction)
+                sim.events.append((n, ev.event, t_ev))
+                self._on_event(n, k, ev.event, t_ev, st, meas[n])
+            info = self.td_info[n]
+            if info is not None and self.cur[n].t_push_off != self.cur[n].t_push_off:
+                hp2, _ = sim.hip_states(st)[k]
+                info['path'].append(hp2 - info['foot'])
+        return located
+
+    def _on_event(self, n, k, event, t_ev, st, m):
+        sim, rec = self.sim, self.cur[n]
+        if event == EVENT_TOUCHDOWN:
+            rec.t_touchdown = t_ev
+            rec.apex_height = self.apex[n]
+            v = m.trunk_velocity
+            rec.alpha_td = math.atan2(-v[0], -v[1])
+            tgt = sim._target(n)
+            if tgt is not None:
+                rec.beta, rec.mode_angle_td = tgt.beta, tgt.y
+                rec.alpha_td_pred = tgt.alpha_td
+            self.td_info[n] = {'foot': sim._foot_xz(st, k), 'path': []}
+        elif event == EVENT_PUSH_OFF:
+            rec.t_push_off = t_ev
+        elif event == EVENT_TAKEOFF:
+            rec.t_takeoff = t_ev
+            v = m.trunk_velocity
+            rec.takeoff_velocity = (float(v[0]), float(v[1]))
+            rec.takeoff_angle = math.atan2(v[0], v[1])
+            if self.td_info[n] is not None:
+                rec.deflection_angle, rec.deflection_angle_velocity = \
+                    _deflection_angles(self.td_info[n]['path'], rec.mode_angle_td, rec.alpha_td)
+            sim.hops[n].append(rec)
+            self.cur[n] = HopRecord(hop_index=rec.hop_index + 1)
+            self.apex[n] = -math.inf
+            self.td_info[n] = None
+            if n == self.section_leg:
+                self.n_takeoffs += 1
 
 
 def _deflection_angles(path, y_mode, alpha_td):
