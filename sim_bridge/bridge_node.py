@@ -216,7 +216,7 @@ class SimBridgeNode(Node):
         self._clock_ns = max(int(round(cfg.clock_period * 1e9)), 1)
         self._last_clock_ns = None
         self.counters = {'steps': 0, 'commands_accepted': 0, 'commands_rejected': 0,
-                         'commands_clamped': 0, 'republished': 0}
+                         'commands_clamped': 0, 'republished': 0, 'duplicate_answers': 0}
         if not cfg.lockstep:
             self.counters.update({'commands_on_time': 0, 'held_commands': 0,
                                   'late_commands': 0, 'missed_cycles': 0})
@@ -316,9 +316,13 @@ class SimBridgeNode(Node):
                 stamp_ns, s.foot_contact.tolist(), s.normal_force.tolist()))
 
     # -- commands in -----------------------------------------------------------------
-    def _reject(self, reason: str, message: str) -> None:
+    def _reject(self, reason: str, message: str, expected: bool = False) -> None:
         self.counters['commands_rejected'] += 1
         self.rejections[reason] = self.rejections.get(reason, 0) + 1
+        if expected:     # a second answer to a re-published state: counted, not an error
+            self.counters['duplicate_answers'] += 1
+            self.get_logger().debug(f'rejected motor command: {message}')
+            return
         self.last_error = message
         self.get_logger().error(f'rejected motor command: {message}',
                                 throttle_duration_sec=1.0)
@@ -350,7 +354,8 @@ class SimBridgeNode(Node):
         if self.config.lockstep:
             if stamp != now:
                 self._reject('stale_stamp', f'motor command: stamp {stamp} ns does not answer '
-                                            f'the current state ({now} ns)')
+                                            f'the current state ({now} ns)',
+                             expected=stamp == self._last_cmd_ns)
                 return
         elif stamp <= self._last_cmd_ns:
             self._reject('stale_stamp', f'motor command: stamp {stamp} ns not newer than the '
@@ -415,8 +420,9 @@ class SimBridgeNode(Node):
         wall = max(now - self._wall_start, 1e-9)
         last_wall, last_steps, last_rejected = self._diag_last
         period = max(now - last_wall, 1e-9)
-        new_rejections = self.counters['commands_rejected'] - last_rejected
-        self._diag_last = (now, self.counters['steps'], self.counters['commands_rejected'])
+        unexpected = self.counters['commands_rejected'] - self.counters['duplicate_answers']
+        new_rejections = unexpected - last_rejected
+        self._diag_last = (now, self.counters['steps'], unexpected)
         if self.failed:
             level, message = DiagnosticsPublisher.ERROR, self.failed
         elif new_rejections:

@@ -206,6 +206,7 @@ def test_bad_commands_are_rejected_and_counted(ros):
     np.testing.assert_array_equal(bridge.sim.state.theta_des, good)
     probe.command(names, good, 0)
     spin_until(lambda: bridge.rejections.get('stale_stamp') == 1, 'stale rejection')
+    assert bridge.counters['duplicate_answers'] == 1     # expected: counted, not an error
     # out of limits: clamped, counted, not rejected
     probe.command(names, [100.0, -100.0], DT_NS)
     spin_until(lambda: bridge.counters['steps'] == 2, 'step 2')
