@@ -24,17 +24,19 @@ Lockstep (default): the bridge publishes the state of step k (stamp ``t_k = k dt
 advances physics, inside the subscription callback, only when a command with
 ``header.stamp == t_k`` arrives; a wall-clock watchdog re-publishes state k when no such
 command came within ``command_timeout``, so a lost message cannot deadlock the loop.
-Free-running (``lockstep:=false``, as a hardware driver): a wall timer at ``control_period``
-steps with the latest command.  A tick that finds no answer to the state it published last
-holds the previous command (``held_commands``); answers that come after the next tick are
-applied late (``late_commands``); ticks more than 1.5 periods apart count the periods lost
-(``missed_cycles``).  All counted on ``/diagnostics``.
+Free-running (``lockstep:=false``, as a hardware driver): a thread of its own steps at the
+wall-clock instants ``t0 + k control_period`` with the latest command, whatever the executor
+is doing (composed with the nodes or not).  A tick that finds no answer to the state it
+published last holds the previous command (``held_commands``); answers that come after the
+next tick are applied late (``late_commands``); a tick more than one period late skips the
+lost instants and counts them (``missed_cycles``).  All counted on ``/diagnostics``.
 """
 from __future__ import annotations
 
 import dataclasses
 import math
 import sys
+import threading
 import time
 
 import numpy as np
@@ -220,7 +222,6 @@ class SimBridgeNode(Node):
         if not cfg.lockstep:
             self.counters.update({'commands_on_time': 0, 'held_commands': 0,
                                   'late_commands': 0, 'missed_cycles': 0})
-        self._last_tick = None
         self.rejections: dict[str, int] = {}
         self.last_error = ''
         self.failed = ''                     # SimulationError text; the bridge stops
@@ -258,7 +259,12 @@ class SimBridgeNode(Node):
             self._timer = self.create_timer(min(cfg.command_timeout, 0.01) / 2,
                                             self._on_watchdog)
         else:
-            self._timer = self.create_timer(cfg.control_period, self._on_free_running_tick)
+            self._timer = None
+        # free-running: the driver thread (started at the end of __init__); the lock orders
+        # its steps with the command callback of the executor thread
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._driver = None
         # Stamped with the simulated time of the current state (the bridge is the clock).
         self.diagnostics = DiagnosticsPublisher(self, self._status, cfg.diagnostics_period,
                                                 hardware_id=cfg.robot,
@@ -266,6 +272,10 @@ class SimBridgeNode(Node):
         self._last_publish_wall = time.monotonic()
         if self.gate.poll():
             self._publish_state()
+        if not cfg.lockstep:
+            self._driver = threading.Thread(target=self._drive, name='sim_bridge_driver',
+                                            daemon=True)
+            self._driver.start()
         self.get_logger().info(
             f'{cfg.robot} bridge up: lockstep={cfg.lockstep}, dt={cfg.control_period} s, '
             f'substeps={self.sim.substeps}, joints={list(self.names)}')
@@ -361,6 +371,18 @@ class SimBridgeNode(Node):
             self._reject('stale_stamp', f'motor command: stamp {stamp} ns not newer than the '
                                         f'last accepted one ({self._last_cmd_ns} ns)')
             return
+        if self.config.lockstep:
+            self._apply(theta, stamp)
+            self._advance()
+            return
+        with self._lock:
+            if stamp <= self._last_cmd_ns:      # a newer one got in meanwhile
+                return
+            self._apply(theta, stamp)
+            self.counters['commands_on_time' if stamp == self.stamp_ns
+                          else 'late_commands'] += 1
+
+    def _apply(self, theta: np.ndarray, stamp: int) -> None:
         clamped_before = self.sim.stats.clamped
         if not self.sim.accept_command(theta):     # validated above; cannot normally fail
             self._reject('invalid', self.sim.stats.last_error)
@@ -369,12 +391,6 @@ class SimBridgeNode(Node):
         if self.sim.stats.clamped != clamped_before:
             self.counters['commands_clamped'] += 1
         self._last_cmd_ns = stamp
-        if self.config.lockstep:
-            self._advance()
-        elif stamp == now:
-            self.counters['commands_on_time'] += 1
-        else:
-            self.counters['late_commands'] += 1
 
     def _advance(self) -> None:
         try:
@@ -398,15 +414,34 @@ class SimBridgeNode(Node):
             self.counters['republished'] += 1
             self._publish_state()
 
+    def _drive(self) -> None:
+        """Free-running driver thread: one step at each instant ``t0 + k period``."""
+        period = self.config.control_period
+        next_t = time.monotonic()
+        while not self._stop.is_set() and not self.failed:
+            next_t += period
+            delay = next_t - time.monotonic()
+            if delay > 0:
+                self._stop.wait(delay)
+            elif -delay >= period:              # late by whole periods: those are lost
+                lost = int(-delay // period)
+                self.counters['missed_cycles'] += lost
+                next_t += lost * period
+            if self._stop.is_set():
+                return
+            try:
+                with self._lock:
+                    self._on_free_running_tick()
+            except Exception as exc:           # context shut down under us: stop driving
+                if self._stop.is_set() or not self.context.ok():
+                    return
+                self.failed = f'driver thread: {type(exc).__name__}: {exc}'
+                self.get_logger().fatal(f'simulation stopped: {self.failed}')
+                return
+
     def _on_free_running_tick(self) -> None:
         if self.failed or not self.gate.poll():
             return
-        now = time.monotonic()
-        period = self.config.control_period
-        last = self._last_tick
-        self._last_tick = now
-        if last is not None and now - last > 1.5 * period:
-            self.counters['missed_cycles'] += int((now - last) / period + 0.5) - 1
         if self._last_cmd_ns != self.stamp_ns and self._state.k > 0:
             self.counters['held_commands'] += 1     # no answer in time: previous command holds
         self._advance()
@@ -441,6 +476,11 @@ class SimBridgeNode(Node):
         return level, message, values
 
     def destroy_node(self):
+        stop, driver = getattr(self, '_stop', None), getattr(self, '_driver', None)
+        if stop is not None:
+            stop.set()
+        if driver is not None:
+            driver.join(timeout=5.0)
         if getattr(self, 'sim', None) is not None:
             self.sim.close()
             self.sim = None

@@ -25,7 +25,7 @@ STAT = ('4242 (py thon) x) S 1 4242 4242 0 -1 4194304 1000 0 0 0 1234 567 0 0 20
 
 def test_sections_well_formed():
     titles = [t for t, _ in SECTIONS]
-    assert len(SECTIONS) == 10 and len(set(titles)) == len(titles)
+    assert len(SECTIONS) == 11 and len(set(titles)) == len(titles)
     for title, fn in SECTIONS:
         assert isinstance(title, str) and title
         assert callable(fn)

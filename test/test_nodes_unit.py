@@ -821,3 +821,41 @@ def test_drained_subscriptions_take_everything_in_order_and_count_overflows(ctx)
     assert n == 40 and inputs.overflows == 2        # the 20 newest of each, both full
     assert [wire.decode_joint_state(b).position[0] for b in got['/a']] == list(range(30, 50))
     inputs.destroy()
+
+
+# --------------------------------------------------------------------------- robot state layout
+@pytest.mark.parametrize('robot', ['quadruped', 'hopper'])
+def test_state_layout_base_joints_are_the_urdf_planar_joints(robot):
+    """``BASE_JOINTS``: the non-fixed joints of the URDF's planar base, in URDF order."""
+    import xml.etree.ElementTree as ET
+    from modal_jump.core.package_data import urdf_path
+    from modal_jump.nodes.robot_setup import BASE_JOINTS, load_setup
+    root = ET.parse(urdf_path(f'{robot}.urdf')).getroot()
+    base = [j.get('name') for j in root.iter('joint')
+            if j.get('name').startswith('base_') and j.get('type') != 'fixed']
+    assert list(BASE_JOINTS[robot]) == base
+    layout = load_setup(robot).layout
+    links = list(load_setup(robot).joint_names)
+    assert list(layout.names) == links + [n + '_motor' for n in links] + base
+
+
+def test_robot_state_reader_splits_by_name_with_a_range_per_joint():
+    from modal_jump.nodes.inputs import RobotStateReader
+    from modal_jump.nodes.robot_setup import state_layout
+    lay = state_layout('hopper', ['leg_thigh', 'leg_pulley'])
+    r = RobotStateReader(lay, max_abs_position=1.0, max_abs_trunk_speed=5.0)
+    order = [5, 2, 0, 4, 1, 3]                           # any order, by name
+    s = r.read(_rs(lay, 3, [0.5, -0.5], [1.0, 2.0], [3.0, 4.0], [0.6, -0.4], [5.0, 6.0],
+                   pose=(12.0, 0.4, 0.0), twist=(1.5, -2.0, 0.0), order=order))
+    assert s.stamp_ns == 3_000_000
+    np.testing.assert_array_equal(s.q, [0.5, -0.5])
+    np.testing.assert_array_equal(s.dq, [1.0, 2.0])
+    np.testing.assert_array_equal(s.tau, [3.0, 4.0])
+    np.testing.assert_array_equal(s.theta, [0.6, -0.4])
+    np.testing.assert_array_equal(s.dtheta, [5.0, 6.0])
+    # x = 12 m is beyond the joints' 1 rad but within the trunk's range; no pitch joint: 0
+    np.testing.assert_array_equal(s.pose, [12.0, 0.4, 0.0])
+    np.testing.assert_array_equal(s.twist, [1.5, -2.0, 0.0])
+    assert r.read(_rs(lay, 4, [0.5, -0.5], twist=(5.5, 0.0, 0.0))) is None   # trunk speed
+    assert r.read(_rs(lay, 4, [1.5, -0.5])) is None                          # joint range
+    assert dict(r.rejections) == {'range': 2} and r.accepted == 1

@@ -461,8 +461,13 @@ def bench_free_running(n: int = 60000, warmup_sim: float = 2.0, start_timeout: f
         figs['bridge_step_rate_hz'] = steps / wall
     figs['rtf'] = rtf_from_records(probe.states)
     figs['load_average_1min'] = os.getloadavg()[0]
-    _RESULTS['free_running'] = figs
+    _RESULTS['free_running_composed' if composed else 'free_running'] = figs
     return _finish(figs, codes, run_dir)
+
+
+def bench_free_running_composed(n: int = 60000):
+    """:func:`bench_free_running` with every node (and the recorder) in one process."""
+    return bench_free_running(n, composed=True)
 
 
 def bare_subscriber(period: float = 0.05) -> None:
@@ -807,6 +812,10 @@ def bench_ratios(n: int = 0):
     out['free_running_within_deadline_percent'] = float(fr.get('within_deadline_percent',
                                                                math.nan))
     out['free_running_latency_p99_us'] = float(fr.get('latency_p99_us', math.nan))
+    frc = _RESULTS.get('free_running_composed') or {}
+    out['free_running_composed_within_deadline_percent'] = float(frc.get(
+        'within_deadline_percent', math.nan))
+    out['free_running_composed_latency_p99_us'] = float(frc.get('latency_p99_us', math.nan))
     eff = _RESULTS.get('efficiency') or {}
     out['efficiency_cpu_percent'] = float(eff.get('cpu_share_percent', math.nan))
     out['bare_subscriber_cpu_percent'] = float(eff.get('receive_floor_percent', math.nan))
@@ -826,6 +835,7 @@ SECTIONS = [
     ('closed loop: bridge + 3 nodes as processes, lockstep 1 kHz', bench_closed_loop),
     ('closed loop: processes + recorder, lockstep 1 kHz', bench_closed_loop_recorder),
     ('free-running 1 kHz: processes + recorder, deadline 1 ms', bench_free_running),
+    ('free-running 1 kHz: composed + recorder, deadline 1 ms', bench_free_running_composed),
     ('efficiency node CPU share at 1 kHz input', bench_efficiency_cpu),
     ('side by side (this run)', bench_ratios),
 ]
