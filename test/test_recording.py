@@ -266,6 +266,7 @@ def test_topic_record_counts_publication_sequence_gaps():
 
 
 @pytest.mark.ros
+@pytest.mark.slow
 def test_reliable_topic_loses_nothing_under_cpu_load(tmp_path, request):
     """N numbered states at 1 kHz on ``/joint_states`` from a publisher with the bridge's
     profile (reliable keep-last 10) while two busy processes load the CPU: the bag holds all
