@@ -755,12 +755,6 @@ class BridgeSim:
                              + ['x', 'z', 'vx', 'vz', 'pitch_rate']
                              + [f'normal_force[{i}]' for i in range(m)])
 
-    def _read_legs(self) -> tuple[np.ndarray, np.ndarray]:
-        js = self._get_legs()
-        q_u = np.array([s[0] for s in js])
-        dq_u = np.array([s[1] for s in js])
-        return urdf_to_paper_position(q_u), urdf_to_paper_position(dq_u)
-
     def _read_state(self) -> SimState:
         js = self._get_joints()
         x = [s[0] for s in js]

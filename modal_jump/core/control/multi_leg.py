@@ -370,7 +370,7 @@ class QuadrupedController:
     def _force_f(self, name, m: LegMeasurement, nominal: bool):
         """``(J_hip, f)`` as floats: ``J`` nested (2, 2), ``f`` (2,) [N] world ground force of
         one leg, ``f = R(pitch) J^-T tau`` with the leg's last nominal torque (``nominal``, if
-        there is one) or the measured ``tau`` (:meth:`_forces`, :meth:`_nominal_forces`)."""
+        there is one) or the measured ``tau``."""
         ctl = self.legs[name]
         tau = ctl.last_nominal_torque if nominal else None
         if tau is None:
@@ -386,20 +386,6 @@ class QuadrupedController:
         t0, t1 = t.tolist()
         f0, f1 = _ground_force_f(j00, j01, j10, j11, t0, t1)
         return J, (c * f0 + s * f1, -s * f0 + c * f1)
-
-    def _forces(self, name, m: LegMeasurement):
-        """``(J_hip, f)``: measured ground force [N] (world) of one leg, ``f = J^-T tau``."""
-        J, f = self._force_f(name, m, False)
-        return np.array(J), np.array(f)
-
-    def _nominal_forces(self, name, m: LegMeasurement):
-        """``(J_hip, f)``: the ground force [N] (world) the leg's own law asked for (its last
-        nominal torque, before coordination), or the measured one if there is none yet.
-
-        The measured spring torques would feed the previous correction back into the moment
-        it is meant to cancel (the correction then alternates and cancels nothing)."""
-        J, f = self._force_f(name, m, True)
-        return np.array(J), np.array(f)
 
     @staticmethod
     def pitch_moment(r, f) -> float:
@@ -422,10 +408,6 @@ class QuadrupedController:
     def _centroid_f(self, meas: dict):
         c = self.config
         return _centroid_f(self._centroid_consts(), meas, c.trunk_mass, c.trunk_inertia)
-
-    def centroid(self, meas: dict) -> Centroid:
-        """:func:`centroidal_state` with the controller's leg models and trunk model."""
-        return _centroid_object(self._centroid_f(meas))
 
     def corrections(self, meas: dict) -> dict:
         """Extra joint torques [N m] per leg (module notes); zero for legs in flight."""
