@@ -540,7 +540,7 @@ def bench_dds_floor(n: int = 10000, start_timeout: float = 20.0, max_wall: float
     from modal_jump.nodes.startup import make_executor
     from modal_jump.nodes.wire import JointStateEncoder, decode_joint_state
     cycles = max(int(n), 500)
-    domain = _domain(BENCH_DOMAIN_ID)
+    domain = _domain(BENCH_DOMAIN_ID) + 1     # its own: no sample of it can reach the loop runs
     ros_env()
     layout = state_layout('quadruped', ['fore_thigh', 'fore_pulley', 'hind_thigh',
                                         'hind_pulley'])
