@@ -22,7 +22,7 @@ STAMP_MSGS := $(VENV)/.stamp-msgs
 STAMP_PKG  := $(VENV)/.stamp-package
 MSG_SRC    := $(shell find msg_defs -type f 2>/dev/null)
 PKG_SRC    := setup.py setup.cfg package.xml resource/modal_jump \
-              $(shell find modal_jump sim_bridge config -type f -not -name '*.pyc' 2>/dev/null)
+              $(shell find modal_jump sim_bridge config launch -type f -not -name '*.pyc' 2>/dev/null)
 
 .PHONY: setup demo test test-fast fuzz bench soak clean distclean
 

@@ -52,6 +52,8 @@ def test_ament_index_marker_and_share_files(prefix):
     repo_urdf = sorted(p for p in os.listdir(os.path.join(ROOT, 'modal_jump', 'urdf'))
                        if p.endswith('.urdf'))
     assert sorted(p.name for p in (share / 'urdf').glob('*.urdf')) == repo_urdf
+    assert (share / 'config' / 'foxglove_layout.json').is_file()
+    assert (share / 'launch' / 'modal_jump.launch.py').is_file()   # ros2 launch modal_jump ...
 
 
 def test_share_layout_is_what_the_locator_searches(prefix):
