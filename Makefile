@@ -24,7 +24,7 @@ MSG_SRC    := $(shell find msg_defs -type f 2>/dev/null)
 PKG_SRC    := setup.py setup.cfg package.xml resource/modal_jump \
               $(shell find modal_jump sim_bridge config launch -type f -not -name '*.pyc' 2>/dev/null)
 
-.PHONY: setup demo test test-fast fuzz bench soak clean distclean
+.PHONY: setup demo test test-fast fuzz bench soak results clean distclean
 
 setup: $(STAMP_PKG)
 
@@ -71,6 +71,10 @@ bench: $(STAMP_PKG)
 
 soak: $(STAMP_PKG)
 	$(PY) -m modal_jump.cli.soak
+
+# docs/RESULTS.md and docs/results/*.png from the installed package (cached per figure).
+results: $(STAMP_PKG)
+	$(PY) -m modal_jump.cli.results --out $(CURDIR)/docs/results --page $(CURDIR)/docs/RESULTS.md
 
 clean:
 	rm -rf build runs *.egg-info .pytest_cache
