@@ -19,7 +19,7 @@ state_machine:
   debounce: 1
 foot_placement:
   q_nominal: [0.4, -0.4]    # [rad] configuration kept in the matching nullspace
-  k_alpha: 0.1              # [-] repetitive beta law gain, 001's sign (k_alpha > 0)
+  k_alpha: 0.2              # [-] repetitive beta law gain, 001's sign (k_alpha > 0)
   beta0: 0.0                # [rad]
   beta_max: 1.0             # [rad] (25 deg forward needs beta ~ 38 deg)
   takeoff_angle_des: 0.0    # [rad] alpha_v,TO^des
@@ -27,6 +27,7 @@ foot_placement:
   vz_takeoff_des: 1.41      # [m/s] apex regulation: vertical takeoff speed (001 Fig. 8: 1.41)
   k_theta_hat: 0.1          # [rad s/m] gain of the theta_hat law
   theta_hat_max: 1.0        # [rad] |theta_hat| clamp
+  takeoff_velocity: com     # alpha_v,TO of the centre of mass (the trunk's swings with the leg)
   gravity: 9.81             # [m/s^2]
   gamma: 1.0
   tol: 1.0e-9               # [rad]

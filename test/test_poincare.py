@@ -67,15 +67,22 @@ def test_chi_has_the_components_of_001_fig8():
     assert len(chi) == 8 and chi[0] == 0.0 and chi[1:] == tuple(s[:7])
 
 
-def test_return_map_is_deterministic_and_rejects_bad_states():
+def test_return_map_rejects_bad_states():
     P = HybridReturnMap(_robot(), _config(10.0))
-    s, _ = P.settle(1)
+    with pytest.raises(ValueError):
+        P(np.full(len(STATE_NAMES), np.nan))
+    with pytest.raises(ValueError):
+        P(np.zeros(3))
+
+
+@pytest.mark.slow
+def test_return_map_is_deterministic():
+    P = HybridReturnMap(_robot(), _config(10.0))
+    s, _ = P.settle(5)
     assert s.shape == (len(STATE_NAMES),) and np.all(np.isfinite(s))
     a, b = P(s), P(s)
     np.testing.assert_array_equal(a, b)
     assert np.all(np.isfinite(a)) and a.shape == (len(STATE_NAMES),)
-    with pytest.raises(ValueError):
-        P(np.full(len(STATE_NAMES), np.nan))
 
 
 @pytest.mark.slow

@@ -452,8 +452,10 @@ class HybridHop:
     """Figures of one hop (takeoff to takeoff, the Poincaré section), events located.
 
     Times [s]; ``apex_height`` [m] the highest hip in the flight before ``t_touchdown``;
-    ``takeoff_angle`` [rad] ``atan2(vx, vz)`` at the takeoff event; ``takeoff_velocity``
-    (vx, vz) [m/s]; ``beta`` [rad], ``theta_hat`` [rad] used in this stance; ``y_td`` [rad]
+    ``takeoff_angle`` [rad] ``atan2(vx, vz)`` at the takeoff event of the velocity the
+    controller regulates (``foot_placement.takeoff_velocity``: trunk or centre of mass),
+    ``takeoff_velocity`` (vx, vz) [m/s] that velocity, ``trunk_`` / ``com_takeoff_velocity``
+    both; ``beta`` [rad], ``theta_hat`` [rad] used in this stance; ``y_td`` [rad]
     target mode angle; ``y_rms`` [rad] RMS of ``y - y_des`` under the stance law; energies
     of the cycle ending at this hop's takeoff (previous takeoff -> this one) in ``energy``
     [J]; ``eta`` eq. (25) from the sampled power (``efficiency.efficiency``).
@@ -467,7 +469,9 @@ class HybridHop:
     t_takeoff: float = math.nan
     apex_height: float = math.nan
     takeoff_angle: float = math.nan
-    takeoff_velocity: tuple = (math.nan, math.nan)
+    takeoff_velocity: tuple = (math.nan, math.nan)   # the controlled one (trunk or com)
+    trunk_takeoff_velocity: tuple = (math.nan, math.nan)
+    com_takeoff_velocity: tuple = (math.nan, math.nan)
     takeoff_height: float = math.nan
     x_takeoff: float = math.nan
     beta: float = math.nan
@@ -608,6 +612,11 @@ class HopBook:
             return False
         hop.t_takeoff = t
         v = y[4:6]
+        vc = ctl.takeoff_velocity(y[2:4], y[6:8], v)
+        hop.trunk_takeoff_velocity = (float(v[0]), float(v[1]))
+        hop.com_takeoff_velocity = (float(vc[0]), float(vc[1]))
+        if ctl.planner is not None and ctl.planner.config.takeoff_velocity == 'com':
+            v = vc
         hop.takeoff_velocity = (float(v[0]), float(v[1]))
         hop.takeoff_angle = math.atan2(v[0], v[1])
         hop.takeoff_height = float(y[1])

@@ -151,8 +151,8 @@ class HybridReturnMap:
         st = HybridState(0.0, y, self.modes, self.slip_sign)
         # the controller just after the takeoff event: flight, the plan of this takeoff
         ctl.reset(Phase.FLIGHT, hop_index=1, t_phase_start=0.0)
-        plan = ctl.planner.on_takeoff(0.0, V[:2], 1, takeoff_height=float(s[0]),
-                                      update_beta=False)
+        plan = ctl.planner.on_takeoff(0.0, self._takeoff_velocity(ctl, s), 1,
+                                      takeoff_height=float(s[0]), update_beta=False)
         ctl.set_touchdown_target(plan)
         out = sim.run(st, n_takeoffs=1, t_end=self.max_time)
         if len(sim.hops) < 1:
@@ -161,6 +161,19 @@ class HybridReturnMap:
             raise RuntimeError(f'return map: contact mode at the section changed '
                                f'({self.modes} -> {out.modes}); the section is not smooth here')
         return self.vector(out, ctl)
+
+
+    @staticmethod
+    def _takeoff_velocity(ctl, s):
+        v = np.array([s[3], s[4]])
+        if ctl.planner.config.takeoff_velocity == 'com':
+            v = ctl.takeoff_velocity(s[1:3], s[5:7], v)
+        return v
+
+    def takeoff_angle(self, s) -> float:
+        """[rad] the regulated takeoff angle of the section state ``s``."""
+        v = self._takeoff_velocity(self.controller(), s)
+        return math.atan2(v[0], v[1])
 
 
 def jacobian_central(P: Callable, s, steps, progress: Callable | None = None) -> np.ndarray:
@@ -350,5 +363,5 @@ def analyse(robot, config, *, perturb: float = 0.0, sign: int = 1, settle_hops: 
         label = 'nominal' if not perturb else f'{perturb * (1 if sign >= 0 else -1):+.0%}'
     return PoincareResult(label=label, fixed_point=s, residual=res, residual_abs=r_abs,
                           eigenvalues=eigs, jacobians=jacs, spread=spread, decay=decay,
-                          deviations=devs, takeoff_angle=math.atan2(s[3], s[4]),
+                          deviations=devs, takeoff_angle=P.takeoff_angle(s),
                           evaluations=P.n_evaluations)

@@ -43,6 +43,13 @@ def _pair(data, key, where):
     return tuple(out)
 
 
+def _choice(data, key, where, options, default):
+    v = data.get(key, default)
+    if v not in options:
+        raise ConfigError(f'{where}.{key}: must be one of {", ".join(options)} (got {v!r})')
+    return v
+
+
 def _flag(data, key, where, default):
     v = data.get(key, default)
     if not isinstance(v, bool):
@@ -102,7 +109,7 @@ def control_config_from_dict(data: dict, where: str = '') -> ControlConfig:
     w = pre + 'foot_placement'
     check_unknown(s, ('q_nominal', 'k_alpha', 'beta0', 'beta_max', 'takeoff_angle_des',
                       'forward_speed_des', 'gravity', 'gamma', 'tol', 'max_iter',
-                      'vz_takeoff_des', 'k_theta_hat', 'theta_hat_max'), w)
+                      'vz_takeoff_des', 'k_theta_hat', 'theta_hat_max', 'takeoff_velocity'), w)
     beta_max = positive(s, 'beta_max', w, default=0.5, high=1.0)
     fwd = s.get('forward_speed_des')
     vz_des = s.get('vz_takeoff_des')
@@ -119,7 +126,8 @@ def control_config_from_dict(data: dict, where: str = '') -> ControlConfig:
         max_iter=get_int(s, 'max_iter', w, default=50, low=1),
         vz_takeoff_des=None if vz_des is None else positive(s, 'vz_takeoff_des', w, high=5.0),
         k_theta_hat=non_negative(s, 'k_theta_hat', w, default=0.0, high=5.0),
-        theta_hat_max=positive(s, 'theta_hat_max', w, default=1.0, high=1.5))
+        theta_hat_max=positive(s, 'theta_hat_max', w, default=1.0, high=1.5),
+        takeoff_velocity=_choice(s, 'takeoff_velocity', w, ('trunk', 'com'), 'trunk'))
     s = get_section(data, 'limits', where)
     w = pre + 'limits'
     check_unknown(s, ('lower', 'upper', 'max_rate', 'safe_posture'), w)

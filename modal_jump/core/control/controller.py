@@ -328,10 +328,38 @@ class LegController:
             self._theta_po = None
             self._stance_cmd = None
             if self.planner is not None:
+                v = self._at_event(ev, m, m_prev, 'trunk_velocity')
+                if self.planner.config.takeoff_velocity == 'com':
+                    v = self.takeoff_velocity(self._at_event(ev, m, m_prev, 'q'),
+                                              self._at_event(ev, m, m_prev, 'dq'), v)
                 plan = self.planner.on_takeoff(
-                    t, self._at_event(ev, m, m_prev, 'trunk_velocity'), self.hop_index,
+                    t, v, self.hop_index,
                     takeoff_height=float(self._at_event(ev, m, m_prev, 'trunk_z')))
                 self.set_touchdown_target(plan)
+
+    def takeoff_velocity(self, q, dq, trunk_velocity) -> np.ndarray:
+        """Velocity (vx, vz) [m/s] of the centre of mass of trunk and leg of the controller's
+        model leg, from the hip velocity and the link rates (trunk without pitch).
+
+        Each body of ``legs.TwoSegmentLeg`` sits at ``hip + a e(phi_a) + b e(phi_b)`` with
+        ``(a, b) = hip_coefficients - (c_a, c_b)``, ``phi = A q``, so its velocity is
+        ``v_hip + a e'(phi_a) phi_a' + b e'(phi_b) phi_b'``, ``e'(phi) = (cos phi, sin phi)``.
+        After takeoff the trunk's velocity oscillates with the swinging leg while the centre
+        of mass flies ballistically, so its angle is the one that predicts the flight."""
+        leg = self.model.leg
+        A = np.asarray(leg.angle_map, dtype=float)
+        phi = A @ np.asarray(q, dtype=float)
+        dphi = A @ np.asarray(dq, dtype=float)
+        ha, hb = leg.hip_coefficients
+        v = np.asarray(trunk_velocity, dtype=float)
+        mv = np.zeros(2)
+        mtot = 0.0
+        for m, ca, cb in leg.bodies:
+            a, b = ha - ca, hb - cb
+            mv += m * (v + a * dphi[0] * np.array([math.cos(phi[0]), math.sin(phi[0])])
+                       + b * dphi[1] * np.array([math.cos(phi[1]), math.sin(phi[1])]))
+            mtot += m
+        return mv / mtot
 
     def _command(self, t, m, events, terms, m_prev=None, extra=None):
         for ev in events:

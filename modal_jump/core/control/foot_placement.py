@@ -80,6 +80,9 @@ class FootPlacementConfig:
     vz_takeoff_des: float | None = None   # [m/s] apex regulation set point (None: off)
     k_theta_hat: float = 0.0         # [rad s/m] gain of the theta_hat law (apex regulation)
     theta_hat_max: float = 1.0       # [rad] clamp of the regulated theta_hat
+    #: velocity whose angle is alpha_v,TO: 'trunk' (001: the base) or 'com' (centre of mass
+    #: of trunk and leg, whose flight is ballistic; see LegController.takeoff_velocity)
+    takeoff_velocity: str = 'trunk'
     gravity: float = 9.81            # [m/s^2]
     gamma: float = 1.0               # matching step factor
     tol: float = 1e-9                # [rad] matching tolerance
@@ -105,6 +108,9 @@ class FootPlacementConfig:
             raise ValueError('foot_placement.k_theta_hat: must be >= 0')
         if not (math.isfinite(self.theta_hat_max) and self.theta_hat_max > 0):
             raise ValueError('foot_placement.theta_hat_max: must be > 0')
+        if self.takeoff_velocity not in ('trunk', 'com'):
+            raise ValueError("foot_placement.takeoff_velocity: 'trunk' or 'com' "
+                             f'(got {self.takeoff_velocity!r})')
 
 
 @dataclasses.dataclass(frozen=True)

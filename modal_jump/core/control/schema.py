@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..config import ConfigError, Schema, flag, integer, number, section, vector
+from ..config import ConfigError, Schema, choice, flag, integer, number, section, vector
 
 __all__ = ['StanceSchema', 'StateMachineSchema', 'FootPlacementSchema', 'LimitsSchema',
            'QuadrupedSchema', 'ControlFile', 'QuadrupedControlFile']
@@ -86,6 +86,8 @@ class FootPlacementSchema(Schema):
                                 doc='apex regulation gain on theta_hat')
     theta_hat_max: float = number('rad', gt=0, le=1.5, default=1.0,
                                   doc='clamp of the regulated theta_hat')
+    takeoff_velocity: str = choice('trunk', 'com', default='trunk',
+                                   doc='velocity whose angle is alpha_v,TO (trunk or centre of mass)')
 
     def _cross_check(self, where):
         if abs(self.beta0) > self.beta_max:
