@@ -38,7 +38,7 @@ from modal_jump.core.config import ConfigError
 __all__ = ['register', 'CASES', 'TASK', 'run_case', 'compare']
 
 #: the task: apex hip height [m] and mean forward speed [m/s]
-TASK = {'apex': 0.38, 'speed': 0.2}
+TASK = {'apex': 0.38, 'speed': 0.1}
 
 #: (case, label, robot file, controller)
 CASES = (
@@ -53,9 +53,15 @@ CASES = (
 #: per controller: the speed command that gives the task's mean speed and the gain changes
 #: of the tuning (docs/notes/comparison.md, "Tuning")
 TASK_SETPOINTS = {
-    'modal': {'speed_command': 0.3, 'foot_placement': {'k_alpha': 0.3, 'k_theta_hat': 0.05}},
-    'raibert': {'speed_command': 0.245, 'gains': {'leg_damping': 10.0}},
+    'modal': {'speed_command': 0.15, 'foot_placement': {}},
+    'raibert': {'speed_command': 0.12, 'gains': {'leg_damping': 10.0}},
 }
+
+#: state-machine change common to both controllers: a stance lasts at least 50 ms (both
+#: stances last 88-140 ms); with the configured 20 ms a foot bouncing at touchdown (the light
+#: leg rings in flight and lands with ~0.5 m/s tangential foot speed) was taken for a takeoff
+#: and both controllers fell within 10 hops
+MIN_STANCE_TIME = 0.05
 
 #: solver: the controllers are sampled, so the plant between samples is smooth; RK45 gives
 #: the figures of LSODA (the module default) to the printed digits at a third of the cost
@@ -102,13 +108,16 @@ def _controller(kind, robot, speed):
         fp = dataclasses.replace(cfg.foot_placement, forward_speed_des=speed,
                                  vz_takeoff_des=_vz_for_apex(TASK['apex']),
                                  **tune['foot_placement'])
-        cfg = dataclasses.replace(cfg, foot_placement=fp)
+        sm = dataclasses.replace(cfg.state_machine, min_stance_time=MIN_STANCE_TIME)
+        cfg = dataclasses.replace(cfg, foot_placement=fp, state_machine=sm)
         planner = FootPlacementPlanner(model, fp)
         return LegController(model, cfg, planner), planner.initial_plan().q_td
     from modal_jump.core.control.raibert import (RaibertController, load_raibert_config,
                                                  two_segment_inverse_kinematics)
     cfg = load_raibert_config().with_gains(forward_speed_des=speed, apex_des=TASK['apex'],
                                            **tune['gains'])
+    cfg = dataclasses.replace(cfg, state_machine=dataclasses.replace(
+        cfg.state_machine, min_stance_time=MIN_STANCE_TIME))
     q0 = two_segment_inverse_kinematics(0.0, cfg.gains.leg_length, model.leg.l)
     return RaibertController(model, cfg), q0
 
@@ -220,7 +229,7 @@ def compare(cases=None, quick=False, warmup=None, measure=None, pushes=None, pus
     return {'task': dict(TASK), 'settings': {
         'warmup_hops': warmup, 'measured_hops': measure, 'push_limit': pushes,
         'push_step': push_step, 'method': METHOD, 'rtol': RTOL, 'control_dt': 1e-3,
-        'setpoints': TASK_SETPOINTS, 'quick': quick}, 'rows': rows}
+        'setpoints': TASK_SETPOINTS, 'min_stance_time': MIN_STANCE_TIME, 'quick': quick}, 'rows': rows}
 
 
 # -- command line -----------------------------------------------------------------------------
