@@ -23,6 +23,7 @@ SUBCOMMAND_MODULES = (
     'modal_jump.cli.bag',       # bag info | recover            (MCAP files)
     'modal_jump.cli.report',    # report BAG --out DIR          (figures of a run)
     'modal_jump.cli.run',       # run [--composed]              (the ROS system)
+    'modal_jump.cli.compare',   # compare [--json] [--quick]    (modal vs non-modal vs Raibert)
 )
 
 
