@@ -310,7 +310,8 @@ class SimState:
 def _new_state(**fields) -> SimState:
     """``SimState(**fields)`` without the frozen dataclass' per-field ``object.__setattr__``
     (3 us of a 50 us step).  Every field must be given (``test_sim_bridge`` checks that the
-    result equals the constructor's); ``SimState`` has no ``__post_init__``."""
+    result equals the constructor's); ``SimState`` has no ``__post_init__``.
+    """
     state = object.__new__(SimState)
     state.__dict__.update(fields)
     return state

@@ -16,7 +16,7 @@ def act(**kw):
 
 
 def test_spring_law_and_inverse():
-    """tau = K (theta - q) (001 eq. 2) and theta = K^-1 tau + q (001 Remark 3)."""
+    """Tau = K (theta - q) (001 eq. 2) and theta = K^-1 tau + q (001 Remark 3)."""
     rng = np.random.default_rng(1)
     for K in ([4.0, 5.0], K_FULL):
         a = act(K=K)
@@ -83,8 +83,9 @@ def test_step_first_order_convergence():
 
 
 def test_step_energy_without_damping():
-    """kd = 0, q fixed: E = 1/2 dth B dth + 1/2 (th-thd) kp (th-thd) + U_spring is conserved by the
-    exact dynamics; the symplectic step keeps it bounded (no drift) within O(omega dt)."""
+    """Kd = 0, q fixed: E = 1/2 dth B dth + 1/2 (th-thd) kp (th-thd) + U_spring is conserved by the
+    exact dynamics; the symplectic step keeps it bounded (no drift) within O(omega dt).
+    """
     a = act(kd=[0.0, 0.0])
     q, thd = np.array([0.0, 0.0]), np.array([0.4, -0.3])
     th, dth = np.zeros(2), np.zeros(2)
@@ -169,7 +170,8 @@ def _robot_actuators():
 def _random_trajectories(a, rng, n_traj=20, n_steps=60):
     """States fed back through the step, with commands and link positions far enough out
     that the torque saturates and the hard stops are hit (both branches are exercised):
-    every other trajectory starts fast towards a limit, and half use a coarse dt."""
+    every other trajectory starts fast towards a limit, and half use a coarse dt.
+    """
     n = a.n
     span = np.where(np.isfinite(a.theta_max), a.theta_max, 3.0)
     for k in range(n_traj):
@@ -190,7 +192,8 @@ def test_diagonal_path_equals_matrix_path(which):
     """The element-wise step for diagonal B, K_P, K_D, K is the matrix step: with diagonal
     matrices the products are exact products and the LU solve a division (one rounding
     each way), so the two agree to the last bit (asserted to 1e-15 relative; measured
-    bit-identical).  Saturated-torque and hard-stop steps included."""
+    bit-identical).  Saturated-torque and hard-stop steps included.
+    """
     a = {'quadruped': 0, 'hopper': 1}.get(which)
     a = _robot_actuators()[a] if a is not None else act(tau_max=[3.0, 2.0])
     assert a.is_diagonal

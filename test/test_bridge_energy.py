@@ -30,7 +30,8 @@ def test_midpoint_motor_step_solves_the_implicit_midpoint_equations():
     """The closed form of the motor step satisfies the implicit-midpoint equations of
     ``B theta_dd = -K_P (theta - theta_des) - K_D theta_d - K (theta - q)`` (residual at
     round-off), its torque is ``K (theta_mid - q_mid)``, and for a quadratic spring the work
-    ``tau*^T (theta' - theta)`` equals the spring's energy change at a fixed ``q_mid``."""
+    ``tau*^T (theta' - theta)`` equals the spring's energy change at a fixed ``q_mid``.
+    """
     act = load_robot_params('hopper').make_actuator()
     h = 1e-3
     mm = _MidpointMotors(act, h)
@@ -56,7 +57,8 @@ def test_midpoint_motor_step_solves_the_implicit_midpoint_equations():
 
 def _drive_windows(coupling, substeps=1, seconds=2.0):
     """Hopper dropped and driven open loop (3 Hz leg compression, it bounces off the ground):
-    per 1/3 s window the ledger's (W_m - W_j - dU, W_m+) [J]."""
+    per 1/3 s window the ledger's (W_m - W_j - dU, W_m+) [J].
+    """
     with BridgeSim('hopper', substeps=substeps, physics=_physics('hopper', coupling)) as sim:
         s = sim.reset(sim.drop_state(0.02))
         theta0 = s.theta.copy()
@@ -81,7 +83,8 @@ def test_spring_energy_identity_midpoint_vs_explicit():
     """Ledger identity over each 1/3 s of open-loop bouncing at 1 kHz (one physics step per
     control period): midpoint coupling |W_m - W_j - dU| < 1 % of W_m+ (measured <= 0.06 %);
     the explicit coupling creates spring energy in every window (W_m - W_j - dU < 0, measured
-    1.5-39 % of W_m+, 4.3 % over the run)."""
+    1.5-39 % of W_m+, 4.3 % over the run).
+    """
     res, wp = _drive_windows('midpoint')
     assert np.all(wp > 0.05)                         # [J] the motors do work every window
     assert np.all(np.abs(res) < 0.01 * wp)
@@ -94,7 +97,8 @@ def test_ledger_is_the_work_on_the_links_in_flight():
     """In flight (no contact, gravity inside the energy) the links' energy changes by the
     ledger's joint work, up to pybullet's first-order integration error: it shrinks ~4x per 4x
     smaller step (measured -0.060 / -0.018 / -0.0050 J of 0.70-0.77 J gross at 1 / 4 / 16
-    substeps) and is < 1 % of the gross exchange at 16."""
+    substeps) and is < 1 % of the gross exchange at 16.
+    """
     from test_sim_bridge import _link_energy
     res = {}
     for sub in (4, 16):
@@ -117,7 +121,8 @@ def test_ledger_is_the_work_on_the_links_in_flight():
 
 def _hopper_cycles(substeps, seconds):
     """Closed-loop hopper (001 controller of config/hopper_control.yaml, flight damping 0) in the
-    bridge: per hop cycle (takeoff to takeoff) the ledger's identity residual / W_m+ and eta."""
+    bridge: per hop cycle (takeoff to takeoff) the ledger's identity residual / W_m+ and eta.
+    """
     from modal_jump.core.control import FootPlacementPlanner, LegController, load_control_config
     from modal_jump.core.leg_state import leg_measurements
     from modal_jump.core.stance import StanceModalModel
@@ -151,7 +156,8 @@ def test_hop_cycle_identity_and_eta_step_convergence():
     cycle to < 1 % of W_m+ at the default 1 ms physics step (measured <= 0.06 %); the median
     eta of the cycles (ledger, 000 eq. 25 at the physics step) changes by < 1 % when the step
     is halved from 1/8 to 1/16 ms (measured 7.053 -> 7.100, 0.67 %; at 1 / 1/2 / 1/4 ms
-    6.24 / 6.60 / 6.90: the pybullet link integration is first order, test above)."""
+    6.24 / 6.60 / 6.90: the pybullet link integration is first order, test above).
+    """
     res1, _ = _hopper_cycles(1, 3.0)
     assert np.all(np.abs(res1[3:]) < 0.01)
     _, eta8 = _hopper_cycles(8, 6.0)               # 10 cycles: eta alternates by ~4 %

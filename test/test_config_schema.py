@@ -283,7 +283,8 @@ def test_nodes_yaml_matches_the_nodes_parameter_tables():
 
 def test_binary_or_missing_file_is_a_config_error(tmp_path):
     """A file that is not UTF-8 text (e.g. an image passed as --config) or that does not exist
-    gives a ConfigError naming the file, never a UnicodeDecodeError."""
+    gives a ConfigError naming the file, never a UnicodeDecodeError.
+    """
     binary = tmp_path / 'image.yaml'
     binary.write_bytes(b'\x89PNG\r\n\x1a\n\x00\x00\xff\xfe')
     with pytest.raises(ConfigError, match=r'image\.yaml: not a text file'):

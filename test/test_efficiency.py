@@ -161,7 +161,8 @@ def test_meter_refuses_bad_samples_and_skips_gaps():
 
 def test_meter_tuple_samples_equal_array_samples():
     """The nodes' scalar path (tuples of floats) integrates the same powers as the array
-    path: same products summed in joint order, so equal to rounding (1e-13 relative)."""
+    path: same products summed in joint order, so equal to rounding (1e-13 relative).
+    """
     rng = np.random.default_rng(3)
     a = EfficiencyMeter(window=0.5, min_motor_work=1e-9, max_gap=0.1)
     b = EfficiencyMeter(window=0.5, min_motor_work=1e-9, max_gap=0.1)

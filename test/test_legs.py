@@ -191,7 +191,8 @@ def test_hip_jacobians_fd(make):
 
 def test_task_coordinates_eq11():
     """000 eq. (11): x1 = (q1 + q2)/2 (the printed formula lost it),
-    x2 = l sqrt(2 (1 + cos(q2 - q1)))."""
+    x2 = l sqrt(2 (1 + cos(q2 - q1))).
+    """
     leg = two_segment()
     for q in samples()[0]:
         x = leg.task_coordinates(q)
@@ -203,7 +204,8 @@ def test_task_coordinates_eq11():
 @pytest.mark.parametrize('beta', [0.6, 1.0, 1.4])
 def test_task_coordinates_pantograph(beta):
     """000 §IV-B with l2 = l1 + l3: x1 = (1 - beta/2) q1 + beta q2 / 2 (linear),
-    x2 = (l1 + l3) sqrt(2 (1 + cos beta (q2 - q1)))."""
+    x2 = (l1 + l3) sqrt(2 (1 + cos beta (q2 - q1))).
+    """
     leg = pantograph(beta=beta)
     for q in samples()[0]:
         q = np.array([q[0], q[0] + (q[1] - q[0]) / beta * 0.9])  # |knee| < pi
@@ -230,7 +232,8 @@ def assert_same_direction(w, v, atol):
 
 def test_two_segment_matched_eq12_eq13():
     """m_l = 0, k1 = k2: constant W of eq. (12); eigenvalues k1/(m_t l^2 (1 -+ cos(q2-q1))).
-    Eq. (13) prints m_l in the denominator -- with the matched m_l = 0 that would be infinite."""
+    Eq. (13) prints m_l in the denominator -- with the matched m_l = 0 that would be infinite.
+    """
     leg = TwoSegmentLeg(m_t=1.2, m_l=0.0, l=0.1, k1=2.0, k2=2.0)
     W12 = np.array([[-1.0, 1.0], [1.0, 1.0]])
     for q in samples()[0]:
@@ -272,7 +275,8 @@ def test_modal_transformation_eq18_eq19():
 @pytest.mark.parametrize('beta', [0.5, 1.0, 1.5])
 def test_pantograph_eq20_eq21_eq22_constant_eigenvectors(beta):
     """With I1c + I3c of eq. (20) and alpha of eq. (21), W of eq. (22) is an eigenbasis everywhere,
-    and the eigenvalues are the printed lambda_1/2 with Theta1 = Ma, Theta2 = Mab."""
+    and the eigenvalues are the printed lambda_1/2 with Theta1 = Ma, Theta2 = Mab.
+    """
     leg = pantograph(beta=beta, k_cub=0.0)
     Ma, Mb, _ = leg.inertia_constants
     np.testing.assert_allclose(Ma, Mb, rtol=1e-13)   # eq. 20 is exactly Ma = Mb
@@ -345,7 +349,8 @@ def test_pantograph_eq24_modal_gravity(beta):
 
 def test_pantograph_i2c_uniform_rod():
     """000 §V-A prints I2c = m2/l2^2/12 [kg/m^2 -- not an inertia]; a uniform rod has m l^2/12.
-    Midpoint-rule integral of a rod cut into N point masses converges to m l^2/12."""
+    Midpoint-rule integral of a rod cut into N point masses converges to m l^2/12.
+    """
     m, l, N = 0.2, 0.1, 2000
     s = (np.arange(N) + 0.5) / N * l - l / 2
     np.testing.assert_allclose(np.sum(m / N * s ** 2), m * l ** 2 / 12, rtol=1e-6)
@@ -428,7 +433,7 @@ def test_frozen_and_with_params():
 
 @pytest.mark.parametrize('make', LEGS)
 def test_public_constants_consistent(make):
-    """bodies / hip_coefficients / segment_inertias rebuild Ma, Mb, Mab, Ga, Gb."""
+    """Bodies / hip_coefficients / segment_inertias rebuild Ma, Mb, Mab, Ga, Gb."""
     leg = make()
     b = leg.bodies
     Ia, Ib = leg.segment_inertias

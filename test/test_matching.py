@@ -13,7 +13,8 @@ from modal_jump.core.stance import StanceModalModel
 
 class TwoSegmentDouble:
     """Test double of ``legs.TwoSegmentLeg`` written from 000 eq. (9) and the hip kinematics
-    ``hip = -l (e(q1) + e(q2))``, ``e(a) = (sin a, -cos a)``."""
+    ``hip = -l (e(q1) + e(q2))``, ``e(a) = (sin a, -cos a)``.
+    """
 
     def __init__(self, m_t, m_l, l, k1, k2):
         self.m_t, self.m_l, self.l, self.k1, self.k2 = m_t, m_l, l, k1, k2
@@ -70,7 +71,8 @@ def test_match_mode_converges_from_several_starts(stance, q0, y_des):
 
 def test_match_mode_matched_leg_closed_form():
     """m_l = 0, k1 = k2: the bouncing mode lies along the leg axis, y = -(q1 + q2)/2 and
-    dy/dq = (-1/2, -1/2) exactly, so one Newton step solves the y row exactly."""
+    dy/dq = (-1/2, -1/2) exactly, so one Newton step solves the y row exactly.
+    """
     sm = StanceModalModel(TwoSegmentDouble(m_t=2.0, m_l=0.0, l=0.4, k1=9.0, k2=9.0))
     q_nom = np.array([0.6, -0.7])
     mj = sm.mode(q_nom)
@@ -159,7 +161,7 @@ def test_match_mode_three_dof_chart():
 
 
 def test_match_mode_implicit_stance(stance):
-    """z = (hip x, hip z, q1, q2), phi(z) = x - hip(q) (001 eq. 3 for the pinned foot)."""
+    """Z = (hip x, hip z, q1, q2), phi(z) = x - hip(q) (001 eq. 3 for the pinned foot)."""
     def mode_z(z):
         mj = stance.mode(z[2:])
         return ModeJacobian(lam=mj.lam, w=mj.w, y=mj.y,

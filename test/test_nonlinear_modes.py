@@ -24,7 +24,8 @@ def matched(g=0.0, m_l=0.0, k2=K):
 
 def test_eq7_radial_mode_of_matched_leg_is_a_nonlinear_eigenvector():
     """m_l = 0, k1 = k2, no gravity: along (-1, 1) inertia, centrifugal and elastic forces are
-    all parallel to w (hand derivation in docs/notes/modal.md), so eq. (7) holds exactly."""
+    all parallel to w (hand derivation in docs/notes/modal.md), so eq. (7) holds exactly.
+    """
     r = eigenvector_residual(matched(), Q0, W12[:, 0], GRID_Z, GRID_ZD, theta=Q0)
     scale = float(np.max(r.acceleration_norm))
     assert scale > 10.0                                   # non-trivial accelerations
@@ -37,7 +38,8 @@ def test_eq7_radial_mode_of_matched_leg_is_a_nonlinear_eigenvector():
 
 def test_eq7_polar_mode_has_centrifugal_residual():
     """Along (1, 1) the leg rotates rigidly: elastic and inertial forces stay on the mode
-    (residual 0 at z_dot = 0) but the centrifugal force pushes radially, ~ z_dot^2."""
+    (residual 0 at z_dot = 0) but the centrifugal force pushes radially, ~ z_dot^2.
+    """
     r = eigenvector_residual(matched(), Q0, W12[:, 1], GRID_Z, GRID_ZD, theta=Q0)
     res = np.linalg.norm(r.residual, axis=-1)
     np.testing.assert_allclose(res[:, 2], 0.0, rtol=0, atol=1e-12)
@@ -62,7 +64,8 @@ def test_eq7_requires_equilibrium_and_valid_input():
 
 def test_def2_invariance_radial_stays_polar_leaves():
     """Def. 2: from a state in W the matched radial mode stays in W (integration error);
-    a polar start with velocity leaves it (centrifugal coupling).  ~2.5 periods."""
+    a polar start with velocity leaves it (centrifugal coupling).  ~2.5 periods.
+    """
     leg = matched()
     on = check_eigenmode_invariance(leg, Q0, W12[:, 0], -0.2, 0.0, 1.0, theta=Q0)
     assert np.ptp(on.modal_amplitude) > 0.3               # it did oscillate
@@ -97,7 +100,8 @@ def test_modal_transformation_closed_forms_eq18_eq19(z1):
 
 def test_modal_bias_eq17_and_modal_dynamics_eq14():
     """b_hat of eq. (17) against an independent Coriolis computation (Christoffel symbols by
-    central differences of M), and eq. (14) against the joint-space forward dynamics."""
+    central differences of M), and eq. (14) against the joint-space forward dynamics.
+    """
     leg = matched(g=9.81, m_l=0.2, k2=13.0)
     W = np.array([[-1.0, 0.8], [1.2, 1.0]])
     z, zd = np.array([0.4, -0.3]), np.array([0.7, -1.1])

@@ -49,7 +49,8 @@ def test_stance_leg_matches_analytic(leg):
 
 def test_inertia_floor_effect_is_bounded():
     """The committed URDFs floor segment inertias at MIN_INERTIA: M moves by <= 2 MIN_INERTIA per
-    entry for the two-segment leg (A = I), which is ~5e-6 of the hopper's M."""
+    entry for the two-segment leg (A = I), which is ~5e-6 of the hopper's M.
+    """
     leg = load_robot('hopper').two_segment_leg()
     P = PinocchioStanceLeg.from_leg(leg, min_inertia=MIN_INERTIA)
     for q, _ in zip(*configs()):

@@ -38,7 +38,8 @@ def cfg():
 
 def _chain_momentum(chain, X, V):
     """Independent whole-body COM and angular momentum about it from the simulator's planar
-    chain (body points p = (x, z) + A e(phi), velocities J V, spins -I phi' about +y)."""
+    chain (body points p = (x, z) + A e(phi), velocities J V, spins -I phi' about +y).
+    """
     s, c = chain.kinematics(X)
     px, pz = X[0] + chain.A @ s, X[1] - chain.A @ c
     Jx = chain._Bx + chain.A @ (c[:, None] * chain.G)
@@ -60,7 +61,8 @@ def _random_state(rng):
 
 def test_centroidal_state_matches_the_simulators_chain(robot, cfg):
     """COM, its velocity and the angular momentum from the controller's leg description agree
-    with the planar chain of the analysis simulator (an independent assembly) to round-off."""
+    with the planar chain of the analysis simulator (an independent assembly) to round-off.
+    """
     qc = make_quadruped_controller(robot, cfg, planners=False)
     sim = make_quadruped_sim(robot, qc)
     rng = np.random.default_rng(4)
@@ -81,7 +83,8 @@ def test_centroidal_state_matches_the_simulators_chain(robot, cfg):
 
 def test_angular_momentum_is_conserved_in_flight(robot, cfg):
     """In a free flight with the legs swinging on their springs, L about the COM stays constant
-    (physics check of the momentum used by the coordination; the trunk pitch rate does not)."""
+    (physics check of the momentum used by the coordination; the trunk pitch rate does not).
+    """
     qc = make_quadruped_controller(robot, cfg, planners=False)
     sim = make_quadruped_sim(robot, qc)
     st = _random_state(np.random.default_rng(1))
@@ -117,7 +120,8 @@ def test_wrench_distribution_keeps_translation_removes_tension_sets_moment(robot
     """001 §V-E in double stance: the corrections change the legs' nominal ground forces by
     equal and opposite amounts (sum = translation unchanged), equalise the horizontal forces
     (no internal tension) and make the moment about the whole-body COM the regulation moment
-    -(k_pitch (p - p_ref) + k_L L)."""
+    -(k_pitch (p - p_ref) + k_L L).
+    """
     leg = quadruped_leg(robot)
     qf, qh = np.array([0.55, -0.30]), np.array([0.50, -0.35])
     p = 0.04
@@ -159,7 +163,8 @@ def test_no_corrections_in_flight_and_safe_on_bad_input(robot, cfg):
 
 def test_length_direction_keeps_the_mode_angle(robot, cfg):
     """The touchdown-synchronisation offset moves along the nullspace Z^T of eq. (18): leg
-    length changes by 1 m per m, mode angle unchanged to first order (central differences)."""
+    length changes by 1 m per m, mode angle unchanged to first order (central differences).
+    """
     qc = make_quadruped_controller(robot, cfg)
     ctl = qc.legs['fore']
     q = np.asarray(ctl.target.q_td, float)
@@ -180,7 +185,8 @@ def test_length_direction_keeps_the_mode_angle(robot, cfg):
 def test_flight_offsets_land_both_feet_together(robot, cfg):
     """Nose down (p > 0) lowers the fore hip by d sin p: the fore leg is shortened and the hind
     leg lengthened by that amount (to first order: at p = 0.01 the second-order rest is < 3 %,
-    at 0.05 it is 10 %); legs in stance get no offset."""
+    at 0.05 it is 10 %); legs in stance get no offset.
+    """
     qc = make_quadruped_controller(robot, cfg)
     p = 0.01
     q = np.asarray(qc.legs['fore'].target.q_td, float)
@@ -197,7 +203,8 @@ def test_flight_offsets_land_both_feet_together(robot, cfg):
 def test_stance_set_point_in_the_world_frame(robot, cfg):
     """A trunk-frame mode angle y points at y + pitch in the world (pitch about +y), so the
     compensated eq. (21) set point is y_des - pitch (a lone LegController; the quadruped
-    controller switches it by ``stance_pitch_compensation``, off in its first-version defaults)."""
+    controller switches it by ``stance_pitch_compensation``, off in its first-version defaults).
+    """
     for y, p in ((0.1, 0.05), (-0.2, 0.3)):
         np.testing.assert_allclose(pitch_rotation(p) @ mode_from_angle(y), mode_from_angle(y + p),
                                    atol=1e-15)
@@ -218,7 +225,8 @@ def test_common_plan_one_beta_one_target(robot, cfg):
     001 §V-B law, beta = beta0 - k_alpha (alpha_TO - alpha_des), in its PI form (the flight
     is planned with beta - k_alpha_p (alpha_TO - alpha_des)), from the trunk-centre velocity
     and the mean hip height (an independent planner computes the same plan); nothing is
-    re-planned while a leg is still on the ground."""
+    re-planned while a leg is still on the ground.
+    """
     from types import SimpleNamespace
     from modal_jump.core.control import FootPlacementPlanner
     qc = make_quadruped_controller(robot, cfg)
@@ -264,7 +272,8 @@ def test_common_plan_one_beta_one_target(robot, cfg):
 def test_common_plan_keeps_beta_on_a_sinking_takeoff(robot, cfg):
     """``min_takeoff_vz``: a common takeoff with the trunk not rising faster than that (a foot
     bouncing off in a landing, atan2(vx, vz < 0) ~ 180 deg) is planned with the current beta,
-    no step of the law; a rising one steps it."""
+    no step of the law; a rising one steps it.
+    """
     from types import SimpleNamespace
     qc = make_quadruped_controller(robot, cfg)
     q = np.asarray(qc.legs['fore'].target.q_td, float)
@@ -284,7 +293,8 @@ def test_common_plan_keeps_beta_on_a_sinking_takeoff(robot, cfg):
 def test_touchdown_speed_sets_the_push_off_amplitude(robot, cfg):
     """``k_touchdown_speed``: at the first touchdown of a flight both legs' push-off amplitude
     becomes theta_hat + k (v_ref - |vz_TD|), clamped to +-push_off_limit; further touchdowns
-    of the same stance leave it; a step with both legs in flight re-arms it."""
+    of the same stance leave it; a step with both legs in flight re-arms it.
+    """
     from types import SimpleNamespace
     c = cfg.quadruped
     th0 = cfg.stance.theta_hat
@@ -311,7 +321,8 @@ def test_touchdown_speed_sets_the_push_off_amplitude(robot, cfg):
 
 def test_forward_ramp(robot, cfg):
     """``ramp_hops``: y_des (eq. 21) and the beta law's takeoff-angle target start at 0 and reach
-    the gains-file values linearly after ``ramp_hops`` common takeoffs, then stay there."""
+    the gains-file values linearly after ``ramp_hops`` common takeoffs, then stay there.
+    """
     from types import SimpleNamespace
     R = cfg.quadruped.ramp_hops
     assert R > 0 and cfg.stance.y_des > 0 and cfg.foot_placement.takeoff_angle_des > 0
@@ -374,7 +385,8 @@ def test_core_pronk(robot, cfg):
     legs pronk through >= 20 hops in 6 s without falling, |pitch| < 12 deg (measured 37 hops
     and 4.2 deg in 8 s), commands finite and in the limits, touchdowns together
     (sync_touchdown).  The forward gait of the gains file falls in this model after ~6.4 s
-    (26 hops; its legs are 0.10/0.10 kg, the bridge's URDF 0.12/0.08 kg; notes, open)."""
+    (26 hops; its legs are 0.10/0.10 kg, the bridge's URDF 0.12/0.08 kg; notes, open).
+    """
     cfg = dataclasses.replace(
         cfg, stance=dataclasses.replace(cfg.stance, y_des=0.0),
         foot_placement=dataclasses.replace(cfg.foot_placement, takeoff_angle_des=0.0),
@@ -398,7 +410,8 @@ def test_core_pronk(robot, cfg):
 def _bridge_pronk(robot, cfg, drop, t_end):
     """Plain 1 kHz loop on the pybullet bridge, measurements as the nodes build them
     (leg_state).  Returns per-leg takeoff records (t, pitch, trunk-centre velocity, trunk x),
-    the pitch trace and the final state; stops at a body contact or |pitch| > 20 deg (a fall)."""
+    the pitch trace and the final state; stops at a body contact or |pitch| > 20 deg (a fall).
+    """
     from modal_jump.core.leg_state import leg_measurements
     from sim_bridge.sim import BridgeSim
     qc = make_quadruped_controller(robot, cfg)
@@ -426,7 +439,8 @@ def _bridge_pronk(robot, cfg, drop, t_end):
 def _forward_figures(takeoffs, cfg, first):
     """From the fore leg's takeoff records: forward speed [m/s] (trunk x between takeoff
     ``first`` and the last; over whole hops, so it is the cycle average) and the trunk-centre
-    takeoff angles with the target each plan used (the ramp)."""
+    takeoff angles with the target each plan used (the ramp).
+    """
     t0, x0 = takeoffs['fore'][first][0], takeoffs['fore'][first][3]
     t1, x1 = takeoffs['fore'][-1][0], takeoffs['fore'][-1][3]
     alpha = np.array([math.atan2(v[0], v[1]) for _, _, v, _ in takeoffs['fore']])
@@ -446,7 +460,8 @@ def test_bridge_forward_pronk(robot, cfg, drop):
     takeoff angle is within 2.5 deg RMS of its target over the last 10 hops (measured 0.4-1.9
     deg) and the mean error from hop 45 on is < 1.5 deg (measured |.| <= 0.11 deg); forward
     speed from hop 45 on >= 0.18 m/s (measured 0.198-0.204 m/s; the issue's 0.3 m/s is not
-    reached, docs/notes/quadruped.md)."""
+    reached, docs/notes/quadruped.md).
+    """
     pytest.importorskip('pybullet')
     takeoffs, pitch, st = _bridge_pronk(robot, cfg, drop, 20.0)
     assert st.t > 19.999 and not st.body_contact          # no fall
@@ -467,7 +482,8 @@ def test_bridge_forward_pronk(robot, cfg, drop):
 def test_bridge_forward_pronk_one_minute_from_eight_cm():
     """60 s from an 8 cm drop (the landing that fell before the touchdown-speed push-off
     law): no fall, |pitch| < 15 deg (measured 6.6 deg), >= 250 hops (measured 263), forward
-    speed over the last half >= 0.18 m/s (measured 0.202 m/s)."""
+    speed over the last half >= 0.18 m/s (measured 0.202 m/s).
+    """
     pytest.importorskip('pybullet')
     robot = load_robot('quadruped')
     cfg = load_quadruped_control_config()

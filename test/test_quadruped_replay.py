@@ -360,7 +360,8 @@ def test_replay_matches_reference(data, variant):
 def test_reference_covers_the_phases_and_faults(data):
     """Both legs go through every phase and transition, double and single stance occur,
     the coordination computed centroids and common plans, the fault variants hit safe
-    commands with different reasons."""
+    commands with different reasons.
+    """
     for v in VARIANTS:
         ints, strs = data[v + '_ints'], data[v + '_strs']
         for k, leg in enumerate(SIDES):

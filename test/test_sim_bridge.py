@@ -1,5 +1,6 @@
 """pybullet bridge simulation (no ROS): loading, drop, determinism, springs, torque map,
-commands."""
+commands.
+"""
 import dataclasses
 import math
 import warnings
@@ -182,7 +183,8 @@ def _explicit(robot: str) -> PhysicsSettings:
 
 def _flight_power_residual(substeps: int) -> tuple[float, float]:
     """(energy change - spring work, gross work) [J] of a 0.3 s flight under smooth commands
-    (explicit coupling: the torque of the sampled state is the torque applied in the step)."""
+    (explicit coupling: the torque of the sampled state is the torque applied in the step).
+    """
     with BridgeSim('quadruped', substeps=substeps, physics=_explicit('quadruped')) as s:
         state = s.reset(InitialState(q=np.tile([0.5, -0.6], 2), base_pose=(0.0, 3.0, 0.0)))
         e0 = _link_energy(s)
@@ -260,7 +262,8 @@ def test_gui_without_display_is_refused(monkeypatch):
 # ------------------------------------------------------------------ fast paths (issue 5)
 def test_state_readout_equals_the_elementwise_maps(sim):
     """The one-matrix read-out gives exactly the pulley map, the base pose/twist and the
-    spring law of the element-wise definitions; the fast SimState equals the constructor's."""
+    spring law of the element-wise definitions; the fast SimState equals the constructor's.
+    """
     s = sim.reset(sim.drop_state(0.02))
     for _ in range(30):
         s = sim.step(s.theta_des + 0.05)
@@ -283,7 +286,8 @@ def test_state_readout_equals_the_elementwise_maps(sim):
 
 def test_bridge_motor_step_is_the_public_actuator_step():
     """With the explicit coupling the bridge's unchecked motor update equals the validated
-    public one, step by step."""
+    public one, step by step.
+    """
     with BridgeSim('quadruped', physics=_explicit('quadruped')) as sim:
         act = sim.params.make_actuator()
         s = sim.reset(sim.drop_state(0.03))

@@ -25,7 +25,8 @@ FEET = {'two_segment_leg.urdf': ['leg_foot'], 'pantograph_leg.urdf': ['leg_toe']
 def test_committed_urdfs_in_sync():
     """Regenerate from config/ and compare with modal_jump/urdf/.
 
-    Fix a failure with ``python -m modal_jump.core.urdf``."""
+    Fix a failure with ``python -m modal_jump.core.urdf``.
+    """
     for name, text in generated_urdfs().items():
         committed = (URDF_DIR / name).read_text(encoding='utf-8')
         assert committed == text, f'{name} is stale: python -m modal_jump.core.urdf'

@@ -163,7 +163,8 @@ class SeriesElasticActuator:
     # ------------------------------------------------------------------ motor dynamics
     def motor_torque(self, theta, dtheta, theta_des) -> np.ndarray:
         """PD motor torque ``tau_m = -K_P (theta - theta_des) - K_D theta_d`` [N m] (001 §III-B),
-        saturated at ``tau_max``; ``theta_des`` is clamped to the motor limits first."""
+        saturated at ``tau_max``; ``theta_des`` is clamped to the motor limits first.
+        """
         th_des = np.clip(self._vec('theta_des', theta_des), self.theta_min, self.theta_max)
         tau_m = (-self.kp @ (self._vec('theta', theta) - th_des)
                  - self.kd @ self._vec('dtheta', dtheta))
@@ -171,7 +172,8 @@ class SeriesElasticActuator:
 
     def motor_acceleration(self, theta, dtheta, q, theta_des) -> np.ndarray:
         """``theta_dd = B^{-1} (tau_m - tau)`` [rad/s^2] from ``B theta_dd + tau = tau_m``
-        (001 §III-B)."""
+        (001 §III-B).
+        """
         rhs = self.motor_torque(theta, dtheta, theta_des) - self.spring_torque(theta, q)
         return np.linalg.solve(self.B, rhs)
 
@@ -239,7 +241,8 @@ class SeriesElasticActuator:
     def _step_diagonal(self, theta, dtheta, q, theta_des, dt):
         """:meth:`step_unchecked` for diagonal ``B, K_P, K_D, K``: the same update as
         :meth:`_step_matrix`, joint by joint (the matrix products are then exact products,
-        the solves divisions)."""
+        the solves divisions).
+        """
         joints = self._joints
         dt_cached, damp = self._damp_diagonal
         if dt != dt_cached:
@@ -271,12 +274,14 @@ class SeriesElasticActuator:
 
     def equilibrium(self, q, theta_des) -> np.ndarray:
         """Motor rest position [rad] for fixed ``q``:
-        ``K_P (theta - theta_des) + K (theta - q) = 0``."""
+        ``K_P (theta - theta_des) + K (theta - q) = 0``.
+        """
         rhs = self.kp @ self._vec('theta_des', theta_des) + self.K @ self._vec('q', q)
         return np.linalg.solve(self.kp + self.K, rhs)
 
     def natural_frequency(self) -> float:
         """Highest motor-side natural frequency ``sqrt(eig(B^-1 (K_P + K)))`` [rad/s] (time-scale
-        separation check and the step-size bound ``omega dt < 2``)."""
+        separation check and the step-size bound ``omega dt < 2``).
+        """
         lam = np.linalg.eigvals(np.linalg.solve(self.B, self.kp + self.K))
         return float(np.sqrt(np.max(lam.real)))

@@ -326,7 +326,8 @@ class EfficiencyMeter:
         """Add one state sample (``qdot`` [rad/s], ``thetadot`` [rad/s], ``tau`` [Nm]).
 
         Tuples of floats (the nodes' 1 kHz path) take a scalar path: the same sums, in
-        joint order, without array conversion."""
+        joint order, without array conversion.
+        """
         if type(dq) is tuple and type(dtheta) is tuple and type(tau) is tuple:
             if not len(dq) == len(dtheta) == len(tau) > 0:
                 raise ValueError(f'dq, dtheta, tau must be 1-D of equal length '

@@ -76,7 +76,8 @@ def planar_trunk_state(position_xz, quaternion, v_body_xz, pitch_rate: float):
 
 def _hip_state_f(z, vx, vz, w, c, s, hip_offset: float):
     """:func:`hip_state` in floats: trunk height ``z``, velocity ``(vx, vz)``, pitch rate
-    ``w`` and ``(c, s) = (cos, sin)(pitch)``; returns ``(z_hip, vx_hip, vz_hip)``."""
+    ``w`` and ``(c, s) = (cos, sin)(pitch)``; returns ``(z_hip, vx_hip, vz_hip)``.
+    """
     h = float(hip_offset)
     r0, r1 = c * h + s * 0.0, -s * h + c * 0.0          # R (h, 0)
     return z + r1, vx + w * r1, vz - w * r0

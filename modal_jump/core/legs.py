@@ -115,7 +115,8 @@ class _TwoAngleLeg:
     def inertia_constants(self) -> tuple[float, float, float]:
         """``(Ma, Mb, Mab)`` [kg m^2] of ``M_phi`` (module doc).
 
-        ``Ma = Theta_1``, ``Mab = Theta_2`` in the eigenvalues of 000 §IV-B."""
+        ``Ma = Theta_1``, ``Mab = Theta_2`` in the eigenvalues of 000 §IV-B.
+        """
         return self._Ma, self._Mb, self._Mab
 
     @property
@@ -126,7 +127,8 @@ class _TwoAngleLeg:
     @property
     def bodies(self) -> tuple:
         """``((m, c_a, c_b), ...)`` [kg, m, m]: trunk first, then the segment COMs, each at
-        ``-(c_a e(phi_a) + c_b e(phi_b))`` relative to the foot."""
+        ``-(c_a e(phi_a) + c_b e(phi_b))`` relative to the foot.
+        """
         return self._bodies
 
     @property
@@ -182,7 +184,8 @@ class _TwoAngleLeg:
     def _mass_matrix_derivative_f(self, q0, q1):
         """:meth:`mass_matrix_derivative` as a nested float tuple, unvalidated ``q``.
 
-        ``dM/dq_i = d_i A^T [[0, s], [s, 0]] A`` with ``s = -Mab sin(d . q)``."""
+        ``dM/dq_i = d_i A^T [[0, s], [s, 0]] A`` with ``s = -Mab sin(d . q)``.
+        """
         (d0, d1) = self._df
         s = -self._Mab * math.sin(d0 * q0 + d1 * q1)
         (b00, b01), (_, b11) = _congruence(*self._Af[0], *self._Af[1], 0.0, s, 0.0)
@@ -235,12 +238,14 @@ class _TwoAngleLeg:
     # ------------------------------------------------------------------ kinematics
     def hip_position(self, q) -> np.ndarray:
         """Hip (trunk point mass) relative to the pinned foot [m]:
-        ``-(c_a e(phi_a) + c_b e(phi_b))``."""
+        ``-(c_a e(phi_a) + c_b e(phi_b))``.
+        """
         return np.array(self._hip_position_f(*_q2('q', q)))
 
     def _hip_position_f(self, q0, q1, trig=None):
         """:meth:`hip_position` as two floats, unvalidated ``q`` (``e(a) = (sin a, -cos a)``;
-        the controller's contact estimate needs it every control step)."""
+        the controller's contact estimate needs it every control step).
+        """
         ka, sa, kb, sb = trig or self._segment_trig(q0, q1)
         ca, cb = self._hcf
         return -(ca * sa + cb * sb), ca * ka + cb * kb
@@ -261,7 +266,8 @@ class _TwoAngleLeg:
 
     def _hip_jacobian_f(self, q0, q1, trig=None):
         """:meth:`hip_jacobian` as a nested float tuple, unvalidated ``q``:
-        ``J = -[c_a n(phi_a), c_b n(phi_b)] A`` with ``n(a) = de/da = (cos a, sin a)``."""
+        ``J = -[c_a n(phi_a), c_b n(phi_b)] A`` with ``n(a) = de/da = (cos a, sin a)``.
+        """
         ka, sa, kb, sb = trig or self._segment_trig(q0, q1)
         ca, cb = self._hcf
         (a00, a01), (a10, a11) = self._Af
@@ -273,7 +279,8 @@ class _TwoAngleLeg:
         """:meth:`hip_jacobian_derivative` as a nested float tuple, unvalidated ``q``.
 
         ``d/dq_i`` of ``-c n(phi) A[., j]`` is ``c e(phi) A[., i] A[., j]`` (``dn/dphi = -e``),
-        so ``dJ/dq_i = [c_a e(phi_a) A[0, i], c_b e(phi_b) A[1, i]] A``."""
+        so ``dJ/dq_i = [c_a e(phi_a) A[0, i], c_b e(phi_b) A[1, i]] A``.
+        """
         ka, sa, kb, sb = trig or self._segment_trig(q0, q1)
         ca, cb = self._hcf
         (a00, a01), (a10, a11) = self._Af
@@ -289,7 +296,8 @@ class _TwoAngleLeg:
         """:meth:`stance_terms` as nested float tuples, unvalidated ``q`` (for
         :meth:`modal_jump.core.stance.StanceModalModel.mode`, which validates ``q`` itself).
 
-        The same kernels as the four methods, with the trigonometry shared."""
+        The same kernels as the four methods, with the trigonometry shared.
+        """
         (a00, a01), (a10, a11) = self._Af
         pa, pb = a00 * q0 + a01 * q1, a10 * q0 + a11 * q1
         trig = (math.cos(pa), math.sin(pa), math.cos(pb), math.sin(pb))
@@ -436,7 +444,8 @@ class TwoSegmentLeg(_TwoAngleLeg):
 
     def elastic_force(self, q, theta=None) -> np.ndarray:
         """``dU_e/dq = K (q - theta)`` [N m]; the spring torque on the links is its negative
-        (001 eq. 2)."""
+        (001 eq. 2).
+        """
         dx = _vec('q', q) - self._theta(theta)
         return np.array([self.k1 * dx[0], self.k2 * dx[1]])
 
@@ -455,7 +464,8 @@ class TwoSegmentLeg(_TwoAngleLeg):
     def eigenvalues_matched(self, q) -> np.ndarray:
         """Closed-form eigenvalues for ``m_l = 0, k1 = k2`` [1/s^2], order of ``W`` in 000
         eq. (12): ``k1 / (m_t l^2 (1 -+ cos(q2 - q1)))`` (000 eq. 13 with ``m_t`` in place of the
-        printed ``m_l``)."""
+        printed ``m_l``).
+        """
         q = _vec('q', q)
         c = math.cos(q[1] - q[0])
         return self.k1 / (self.m_t * self.l ** 2 * np.array([1.0 - c, 1.0 + c]))
@@ -545,7 +555,8 @@ class PantographLeg(_TwoAngleLeg):
 
     def elastic_potential(self, q, theta=None) -> float:
         """``U_e = U(q1 - theta1) + alpha U(q2 - theta2)``, ``U(x) = k_lin x^2/2 + k_cub x^4/4``
-        [J]."""
+        [J].
+        """
         x = _vec('q', q) - self._theta(theta)
         u = 0.5 * self.k_lin * x ** 2 + 0.25 * self.k_cub * x ** 4
         return float(u[0] + self.alpha * u[1])
@@ -573,7 +584,8 @@ class PantographLeg(_TwoAngleLeg):
 
     def body_positions(self, q) -> dict:
         """Named points for plotting [m]: ``hip, knee, ankle, toe`` and the COMs ``trunk, thigh,
-        shank, foot``."""
+        shank, foot``.
+        """
         J = self.joint_positions(q)
         C = self.com_positions(q)
         return dict(hip=J[0], knee=J[1], ankle=J[2], toe=J[3],
@@ -598,7 +610,8 @@ class PantographLeg(_TwoAngleLeg):
     def matched_eigenvectors(self) -> np.ndarray:
         """Columns of 000 eq. (22), not normalized.
 
-        Polar mode ``(1, 1)``, radial mode ``(beta/(beta-2), 1)``."""
+        Polar mode ``(1, 1)``, radial mode ``(beta/(beta-2), 1)``.
+        """
         b = self.beta
         return np.array([[1.0, b / (b - 2.0)], [1.0, 1.0]])
 
@@ -606,7 +619,8 @@ class PantographLeg(_TwoAngleLeg):
         """Eigenvalues of 000 §IV-B (``k_cub = 0``, eq. 20–21 satisfied) in the column order of
         eq. (22) [1/s^2]: ``k_lin / ((2 - beta)(Theta1 + Theta2 cos q3))`` and
         ``k_lin / (beta (Theta1 - Theta2 cos q3))`` with ``Theta1 = Ma``, ``Theta2 = Mab``
-        (:attr:`inertia_constants`)."""
+        (:attr:`inertia_constants`).
+        """
         q = _vec('q', q)
         c = math.cos(self.beta * (q[1] - q[0]))
         b = self.beta

@@ -42,6 +42,7 @@ class ModeJacobian:
     dy_dq : ndarray, shape (n-1, N)
         ``dy/dw dw/dq`` w.r.t. the N iteration variables [rad/unit].
     """
+
     lam: float
     w: np.ndarray
     y: np.ndarray
@@ -55,6 +56,7 @@ class MatchingResult:
     ``residual`` is ``max |y_des - y|`` [rad] at ``q`` (for the implicit variant the larger of
     that and ``max |phi(z)|``); ``null_residual`` is ``|Z (q_nominal - q)|`` at the end.
     """
+
     q: np.ndarray
     w: np.ndarray
     lam: float

@@ -54,7 +54,8 @@ def _fix_sign(w: np.ndarray) -> np.ndarray:
 
 def _congruence(a00, a01, a10, a11, x, y, z):
     """``A^T [[x, y], [y, z]] A`` for a 2x2 ``A`` in floats, as an exactly symmetric nested
-    tuple (the 2x2 congruences of the stance models at controller rate)."""
+    tuple (the 2x2 congruences of the stance models at controller rate).
+    """
     u00, u01 = x * a00 + y * a10, x * a01 + y * a11
     u10, u11 = y * a00 + z * a10, y * a01 + z * a11
     r01 = a00 * u01 + a10 * u11
@@ -254,7 +255,8 @@ def _eigen_derivatives2(M, K, dM, dK, lam, w0, w1):
 def _eigen_derivatives2_f(M, K, dM, dK, lam, w0, w1):
     """Float kernel of :func:`_eigen_derivatives2`: ``(dlam, dw_columns)`` as tuples,
     ``dw_columns[i] = (dw0/dz_i, dw1/dz_i)``.  Used at controller rate by
-    :meth:`modal_jump.core.stance.StanceModalModel.mode` (no arrays in the loop)."""
+    :meth:`modal_jump.core.stance.StanceModalModel.mode` (no arrays in the loop).
+    """
     (m00, m01), (m10, m11) = M
     (k00, k01), (k10, k11) = K
     mw0 = m00 * w0 + m01 * w1

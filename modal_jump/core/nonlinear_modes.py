@@ -68,6 +68,7 @@ class EigenvectorResidual:
     acceleration_norm : ndarray, shape (len(z), len(z_dot))
         ``|a|`` for scale [rad/s^2].
     """
+
     z: np.ndarray
     z_dot: np.ndarray
     z_ddot: np.ndarray
@@ -170,6 +171,7 @@ def eigenmode_deviation(w, q0, q, dq):
 @dataclasses.dataclass(frozen=True)
 class InvarianceCheck:
     """Trajectory from a state on the mode and its distance from ``W`` (000 Def. 2)."""
+
     t: np.ndarray
     q: np.ndarray
     dq: np.ndarray

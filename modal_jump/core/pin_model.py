@@ -47,7 +47,8 @@ def _joints_vec(name, x):
 
 def paper_to_urdf_joints(q_paper) -> np.ndarray:
     """``(q1, q2, ...)`` per leg -> URDF ``(hip, knee, ...) = (q1, q2 - q1, ...)`` [rad] (also for
-    velocities)."""
+    velocities).
+    """
     q = _joints_vec('q_paper', q_paper)
     out = q.copy()
     out[1::2] = q[1::2] - q[0::2]
@@ -64,7 +65,8 @@ def urdf_to_paper_joints(q_urdf) -> np.ndarray:
 
 def paper_torque_to_urdf(tau_paper) -> np.ndarray:
     """Generalized forces: ``tau_urdf = S^{-T} tau_paper``, i.e. ``hip = tau1 + tau2``,
-    ``knee = tau2`` [N m] (same virtual power ``tau^T dq``)."""
+    ``knee = tau2`` [N m] (same virtual power ``tau^T dq``).
+    """
     t = _joints_vec('tau_paper', tau_paper)
     out = t.copy()
     out[0::2] = t[0::2] + t[1::2]

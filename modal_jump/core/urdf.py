@@ -154,7 +154,8 @@ def two_segment_leg_urdf(leg: TwoSegmentLeg, *, foot_radius: float = 0.01,
 
     Segment masses ``m_l`` sit at the segment centres with no rotational inertia (floored at
     ``min_inertia``); the trunk inertia is irrelevant (it does not rotate) and set to
-    ``m_t l^2`` for pybullet."""
+    ``m_t l^2`` for pybullet.
+    """
     l = leg.l
     return (_header(name, f'TwoSegmentLeg m_t={leg.m_t} m_l={leg.m_l} l={l}')
             + _planar_base(pitch=False)
@@ -170,7 +171,8 @@ def pantograph_leg_urdf(leg: PantographLeg, *, foot_radius: float = 0.005,
     joints ``leg_hip`` (= q1), ``leg_knee`` (= q3 = beta (q2 - q1)), ``leg_ankle`` (= q4 = -q3),
     toe link ``leg_toe`` at the foot tip.  The pantograph coupling ``q4 = -q3`` and the pulley
     ``q3 = beta (q2 - q1)`` are not URDF joints: they are the linear map of
-    :class:`~modal_jump.core.pin_model.PinocchioStanceLeg`."""
+    :class:`~modal_jump.core.pin_model.PinocchioStanceLeg`.
+    """
     L = max(leg.l1, leg.l2, leg.l3)
     s = (_header(name, f'PantographLeg beta={leg.beta}') + _planar_base(pitch=False)
          + _trunk(leg.m_t, leg.m_t * L * L, 2 * L, 0.5 * L, with_collision=False))
@@ -191,7 +193,8 @@ def pantograph_leg_urdf(leg: PantographLeg, *, foot_radius: float = 0.005,
 def hopper_urdf(params, *, min_inertia: float = MIN_INERTIA) -> str:
     """The 001 hopper (:class:`~modal_jump.core.robots.HopperParams`): ``world -> base_x -> base_z
     -> trunk``, leg joints ``leg_hip``, ``leg_knee``, point foot ``leg_foot`` (sphere collision at
-    the shank tip).  Segment inertias: point masses (floored)."""
+    the shank tip).  Segment inertias: point masses (floored).
+    """
     lp, tr = params.leg, params.trunk
     effort = max(params.actuator.torque_max) * 2.0
     return (_header('hopper', 'config/robot_hopper.yaml') + _planar_base(pitch=False)
@@ -207,7 +210,8 @@ def quadruped_urdf(params, *, min_inertia: float = MIN_INERTIA) -> str:
     ``world -> base_x -> base_z -> base_pitch -> trunk``; legs ``fore`` (hip at
     ``+hip_spacing/2``) and ``hind`` (``-hip_spacing/2``), joints ``<leg>_hip``, ``<leg>_knee``,
     feet ``<leg>_foot``.  Each planar leg is a lumped left/right pair: masses doubled (robots
-    module doc); segment masses are point masses at the segment centres (floored inertia)."""
+    module doc); segment masses are point masses at the segment centres (floored inertia).
+    """
     lp, tr = params.leg, params.trunk
     effort = max(params.actuator.torque_max) * 2.0 * params.lump
     s = (_header('quadruped', 'config/robot_quadruped.yaml; each leg = lumped left/right pair')

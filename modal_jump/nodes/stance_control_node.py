@@ -355,6 +355,7 @@ class StanceControlNode(Node):
         rej = self.reader.rejected + self.counts['rejected_targets']
         values = dict(self.counts)
         values.update({'rejected_joint_states': self.reader.rejected,
+                       **{f'rejected.{k}': n for k, n in sorted(self.reader.rejections.items())},
                        'safe_hold': self.safe_hold})
         for leg, ph in self.control.phases().items():
             values[f'phase.{leg}'] = Phase(ph).name

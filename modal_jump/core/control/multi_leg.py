@@ -67,7 +67,8 @@ _NO_OFFSETS = {'fore': None, 'hind': None}
 def _hip_jacobian_f(ctl, q):
     """``ctl.model.hip_jacobian(q)`` as a nested float tuple ((2, 2)): the leg's kernel after
     the same check of ``q`` when the leg's contact estimator found the model to be a plain
-    ``StanceModalModel`` of a ``core.legs`` leg (contact.py), else the public method."""
+    ``StanceModalModel`` of a ``core.legs`` leg (contact.py), else the public method.
+    """
     model = ctl.model
     est = getattr(ctl, 'contact', None)
     leg = getattr(est, '_leg', None)
@@ -94,7 +95,9 @@ _FLAGS = ('sync_push_off', 'moment_feedforward', 'common_velocity', 'stance_pitc
 class QuadrupedConfig:
     """Coordination gains (module notes; ``quadruped:`` section of
     ``config/quadruped_control.yaml``).  The defaults reproduce the first version (pitch PD
-    from measured forces, nothing else)."""
+    from measured forces, nothing else).
+    """
+
     hip_offset: float = 0.15        # [m] half the hip spacing d
     k_pitch: float = 4.0            # [N m/rad]
     d_pitch: float = 0.2            # [N m s/rad] on the trunk pitch rate (if momentum_gain = 0)
@@ -151,7 +154,8 @@ def _cross_y(r, v) -> float:
 
 def _pair(name, x) -> list:
     """Two floats from a 2-vector (also a (2, 1) column, which the former numpy formulas
-    accepted); ``ValueError`` otherwise."""
+    accepted); ``ValueError`` otherwise.
+    """
     if type(x) is np.ndarray and x.shape == (2,) and x.dtype == np.float64:
         return x.tolist()
     a = np.asarray(x, dtype=float)
@@ -170,6 +174,7 @@ class Centroid:
     flight; ``inertia`` [kg m^2] composite pitch inertia about the centre of mass (joints
     frozen); ``feet`` name -> (2,) [m] foot positions relative to the trunk centre.
     """
+
     com: np.ndarray
     com_velocity: np.ndarray
     momentum: float
@@ -180,7 +185,8 @@ class Centroid:
 def _centroid_constants(models: dict, hip_offset: float, trunk_mass: float) -> tuple:
     """Configuration-independent terms of :func:`centroidal_state` as plain floats:
     per leg ``(name, x_hip, A (4 floats), (c_a, c_b) of the hip, ((m, a, b), ...) of the
-    segment bodies, (I_a, I_b))`` and the total mass (summed as numpy sums them)."""
+    segment bodies, (I_a, I_b))`` and the total mass (summed as numpy sums them).
+    """
     legs, masses = [], [float(trunk_mass)]
     for n in models:
         leg = models[n]
@@ -200,7 +206,8 @@ def _centroid_f(consts, meas: dict, trunk_mass: float, trunk_inertia: float):
 
     Every product and sum is the one of the numpy formulation it replaced (vectors written
     out component-wise), except the mass-weighted sums (com, its velocity), which BLAS
-    accumulated in its own order: a few ulp of the result (relative 1e-15)."""
+    accumulated in its own order: a few ulp of the result (relative 1e-15).
+    """
     legs, M = consts
     m0 = meas[legs[0][0]]
     p, w = float(m0.trunk_pitch), float(m0.pitch_rate)
@@ -303,14 +310,16 @@ def _trunk_centre_velocity_f(meas) -> tuple:
 def trunk_centre_velocity(meas: dict) -> np.ndarray:
     """Velocity (vx, vz) [m/s] of the trunk centre: the mean of the fore and hind hip
     velocities (exact for a rigid trunk with the hips at +-d).  What the mode-matching node
-    should hand to ``FootPlacementPlanner.on_takeoff`` for a pronk (``common_velocity``)."""
+    should hand to ``FootPlacementPlanner.on_takeoff`` for a pronk (``common_velocity``).
+    """
     return np.array(_trunk_centre_velocity_f(meas))
 
 
 def _with_velocity(m, v):
     """``dataclasses.replace(m, trunk_velocity=v)``; for a plain :class:`LegMeasurement` (no
     ``__post_init__``, no slots: its ``__init__`` only stores the fields) the field dict is
-    copied directly, 6x cheaper."""
+    copied directly, 6x cheaper.
+    """
     if type(m) is not LegMeasurement:
         return dataclasses.replace(m, trunk_velocity=v)
     new = object.__new__(LegMeasurement)
@@ -357,7 +366,8 @@ class QuadrupedController:
     @property
     def last_centroid(self) -> Centroid | None:
         """:class:`Centroid` of the last step that computed one (``moment_feedforward`` or
-        ``momentum_gain``), else None."""
+        ``momentum_gain``), else None.
+        """
         if self._last_centroid is None and self._last_centroid_f is not None:
             self._last_centroid = _centroid_object(self._last_centroid_f)
         return self._last_centroid
@@ -370,7 +380,8 @@ class QuadrupedController:
     def _force_f(self, name, m: LegMeasurement, nominal: bool):
         """``(J_hip, f)`` as floats: ``J`` nested (2, 2), ``f`` (2,) [N] world ground force of
         one leg, ``f = R(pitch) J^-T tau`` with the leg's last nominal torque (``nominal``, if
-        there is one) or the measured ``tau``."""
+        there is one) or the measured ``tau``.
+        """
         ctl = self.legs[name]
         tau = ctl.last_nominal_torque if nominal else None
         if tau is None:
@@ -390,12 +401,14 @@ class QuadrupedController:
     @staticmethod
     def pitch_moment(r, f) -> float:
         """Moment [N m] about +y (positive turns the nose down) of the force ``f`` (x, z) [N]
-        acting at ``r`` (x, z) [m]: ``r_z f_x - r_x f_z``."""
+        acting at ``r`` (x, z) [m]: ``r_z f_x - r_x f_z``.
+        """
         return _cross_y(r, f)
 
     def _centroid_consts(self):
         """:func:`_centroid_constants` of the controller's leg models, cached (recomputed if
-        a leg model or the config changes)."""
+        a leg model or the config changes).
+        """
         c = self.config
         fore, hind = self.legs['fore'].model.leg, self.legs['hind'].model.leg
         hit = self._cen_consts
@@ -473,7 +486,8 @@ class QuadrupedController:
     # -- flight ---------------------------------------------------------------------------
     def _leg_inputs(self, meas: dict) -> dict:
         """Measurements handed to the legs: with ``common_velocity`` every leg sees
-        :func:`trunk_centre_velocity`, so both planners predict the same ballistic flight."""
+        :func:`trunk_centre_velocity`, so both planners predict the same ballistic flight.
+        """
         if not self.config.common_velocity:
             return meas
         try:
@@ -486,7 +500,8 @@ class QuadrupedController:
         """Joint change [rad/m] that lengthens the leg at its touchdown target by 1 m while
         keeping the mode angle to first order: along ``Z^T`` of eq. (18) (``dy/dq Z^T = 0``),
         scaled by the leg-length derivative.  Cached per target; None if the target is
-        missing or degenerate."""
+        missing or degenerate.
+        """
         ctl = self.legs[name]
         plan = ctl.target
         if plan is None:
@@ -508,7 +523,8 @@ class QuadrupedController:
 
     def flight_offsets(self, meas: dict) -> dict:
         """Per leg in flight: ``q`` offset [rad] that shortens the lower hip's leg and lengthens
-        the other by ``d sin(pitch)`` so that both feet reach the ground together."""
+        the other by ``d sin(pitch)`` so that both feet reach the ground together.
+        """
         c = self.config
         out = {n: None for n in self.SIDES}
         if not c.sync_touchdown:
@@ -564,7 +580,8 @@ class QuadrupedController:
         that step.  The amplitude rides on the legs' touchdown targets (``theta_hat`` of the
         plan, read at push-off); a step with every leg in flight re-arms it.  Works with or
         without planners in the controller (ROS split: the targets come from the
-        mode-matching node, the amplitude is set here, in the stance controller)."""
+        mode-matching node, the amplitude is set here, in the stance controller).
+        """
         if all(ctl.phase == Phase.FLIGHT for ctl in self.legs.values()):
             self._td_done = False                   # armed for this flight's touchdown
             return
@@ -593,7 +610,8 @@ class QuadrupedController:
         start) and one beta (the common value before this takeoff, one step of the 001 §V-B
         law).  Each leg's own plan at its own takeoff used a velocity a few ms apart; the two
         repetitive laws integrated the difference and their betas drifted apart (by 10 deg in
-        20 s, docs/notes/quadruped.md)."""
+        20 s, docs/notes/quadruped.md).
+        """
         if not any(e.event == 'takeoff' for n in self.SIDES for e in out[n].events):
             return
         if any(self.legs[n].phase != Phase.FLIGHT for n in self.SIDES):
@@ -627,7 +645,8 @@ class QuadrupedController:
         ``y_des`` [rad] and its planner's takeoff-angle target to ``fraction`` of the file's
         ``takeoff_angle_des`` [rad] (used from the next takeoff on).  Called by the common plan;
         without planners in the controller (ROS split) the ramp stays at 0 — the caller that
-        plans (mode-matching node) must advance it and ramp its own target alike."""
+        plans (mode-matching node) must advance it and ramp its own target alike.
+        """
         fraction = float(fraction)
         if not (math.isfinite(fraction) and 0.0 <= fraction <= 1.0):
             raise ValueError(f'ramp fraction: must be in [0, 1] (got {fraction!r})')
