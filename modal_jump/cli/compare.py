@@ -50,12 +50,17 @@ CASES = (
      'robot_hopper_nonmodal.yaml', 'raibert'),
 )
 
-#: per controller: the speed command that gives the task's mean speed and the gain changes
-#: of the tuning (docs/notes/comparison.md, "Tuning")
+#: per controller: the gain changes of the tuning (docs/notes/comparison.md, "Tuning")
 TASK_SETPOINTS = {
-    'modal': {'speed_command': 0.15, 'foot_placement': {}},
-    'raibert': {'speed_command': 0.12, 'gains': {'leg_damping': 10.0}},
+    'modal': {'foot_placement': {}},
+    'raibert': {'gains': {'leg_damping': 10.0}},
 }
+
+#: per case: the speed command [m/s] (modal: ``foot_placement.forward_speed_des``, Raibert:
+#: ``forward_speed_des``) that gave the task's mean speed, found by scaling with the measured
+#: ratio of mean speed to command (docs/notes/comparison.md, "Tuning")
+SPEED_COMMANDS = {'modal': 0.115, 'modal_nonmodal_leg': 0.115, 'raibert': 0.12,
+                  'raibert_nonmodal_leg': 0.08}
 
 #: state-machine change common to both controllers: a stance lasts at least 50 ms (both
 #: stances last 88-140 ms); with the configured 20 ms a foot bouncing at touchdown (the light
@@ -77,11 +82,11 @@ def register(subparsers) -> None:
                    help='few hops (a smoke test of the table; the figures are not settled)')
     p.add_argument('--cases', default=','.join(c[0] for c in CASES),
                    help='comma-separated subset of ' + ', '.join(c[0] for c in CASES))
-    p.add_argument('--warmup', type=int, help='hops before the measurement (default 20)')
+    p.add_argument('--warmup', type=int, help='hops before the measurement (default 16)')
     p.add_argument('--measure', type=int, help='measured hops (default 5)')
     p.add_argument('--pushes', type=int, help='push hops at most (default 8)')
-    p.add_argument('--push-step', type=float, default=0.1,
-                   help='growth of the backward push per hop [m/s] (default 0.1)')
+    p.add_argument('--push-step', type=float, default=0.2,
+                   help='growth of the backward push per hop [m/s] (default 0.2)')
     p.add_argument('--json', action='store_true', help='one JSON object on stdout')
     p.set_defaults(func=run_compare)
 
@@ -134,7 +139,7 @@ def build(case, rtol=RTOL):
     from modal_jump.core.hybrid import HybridParams, hybrid_drop_state, make_hybrid_hopper
     _, _, robot_file, kind = case
     robot = _robot(robot_file)
-    ctl, q0 = _controller(kind, robot, TASK_SETPOINTS[kind]['speed_command'])
+    ctl, q0 = _controller(kind, robot, SPEED_COMMANDS[case[0]])
     sim = make_hybrid_hopper(robot, ctl, HybridParams(rtol=rtol, atol=rtol * 1e-2,
                                                       controller='sampled', method=METHOD))
     return sim, hybrid_drop_state(sim.physics, q0, 0.05), robot
@@ -183,7 +188,7 @@ def _pushes(sim, st, n_max, step, z_fall):
     return survived, largest
 
 
-def run_case(case, warmup=20, measure=5, pushes=8, push_step=0.1, tolerance_check=True):
+def run_case(case, warmup=16, measure=5, pushes=8, push_step=0.2, tolerance_check=True):
     """All figures of one case (a dict, the row of the table)."""
     t_wall = time.perf_counter()
     sim, st, robot = build(case)
@@ -218,9 +223,9 @@ def run_case(case, warmup=20, measure=5, pushes=8, push_step=0.1, tolerance_chec
     return row
 
 
-def compare(cases=None, quick=False, warmup=None, measure=None, pushes=None, push_step=0.1):
+def compare(cases=None, quick=False, warmup=None, measure=None, pushes=None, push_step=0.2):
     """The table: ``{'task': ..., 'settings': ..., 'rows': [...]}``."""
-    warmup = warmup if warmup is not None else (4 if quick else 20)
+    warmup = warmup if warmup is not None else (4 if quick else 16)
     measure = measure if measure is not None else (2 if quick else 5)
     pushes = pushes if pushes is not None else (2 if quick else 8)
     chosen = [c for c in CASES if cases is None or c[0] in cases]
@@ -229,7 +234,8 @@ def compare(cases=None, quick=False, warmup=None, measure=None, pushes=None, pus
     return {'task': dict(TASK), 'settings': {
         'warmup_hops': warmup, 'measured_hops': measure, 'push_limit': pushes,
         'push_step': push_step, 'method': METHOD, 'rtol': RTOL, 'control_dt': 1e-3,
-        'setpoints': TASK_SETPOINTS, 'min_stance_time': MIN_STANCE_TIME, 'quick': quick}, 'rows': rows}
+        'setpoints': TASK_SETPOINTS, 'speed_commands': SPEED_COMMANDS,
+        'min_stance_time': MIN_STANCE_TIME, 'quick': quick}, 'rows': rows}
 
 
 # -- command line -----------------------------------------------------------------------------
@@ -241,7 +247,7 @@ def _command_line(args) -> str:
         v = getattr(args, name)
         if v is not None:
             parts.append(f'--{name} {v}')
-    if args.push_step != 0.1:
+    if args.push_step != 0.2:
         parts.append(f'--push-step {args.push_step:g}')
     if args.cases != ','.join(c[0] for c in CASES):
         parts.append(f'--cases {args.cases}')
