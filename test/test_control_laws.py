@@ -1,4 +1,4 @@
-"""Control laws of 001 §V against independent computations (issue 3)."""
+"""Control laws of 001 §V against independent computations."""
 import math
 
 import numpy as np

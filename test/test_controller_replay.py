@@ -1,7 +1,7 @@
 """Replay of recorded measurements through ``LegController.step`` against stored commands,
 and the float fast paths of the controller step against the numpy formulas they replaced.
 
-The controller step was made faster (issue 5, docs/notes/performance.md "Controller step")
+The controller step has float fast paths (docs/notes/performance.md "Controller step")
 without changing what it computes.  ``test/data/controller_replay.npz`` holds
 
 * ``meas_*``: 601 measurements (0.6 s at 1 kHz: drop, touchdown, stance, push-off, takeoff,

@@ -1,4 +1,4 @@
-"""Analysis hopper (001 §VI model) and the closed loop on it (issue 3 acceptance)."""
+"""Analysis hopper (001 §VI model) and the closed loop on it."""
 import math
 
 import numpy as np

@@ -259,7 +259,7 @@ def test_gui_without_display_is_refused(monkeypatch):
         BridgeSim('hopper', gui=True)
 
 
-# ------------------------------------------------------------------ fast paths (issue 5)
+# ------------------------------------------------------------------ fast paths
 def test_state_readout_equals_the_elementwise_maps(sim):
     """The one-matrix read-out gives exactly the pulley map, the base pose/twist and the
     spring law of the element-wise definitions; the fast SimState equals the constructor's.

@@ -1,6 +1,6 @@
 """Modal-matching jumping controller of 001 §V as a pure core (no rclpy, time passed in).
 
-See ``docs/notes/control.md`` for the API used by the ROS nodes of issue 4.
+See ``docs/notes/control.md`` for the API used by the ROS nodes.
 """
 from .phases import Phase, PhaseEvent
 from .limits import MotorLimits

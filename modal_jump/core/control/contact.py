@@ -1,4 +1,4 @@
-"""Contact estimation without a force sensor (001 §V-A, issue 3 item 1).
+"""Contact estimation without a force sensor (001 §V-A).
 
 For a light leg (segment masses small against the trunk) the leg is a static force
 transmitter: the spring torques ``tau`` on the links balance the ground force through the

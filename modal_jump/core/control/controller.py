@@ -126,7 +126,7 @@ class LegController:
     config : ControlConfig
     planner : FootPlacementPlanner or None
         If given, it is called at each takeoff (analysis hopper).  If None, touchdown targets
-        arrive through :meth:`set_touchdown_target` (ROS split, issue 4).
+        arrive through :meth:`set_touchdown_target` (ROS split).
     spring
         Spring law for Remark 3 (default: the model leg's, :class:`LegSpring`).
     """

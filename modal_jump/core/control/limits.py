@@ -1,4 +1,4 @@
-"""Motor command limits, enforced in the core (issue 3 / issue 5).
+"""Motor command limits, enforced in the core.
 
 Every motor position the controller emits passes :meth:`MotorLimits.apply`: a position box
 per joint and a rate limit per joint.  A non-finite request is replaced by the documented

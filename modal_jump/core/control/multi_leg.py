@@ -38,7 +38,7 @@ leaves the coupling analysis to future work.  What we do (docs/notes/quadruped.m
   stance towards ``y_des``), and stepping both at once from a drop falls in the first hop
   (docs/notes/quadruped.md, "Forward speed").  It advances in the common plan (planners in
   the controller); otherwise it stays at 0 (:meth:`QuadrupedController.set_ramp_fraction`).
-* **Synchrony of push-off** (``sync_push_off``, H4's, off: made the pitch worse).
+* **Synchrony of push-off** (``sync_push_off``, off: made the pitch worse).
 * All corrections are joint torques ``J_hip^T dF`` (world forces rotated into the trunk frame)
   passed to the leg controllers as ``extra_torque``; in flight nothing is added.
 
