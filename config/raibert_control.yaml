@@ -21,13 +21,13 @@ raibert:
   pitch_des: 0.0            # [rad]
   flight_damping: 0.03      # [N m s/rad] as stance.flight_damping of hopper_analysis_control.yaml
   min_compression_time: 0.005  # [s] no thrust on the touchdown transient
-state_machine:              # as hopper_analysis_control.yaml, except eps_tau_n
+state_machine:              # as hopper_analysis_control.yaml, except eps_tau_n and min_stance_time
   touchdown_height: 0.002   # [m]
   takeoff_height: 0.01      # [m]
   touchdown_force: null     # [N] off
   takeoff_force: 0.5        # [N]
   eps_tau_n: 0.0            # [m/s] leg-extension rate that starts the thrust (0: bottom of the compression)
-  min_stance_time: 0.02     # [s]
+  min_stance_time: 0.05     # [s] 20 ms let a foot bouncing at touchdown count as a takeoff (comparison.md)
   min_flight_time: 0.02     # [s]
   debounce: 1
 limits:                     # as hopper_analysis_control.yaml

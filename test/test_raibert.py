@@ -130,7 +130,7 @@ def test_phases_thrust_and_stance_time(controller, robot):
     cmd = ctl.step(t, _meas(t, q_c, dq=dq_up, theta=th, z=z_td - 0.02))
     assert cmd.phase == Phase.PUSH_OFF
     t_td = t - 11e-3
-    for _ in range(20):
+    for _ in range(60):                                  # min_stance_time 50 ms
         t += 1e-3
         cmd = ctl.step(t, _meas(t, q_air, z=z_td + 0.011))   # unloaded, foot off the ground
         if cmd.phase == Phase.FLIGHT:

@@ -59,8 +59,8 @@ TASK_SETPOINTS = {
 #: per case: the speed command [m/s] (modal: ``foot_placement.forward_speed_des``, Raibert:
 #: ``forward_speed_des``) that gave the task's mean speed, found by scaling with the measured
 #: ratio of mean speed to command (docs/notes/comparison.md, "Tuning")
-SPEED_COMMANDS = {'modal': 0.115, 'modal_nonmodal_leg': 0.115, 'raibert': 0.12,
-                  'raibert_nonmodal_leg': 0.08}
+SPEED_COMMANDS = {'modal': 0.10, 'modal_nonmodal_leg': 0.10, 'raibert': 0.12,
+                  'raibert_nonmodal_leg': 0.058}
 
 #: state-machine change common to both controllers: a stance lasts at least 50 ms (both
 #: stances last 88-140 ms); with the configured 20 ms a foot bouncing at touchdown (the light
