@@ -21,8 +21,69 @@ import numpy as np
 from modal_jump.nodes.stamps import stamp_to_ns
 from modal_jump.nodes.wire import WireError, decode_joint_state, decode_odometry
 
-__all__ = ['JointSample', 'JointStateReader', 'MOTOR_SUFFIX', 'StateLayout', 'RobotState',
+__all__ = ['StampWindow', 'JointSample', 'JointStateReader', 'MOTOR_SUFFIX', 'StateLayout', 'RobotState',
            'RobotStateReader', 'odometry_fields']
+
+
+class StampWindow:
+    """Stamp check of one stream: a bounded window after the last accepted stamp, with
+    re-synchronisation to a source whose time jumped.
+
+    A stamp ``t`` is in the window when ``last <= t <= last + max_step_ns`` (equal stamps are
+    accepted: the lockstep bridge re-publishes a state whose command was lost).  Outside it
+    the message is rejected: ``'stamp'`` (older than the last accepted one) or
+    ``'stamp_ahead'`` (more than ``max_step_ns`` ahead: one forged future stamp must not make
+    every later real message "old").  A source whose time restarted (a new bridge, time back
+    to 0) or jumped is re-synced to after ``resync_count`` consecutive rejected stamps that
+    are consistent among themselves (each in the window of the one before): the last of them
+    is accepted and :attr:`resyncs` counts it.  An accepted in-window stamp drops the
+    candidate, so a forger interleaving single messages with the real stream never re-syncs
+    the reader.
+
+    Parameters
+    ----------
+    max_step_ns : int or None
+        Window [ns]; None: no upper bound (only "never backwards", no re-sync).
+    resync_count : int
+        Consistent out-of-window stamps that re-sync (>= 2).
+    """
+
+    def __init__(self, max_step_ns: int | None = None, resync_count: int = 3):
+        if max_step_ns is not None and max_step_ns <= 0:
+            raise ValueError(f'max_step_ns: must be > 0 (got {max_step_ns})')
+        if resync_count < 2:
+            raise ValueError(f'resync_count: must be >= 2 (got {resync_count})')
+        self.max_step_ns = None if max_step_ns is None else int(max_step_ns)
+        self.resync_count = int(resync_count)
+        self.last_ns: int | None = None
+        self.resyncs = 0
+        self._cand_ns: int | None = None
+        self._cand_n = 0
+
+    def check(self, stamp_ns: int) -> str | None:
+        """``None``: accept ``stamp_ns`` (now the last accepted one), ``'resync'``: accept
+        after a re-sync, else the rejection reason (``'stamp'``, ``'stamp_ahead'``).
+        """
+        last, w = self.last_ns, self.max_step_ns
+        if last is None or (stamp_ns >= last and (w is None or stamp_ns - last <= w)):
+            self.last_ns = stamp_ns
+            self._cand_ns, self._cand_n = None, 0
+            return None
+        reason = 'stamp' if stamp_ns < last else 'stamp_ahead'
+        if w is None:
+            return reason
+        c = self._cand_ns
+        if c is not None and c <= stamp_ns <= c + w:
+            self._cand_n += 1
+        else:
+            self._cand_n = 1
+        self._cand_ns = stamp_ns
+        if self._cand_n >= self.resync_count:
+            self.last_ns = stamp_ns
+            self._cand_ns, self._cand_n = None, 0
+            self.resyncs += 1
+            return 'resync'
+        return reason
 
 
 @dataclass(frozen=True)
@@ -45,11 +106,11 @@ class JointStateReader:
 
     A message is rejected (``read`` returns ``None``) when: the names are duplicated,
     missing or unknown; a required field's length differs from the names'; a required value
-    is NaN/inf or outside its range; or its stamp is older than the last accepted one
-    (equal stamps are accepted: the lockstep bridge re-publishes a state whose command was
-    lost).  Each rejection is counted in :attr:`rejections` by reason and logged as an error
-    at most once per ``log_period`` seconds per reason.  :attr:`last` keeps the last good
-    sample.
+    is NaN/inf or outside its range; or its stamp is outside the window of
+    :class:`StampWindow` (older than the last accepted one, or with ``max_stamp_step`` set,
+    more than that ahead of it; equal stamps are accepted).  Each rejection is counted in
+    :attr:`rejections` by reason and logged as an error at most once per ``log_period``
+    seconds per reason.  :attr:`last` keeps the last good sample.
 
     Parameters
     ----------
@@ -69,14 +130,25 @@ class JointStateReader:
     ignore_unknown : bool
         Accept joints of the message that are not in ``names`` (a node that reads part of
         the robot state); their values must still be finite.
+    max_stamp_step : float or None
+        Stamp window [s] (:class:`StampWindow`); None: stamps only never backwards.
+    resync_count : int
+        Consistent out-of-window stamps after which the reader re-syncs to the source.
+    on_resync : callable, optional
+        ``on_resync(previous_ns, new_ns)`` when the reader re-synced (before the sample is
+        returned): a source whose time restarted has ``new_ns < previous_ns``.
     """
 
     def __init__(self, names: Sequence[str], *, require_effort: bool = False,
                  max_abs_position=2 * math.pi, max_abs_velocity=200.0,
                  max_abs_effort=100.0, logger=None, label: str = 'joint_states',
                  log_period: float = 1.0, as_arrays: bool = True,
-                 ignore_unknown: bool = False):
+                 ignore_unknown: bool = False, max_stamp_step: float | None = None,
+                 resync_count: int = 3, on_resync=None):
         self.names = tuple(names)
+        self.window = StampWindow(None if max_stamp_step is None
+                                  else int(round(max_stamp_step * 1e9)), resync_count)
+        self.on_resync = on_resync
         self.ignore_unknown = ignore_unknown
         if len(set(self.names)) != len(self.names) or not self.names:
             raise ValueError(f'{label}: joint names must be unique and non-empty')
@@ -195,9 +267,17 @@ class JointStateReader:
                     out.append(tuple(float(data[i]) for i in perm))
                 else:
                     out.append(data if type(data) is tuple else tuple(map(float, data)))
-        if self.last is not None and stamp_ns < self.last.stamp_ns:
-            return self._reject('stamp', f'stamp went backwards ({stamp_ns} ns < '
-                                f'{self.last.stamp_ns} ns)')
+        previous = self.window.last_ns
+        verdict = self.window.check(stamp_ns)
+        if verdict == 'resync':
+            if self.logger is not None:
+                self.logger.warn(f'{self.label}: source time jumped from {previous} ns to '
+                                 f'{stamp_ns} ns: re-synced')
+            if self.on_resync is not None:
+                self.on_resync(previous, stamp_ns)
+        elif verdict is not None:
+            return self._reject(verdict, f'stamp {stamp_ns} ns outside the window after '
+                                f'{previous} ns')
         sample = JointSample(stamp_ns, out[0], out[1], out[2] if self.require_effort else None)
         self.last = sample
         self.accepted += 1
@@ -268,7 +348,7 @@ class RobotStateReader:
     """Validate the robot state ``sensor_msgs/JointState`` (:class:`StateLayout`) by name.
 
     The rules of :class:`JointStateReader` (names matched in any order, lengths, NaN/inf,
-    ranges, stamps never backwards; rejections counted by reason in :attr:`rejections`),
+    ranges, stamps in a window (:class:`StampWindow`); rejections counted by reason in :attr:`rejections`),
     with one range per joint: link and motor positions ``max_abs_position`` [rad],
     velocities ``max_abs_velocity`` [rad/s], efforts ``max_abs_effort`` [Nm]; the trunk
     position ``max_abs_base_position`` [m] (pitch ``max_abs_position``), its speed
@@ -282,7 +362,8 @@ class RobotStateReader:
                  max_abs_velocity: float = 200.0, max_abs_effort: float = 100.0,
                  max_abs_trunk_speed: float = 50.0, max_abs_base_position: float = 1e6,
                  logger=None, label: str = '/joint_states', log_period: float = 1.0,
-                 as_arrays: bool = True):
+                 as_arrays: bool = True, max_stamp_step: float | None = None,
+                 resync_count: int = 3, on_resync=None):
         self.layout = layout
         n_j = len(layout.links) + len(layout.motors)
         base_pos = [max_abs_base_position, max_abs_base_position, max_abs_position]
@@ -293,7 +374,8 @@ class RobotStateReader:
             max_abs_position=[max_abs_position] * n_j + base_pos[:nb],
             max_abs_velocity=[max_abs_velocity] * n_j + base_vel[:nb],
             max_abs_effort=[max_abs_effort] * (n_j + nb), logger=logger, label=label,
-            log_period=log_period, as_arrays=as_arrays)
+            log_period=log_period, as_arrays=as_arrays, max_stamp_step=max_stamp_step,
+            resync_count=resync_count, on_resync=on_resync)
         self.as_arrays = as_arrays
         n = len(layout.links)
         self._cuts = (n, 2 * n, 2 * n + nb)

@@ -6,6 +6,16 @@ Inputs (validated by name, :class:`~modal_jump.nodes.inputs.RobotStateReader`):
 (theta, ``<joint>_motor``) and the trunk (planar base joints), and ``/touchdown_target``
 (latest ``q_TD`` per leg, from the mode-matching node).
 
+Input validation beyond the form of a message: a state stamped more than ``max_stamp_step``
+after the last accepted one is rejected (``rejected.stamp_ahead``), a source whose time jumped
+or restarted is re-synced to after ``resync_count`` consistent states
+(:class:`~modal_jump.nodes.inputs.StampWindow`; back in time = a restarted bridge: the
+controller starts afresh); a touchdown target with a non-finite value or a ``q_TD`` outside
+the controller's motor box (``limits`` of the control config) is rejected
+(``rejected_target.<reason>``).  Every published command is within ``limits.max_rate`` of
+the previous published one, holds included; the first one (start, restarted source) equals
+the measured motor position.
+
 Each state (stamp t_k) is answered by one controller step and one ``/motor_commands`` with
 ``header.stamp = t_k`` (and the same values on ``/stance_control/commands``).  A state that
 was answered already (the lockstep bridge re-publishes it if our command got lost) is answered
@@ -31,6 +41,7 @@ discovery.
 """
 from __future__ import annotations
 
+import collections
 import math
 import time
 from dataclasses import dataclass
@@ -43,6 +54,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from modal_jump.core.control import Phase, TouchdownPlan
+from modal_jump.core.control.limits import MotorLimits
 from modal_jump.core.leg_state import leg_measurements
 from modal_jump.nodes.diagnostics import DiagnosticsPublisher
 from modal_jump.nodes.inputs import RobotStateReader
@@ -56,6 +68,14 @@ from modal_jump.nodes.wire import Float64ArrayEncoder, JointStateEncoder
 from modal_jump.nodes.robot_setup import RobotControl, TakeoffPlanRule, load_setup
 
 
+class _TargetError(ValueError):
+    """A rejected ``/touchdown_target`` with its counted reason."""
+
+    def __init__(self, reason: str, detail: str):
+        super().__init__(detail)
+        self.reason = reason
+
+
 @dataclass(frozen=True)
 class StanceControlConfig:
     robot: str
@@ -67,6 +87,8 @@ class StanceControlConfig:
     max_abs_velocity: float     # [rad/s]
     max_abs_effort: float       # [Nm]
     max_abs_trunk_speed: float  # [m/s]
+    max_stamp_step: float       # [s] stamp window after the last accepted state
+    resync_count: int           # consistent out-of-window states that re-sync
     diagnostics_period: float   # [s]
     target_timeout: float       # [s] wall; 0 = never wait for the touchdown target
     drop_plan_timeout: float    # [s] wall: the wait for the first (drop) target
@@ -93,6 +115,12 @@ PARAMS = (
           high=1e6, read_only=True),
     Param('max_abs_trunk_speed', 50.0, 'trunk speeds beyond this are rejected [m/s]',
           low=0.1, high=1e3, read_only=True),
+    Param('max_stamp_step', 0.04, 'a state stamped more than this after the last accepted one '
+          'is rejected (one forged future stamp must not make the real states old) [s]',
+          low=1e-3, high=10.0, read_only=True),
+    Param('resync_count', 3, 'this many consecutive out-of-window states consistent among '
+          'themselves re-sync to the source (a restarted bridge, time back to 0)', low=2,
+          high=1000, read_only=True),
     Param('diagnostics_period', 1.0, 'period of /diagnostics [s]', low=0.05, high=60.0,
           read_only=True),
     Param('target_timeout', 0.0, 'after a takeoff (and before the first step) wait up to this '
@@ -130,7 +158,8 @@ class StanceControlNode(Node):
             self.setup.layout, max_abs_position=c.max_abs_position,
             max_abs_velocity=c.max_abs_velocity, max_abs_effort=c.max_abs_effort,
             max_abs_trunk_speed=c.max_abs_trunk_speed, logger=self.get_logger(),
-            label='/joint_states')
+            label='/joint_states', max_stamp_step=c.max_stamp_step,
+            resync_count=c.resync_count, on_resync=self._on_resync)
         self.watchdog = StaleWatchdog(c.stale_timeout)
         limits = self.setup.control.limits
         n_legs = len(self.setup.legs)
@@ -138,6 +167,11 @@ class StanceControlNode(Node):
         self._lower = np.tile(limits.lower, n_legs)
         self._upper = np.tile(limits.upper, n_legs)
         self._hold = np.tile(limits.safe_posture, n_legs)
+        # The rate limit over everything published (holds, restarts included): the core
+        # limits its own output; this one starts from the measured motor position.
+        self._limits = MotorLimits(self._lower, self._upper, np.tile(limits.max_rate, n_legs),
+                                   self._hold)
+        self._last_cmd_ns = None     # stamp of the last published command
         self._state = None           # the latest valid RobotState
         self._answered_ns = None
         self._last_cmd = None        # ndarray, last published theta_des
@@ -145,7 +179,10 @@ class StanceControlNode(Node):
         self.counts = {'commands': 0, 'republished_answers': 0, 'safe_commands': 0,
                        'rejected_targets': 0, 'guard_replaced': 0,
                        'controller_safe': 0, 'stale_trips': 0, 'target_waits': 0,
-                       'target_timeouts': 0}
+                       'target_timeouts': 0, 'source_resyncs': 0, 'source_restarts': 0,
+                       'rate_limited': 0}
+        self._plans = {}             # latest accepted touchdown target per leg
+        self.target_rejections = collections.Counter()   # /touchdown_target, by reason
         # Awaited touchdown target: None, or [stamp_ns of the takeoff (None = any target,
         # the drop plan), wall deadline (set at the first state that has to wait), hop].
         self._await = [None, None, None] if c.target_timeout > 0 else None
@@ -191,6 +228,24 @@ class StanceControlNode(Node):
             self._fed()
             self._maybe_step()
 
+    def _on_resync(self, previous_ns: int, new_ns: int) -> None:
+        """The state source's time jumped (reader re-synced).  Back in time: the source
+        restarted (a new bridge), so the controller starts afresh (with the latest touchdown
+        targets) and the rate limit from the measured motor position.
+        """
+        self.counts['source_resyncs'] += 1
+        if new_ns >= previous_ns:
+            return
+        self.counts['source_restarts'] += 1
+        self.get_logger().warn(f'/joint_states time went back from {previous_ns} ns to '
+                               f'{new_ns} ns: source restarted, controller reset')
+        self.control = RobotControl(self.setup, self.config.coordination)
+        for leg, plan in self._plans.items():
+            self.control.set_touchdown_target(leg, plan)
+        self.plan_rule = TakeoffPlanRule.for_setup(self.setup)
+        self._answered_ns = None
+        self._last_cmd = self._last_cmd_ns = None
+
     def on_target(self, msg: TouchdownTarget) -> None:
         try:
             names = list(msg.joint_names)
@@ -198,14 +253,24 @@ class StanceControlNode(Node):
             if len(names) != len(pos) or len(set(names)) != len(names):
                 raise ValueError('joint_names and joint_positions differ in length or repeat')
             if not np.all(np.isfinite(pos)):
-                raise ValueError('non-finite joint position')
+                raise _TargetError('non_finite', 'non-finite joint position')
+            angles = (msg.touchdown_velocity_angle, msg.takeoff_velocity_angle,
+                      msg.angle_of_attack, msg.mode_angle)
+            if not all(map(math.isfinite, angles)):
+                raise _TargetError('non_finite', 'non-finite angle')
             index = {n: i for i, n in enumerate(names)}
             plans = {}
+            limits = self.setup.control.limits
             for leg in self.setup.legs:
                 keys = (f'{leg}_thigh', f'{leg}_pulley')
                 if not all(k in index for k in keys):
                     raise ValueError(f'missing joints of leg {leg!r}')
                 q_td = np.array([pos[index[k]] for k in keys])
+                # flight drives the motors to q_TD: outside the controller's box it would
+                # pin the commands at the limits
+                if np.any(q_td < limits.lower) or np.any(q_td > limits.upper):
+                    raise _TargetError('range', f'leg {leg!r}: q_td {q_td.tolist()} outside '
+                                       f'[{limits.lower.tolist()}, {limits.upper.tolist()}] rad')
                 plans[leg] = TouchdownPlan(
                     hop_index=int(msg.hop_index), q_td=q_td,
                     alpha_td=float(msg.touchdown_velocity_angle),
@@ -215,8 +280,10 @@ class StanceControlNode(Node):
                     t=stamp_to_ns(msg.header.stamp) * 1e-9)
             for leg, plan in plans.items():
                 self.control.set_touchdown_target(leg, plan)
+            self._plans = plans
         except (ValueError, TypeError, AttributeError) as exc:
             self.counts['rejected_targets'] += 1
+            self.target_rejections[getattr(exc, 'reason', 'malformed')] += 1
             self.get_logger().error(f'/touchdown_target: rejected message: {exc}',
                                     throttle_duration_sec=1.0)
             return
@@ -326,12 +393,30 @@ class StanceControlNode(Node):
                 or np.any(theta < self._lower) or np.any(theta > self._upper)):
             self.counts['guard_replaced'] += 1
             theta = self._hold_command()
-        self._last_cmd = theta
+        theta = self._rate_limited(theta, stamp_ns)
+        self._last_cmd, self._last_cmd_ns = theta, stamp_ns
         values = theta.tolist()
         self.pub_cmd.publish(self._cmd_encoder.encode(stamp_ns, values))
         if self.pub_array.get_subscription_count():     # each publish costs ~10 µs
             self.pub_array.publish(self._array_encoder.encode(values))
         self.counts['commands'] += 1
+
+    def _rate_limited(self, theta: np.ndarray, stamp_ns: int) -> np.ndarray:
+        """``theta`` within ``max_rate`` of the last published command (stamp interval; the
+        same float arithmetic as the core's limiter, so the core's own limited output passes
+        unchanged), or, with none published yet (start, restarted source), equal to the
+        measured motor position (box-clipped): the first command never jumps.
+        """
+        if self._last_cmd is not None:
+            prev, dt = self._last_cmd, stamp_ns * 1e-9 - self._last_cmd_ns * 1e-9
+        elif self._state is not None:
+            prev, dt = self._state.theta, 0.0
+        else:
+            return theta
+        out, _ = self._limits.apply(theta, prev, dt)
+        if not np.array_equal(out, theta):
+            self.counts['rate_limited'] += 1
+        return out
 
     def _publish_event(self, event: str, stamp_ns: int, leg: str = '', ev=None) -> None:
         msg = PhaseEvent()
@@ -356,6 +441,9 @@ class StanceControlNode(Node):
         values = dict(self.counts)
         values.update({'rejected_joint_states': self.reader.rejected,
                        **{f'rejected.{k}': n for k, n in sorted(self.reader.rejections.items())},
+                       'resyncs': self.reader.reader.window.resyncs,
+                       **{f'rejected_target.{k}': n
+                          for k, n in sorted(self.target_rejections.items())},
                        'safe_hold': self.safe_hold})
         for leg, ph in self.control.phases().items():
             values[f'phase.{leg}'] = Phase(ph).name

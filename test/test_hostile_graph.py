@@ -1,0 +1,187 @@
+"""A hostile graph: messages from another publisher on the nodes' topics (forged stamps,
+a restarted source, out-of-limit targets, foreign phase events) are rejected and counted,
+and the real stream keeps being answered.
+
+The ROS tests run the stance node and separate publisher nodes (the "bridge" and the
+attacker) in one executor of their own Context and ROS_DOMAIN_ID (200-219).
+"""
+import math
+import os
+import time
+import zlib
+
+import numpy as np
+import pytest
+
+from modal_jump.nodes import wire
+
+pytestmark = pytest.mark.ros
+
+DEADLINE = 10.0   # [s] wall, per awaited condition (discovery on a loaded machine)
+
+
+@pytest.fixture
+def ros(request):
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    domain = 200 + zlib.crc32(request.node.nodeid.encode()) % 20
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    ex = SingleThreadedExecutor(context=ctx)
+    nodes = []
+
+    def add(node):
+        nodes.append(node)
+        ex.add_node(node)
+        return node
+
+    def spin_until(cond, what):
+        end = time.monotonic() + DEADLINE
+        while not cond():
+            if time.monotonic() > end:
+                raise AssertionError(f'timed out waiting for {what}')
+            ex.spin_once(timeout_sec=0.01)
+
+    yield ctx, add, spin_until
+    for n in nodes:
+        ex.remove_node(n)
+        n.destroy_node()
+    ex.shutdown()
+    rclpy.try_shutdown(context=ctx)
+
+
+def _state_msg(layout, stamp_ns, q):
+    from sensor_msgs.msg import JointState
+    n = len(layout.links)
+    q = np.asarray(q, float)
+    pos, vel, eff = layout.message_fields(q, np.zeros(n), np.zeros(n), q, np.zeros(n),
+                                          (0.0, 0.3, 0.0), (0.0, 0.0, 0.0))
+    m = JointState(name=list(layout.names), position=[float(x) for x in pos],
+                   velocity=[float(x) for x in vel], effort=[float(x) for x in eff])
+    m.header.stamp.sec, m.header.stamp.nanosec = divmod(int(stamp_ns), 10**9)
+    return m
+
+
+def _capture_commands(node):
+    cmds = []
+    node.pub_cmd.publish = lambda b: cmds.append(
+        (wire.decode_joint_state(b).stamp_ns, list(wire.decode_joint_state(b).position)))
+    node.pub_array.publish = lambda m: None
+    return cmds
+
+
+# --------------------------------------------------------------------------- stamp window
+def test_stamp_window_rejects_out_of_window_and_resyncs_a_consistent_source():
+    from modal_jump.nodes.inputs import StampWindow
+    w = StampWindow(40_000_000, resync_count=3)
+    ms = 1_000_000
+    assert w.check(1 * ms) is None and w.check(2 * ms) is None
+    assert w.check(2 * ms) is None                          # lockstep re-publication
+    assert w.check(2 * ms + 50 * ms) == 'stamp_ahead'       # forged +50 ms
+    assert w.check(2**31 * 10**9) == 'stamp_ahead'          # forged 2^31 s
+    assert w.check(3 * ms) is None                          # the real stream continues
+    assert w.check(1 * ms) == 'stamp'                       # backwards
+    assert w.check(4 * ms) is None and w.resyncs == 0
+    # An attacker interleaving future stamps with the real stream never re-syncs it.
+    for k in range(5, 50):
+        assert w.check(k * ms + 10**9) == 'stamp_ahead'
+        assert w.check(k * ms) is None
+    # A restarted source (time back to 0, re-published while nobody answers) re-syncs.
+    assert [w.check(0), w.check(0), w.check(0)] == ['stamp', 'stamp', 'resync']
+    assert w.resyncs == 1 and w.last_ns == 0 and w.check(1 * ms) is None
+    with pytest.raises(ValueError):
+        StampWindow(0)
+    with pytest.raises(ValueError):
+        StampWindow(10, resync_count=1)
+
+
+def test_stance_node_keeps_answering_after_a_forged_future_stamp_and_a_bridge_restart(ros):
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from sensor_msgs.msg import JointState
+    from modal_jump.nodes.qos import STATE_PUB_QOS
+    from modal_jump.nodes.stance_control_node import StanceControlNode
+    ctx, add, spin_until = ros
+    node = add(StanceControlNode(context=ctx, parameter_overrides=[
+        Parameter('stale_timeout', value=10.0)]))
+    cmds = _capture_commands(node)
+    bridge = add(Node('fake_bridge', context=ctx))
+    attacker = add(Node('attacker', context=ctx))
+    pub = bridge.create_publisher(JointState, '/joint_states', STATE_PUB_QOS)
+    bad = attacker.create_publisher(JointState, '/joint_states', STATE_PUB_QOS)
+    spin_until(lambda: pub.get_subscription_count() >= 1 and bad.get_subscription_count() >= 1,
+               'discovery')
+    layout = node.setup.layout
+    q = np.tile([0.3, -0.3], len(node.setup.legs))
+    ms = 1_000_000
+
+    def real(stamp_ns):
+        n = len(cmds)
+        pub.publish(_state_msg(layout, stamp_ns, q))
+        spin_until(lambda: len(cmds) > n, f'answer to {stamp_ns} ns')
+        assert cmds[-1][0] == stamp_ns
+
+    for k in range(1, 6):
+        real(k * ms)
+    # One future-stamped state from another publisher: rejected, counted ...
+    for i, stamp in enumerate((5 * ms + 50 * ms, (2**31 - 1) * 10**9), 1):   # int32 sec max
+        bad.publish(_state_msg(layout, stamp, q))
+        spin_until(lambda: node.reader.rejections['stamp_ahead'] == i, 'the forged state')
+    # ... and the real states are answered on.
+    for k in range(6, 16):
+        real(k * ms)
+    assert all(s <= 15 * ms for s, _ in cmds)
+    # A restarted bridge (time back to 0, state 0 re-published while unanswered): re-synced.
+    n = len(cmds)
+    for _ in range(node.config.resync_count):
+        seen = node.reader.rejected + len(cmds)     # each state: rejected or answered
+        pub.publish(_state_msg(layout, 0, q))
+        spin_until(lambda: node.reader.rejected + len(cmds) > seen, 'the restarted state')
+    assert len(cmds) == n + 1 and cmds[-1][0] == 0
+    assert node.counts['source_restarts'] == 1 and node.reader.reader.window.resyncs == 1
+    for k in range(1, 6):
+        real(k * ms)
+    assert all(np.all(np.isfinite(th)) for _, th in cmds)
+
+
+# --------------------------------------------------------------------------- targets
+def _target(names, q, stamp_ns=0, hop=0, **angles):
+    from modal_jump_msgs.msg import TouchdownTarget
+    t = TouchdownTarget(joint_names=list(names), joint_positions=[float(x) for x in q],
+                        hop_index=int(hop), converged=True)
+    for k, v in angles.items():
+        setattr(t, k, float(v))
+    t.header.stamp.sec, t.header.stamp.nanosec = divmod(stamp_ns, 10**9)
+    return t
+
+
+def test_stance_node_rejects_targets_outside_the_motor_box_or_not_finite(ros):
+    from modal_jump.nodes.stance_control_node import StanceControlNode
+    ctx, add, _ = ros
+    node = add(StanceControlNode(context=ctx))
+    names = list(node.setup.joint_names)
+    lim = node.setup.control.limits
+    good = [0.3, -0.3] * (len(names) // 2)
+    node.on_target(_target(names, good))
+    assert node.counts['rejected_targets'] == 0
+    kept = {leg: p.q_td.copy() for leg, p in node._plans.items()}
+    bad = {'range': [[10.0] + good[1:], [-10.0] + good[1:],
+                     good[:-1] + [float(lim.upper[1]) + 1e-6],
+                     good[:-1] + [float(lim.lower[1]) - 1e-6]],
+           'non_finite': [[math.nan] + good[1:], good[:-1] + [math.inf]]}
+    for msgs in bad.values():
+        for q in msgs:
+            node.on_target(_target(names, q, hop=1))
+    node.on_target(_target(names, good, hop=1, angle_of_attack=math.nan))
+    assert dict(node.target_rejections) == {'range': 4, 'non_finite': 3}
+    assert node.counts['rejected_targets'] == 7
+    for leg, q in kept.items():                      # the last good target is kept
+        np.testing.assert_array_equal(node._plans[leg].q_td, q)
+        assert node._plans[leg].hop_index == 0
+    level, _, values = node._status()
+    assert values['rejected_target.range'] == 4 and values['rejected_target.non_finite'] == 3
+    # The box edge itself is a valid target.
+    node.on_target(_target(names, [float(lim.upper[0]), float(lim.lower[1])] * (len(names) // 2),
+                           hop=2))
+    assert node.counts['rejected_targets'] == 7 and node._plans[node.setup.legs[0]].hop_index == 2
