@@ -120,6 +120,7 @@ def hop_rows(hops) -> list:
             'theta_hat': _finite(h.theta_hat),
             'stance_duration': _finite(h.stance_duration),
             'stance_law_fraction': _finite(h.stance_law_fraction),
+            'compression_fraction': _finite(h.compression_fraction),
             'push_off_by_threshold': bool(math.isfinite(h.t_push_off)),
             'mode_angle_rms_deg': _deg(h.y_rms),
             'tau_n_max': _finite(h.tau_n_max),
@@ -162,6 +163,8 @@ def hop_summary(hops, alpha_des, requested: int) -> dict:
             'max_energy_identity_residual': _finite(max(ident) if ident else math.nan),
             'stance_law_fraction': _finite(float(np.mean([h.stance_law_fraction
                                                           for h in hops[last]])) if n else math.nan),
+            'compression_fraction': _finite(float(np.mean([h.compression_fraction
+                                                           for h in hops[last]])) if n else math.nan),
             'mode_angle_rms_deg': _deg(float(np.mean([h.y_rms for h in hops[last]])) if n else math.nan)}
 
 

@@ -467,6 +467,7 @@ class HybridHop:
     t_push_off: float = math.nan
     t_release: float = math.nan
     t_takeoff: float = math.nan
+    t_lowest: float = math.nan           # [s] lowest hip in stance (maximum compression)
     apex_height: float = math.nan
     takeoff_angle: float = math.nan
     takeoff_velocity: tuple = (math.nan, math.nan)   # the controlled one (trunk or com)
@@ -499,6 +500,12 @@ class HybridHop:
         """Fraction of the controller's stance (touchdown -> takeoff) under eq. (22)."""
         end = self.t_push_off if math.isfinite(self.t_push_off) else self.t_takeoff
         return (end - self.t_touchdown) / self.stance_duration
+
+    @property
+    def compression_fraction(self) -> float:
+        """Fraction of the compression (touchdown -> lowest hip) under eq. (22)."""
+        end = self.t_push_off if math.isfinite(self.t_push_off) else self.t_takeoff
+        return (min(end, self.t_lowest) - self.t_touchdown) / (self.t_lowest - self.t_touchdown)
 
     @property
     def identity_residual(self) -> float:
@@ -558,6 +565,7 @@ class HopBook:
         self.path = []
         self.foot_td = None
         self.power = ([], [], [])
+        self.z_low = math.inf
 
     def on_segment(self, grid, Yg, apex_values, y_end):
         """Samples ``Yg`` (n, k) at ``grid`` of one segment, the located flight maxima."""
@@ -575,6 +583,10 @@ class HopBook:
             self._t.append(grid)
             self._Y.append(Yg)
             self._ph.append(np.full(grid.size, int(ctl.phase)))
+        if ctl.phase != Phase.FLIGHT:
+            k = int(np.argmin(Yg[1]))
+            if Yg[1, k] < self.z_low:
+                self.z_low, self.cur.t_lowest = float(Yg[1, k]), float(grid[k])
         if ctl.phase == Phase.STANCE and ctl._theta0 is not None:
             for k in range(grid.size):
                 m = phys.measurement(grid[k], Yg[:, k])
