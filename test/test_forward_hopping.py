@@ -34,7 +34,7 @@ def _hop(angle_deg, n_hops):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize('angle_deg', [10.0, 25.0])
+@pytest.mark.parametrize('angle_deg', [20.0, 25.0])
 def test_takeoff_angle_converges_from_a_vertical_start(angle_deg):
     sim = _hop(angle_deg, 40)
     hops = sim.hops
