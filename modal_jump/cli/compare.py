@@ -52,14 +52,16 @@ CASES = (
 
 #: per controller: the gain changes of the tuning (docs/notes/comparison.md, "Tuning")
 TASK_SETPOINTS = {
-    'modal': {'foot_placement': {}},
+    # apex_offset [m]: the apex regulation aims this much higher (the measured apex sat 5 %
+    # below the ballistic prediction of vz_takeoff_des)
+    'modal': {'foot_placement': {}, 'apex_offset': 0.015},
     'raibert': {'gains': {'leg_damping': 10.0}},
 }
 
 #: per case: the speed command [m/s] (modal: ``foot_placement.forward_speed_des``, Raibert:
 #: ``forward_speed_des``) that gave the task's mean speed, found by scaling with the measured
 #: ratio of mean speed to command (docs/notes/comparison.md, "Tuning")
-SPEED_COMMANDS = {'modal': 0.10, 'modal_nonmodal_leg': 0.10, 'raibert': 0.12,
+SPEED_COMMANDS = {'modal': 0.113, 'modal_nonmodal_leg': 0.113, 'raibert': 0.12,
                   'raibert_nonmodal_leg': 0.058}
 
 #: state-machine change common to both controllers: a stance lasts at least 50 ms (both
@@ -111,7 +113,7 @@ def _controller(kind, robot, speed):
         from modal_jump.core.package_data import config_path
         cfg = load_control_config(config_path('hopper_analysis_control.yaml'))
         fp = dataclasses.replace(cfg.foot_placement, forward_speed_des=speed,
-                                 vz_takeoff_des=_vz_for_apex(TASK['apex']),
+                                 vz_takeoff_des=_vz_for_apex(TASK['apex'] + tune['apex_offset']),
                                  **tune['foot_placement'])
         sm = dataclasses.replace(cfg.state_machine, min_stance_time=MIN_STANCE_TIME)
         cfg = dataclasses.replace(cfg, foot_placement=fp, state_machine=sm)
