@@ -34,6 +34,7 @@ stance_control_node:
     max_abs_trunk_speed: 50.0 # [m/s] base_x, base_z velocities
     max_stamp_step: 0.04      # [s] a state stamped further ahead of the last one is rejected
     resync_count: 3           # consistent out-of-window states re-sync (restarted bridge)
+    resync_quiet: 0.25        # [s] wall ... once no state was accepted for this long
     diagnostics_period: 1.0
     target_timeout: 1.0       # [s] wall: wait this long for the touchdown target of a hop
     drop_plan_timeout: 10.0   # [s] wall: ... and this long for the first (drop) target

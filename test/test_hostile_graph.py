@@ -51,11 +51,12 @@ def ros(request):
     rclpy.try_shutdown(context=ctx)
 
 
-def _state_msg(layout, stamp_ns, q):
+def _state_msg(layout, stamp_ns, q, theta=None):
     from sensor_msgs.msg import JointState
     n = len(layout.links)
     q = np.asarray(q, float)
-    pos, vel, eff = layout.message_fields(q, np.zeros(n), np.zeros(n), q, np.zeros(n),
+    theta = q if theta is None else np.asarray(theta, float)
+    pos, vel, eff = layout.message_fields(q, np.zeros(n), np.zeros(n), theta, np.zeros(n),
                                           (0.0, 0.3, 0.0), (0.0, 0.0, 0.0))
     m = JointState(name=list(layout.names), position=[float(x) for x in pos],
                    velocity=[float(x) for x in vel], effort=[float(x) for x in eff])
@@ -74,26 +75,35 @@ def _capture_commands(node):
 # --------------------------------------------------------------------------- stamp window
 def test_stamp_window_rejects_out_of_window_and_resyncs_a_consistent_source():
     from modal_jump.nodes.inputs import StampWindow
-    w = StampWindow(40_000_000, resync_count=3)
     ms = 1_000_000
+    wall = {'ns': 0}
+    w = StampWindow(40 * ms, resync_count=3, quiet_ns=250 * ms, wall_ns=lambda: wall['ns'])
     assert w.check(1 * ms) is None and w.check(2 * ms) is None
     assert w.check(2 * ms) is None                          # lockstep re-publication
     assert w.check(2 * ms + 50 * ms) == 'stamp_ahead'       # forged +50 ms
-    assert w.check(2**31 * 10**9) == 'stamp_ahead'          # forged 2^31 s
+    assert w.check((2**31 - 1) * 10**9) == 'stamp_ahead'    # forged 2^31 s
     assert w.check(3 * ms) is None                          # the real stream continues
     assert w.check(1 * ms) == 'stamp'                       # backwards
     assert w.check(4 * ms) is None and w.resyncs == 0
-    # An attacker interleaving future stamps with the real stream never re-syncs it.
-    for k in range(5, 50):
-        assert w.check(k * ms + 10**9) == 'stamp_ahead'
-        assert w.check(k * ms) is None
-    # A restarted source (time back to 0, re-published while nobody answers) re-syncs.
-    assert [w.check(0), w.check(0), w.check(0)] == ['stamp', 'stamp', 'resync']
+    # Another publisher's consistent stream, 100 messages to each re-publication of the
+    # waiting lockstep bridge (every 100 ms): never re-synced while the real one flows.
+    for rep in range(5):
+        for k in range(100):
+            wall['ns'] += ms
+            assert w.check(10**9 + (100 * rep + k) * ms) == 'stamp_ahead'
+        assert w.check(4 * ms) is None
+    assert w.resyncs == 0
+    # A restarted source (time back to 0, re-published while nobody answers): re-synced
+    # once the old stream is quiet for quiet_ns.
+    for _ in range(4):                  # three consistent ones, but not quiet for 250 ms yet
+        wall['ns'] += 50 * ms
+        assert w.check(0) == 'stamp'
+    wall['ns'] += 50 * ms
+    assert w.check(0) == 'resync'
     assert w.resyncs == 1 and w.last_ns == 0 and w.check(1 * ms) is None
-    with pytest.raises(ValueError):
-        StampWindow(0)
-    with pytest.raises(ValueError):
-        StampWindow(10, resync_count=1)
+    for bad in ({'max_step_ns': 0}, {'resync_count': 1}, {'quiet_ns': -1}):
+        with pytest.raises(ValueError):
+            StampWindow(**{'max_step_ns': 10, **bad})
 
 
 def test_stance_node_keeps_answering_after_a_forged_future_stamp_and_a_bridge_restart(ros):
@@ -104,7 +114,7 @@ def test_stance_node_keeps_answering_after_a_forged_future_stamp_and_a_bridge_re
     from modal_jump.nodes.stance_control_node import StanceControlNode
     ctx, add, spin_until = ros
     node = add(StanceControlNode(context=ctx, parameter_overrides=[
-        Parameter('stale_timeout', value=10.0)]))
+        Parameter('stale_timeout', value=10.0), Parameter('resync_quiet', value=0.1)]))
     cmds = _capture_commands(node)
     bridge = add(Node('fake_bridge', context=ctx))
     attacker = add(Node('attacker', context=ctx))
@@ -132,13 +142,19 @@ def test_stance_node_keeps_answering_after_a_forged_future_stamp_and_a_bridge_re
     for k in range(6, 16):
         real(k * ms)
     assert all(s <= 15 * ms for s, _ in cmds)
-    # A restarted bridge (time back to 0, state 0 re-published while unanswered): re-synced.
+    # A restarted bridge (time back to 0): state 0 re-published every 50 ms while unanswered
+    # (bounded), answered once the reader re-synced.
     n = len(cmds)
-    for _ in range(node.config.resync_count):
+    for _ in range(100):
         seen = node.reader.rejected + len(cmds)     # each state: rejected or answered
         pub.publish(_state_msg(layout, 0, q))
         spin_until(lambda: node.reader.rejected + len(cmds) > seen, 'the restarted state')
+        if len(cmds) > n:
+            break
+        end = time.monotonic() + 0.05
+        spin_until(lambda: time.monotonic() > end, 'the re-publication period')
     assert len(cmds) == n + 1 and cmds[-1][0] == 0
+    assert node.reader.rejections['stamp'] >= node.config.resync_count - 1
     assert node.counts['source_restarts'] == 1 and node.reader.reader.window.resyncs == 1
     for k in range(1, 6):
         real(k * ms)
@@ -165,7 +181,8 @@ def test_stance_node_rejects_targets_outside_the_motor_box_or_not_finite(ros):
     good = [0.3, -0.3] * (len(names) // 2)
     node.on_target(_target(names, good))
     assert node.counts['rejected_targets'] == 0
-    kept = {leg: p.q_td.copy() for leg, p in node._plans.items()}
+    ctrl = node.control.leg_controllers
+    kept = {leg: c.target.q_td.copy() for leg, c in ctrl.items()}
     bad = {'range': [[10.0] + good[1:], [-10.0] + good[1:],
                      good[:-1] + [float(lim.upper[1]) + 1e-6],
                      good[:-1] + [float(lim.lower[1]) - 1e-6]],
@@ -177,11 +194,62 @@ def test_stance_node_rejects_targets_outside_the_motor_box_or_not_finite(ros):
     assert dict(node.target_rejections) == {'range': 4, 'non_finite': 3}
     assert node.counts['rejected_targets'] == 7
     for leg, q in kept.items():                      # the last good target is kept
-        np.testing.assert_array_equal(node._plans[leg].q_td, q)
-        assert node._plans[leg].hop_index == 0
+        np.testing.assert_array_equal(ctrl[leg].target.q_td, q)
+        assert ctrl[leg].target.hop_index == 0
     level, _, values = node._status()
     assert values['rejected_target.range'] == 4 and values['rejected_target.non_finite'] == 3
     # The box edge itself is a valid target.
     node.on_target(_target(names, [float(lim.upper[0]), float(lim.lower[1])] * (len(names) // 2),
                            hop=2))
-    assert node.counts['rejected_targets'] == 7 and node._plans[node.setup.legs[0]].hop_index == 2
+    assert node.counts['rejected_targets'] == 7
+    assert all(c.target.hop_index == 2 for c in ctrl.values())
+
+
+# --------------------------------------------------------------------------- rate limit
+def test_commands_rate_limited_from_the_measured_motors_at_start_restart_and_hold(ros):
+    from rclpy.parameter import Parameter
+    from modal_jump.nodes.stance_control_node import StanceControlNode
+    ctx, add, _ = ros
+    node = add(StanceControlNode(context=ctx, parameter_overrides=[
+        Parameter('resync_quiet', value=0.0)]))
+    cmds = _capture_commands(node)
+    clock = {'ns': 0}
+    node._now_ns = lambda: clock['ns']
+    layout, lim = node.setup.layout, node.setup.control.limits
+    n_legs = len(node.setup.legs)
+    rate = np.tile(lim.max_rate, n_legs)
+    q = np.tile([0.3, -0.3], n_legs)
+    # the motors stand away from the controller's first command (its flight posture)
+    theta0 = np.clip(q + np.tile([0.5, -0.5], n_legs), np.tile(lim.lower, n_legs),
+                     np.tile(lim.upper, n_legs))
+    ms = 1_000_000
+
+    def feed(stamp_ns, theta):
+        clock['ns'] = max(clock['ns'], stamp_ns)
+        node.on_state(_state_msg(layout, stamp_ns, q, theta))
+
+    for k in range(1, 30):
+        feed(k * ms, theta0)
+    np.testing.assert_allclose(cmds[0][1], theta0, rtol=0, atol=1e-12)   # no jump at start
+    assert not np.allclose(cmds[-1][1], theta0)      # ... and moves on from there
+    # a stale trip (hold) and resume
+    clock['ns'] += 50 * ms
+    node.check_stale()
+    assert node.safe_hold
+    for k in range(30, 60):
+        feed(k * ms, theta0)
+    # the bridge restarts (time back to 0) with its motors somewhere else
+    theta1 = np.tile(lim.safe_posture, n_legs)
+    n_before = len(cmds)
+    for _ in range(node.config.resync_count):
+        feed(0, theta1)
+    assert len(cmds) == n_before + 1 and node.counts['source_restarts'] == 1
+    np.testing.assert_allclose(cmds[-1][1], theta1, rtol=0, atol=1e-12)
+    for k in range(1, 30):
+        feed(k * ms, theta1)
+    # every published step within max_rate over its stamp interval (restart: a new series)
+    series = [cmds[:n_before], cmds[n_before:]]
+    for seq in series:
+        for (t0, a), (t1, b) in zip(seq, seq[1:]):
+            dt = max(t1 - t0, 0) * 1e-9
+            assert np.all(np.abs(np.subtract(b, a)) <= rate * dt + 1e-12), (t0, t1)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import collections
 import math
+import time
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -34,11 +35,12 @@ class StampWindow:
     the message is rejected: ``'stamp'`` (older than the last accepted one) or
     ``'stamp_ahead'`` (more than ``max_step_ns`` ahead: one forged future stamp must not make
     every later real message "old").  A source whose time restarted (a new bridge, time back
-    to 0) or jumped is re-synced to after ``resync_count`` consecutive rejected stamps that
-    are consistent among themselves (each in the window of the one before): the last of them
-    is accepted and :attr:`resyncs` counts it.  An accepted in-window stamp drops the
-    candidate, so a forger interleaving single messages with the real stream never re-syncs
-    the reader.
+    to 0) or jumped is re-synced to once ``resync_count`` consecutive rejected stamps are
+    consistent among themselves (each in the window of the one before) and no stamp was
+    accepted for ``quiet_ns`` of wall time (the old stream has stopped): the last of them is
+    accepted and :attr:`resyncs` counts it.  An accepted in-window stamp drops the
+    candidate, so while the real stream flows (the lockstep bridge re-publishes its state
+    every ``command_timeout`` while it waits) another publisher never re-syncs the reader.
 
     Parameters
     ----------
@@ -46,15 +48,25 @@ class StampWindow:
         Window [ns]; None: no upper bound (only "never backwards", no re-sync).
     resync_count : int
         Consistent out-of-window stamps that re-sync (>= 2).
+    quiet_ns : int
+        Wall time without an accepted stamp before a re-sync [ns] (>= 0).
+    wall_ns : callable
+        Wall clock [ns] (``time.monotonic_ns``; tests pass their own).
     """
 
-    def __init__(self, max_step_ns: int | None = None, resync_count: int = 3):
+    def __init__(self, max_step_ns: int | None = None, resync_count: int = 3,
+                 quiet_ns: int = 250_000_000, wall_ns=time.monotonic_ns):
         if max_step_ns is not None and max_step_ns <= 0:
             raise ValueError(f'max_step_ns: must be > 0 (got {max_step_ns})')
         if resync_count < 2:
             raise ValueError(f'resync_count: must be >= 2 (got {resync_count})')
+        if quiet_ns < 0:
+            raise ValueError(f'quiet_ns: must be >= 0 (got {quiet_ns})')
         self.max_step_ns = None if max_step_ns is None else int(max_step_ns)
         self.resync_count = int(resync_count)
+        self.quiet_ns = int(quiet_ns)
+        self._wall_ns = wall_ns
+        self._accepted_wall_ns = 0
         self.last_ns: int | None = None
         self.resyncs = 0
         self._cand_ns: int | None = None
@@ -68,6 +80,8 @@ class StampWindow:
         if last is None or (stamp_ns >= last and (w is None or stamp_ns - last <= w)):
             self.last_ns = stamp_ns
             self._cand_ns, self._cand_n = None, 0
+            if w is not None:
+                self._accepted_wall_ns = self._wall_ns()
             return None
         reason = 'stamp' if stamp_ns < last else 'stamp_ahead'
         if w is None:
@@ -78,8 +92,10 @@ class StampWindow:
         else:
             self._cand_n = 1
         self._cand_ns = stamp_ns
-        if self._cand_n >= self.resync_count:
+        if (self._cand_n >= self.resync_count
+                and self._wall_ns() - self._accepted_wall_ns >= self.quiet_ns):
             self.last_ns = stamp_ns
+            self._accepted_wall_ns = self._wall_ns()
             self._cand_ns, self._cand_n = None, 0
             self.resyncs += 1
             return 'resync'
@@ -132,8 +148,9 @@ class JointStateReader:
         the robot state); their values must still be finite.
     max_stamp_step : float or None
         Stamp window [s] (:class:`StampWindow`); None: stamps only never backwards.
-    resync_count : int
-        Consistent out-of-window stamps after which the reader re-syncs to the source.
+    resync_count, resync_quiet : int, float
+        Consistent out-of-window stamps, and wall time [s] without an accepted one, after
+        which the reader re-syncs to the source.
     on_resync : callable, optional
         ``on_resync(previous_ns, new_ns)`` when the reader re-synced (before the sample is
         returned): a source whose time restarted has ``new_ns < previous_ns``.
@@ -144,10 +161,11 @@ class JointStateReader:
                  max_abs_effort=100.0, logger=None, label: str = 'joint_states',
                  log_period: float = 1.0, as_arrays: bool = True,
                  ignore_unknown: bool = False, max_stamp_step: float | None = None,
-                 resync_count: int = 3, on_resync=None):
+                 resync_count: int = 3, resync_quiet: float = 0.25, on_resync=None):
         self.names = tuple(names)
         self.window = StampWindow(None if max_stamp_step is None
-                                  else int(round(max_stamp_step * 1e9)), resync_count)
+                                  else int(round(max_stamp_step * 1e9)), resync_count,
+                                  int(round(resync_quiet * 1e9)))
         self.on_resync = on_resync
         self.ignore_unknown = ignore_unknown
         if len(set(self.names)) != len(self.names) or not self.names:
@@ -363,7 +381,7 @@ class RobotStateReader:
                  max_abs_trunk_speed: float = 50.0, max_abs_base_position: float = 1e6,
                  logger=None, label: str = '/joint_states', log_period: float = 1.0,
                  as_arrays: bool = True, max_stamp_step: float | None = None,
-                 resync_count: int = 3, on_resync=None):
+                 resync_count: int = 3, resync_quiet: float = 0.25, on_resync=None):
         self.layout = layout
         n_j = len(layout.links) + len(layout.motors)
         base_pos = [max_abs_base_position, max_abs_base_position, max_abs_position]
@@ -375,7 +393,7 @@ class RobotStateReader:
             max_abs_velocity=[max_abs_velocity] * n_j + base_vel[:nb],
             max_abs_effort=[max_abs_effort] * (n_j + nb), logger=logger, label=label,
             log_period=log_period, as_arrays=as_arrays, max_stamp_step=max_stamp_step,
-            resync_count=resync_count, on_resync=on_resync)
+            resync_count=resync_count, resync_quiet=resync_quiet, on_resync=on_resync)
         self.as_arrays = as_arrays
         n = len(layout.links)
         self._cuts = (n, 2 * n, 2 * n + nb)

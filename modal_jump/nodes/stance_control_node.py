@@ -9,6 +9,7 @@ Inputs (validated by name, :class:`~modal_jump.nodes.inputs.RobotStateReader`):
 Input validation beyond the form of a message: a state stamped more than ``max_stamp_step``
 after the last accepted one is rejected (``rejected.stamp_ahead``), a source whose time jumped
 or restarted is re-synced to after ``resync_count`` consistent states
+and ``resync_quiet`` of wall time without an accepted one
 (:class:`~modal_jump.nodes.inputs.StampWindow`; back in time = a restarted bridge: the
 controller starts afresh); a touchdown target with a non-finite value or a ``q_TD`` outside
 the controller's motor box (``limits`` of the control config) is rejected
@@ -89,6 +90,7 @@ class StanceControlConfig:
     max_abs_trunk_speed: float  # [m/s]
     max_stamp_step: float       # [s] stamp window after the last accepted state
     resync_count: int           # consistent out-of-window states that re-sync
+    resync_quiet: float         # [s] wall without an accepted state before a re-sync
     diagnostics_period: float   # [s]
     target_timeout: float       # [s] wall; 0 = never wait for the touchdown target
     drop_plan_timeout: float    # [s] wall: the wait for the first (drop) target
@@ -121,6 +123,9 @@ PARAMS = (
     Param('resync_count', 3, 'this many consecutive out-of-window states consistent among '
           'themselves re-sync to the source (a restarted bridge, time back to 0)', low=2,
           high=1000, read_only=True),
+    Param('resync_quiet', 0.25, 'a re-sync also needs this wall time without an accepted '
+          "state (longer than the bridge's command_timeout: a lockstep bridge re-publishes "
+          'its state while it waits) [s]', low=0.0, high=60.0, read_only=True),
     Param('diagnostics_period', 1.0, 'period of /diagnostics [s]', low=0.05, high=60.0,
           read_only=True),
     Param('target_timeout', 0.0, 'after a takeoff (and before the first step) wait up to this '
@@ -159,7 +164,8 @@ class StanceControlNode(Node):
             max_abs_velocity=c.max_abs_velocity, max_abs_effort=c.max_abs_effort,
             max_abs_trunk_speed=c.max_abs_trunk_speed, logger=self.get_logger(),
             label='/joint_states', max_stamp_step=c.max_stamp_step,
-            resync_count=c.resync_count, on_resync=self._on_resync)
+            resync_count=c.resync_count, resync_quiet=c.resync_quiet,
+            on_resync=self._on_resync)
         self.watchdog = StaleWatchdog(c.stale_timeout)
         limits = self.setup.control.limits
         n_legs = len(self.setup.legs)
