@@ -281,11 +281,14 @@ class PoincareResult:
             'takeoff_angle_deg': math.degrees(self.takeoff_angle),
             'residual_in_steps': self.residual,
             'residual': dict(zip(STATE_NAMES, (float(v) for v in self.residual_abs))),
-            'eigenvalue_magnitudes': {k: [float(abs(x)) for x in v]
+            'eigenvalue_magnitudes': [float(v) for v in self.magnitudes],
+            'max_magnitude': self.max_magnitude,
+            'eigenvalue_magnitudes_by_method': {k: [float(abs(x)) for x in v]
+                                                for k, v in self.eigenvalues.items()},
+            'eigenvalues_by_method': {k: [[float(x.real), float(x.imag)] for x in v]
                                       for k, v in self.eigenvalues.items()},
-            'eigenvalues': {k: [[float(x.real), float(x.imag)] for x in v]
-                            for k, v in self.eigenvalues.items()},
-            'max_magnitude': {k: float(np.max(np.abs(v))) for k, v in self.eigenvalues.items()},
+            'max_magnitude_by_method': {k: float(np.max(np.abs(v)))
+                                        for k, v in self.eigenvalues.items()},
             'eigenvalue_spread': self.spread,
             'exponentially_stable': self.stable,
             'iterated_deviation': [float(v) for v in self.decay],
