@@ -20,13 +20,15 @@ mode_matching_node:
     max_abs_trunk_speed: 50.0 # [m/s]
     diagnostics_period: 1.0   # [s]
     drain_period: 0.05        # [s] /joint_states (robot state) read in batches (0: per message)
+    event_source: stance_control_node   # /phase_events accepted only from this node
 
 stance_control_node:
   ros__parameters:
     robot: quadruped
     robot_config: ""
     control_config: ""
-    stale_timeout: 0.02       # [s] node clock: no valid /joint_states this long -> hold
+    stale_timeout: 0.25       # [s] wall: no valid /joint_states this long -> hold (longer
+                              # than the bridge's command_timeout, 0.1 s: a lost command)
     watchdog_period: 0.005    # [s]
     max_abs_position: 6.283185307179586
     max_abs_velocity: 500.0
@@ -54,6 +56,7 @@ efficiency_node:
     diagnostics_period: 1.0
     cycle_leg: fore           # touchdowns of this leg bound the hop cycles ('' = any leg)
     drain_period: 0.05        # [s] /joint_states (robot state) read in batches (0: per message)
+    event_source: stance_control_node   # /phase_events accepted only from this node
 
 recorder_node:
   ros__parameters:

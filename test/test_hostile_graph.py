@@ -253,3 +253,124 @@ def test_commands_rate_limited_from_the_measured_motors_at_start_restart_and_hol
         for (t0, a), (t1, b) in zip(seq, seq[1:]):
             dt = max(t1 - t0, 0) * 1e-9
             assert np.all(np.abs(np.subtract(b, a)) <= rate * dt + 1e-12), (t0, t1)
+
+
+# --------------------------------------------------------------------------- phase events
+def _event(event, hop, k_ms, leg='leg', prev=0, phase=0):
+    from modal_jump_msgs.msg import PhaseEvent
+    ev = PhaseEvent(event=event, hop_index=int(hop), previous_phase=int(prev),
+                    phase=int(phase))
+    ev.leg = leg
+    ev.header.stamp.sec, ev.header.stamp.nanosec = divmod(k_ms * 1_000_000, 10**9)
+    return ev
+
+
+def test_phase_event_filter_source_and_order():
+    from modal_jump.nodes.inputs import PhaseEventFilter
+    graph = {'/phase_events': ['stance_control_node']}
+    f = PhaseEventFilter(lambda t: graph[t])
+    assert f.accept(_event('touchdown', 1, 10)) and f.accept(_event('takeoff', 1, 50))
+    assert not f.accept(_event('takeoff', 1, 60))                 # the same hop again
+    assert not f.accept(_event('touchdown', 0, 70))               # an older hop
+    assert f.accept(_event('touchdown', 2, 80))
+    assert not f.accept(_event('touchdown', 3, 79))               # stamp went back
+    assert f.accept(_event('safe_hold', 0, 80, leg=''))           # whole-robot event
+    graph['/phase_events'] = ['stance_control_node', 'attacker']
+    assert not f.accept(_event('touchdown', 3, 90))               # cannot be attributed
+    graph['/phase_events'] = ['stance_control_node']
+    assert f.accept(_event('touchdown', 3, 90))
+    assert f.accept(_event('touchdown', 0, 5)) and f.restarts == 1  # a restarted stance node
+    assert dict(f.rejections) == {'repeat': 1, 'order': 2, 'foreign_source': 1}
+    assert f.accepted == 6
+    assert not f.accept(object()) and f.rejections['malformed'] == 1
+
+
+def test_foreign_phase_events_drive_neither_planner_nor_efficiency(ros):
+    from modal_jump_msgs.msg import PhaseEvent
+    from rclpy.node import Node
+    from modal_jump.nodes.efficiency_node import EfficiencyNode
+    from modal_jump.nodes.mode_matching_node import ModeMatchingNode
+    from modal_jump.nodes.qos import PHASE_EVENTS_QOS
+    from rclpy.parameter import Parameter
+    ctx, add, spin_until = ros
+    mm = add(ModeMatchingNode(context=ctx, parameter_overrides=[
+        Parameter('robot', value='hopper')]))
+    mm.pub_target.publish = lambda m: None
+    eff = add(EfficiencyNode(context=ctx, parameter_overrides=[
+        Parameter('joint_names', value=['leg_thigh', 'leg_pulley'])]))
+    stance = add(Node('stance_control_node', context=ctx))
+    attacker = add(Node('attacker', context=ctx))
+    stance.create_publisher(PhaseEvent, '/phase_events', PHASE_EVENTS_QOS)
+    bad = attacker.create_publisher(PhaseEvent, '/phase_events', PHASE_EVENTS_QOS)
+
+    def publishers():
+        return sorted(i.node_name for i in mm.get_publishers_info_by_topic('/phase_events'))
+
+    spin_until(lambda: publishers() == ['attacker', 'stance_control_node'], 'discovery')
+    for k in range(1, 21):          # fake takeoffs and touchdowns while the attacker is on
+        mm.on_phase_event(_event('takeoff', k, 10 * k))
+        eff.on_phase_event(_event('touchdown', k, 10 * k + 5))
+    assert mm.events.rejections['foreign_source'] == 20 and mm.events.accepted == 0
+    assert mm._pending is None and mm.counts['plans'] == 1        # the drop plan only
+    assert eff.events.rejections['foreign_source'] == 20 and eff._boundaries == []
+    assert mm.counts['rejected_events'] == 20 and eff.event_rejections == 20
+    _, _, values = mm._status()
+    assert values['rejected_event.foreign_source'] == 20
+    attacker.destroy_publisher(bad)
+    spin_until(lambda: publishers() == ['stance_control_node'], 'the attacker gone')
+    mm.on_phase_event(_event('takeoff', 1, 300))
+    assert mm.events.accepted == 1 and mm._pending == (300_000_000, 1)
+    eff.on_phase_event(_event('touchdown', 1, 305))
+    assert eff.events.accepted == 1 and eff._boundaries == [305_000_000]
+
+
+# --------------------------------------------------------------------------- wall watchdog
+def test_stance_watchdog_and_diagnostics_run_on_wall_time_while_sim_time_stands(ros):
+    """A stalled bridge stops simulated time: the stale watchdog (wall time) still trips and
+    /diagnostics keep coming; a state the node itself withholds (waiting for the drop
+    target) is not stale input.
+    """
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from sensor_msgs.msg import JointState
+    from modal_jump.nodes.qos import DIAGNOSTICS_QOS, STATE_PUB_QOS
+    from modal_jump.nodes.stance_control_node import StanceControlNode
+    ctx, add, spin_until = ros
+    node = add(StanceControlNode(context=ctx, parameter_overrides=[
+        Parameter('use_sim_time', value=True), Parameter('stale_timeout', value=0.05),
+        Parameter('diagnostics_period', value=0.05)]))
+    cmds = _capture_commands(node)
+    events = []
+    node.pub_events.publish = lambda m: events.append(m.event)
+    bridge = add(Node('fake_bridge', context=ctx))
+    pub = bridge.create_publisher(JointState, '/joint_states', STATE_PUB_QOS)
+    diags = []
+    bridge.create_subscription(DiagnosticArray, '/diagnostics',
+                               lambda m: diags.append(m), DIAGNOSTICS_QOS)
+    spin_until(lambda: pub.get_subscription_count() >= 1, 'discovery')
+    layout, q = node.setup.layout, np.tile([0.3, -0.3], len(node.setup.legs))
+    for k in range(1, 6):
+        n = len(cmds)
+        pub.publish(_state_msg(layout, k * 1_000_000, q))
+        spin_until(lambda: len(cmds) > n, 'answer')
+    assert node.get_clock().now().nanoseconds == 0          # no /clock: sim time stands
+    t0, d0 = time.monotonic(), len(diags)
+    spin_until(lambda: node.safe_hold, 'the stale trip on wall time')
+    assert time.monotonic() - t0 >= 0.05 and events == ['safe_hold']
+    assert node.counts['stale_trips'] == 1
+    spin_until(lambda: len(diags) >= d0 + 3, 'diagnostics while sim time stands')
+    n = len(cmds)
+    pub.publish(_state_msg(layout, 6_000_000, q))
+    spin_until(lambda: len(cmds) > n, 'answer after the stall')
+    assert not node.safe_hold and events == ['safe_hold', 'resume']
+    # The node withholds its answer (waits for a drop target that never comes): not stale.
+    waiting = add(StanceControlNode(context=ctx, parameter_overrides=[
+        Parameter('stale_timeout', value=0.02), Parameter('target_timeout', value=1.0),
+        Parameter('drop_plan_timeout', value=0.3)]))
+    wcmds = _capture_commands(waiting)
+    waiting.on_state(_state_msg(layout, 1_000_000, q))
+    assert wcmds == []
+    spin_until(lambda: len(wcmds) == 1, 'the answer after the drop-plan timeout')
+    assert waiting.counts['stale_trips'] == 0 and not waiting.safe_hold
+    assert waiting.counts['target_timeouts'] == 1

@@ -43,7 +43,11 @@ class DiagnosticsPublisher:
         self._name = f'{node.get_name()}'
         self._hw = hardware_id
         self.pub = node.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
-        self.timer = node.create_timer(period, self.publish)
+        # Wall (steady) timer: diagnostics keep coming while simulated time stands still (a
+        # stalled bridge, a lockstep loop waiting); the stamp is still the node clock's.
+        from rclpy.clock import Clock, ClockType
+        self.timer = node.create_timer(period, self.publish,
+                                       clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     @staticmethod
     def _fmt(v) -> str:

@@ -22,7 +22,7 @@ from sensor_msgs.msg import JointState
 from modal_jump.core.efficiency import EfficiencyMeter
 from modal_jump.nodes.diagnostics import DiagnosticsPublisher
 from modal_jump.nodes.drain import DrainedSubscriptions
-from modal_jump.nodes.inputs import MOTOR_SUFFIX, JointStateReader
+from modal_jump.nodes.inputs import MOTOR_SUFFIX, JointStateReader, PhaseEventFilter
 from modal_jump.nodes.params import Param, declare_config
 from modal_jump.nodes.qos import LATCHED_QOS, PHASE_EVENTS_QOS, STATE_DRAIN_SUB_QOS
 from modal_jump.nodes.stamps import ns_to_stamp, stamp_to_ns
@@ -44,6 +44,7 @@ class EfficiencyConfig:
     drain_period: float      # [s] state streams read in batches at this period (0: per message)
     cycle_leg: str           # leg whose touchdowns bound the cycles ('' = any leg)
     event_delay: float       # [s] of stamps: samples wait this long for a cycle boundary
+    event_source: str             # node name of the /phase_events publisher
 
 
 PARAMS = (
@@ -71,6 +72,8 @@ PARAMS = (
     Param('event_delay', 0.02, 'paired samples are integrated this much stamp time late, so '
           'a touchdown event arriving after later samples still splits the cycles exactly at '
           'its stamp (deterministic per-cycle eta) [s]', low=0.0, high=1.0, read_only=True),
+    Param('event_source', 'stance_control_node', 'node name of the one publisher whose '
+          '/phase_events are accepted (inputs.PhaseEventFilter)', read_only=True),
 )
 
 
@@ -105,6 +108,10 @@ class EfficiencyNode(Node):
         self.inputs.add(JointState, '/joint_states', STATE_DRAIN_SUB_QOS, self.on_state)
         self.create_subscription(PhaseEvent, '/phase_events', self.on_phase_event,
                                  PHASE_EVENTS_QOS)
+        # only the stance node's events, in order (inputs.PhaseEventFilter)
+        self.events = PhaseEventFilter(
+            lambda topic: [i.node_name for i in self.get_publishers_info_by_topic(topic)],
+            c.event_source, logger=self.get_logger())
         self.timer = self.create_timer(1.0 / c.publish_rate, self.publish_window)
         self.diagnostics = DiagnosticsPublisher(self, self._status, c.diagnostics_period)
 
@@ -150,6 +157,9 @@ class EfficiencyNode(Node):
         # The samples up to this event are (almost always) waiting in the drained queues:
         # take them first, so the boundary meets the same samples whatever the drain timing.
         self.inputs.drain()
+        if not self.events.accept(msg):
+            self.event_rejections += 1
+            return
         try:
             event = str(msg.event)
             t = stamp_to_ns(msg.header.stamp) * 1e-9
@@ -221,7 +231,7 @@ class EfficiencyNode(Node):
         return super().destroy_node()
 
     def _status(self):
-        rej = self.reader.rejected
+        rej = self.reader.rejected + self.event_rejections
         last = self.meter.last_cycle
         values = {
             'samples': self.meter.samples, 'cycles': self.meter.cycles_completed,
@@ -229,6 +239,7 @@ class EfficiencyNode(Node):
             'eta_window': self.meter.window_figures().eta,
             'rejected_joint_states': self.reader.rejected,
             'rejected_phase_events': self.event_rejections,
+            **{f'rejected_event.{k}': n for k, n in sorted(self.events.rejections.items())},
             'sample_gaps': self.meter.gaps, 'meter_errors': self.meter_errors,
             'late_boundaries': self.late_boundaries, 'held_samples': len(self._held),
             'drained_max_batch': self.inputs.max_batch,

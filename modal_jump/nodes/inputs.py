@@ -22,8 +22,8 @@ import numpy as np
 from modal_jump.nodes.stamps import stamp_to_ns
 from modal_jump.nodes.wire import WireError, decode_joint_state, decode_odometry
 
-__all__ = ['StampWindow', 'JointSample', 'JointStateReader', 'MOTOR_SUFFIX', 'StateLayout', 'RobotState',
-           'RobotStateReader', 'odometry_fields']
+__all__ = ['StampWindow', 'PhaseEventFilter', 'JointSample', 'JointStateReader', 'MOTOR_SUFFIX',
+           'StateLayout', 'RobotState', 'RobotStateReader', 'odometry_fields']
 
 
 class StampWindow:
@@ -429,6 +429,85 @@ class RobotStateReader:
         state = RobotState(s.stamp_ns, p[:a], v[:a], e[:a], p[a:b], v[a:b], pose, twist)
         self.last = state
         return state
+
+
+class PhaseEventFilter:
+    """``/phase_events`` accepted only from the stance node and only in order.
+
+    Source: the message itself does not name its sender (and rclpy's message info carries no
+    publisher identity here), so the graph decides: an event is accepted only while every
+    publisher of ``topic`` belongs to a node named ``source``; with another publisher on the
+    graph no event can be attributed and all are rejected (``'foreign_source'``, the
+    foreign node named in the error).  A node that takes the stance node's name passes this
+    check: restricting who may publish is the job of ROS 2 security (enclaves).
+
+    Order, per leg and event name (``touchdown``, ``push_off``, ``takeoff``): the hop index
+    and the stamp never decrease (``'order'``), and an event already accepted (same leg,
+    name and hop) is not accepted again (``'repeat'``); a hop index back to 0 or 1 after a
+    later one is a restarted stance node (accepted, counted in :attr:`restarts`).  Whole-robot
+    events (``leg`` '') are
+    checked for their source only.
+
+    :meth:`accept` returns True or False; rejections are counted by reason in
+    :attr:`rejections`.
+
+    Parameters
+    ----------
+    publishers_of : callable
+        ``publishers_of(topic)`` -> node names of its publishers (a node's
+        ``get_publishers_info_by_topic``, mapped to ``node_name``).
+    source : str
+        Node name of the one legitimate publisher.
+    """
+
+    LEG_EVENTS = ('touchdown', 'push_off', 'takeoff')
+
+    def __init__(self, publishers_of, source: str = 'stance_control_node', *,
+                 topic: str = '/phase_events', logger=None, log_period: float = 1.0):
+        self.publishers_of = publishers_of
+        self.source = source
+        self.topic = topic
+        self.logger = logger
+        self.log_period = log_period
+        self.rejections: collections.Counter = collections.Counter()
+        self.accepted = 0
+        self.restarts = 0
+        self._last = {}         # (leg, event) -> (hop, stamp_ns) of the last accepted one
+
+    @property
+    def rejected(self) -> int:
+        return sum(self.rejections.values())
+
+    def _reject(self, reason: str, detail: str) -> bool:
+        self.rejections[reason] += 1
+        if self.logger is not None:
+            self.logger.error(f'{self.topic}: rejected event: {detail}',
+                              throttle_duration_sec=self.log_period)
+        return False
+
+    def accept(self, msg) -> bool:
+        try:
+            event, leg = str(msg.event), str(msg.leg)
+            hop, stamp = int(msg.hop_index), stamp_to_ns(msg.header.stamp)
+        except (AttributeError, TypeError, ValueError) as exc:
+            return self._reject('malformed', f'malformed message ({exc})')
+        foreign = sorted({n for n in self.publishers_of(self.topic) if n != self.source})
+        if foreign:
+            return self._reject('foreign_source', f'{event!r} while {foreign} publish on '
+                                f'{self.topic} besides {self.source!r}')
+        if leg and event in self.LEG_EVENTS:
+            last = self._last.get((leg, event))
+            if last is not None and hop <= 1 < last[0]:
+                self.restarts += 1      # a restarted stance node counts its hops afresh
+            elif last is not None:
+                if hop == last[0]:
+                    return self._reject('repeat', f'{event!r} of leg {leg!r}, hop {hop} again')
+                if hop < last[0] or stamp < last[1]:
+                    return self._reject('order', f'{event!r} of leg {leg!r}: hop {hop} at '
+                                        f'{stamp} ns after hop {last[0]} at {last[1]} ns')
+            self._last[(leg, event)] = (hop, stamp)
+        self.accepted += 1
+        return True
 
 
 def odometry_fields(msg) -> tuple:

@@ -39,7 +39,7 @@ from modal_jump.core.leg_state import hip_state
 from modal_jump.core.matching import MatchingError
 from modal_jump.nodes.diagnostics import DiagnosticsPublisher
 from modal_jump.nodes.drain import DrainedSubscriptions
-from modal_jump.nodes.inputs import RobotStateReader
+from modal_jump.nodes.inputs import RobotStateReader, PhaseEventFilter
 from modal_jump.nodes.params import Param, declare_config, parameter_errors
 from modal_jump.nodes.qos import LATCHED_QOS, MODE_STATE_QOS, PHASE_EVENTS_QOS, STATE_DRAIN_SUB_QOS
 from modal_jump.nodes.stamps import ns_to_stamp, stamp_to_ns
@@ -62,6 +62,7 @@ class ModeMatchingConfig:
     start_when: str               # '/topic:N,...' subscribers before the first output
     drain_period: float           # [s] state streams read in batches (0: per message)
     event_delay: float            # [s] of stamps: modes are computed this much late
+    event_source: str             # node name of the /phase_events publisher
 
 
 PARAMS = (
@@ -94,6 +95,8 @@ PARAMS = (
           'plan valid at their stamp, so a takeoff event arriving after later states still '
           'splits them exactly at its stamp (deterministic /mode_state) [s]', low=0.0,
           high=1.0, read_only=True),
+    Param('event_source', 'stance_control_node', 'node name of the one publisher whose '
+          '/phase_events are accepted (inputs.PhaseEventFilter)', read_only=True),
 )
 
 
@@ -149,6 +152,10 @@ class ModeMatchingNode(Node):
         self.inputs.add(JointState, '/joint_states', STATE_DRAIN_SUB_QOS, self.on_state)
         self.create_subscription(PhaseEvent, '/phase_events', self.on_phase_event,
                                  PHASE_EVENTS_QOS)
+        # only the stance node's events, in order (inputs.PhaseEventFilter)
+        self.events = PhaseEventFilter(
+            lambda topic: [i.node_name for i in self.get_publishers_info_by_topic(topic)],
+            c.event_source, logger=self.get_logger())
         self._msg_modes = {leg: ModeState(leg=leg) for leg in s.legs}
         self.diagnostics = DiagnosticsPublisher(self, self._status, c.diagnostics_period)
         self.gate = StartGate(self, c.start_when, {'/mode_state': self.pub_mode,
@@ -262,6 +269,9 @@ class ModeMatchingNode(Node):
         # The state of this event's stamp is (almost always) waiting in the drained queue:
         # take it first, so the plan is made now and not at the next drain.
         self.inputs.drain()
+        if not self.events.accept(msg):
+            self.counts['rejected_events'] += 1
+            return
         try:
             event = str(msg.event)
             stamp = stamp_to_ns(msg.header.stamp)
@@ -373,8 +383,9 @@ class ModeMatchingNode(Node):
         values['drained_max_batch'] = self.inputs.max_batch
         values['drain_overflows'] = self.inputs.overflows
         values['rejected_joint_states'] = self.reader.rejected
+        values.update({f'rejected_event.{k}': n for k, n in sorted(self.events.rejections.items())})
         values.update({f'beta.{leg}': p.beta for leg, p in self.planners.items()})
-        bad = self.counts['plan_failures'] or self.reader.rejected
+        bad = self.counts['plan_failures'] or self.reader.rejected or self.events.rejected
         return (DiagnosticsPublisher.WARN if bad else DiagnosticsPublisher.OK,
                 'ok' if not bad else 'rejections or matching failures', values)
 

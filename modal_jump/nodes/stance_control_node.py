@@ -22,9 +22,14 @@ Each state (stamp t_k) is answered by one controller step and one ``/motor_comma
 was answered already (the lockstep bridge re-publishes it if our command got lost) is answered
 again with the same command, without stepping.
 
-Stale input: if no valid state has arrived for ``stale_timeout`` (node clock) the node
-publishes ``safe_hold``, answers states with the hold command (last command, or the
-configured safe posture) and publishes ``resume`` when states come again.
+Stale input: if no valid state has arrived for ``stale_timeout`` of wall time (steady clock:
+a stalled bridge stops simulated time too) since the last state or the last answer, the
+node publishes ``safe_hold``, answers states with the hold command (last command, or the
+configured safe posture) and publishes ``resume`` when states come again.  "Stale" means the
+bridge owes the next state: while the node itself withholds its answer (the start gate, a
+touchdown target awaited) the loop waits for the node, and the watchdog does not trip.  In
+lockstep a lost command makes the bridge re-publish after its ``command_timeout`` (0.1 s),
+so ``stale_timeout`` in ``config/nodes.yaml`` is longer than that.
 
 Phase events go to ``/phase_events`` with the leg name in ``PhaseEvent.leg`` ('' for the
 whole-robot events ``safe_hold`` and ``resume``).
@@ -82,7 +87,7 @@ class StanceControlConfig:
     robot: str
     robot_config: str
     control_config: str
-    stale_timeout: float        # [s] node clock
+    stale_timeout: float        # [s] wall (steady clock)
     watchdog_period: float      # [s]
     max_abs_position: float     # [rad]
     max_abs_velocity: float     # [rad/s]
@@ -105,8 +110,8 @@ PARAMS = (
           read_only=True),
     Param('control_config', '', 'controller YAML (empty: config/<robot>_control.yaml, else '
           'config/hopper_control.yaml)', read_only=True),
-    Param('stale_timeout', 0.02, 'input older than this triggers the safe hold [s] '
-          '(node clock)', low=1e-3, high=10.0),
+    Param('stale_timeout', 0.02, 'no state for this wall time since the last state or answer '
+          'triggers the safe hold [s] (steady clock)', low=1e-3, high=10.0),
     Param('watchdog_period', 0.005, 'period of the stale-input check [s]', low=1e-4, high=1.0,
           read_only=True),
     Param('max_abs_position', 2 * math.pi, 'joint/motor positions beyond this are rejected '
@@ -193,7 +198,7 @@ class StanceControlNode(Node):
         # the drop plan), wall deadline (set at the first state that has to wait), hop].
         self._await = [None, None, None] if c.target_timeout > 0 else None
         self.plan_rule = TakeoffPlanRule.for_setup(self.setup)
-        self._now_ns = lambda: self.get_clock().now().nanoseconds
+        self._now_ns = time.monotonic_ns     # the watchdog's clock: wall (steady) time
 
         # 1 kHz endpoints without rclpy's default QoS-event handlers (qos.QUIET_*).
         self.pub_cmd = self.create_publisher(JointState, '/motor_commands', COMMAND_QOS,
@@ -214,7 +219,8 @@ class StanceControlNode(Node):
         # (Float64MultiArray, one dimension 'joints') pre-encoded: modal_jump.nodes.wire
         self._cmd_encoder = JointStateEncoder(names)
         self._array_encoder = Float64ArrayEncoder('joints', len(names))
-        self.watchdog_timer = self.create_timer(c.watchdog_period, self.check_stale)
+        self.watchdog_timer = self.create_timer(c.watchdog_period, self.check_stale,
+                                                clock=Clock(clock_type=ClockType.STEADY_TIME))
         # Wall (steady) timer: the awaited-target deadline must pass even while sim time
         # stands still (lockstep: the bridge waits for us).
         self.target_timer = self.create_timer(0.01, self._check_target_wait,
@@ -318,6 +324,11 @@ class StanceControlNode(Node):
 
     def check_stale(self) -> None:
         now = self._now_ns()
+        st = self._state
+        if (st is not None and not self.watchdog.stale
+                and (self._answered_ns is None or st.stamp_ns > self._answered_ns)):
+            self.watchdog.feed(now)     # the loop waits for our answer, not for input
+            return
         if self.watchdog.check(now) == 'stale' and not self.safe_hold:
             self.safe_hold = True
             self.counts['stale_trips'] += 1
@@ -390,6 +401,8 @@ class StanceControlNode(Node):
                             self._await = [t_ns, None, int(ev.hop_index)]
         self._answered_ns = t_ns
         self._publish_command(theta, t_ns)
+        if not self.safe_hold:
+            self.watchdog.feed(self._now_ns())   # the next state is due from now
 
     def _publish_command(self, theta: np.ndarray, stamp_ns: int) -> None:
         theta = np.asarray(theta, dtype=float)

@@ -1,4 +1,4 @@
-"""Stale-input detection on the node's clock."""
+"""Stale-input detection on a clock the caller passes (the nodes: wall time)."""
 from __future__ import annotations
 
 import math
@@ -7,7 +7,7 @@ __all__ = ['StaleWatchdog']
 
 
 class StaleWatchdog:
-    """Stale-input detector on the node's clock.
+    """Stale-input detector; times [ns] on the caller's clock (the nodes pass wall time).
 
     ``feed(now_ns)`` at each accepted input; ``check(now_ns)`` returns ``'stale'`` on the
     transition to stale (no input for longer than ``timeout``), ``'resumed'`` on the first
