@@ -8,9 +8,8 @@ vertical, ``x2`` leg length; ``TwoSegmentLeg.task_coordinates``):
   ``x_f = v T_s / 2 + k_v (v - v_des)`` [m] ahead of the hip (:func:`neutral_point`), i.e. the
   leg angle ``x1 = asin(x_f / l0)`` at the rest length ``l0`` (:func:`touchdown_leg_angle`);
   ``T_s`` is the duration of the previous stance (measured), ``v`` the forward speed of the
-  whole robot's centre of mass (:meth:`RaibertController.com_velocity`; constant in flight,
-  whereas the hip is pushed by the swinging leg, and feeding that back into the leg angle
-  makes the light leg ring);
+  whole robot's centre of mass (:meth:`RaibertController.com_velocity`; Raibert's body
+  speed: constant in flight, whereas the hip's speed swings with the leg);
 * **thrust** (stance): a virtual leg spring ``f = k_r (l0 + s - x2) - d_r x2_dot`` along the
   leg axis with the rest length lengthened by the thrust ``s`` during decompression (from the
   bottom of the compression, ``x2_dot >= 0``, to takeoff; :func:`leg_force`); ``s`` is
@@ -392,7 +391,7 @@ class RaibertController:
                 self.apex = max(self.apex, m.trunk_z)
             events = self.machine.update(t, est.foot_height, est.normal_force, rate)
             for ev in events:
-                self._on_event(ev, m)
+                self._on_event(ev)
             if self.phase == Phase.FLIGHT:
                 theta = self.flight_command(m)
             else:
@@ -405,10 +404,8 @@ class RaibertController:
                 'extension_rate': rate, 'hop_index': float(self.hop_index)}
         return self._finish(t, theta, events, diag, False)
 
-    def _on_event(self, ev, m: LegMeasurement) -> None:
-        """Touchdown: thrust from the apex of the flight that ended; takeoff: measured T_s and
-        the forward speed of the foot placement.
-        """
+    def _on_event(self, ev) -> None:
+        """Touchdown: thrust from the apex of the flight that ended; takeoff: measured T_s."""
         g = self.config.gains
         if ev.event == EVENT_TOUCHDOWN:
             self._t_td = ev.t
