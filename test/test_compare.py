@@ -62,6 +62,10 @@ def test_quick_table_raibert_json(capsys):
     # quadrature of the cycle ends (< 1 % of the positive motor work)
     assert row['max_identity_residual'] < 0.01
     assert 0 <= row['push_hops_survived'] <= row['push_limit'] == 2
+    # the same controller in the pybullet hopper (3 s, energy ledger)
+    (b,) = table['bridge_rows']
+    assert not b['fell'] and 0.0 < b['eta'] < 2.0 and b['cot'] > 0.0
+    assert b['motor_work_per_hop'] > 0.0
 
 
 @pytest.mark.slow

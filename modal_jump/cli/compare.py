@@ -64,6 +64,11 @@ TASK_SETPOINTS = {
 SPEED_COMMANDS = {'modal': 0.113, 'modal_nonmodal_leg': 0.113, 'raibert': 0.12,
                   'raibert_nonmodal_leg': 0.058}
 
+#: per case: the speed command on the pybullet hopper (``sim_bridge.sim.BridgeSim``), same
+#: scaling
+BRIDGE_SPEED_COMMANDS = {'modal': 0.113, 'modal_nonmodal_leg': 0.113, 'raibert': 0.156,
+                         'raibert_nonmodal_leg': 0.095}
+
 #: state-machine change common to both controllers: a stance lasts at least 50 ms (both
 #: stances last 88-140 ms); with the configured 20 ms a foot bouncing at touchdown (the light
 #: leg rings in flight and lands with ~0.5 m/s tangential foot speed) was taken for a takeoff
@@ -225,6 +230,54 @@ def run_case(case, warmup=16, measure=5, pushes=8, push_step=0.2, tolerance_chec
     return row
 
 
+def bridge_row(case, seconds=8.0, measure=5):
+    """The task and energy figures of ``case`` on the pybullet hopper (``BridgeSim('hopper')``
+    with the case's robot parameters, the plain 1 kHz loop of ``test_quadruped.py``), from
+    its energy ledger (000 eq. 25 at the physics step) over the last ``measure`` hops of
+    ``seconds`` [s] from a 5 cm drop; no pushes.
+    """
+    from modal_jump.core.leg_state import leg_measurements
+    from sim_bridge.sim import BridgeSim, SimulationError
+    _, _, robot_file, kind = case
+    robot = _robot(robot_file)
+    ctl, q0 = _controller(kind, robot, BRIDGE_SPEED_COMMANDS[case[0]])
+    takeoffs, apex, fell = [], -math.inf, False
+    with BridgeSim('hopper', params=robot) as sim:
+        st = sim.reset(sim.drop_state(0.05, q=q0))
+        while st.t < seconds - 1e-9:
+            meas = leg_measurements(st.t, ('leg',), st.q, st.dq, st.theta, st.tau,
+                                    st.base_pose, st.base_twist, {'leg': 0.0},
+                                    robot.leg.foot_radius)['leg']
+            cmd = ctl.step(st.t, meas)
+            apex = max(apex, float(st.base_pose[1]))
+            if any(e.event == 'takeoff' for e in cmd.events):
+                takeoffs.append((st.t, float(st.base_pose[0]), apex, sim.energy.copy()))
+                apex = -math.inf
+            try:
+                st = sim.step(cmd.theta_des)
+            except SimulationError:          # the robot tumbled and the physics blew up
+                fell = True
+                break
+            if st.body_contact or st.base_pose[1] < 0.1:
+                fell = True
+                break
+    row = {'case': case[0], 'label': case[1], 'fell': fell, 'hops': len(takeoffs)}
+    if fell or len(takeoffs) < measure + 2:
+        row['fell'] = True
+        return row
+    (t0, x0, _, e0), (t1, x1, _, e1) = takeoffs[-measure - 1], takeoffs[-1]
+    w_pos = e1.motor_work_positive - e0.motor_work_positive
+    dist = x1 - x0
+    row.update({'apex': float(np.mean([a for _, _, a, _ in takeoffs[-measure:]])),
+                'speed': dist / (t1 - t0),
+                'eta': (e1.joint_work_positive - e0.joint_work_positive) / w_pos,
+                'motor_work_per_hop': w_pos / measure,
+                'cot': w_pos / (robot.total_mass * G * abs(dist)) if dist else math.inf})
+    row['apex_error'] = row['apex'] / TASK['apex'] - 1.0
+    row['speed_error'] = row['speed'] / TASK['speed'] - 1.0
+    return row
+
+
 def compare(cases=None, quick=False, warmup=None, measure=None, pushes=None, push_step=0.2):
     """The table: ``{'task': ..., 'settings': ..., 'rows': [...]}``."""
     warmup = warmup if warmup is not None else (4 if quick else 16)
@@ -233,11 +286,13 @@ def compare(cases=None, quick=False, warmup=None, measure=None, pushes=None, pus
     chosen = [c for c in CASES if cases is None or c[0] in cases]
     rows = [run_case(c, warmup, measure, pushes, push_step, tolerance_check=not quick)
             for c in chosen]
+    bridge = [bridge_row(c, 3.0 if quick else 8.0, 2 if quick else 5) for c in chosen]
     return {'task': dict(TASK), 'settings': {
         'warmup_hops': warmup, 'measured_hops': measure, 'push_limit': pushes,
         'push_step': push_step, 'method': METHOD, 'rtol': RTOL, 'control_dt': 1e-3,
         'setpoints': TASK_SETPOINTS, 'speed_commands': SPEED_COMMANDS,
-        'min_stance_time': MIN_STANCE_TIME, 'quick': quick}, 'rows': rows}
+        'min_stance_time': MIN_STANCE_TIME, 'bridge_speed_commands': BRIDGE_SPEED_COMMANDS,
+        'quick': quick}, 'rows': rows, 'bridge_rows': bridge}
 
 
 # -- command line -----------------------------------------------------------------------------
@@ -275,6 +330,15 @@ def _human(table, command) -> str:
             f'{f(r, "apex", "{:8.4f}")} {f(r, "speed", "{:6.3f}")} '
             f'{100 * r["apex_error"]:+7.1f}% {100 * r["speed_error"]:+8.1f}% '
             f'{r["push_hops_survived"]:>3d}/{r["push_limit"]:<3d} {r["largest_push"]:10.2f}')
+    lines.append('pybullet hopper (BridgeSim, plain 1 kHz loop, energy ledger; no pushes):')
+    for r in table.get('bridge_rows', []):
+        if r.get('fell'):
+            lines.append(f'{r["label"]:<44} fell ({r["hops"]} hops)')
+            continue
+        lines.append(
+            f'{r["label"]:<44} {r["eta"]:6.3f} {"-":>10} {r["motor_work_per_hop"]:10.3f} '
+            f'{r["cot"]:6.2f} {r["apex"]:8.4f} {r["speed"]:6.3f} {100 * r["apex_error"]:+7.1f}% '
+            f'{100 * r["speed_error"]:+8.1f}%')
     lines.append('eta: 000 eq. (25) per hop, mean of the measured hops; W+: positive motor work '
                  'into the springs per hop; CoT = W+ / (m g distance); pushes: hops survived '
                  'under growing backward pushes at the apex (k x push step at the k-th)')
