@@ -148,6 +148,10 @@ class BridgeConfig:
     clock_period: float         # [s] sim time between /clock messages (0 = every step)
     tools_rate: float           # [Hz] sim time: /motor_states, /odom, contacts (0 = off)
     start_when: str             # '/topic:N,...' subscriptions before the first state
+    command_source: str         # node name of the one commanding publisher ('' = any)
+    control_config: str         # controller YAML whose limits box the commands
+    control_limits: bool        # enforce the controller's box and rate limit
+    command_watchdog: float     # [s] wall, free-running: no valid command -> safe posture
 
 
 PARAMS = (
@@ -179,6 +183,19 @@ PARAMS = (
     Param('start_when', '', "publish the first state only once each listed state topic has "
           "this many subscriptions, e.g. '/joint_states:4,/clock:1' (lockstep determinism "
           'must not depend on DDS discovery); empty: at once', read_only=True),
+    Param('command_source', 'stance_control_node', 'node name of the one publisher whose '
+          '/motor_commands are applied; while another node publishes there, no command can be '
+          "attributed and all are rejected ('foreign_source'); empty: any publisher",
+          read_only=True),
+    Param('control_config', '', 'controller YAML whose limits (box, rate) the commands must '
+          'keep (empty: config/<robot>_control.yaml, else config/hopper_control.yaml)',
+          read_only=True),
+    Param('control_limits', True, "enforce the controller's motor box and rate limit on every "
+          'command (clamped, counted in commands_limited); false: the simulation\'s wider '
+          'motor limits only', read_only=True),
+    Param('command_watchdog', 0.25, 'free-running: no valid command for this wall time -> the '
+          "motors go to the controller's safe posture at its rate limit (counted) [s]",
+          low=1e-3, high=60.0, read_only=True),
 )
 
 
@@ -219,13 +236,16 @@ class SimBridgeNode(Node):
         self._last_clock_ns = None
         self.counters = {'steps': 0, 'commands_accepted': 0, 'commands_rejected': 0,
                          'commands_clamped': 0, 'republished': 0, 'duplicate_answers': 0}
+        self.counters['commands_limited'] = 0
         if not cfg.lockstep:
             self.counters.update({'commands_on_time': 0, 'held_commands': 0,
-                                  'late_commands': 0, 'missed_cycles': 0})
+                                  'late_commands': 0, 'missed_cycles': 0,
+                                  'watchdog_trips': 0, 'watchdog_ticks': 0})
         self.rejections: dict[str, int] = {}
         self.last_error = ''
         self.failed = ''                     # SimulationError text; the bridge stops
         self._last_cmd_ns = -1
+        self._setup_command_limits(cfg)
         self._wall_start = time.monotonic()
         self._diag_last = (self._wall_start, 0, 0)      # wall, steps, rejections
         self._prealloc_messages()
@@ -279,6 +299,48 @@ class SimBridgeNode(Node):
         self.get_logger().info(
             f'{cfg.robot} bridge up: lockstep={cfg.lockstep}, dt={cfg.control_period} s, '
             f'substeps={self.sim.substeps}, joints={list(self.names)}')
+
+    def _setup_command_limits(self, cfg: BridgeConfig) -> None:
+        """The controller's box and rate limit per motor (``control_config``), the source
+        check's cache and the command watchdog's clock.
+        """
+        from modal_jump.core.control import load_control_config
+        from modal_jump.core.control.limits import MotorLimits
+        from modal_jump.nodes.robot_setup import control_file
+        with parameter_errors('control_config'):
+            lim = load_control_config(control_file(cfg.robot, cfg.control_config)).limits
+        idx = [0 if n.endswith('_thigh') else 1 for n in self.names]
+        self.command_limits = MotorLimits(lim.lower[idx], lim.upper[idx], lim.max_rate[idx],
+                                          lim.safe_posture[idx])
+        self._source_cache = (None, ())      # (publisher count, foreign node names)
+        self._last_valid_wall = time.monotonic()
+        self._watchdog_holding = False
+
+    def _foreign_sources(self) -> tuple:
+        """Node names other than ``command_source`` publishing ``/motor_commands`` (the graph
+        is queried again only when the number of publishers changed).
+        """
+        n = self.count_publishers('/motor_commands')
+        if n != self._source_cache[0]:
+            names = [i.node_name for i in self.get_publishers_info_by_topic('/motor_commands')]
+            self._source_cache = (n, tuple(sorted({x for x in names
+                                                   if x != self.config.command_source})))
+        return self._source_cache[1]
+
+    def _limited(self, theta: np.ndarray, stamp: int) -> np.ndarray:
+        """``theta`` inside the controller's box and within its rate limit of the command in
+        force (the measured motor position before the first one), over the stamp interval;
+        a margin of 1e-9 relative keeps the controller's own limited commands unchanged.
+        """
+        if self._last_cmd_ns < 0:
+            prev, dt = self._state.theta, 0.0
+        else:
+            prev = self.sim.state.theta_des
+            dt = max(stamp - self._last_cmd_ns, 0) * 1e-9 * (1.0 + 1e-9)
+        out, _ = self.command_limits.apply(theta, prev, dt)
+        if not np.array_equal(out, theta):
+            self.counters['commands_limited'] += 1
+        return out
 
     def _on_config(self, new: BridgeConfig) -> None:
         """An accepted runtime change (``command_timeout``; the others are read-only)."""
@@ -353,6 +415,11 @@ class SimBridgeNode(Node):
                 stamp = stamp_to_ns(msg.header.stamp)
                 names, pos, vel, eff = msg.name, msg.position, msg.velocity, msg.effort
             theta = parse_motor_command(names, pos, vel, eff, self.names)
+            if self.config.command_source:
+                foreign = self._foreign_sources()
+                if foreign:
+                    raise CommandError('foreign_source', f'motor command while {list(foreign)} '
+                                       f'publish besides {self.config.command_source!r}')
         except CommandError as exc:
             self._reject(exc.reason, str(exc))
             return
@@ -383,6 +450,10 @@ class SimBridgeNode(Node):
                           else 'late_commands'] += 1
 
     def _apply(self, theta: np.ndarray, stamp: int) -> None:
+        if self.config.control_limits:
+            theta = self._limited(theta, stamp)
+        self._last_valid_wall = time.monotonic()
+        self._watchdog_holding = False
         clamped_before = self.sim.stats.clamped
         if not self.sim.accept_command(theta):     # validated above; cannot normally fail
             self._reject('invalid', self.sim.stats.last_error)
@@ -444,7 +515,24 @@ class SimBridgeNode(Node):
             return
         if self._last_cmd_ns != self.stamp_ns and self._state.k > 0:
             self.counters['held_commands'] += 1     # no answer in time: previous command holds
+            if time.monotonic() - self._last_valid_wall > self.config.command_watchdog:
+                self._watchdog_hold()
         self._advance()
+
+    def _watchdog_hold(self) -> None:
+        """Free-running, no valid command for ``command_watchdog``: the motors move to the
+        controller's safe posture at its rate limit (one control period per tick).
+        """
+        if not self._watchdog_holding:
+            self._watchdog_holding = True
+            self.counters['watchdog_trips'] += 1
+            self.get_logger().error(f'no valid motor command for {self.config.command_watchdog}'
+                                    ' s: motors go to the safe posture')
+        self.counters['watchdog_ticks'] += 1
+        lim = self.command_limits
+        theta, _ = lim.apply(lim.safe_posture, self.sim.state.theta_des,
+                             self.config.control_period)
+        self.sim.accept_command(theta)
 
     # -- diagnostics -----------------------------------------------------------------
     def _status(self) -> tuple:

@@ -77,6 +77,9 @@ def ros():
     nodes = []
 
     def make_bridge(**params):
+        # The probe commands (the bridge's one command source here) and steps the motors
+        # beyond the controller's box and rate (the simulation's own limits are under test).
+        params = {'command_source': 'bridge_probe', 'control_limits': False, **params}
         overrides = [Parameter(k, value=v) for k, v in params.items()]
         bridge = SimBridgeNode(context=context, parameter_overrides=overrides)
         nodes.append(bridge)

@@ -374,3 +374,75 @@ def test_stance_watchdog_and_diagnostics_run_on_wall_time_while_sim_time_stands(
     spin_until(lambda: len(wcmds) == 1, 'the answer after the drop-plan timeout')
     assert waiting.counts['stale_trips'] == 0 and not waiting.safe_hold
     assert waiting.counts['target_timeouts'] == 1
+
+
+# --------------------------------------------------------------------------- bridge commands
+def _command(names, pos, stamp_ns):
+    from sensor_msgs.msg import JointState
+    m = JointState(name=list(names), position=[float(x) for x in pos])
+    m.header.stamp.sec, m.header.stamp.nanosec = divmod(int(stamp_ns), 10**9)
+    return m
+
+
+def test_bridge_takes_commands_from_one_source_inside_the_controller_limits(ros):
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from sensor_msgs.msg import JointState
+    from modal_jump.nodes.qos import COMMAND_QOS
+    from sim_bridge.bridge_node import SimBridgeNode
+    ctx, add, spin_until = ros
+    bridge = add(SimBridgeNode(context=ctx, parameter_overrides=[
+        Parameter('robot', value='hopper'), Parameter('command_timeout', value=0.05)]))
+    names, lim = list(bridge.names), bridge.command_limits
+    stance = add(Node('stance_control_node', context=ctx))
+    attacker = add(Node('attacker', context=ctx))
+    pub = stance.create_publisher(JointState, '/motor_commands', COMMAND_QOS)
+    bad = attacker.create_publisher(JointState, '/motor_commands', COMMAND_QOS)
+    spin_until(lambda: pub.get_subscription_count() >= 1 and bad.get_subscription_count() >= 1
+               and bridge.count_publishers('/motor_commands') == 2, 'discovery')
+    theta0 = bridge.sim.state.theta.copy()
+    # While another node publishes on /motor_commands nothing is applied: the loop holds.
+    for _ in range(5):
+        bad.publish(_command(names, [0.0, 0.0], 0))
+    pub.publish(_command(names, theta0, 0))
+    spin_until(lambda: bridge.rejections.get('foreign_source', 0) == 6, 'foreign rejections')
+    assert bridge.counters['steps'] == 0 and bridge.counters['commands_accepted'] == 0
+    attacker.destroy_publisher(bad)
+    spin_until(lambda: bridge.count_publishers('/motor_commands') == 1, 'the attacker gone')
+    dt = 1_000_000
+    pub.publish(_command(names, theta0, 0))
+    spin_until(lambda: bridge.counters['steps'] == 1, 'step 1')
+    np.testing.assert_array_equal(bridge.sim.state.theta_des, theta0)
+    # 10 rad: clamped to the controller's box and to its rate limit over one period.
+    pub.publish(_command(names, [10.0, -10.0], dt))
+    spin_until(lambda: bridge.counters['steps'] == 2, 'step 2')
+    want = np.clip(theta0 + np.array([1.0, -1.0]) * lim.max_rate * 1e-3 * (1 + 1e-9),
+                   lim.lower, lim.upper)
+    np.testing.assert_allclose(bridge.sim.state.theta_des, want, rtol=0, atol=1e-15)
+    assert np.all(bridge.sim.state.theta_des <= lim.upper)
+    assert np.all(bridge.sim.state.theta_des >= lim.lower)
+    assert bridge.counters['commands_limited'] == 1
+    _, _, values = bridge._status()
+    assert values['rejected.foreign_source'] == 6 and values['commands_limited'] == 1
+
+
+def test_free_running_bridge_watchdog_moves_to_the_safe_posture_without_commands(ros):
+    from rclpy.parameter import Parameter
+    from sim_bridge.bridge_node import SimBridgeNode
+    ctx, add, spin_until = ros
+    bridge = add(SimBridgeNode(context=ctx, parameter_overrides=[
+        Parameter('robot', value='hopper'), Parameter('lockstep', value=False),
+        Parameter('command_watchdog', value=0.05)]))
+    lim = bridge.command_limits
+    t0 = time.monotonic()
+    start = bridge.sim.state.theta_des.copy()
+    spin_until(lambda: bridge.counters['watchdog_ticks'] >= 20, 'the watchdog hold')
+    assert time.monotonic() - t0 >= 0.05 and bridge.counters['watchdog_trips'] == 1
+    bridge._stop.set()
+    bridge._driver.join(timeout=5.0)
+    ticks = bridge.counters['watchdog_ticks']
+    now = bridge.sim.state.theta_des
+    # toward the safe posture, never faster than the rate limit
+    assert np.all(np.abs(now - lim.safe_posture) <= np.abs(start - lim.safe_posture) + 1e-12)
+    assert np.all(np.abs(now - start) <= lim.max_rate * 1e-3 * ticks + 1e-12)
+    assert not np.array_equal(now, start) or np.array_equal(start, lim.safe_posture)
