@@ -191,11 +191,11 @@ def test_stance_node_rejects_targets_outside_the_motor_box_or_not_finite(ros):
         for q in msgs:
             node.on_target(_target(names, q, hop=1))
     node.on_target(_target(names, good, hop=1, angle_of_attack=math.nan))
-    assert dict(node.target_rejections) == {'range': 4, 'non_finite': 3}
-    assert node.counts['rejected_targets'] == 7
     for leg, q in kept.items():                      # the last good target is kept
         np.testing.assert_array_equal(ctrl[leg].target.q_td, q)
         assert ctrl[leg].target.hop_index == 0
+    assert node.counts['rejected_targets'] == 7
+    assert dict(node.target_rejections) == {'range': 4, 'non_finite': 3}
     level, _, values = node._status()
     assert values['rejected_target.range'] == 4 and values['rejected_target.non_finite'] == 3
     # The box edge itself is a valid target.
@@ -310,9 +310,10 @@ def test_foreign_phase_events_drive_neither_planner_nor_efficiency(ros):
     for k in range(1, 21):          # fake takeoffs and touchdowns while the attacker is on
         mm.on_phase_event(_event('takeoff', k, 10 * k))
         eff.on_phase_event(_event('touchdown', k, 10 * k + 5))
-    assert mm.events.rejections['foreign_source'] == 20 and mm.events.accepted == 0
     assert mm._pending is None and mm.counts['plans'] == 1        # the drop plan only
-    assert eff.events.rejections['foreign_source'] == 20 and eff._boundaries == []
+    assert eff._boundaries == [] and eff.meter.cycles_completed == 0
+    assert mm.events.rejections['foreign_source'] == 20 and mm.events.accepted == 0
+    assert eff.events.rejections['foreign_source'] == 20
     assert mm.counts['rejected_events'] == 20 and eff.event_rejections == 20
     _, _, values = mm._status()
     assert values['rejected_event.foreign_source'] == 20
@@ -393,7 +394,7 @@ def test_bridge_takes_commands_from_one_source_inside_the_controller_limits(ros)
     ctx, add, spin_until = ros
     bridge = add(SimBridgeNode(context=ctx, parameter_overrides=[
         Parameter('robot', value='hopper'), Parameter('command_timeout', value=0.05)]))
-    names, lim = list(bridge.names), bridge.command_limits
+    names = list(bridge.names)
     stance = add(Node('stance_control_node', context=ctx))
     attacker = add(Node('attacker', context=ctx))
     pub = stance.create_publisher(JointState, '/motor_commands', COMMAND_QOS)
@@ -405,8 +406,11 @@ def test_bridge_takes_commands_from_one_source_inside_the_controller_limits(ros)
     for _ in range(5):
         bad.publish(_command(names, [0.0, 0.0], 0))
     pub.publish(_command(names, theta0, 0))
-    spin_until(lambda: bridge.rejections.get('foreign_source', 0) == 6, 'foreign rejections')
-    assert bridge.counters['steps'] == 0 and bridge.counters['commands_accepted'] == 0
+    c = bridge.counters
+    spin_until(lambda: c['commands_accepted'] + c['commands_rejected'] >= 6, 'the commands')
+    assert c['steps'] == 0 and c['commands_accepted'] == 0
+    assert bridge.rejections == {'foreign_source': 6}
+    lim = bridge.command_limits
     attacker.destroy_publisher(bad)
     spin_until(lambda: bridge.count_publishers('/motor_commands') == 1, 'the attacker gone')
     dt = 1_000_000
