@@ -25,9 +25,12 @@ or no takeoff within 2 s) or ``--pushes`` hops are survived.
 """
 from __future__ import annotations
 
+import contextlib
 import copy
 import dataclasses
 import math
+import os
+import sys
 import time
 
 import numpy as np
@@ -67,7 +70,7 @@ SPEED_COMMANDS = {'modal': 0.113, 'modal_nonmodal_leg': 0.113, 'raibert': 0.12,
 #: per case: the speed command on the pybullet hopper (``sim_bridge.sim.BridgeSim``), same
 #: scaling
 BRIDGE_SPEED_COMMANDS = {'modal': 0.113, 'modal_nonmodal_leg': 0.113, 'raibert': 0.156,
-                         'raibert_nonmodal_leg': 0.095}
+                         'raibert_nonmodal_leg': 0.10}
 
 #: state-machine change common to both controllers: a stance lasts at least 50 ms (both
 #: stances last 88-140 ms); with the configured 20 ms a foot bouncing at touchdown (the light
@@ -230,12 +233,32 @@ def run_case(case, warmup=16, measure=5, pushes=8, push_step=0.2, tolerance_chec
     return row
 
 
+@contextlib.contextmanager
+def _c_stdout_to_stderr():
+    """Send what C libraries print on file descriptor 1 to 2 (pybullet prints ``argv[0]=``
+    when it connects), so that ``--json`` output stays one JSON object.
+    """
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        os.dup2(2, 1)
+        yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
 def bridge_row(case, seconds=8.0, measure=5):
     """The task and energy figures of ``case`` on the pybullet hopper (``BridgeSim('hopper')``
     with the case's robot parameters, the plain 1 kHz loop of ``test_quadruped.py``), from
     its energy ledger (000 eq. 25 at the physics step) over the last ``measure`` hops of
     ``seconds`` [s] from a 5 cm drop; no pushes.
     """
+    with _c_stdout_to_stderr():
+        return _bridge_row(case, seconds, measure)
+
+
+def _bridge_row(case, seconds, measure):
     from modal_jump.core.leg_state import leg_measurements
     from sim_bridge.sim import BridgeSim, SimulationError
     _, _, robot_file, kind = case
