@@ -93,8 +93,11 @@ def test_forward_fixed_point_converged_and_exponentially_stable():
     between central differences and the regression fit, all below one; iterated deviations
     decay without differences."""
     robot, cfg = _robot(), _config(24.0)
+    nominal = None
     for perturb, sign in ((0.0, 1), (0.1, 1), (0.1, -1)):
-        r = analyse(robot, cfg, perturb=perturb, sign=sign, settle_hops=40, decay_hops=10)
+        r = analyse(robot, cfg, perturb=perturb, sign=sign, settle_hops=40 if nominal is None
+                    else 10, decay_hops=10, start=nominal)
+        nominal = nominal or r
         assert r.residual < 0.05, (r.label, r.residual)
         assert abs(math.degrees(r.takeoff_angle) - 24.0) < 0.1
         assert r.spread < 0.02, (r.label, r.spread)

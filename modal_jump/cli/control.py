@@ -260,8 +260,11 @@ def run_poincare(args) -> int:
     t0 = time.perf_counter()
     for frac, sign in cases:
         prog = _Progress(not quiet, 'nominal' if not frac else f'{frac * sign:+.0%}')
-        results.append(analyse(robot, cfg, perturb=frac, sign=sign,
-                               settle_hops=args.settle_hops, progress=prog))
+        # 001 Fig. 9: the model-error cases start from the nominal fixed point
+        start = results[0] if results else None
+        results.append(analyse(robot, cfg, perturb=frac, sign=sign, start=start,
+                               settle_hops=args.settle_hops if start is None else 10,
+                               progress=prog))
         prog.done()
     wall = time.perf_counter() - t0
     stable = all(r.stable for r in results)

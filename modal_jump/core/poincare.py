@@ -258,6 +258,8 @@ class PoincareResult:
     deviations: np.ndarray          # (hops, n) deviations s_k - s* of the iteration
     takeoff_angle: float            # [rad] at the fixed point
     evaluations: int
+    modes: tuple = (FREE,)          # contact mode of the foot on the section
+    slip_sign: tuple = (1.0,)
 
     @property
     def magnitudes(self) -> np.ndarray:
@@ -304,7 +306,7 @@ def _sorted_eig(J):
 def analyse(robot, config, *, perturb: float = 0.0, sign: int = 1, settle_hops: int = 40,
             factors=(0.3, 1.0, 3.0), regression_samples: int | None = None,
             newton_steps: int = 3, decay_hops: int = 12, label: str | None = None,
-            params: HybridParams | None = None,
+            params: HybridParams | None = None, start: PoincareResult | None = None,
             progress: Callable | None = None) -> PoincareResult:
     """Fixed point, Jacobians and eigenvalues of the return map (001 §VI, Fig. 8-9).
 
@@ -315,12 +317,21 @@ def analyse(robot, config, *, perturb: float = 0.0, sign: int = 1, settle_hops: 
     ``P`` is iterated ``decay_hops`` times from ``s* + delta`` (``delta = 10 STEP_SCALE`` in
     every joint and trunk component) without any differences (001 Fig. 8/9).
 
-    ``perturb``/``sign``: controller model error (:func:`perturbed_model_leg`).
+    ``perturb``/``sign``: controller model error (:func:`perturbed_model_leg`).  ``start``: a
+    result whose fixed point is the initial condition (001 Fig. 9 starts the perturbed cases
+    from the nominal fixed point); then ``settle_hops`` iterations of ``P`` from there
+    replace the drop.
     """
     leg = robot.two_segment_leg()
     model_leg = perturbed_model_leg(leg, perturb, sign) if perturb else leg
     P = HybridReturnMap(robot, config, model_leg, params)
-    s0, _ = P.settle(settle_hops)
+    if start is None:
+        s0, _ = P.settle(settle_hops)
+    else:
+        P.modes, P.slip_sign = start.modes, start.slip_sign
+        s0 = np.array(start.fixed_point, dtype=float)
+        for _ in range(settle_hops):
+            s0 = P(s0)
     n = len(STATE_NAMES)
     active = np.ones(n, dtype=bool)
     if P.modes[0] != STICK:
@@ -367,4 +378,5 @@ def analyse(robot, config, *, perturb: float = 0.0, sign: int = 1, settle_hops: 
     return PoincareResult(label=label, fixed_point=s, residual=res, residual_abs=r_abs,
                           eigenvalues=eigs, jacobians=jacs, spread=spread, decay=decay,
                           deviations=devs, takeoff_angle=P.takeoff_angle(s),
-                          evaluations=P.n_evaluations)
+                          evaluations=P.n_evaluations, modes=P.modes,
+                          slip_sign=P.slip_sign)
