@@ -21,6 +21,9 @@ mode_matching_node:
     diagnostics_period: 1.0   # [s]
     drain_period: 0.05        # [s] /joint_states (robot state) read in batches (0: per message)
     event_source: stance_control_node   # /phase_events accepted only from this node
+    max_stamp_step: 0.04      # [s] a state stamped further ahead of the last one is rejected
+    resync_count: 3           # consistent out-of-window states re-sync (restarted bridge)
+    resync_quiet: 0.25        # [s] wall ... once no state was accepted for this long
 
 stance_control_node:
   ros__parameters:
@@ -57,6 +60,9 @@ efficiency_node:
     cycle_leg: fore           # touchdowns of this leg bound the hop cycles ('' = any leg)
     drain_period: 0.05        # [s] /joint_states (robot state) read in batches (0: per message)
     event_source: stance_control_node   # /phase_events accepted only from this node
+    max_stamp_step: 0.04      # [s] a state stamped further ahead of the last one is rejected
+    resync_count: 3           # consistent out-of-window states re-sync (restarted bridge)
+    resync_quiet: 0.25        # [s] wall ... once no state was accepted for this long
 
 recorder_node:
   ros__parameters:

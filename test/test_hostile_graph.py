@@ -450,3 +450,34 @@ def test_free_running_bridge_watchdog_moves_to_the_safe_posture_without_commands
     assert np.all(np.abs(now - lim.safe_posture) <= np.abs(start - lim.safe_posture) + 1e-12)
     assert np.all(np.abs(now - start) <= lim.max_rate * 1e-3 * ticks + 1e-12)
     assert not np.array_equal(now, start) or np.array_equal(start, lim.safe_posture)
+
+
+def test_every_state_reader_survives_a_future_stamp_and_a_restarted_source(ros):
+    """Efficiency and mode matching read the same stream with the same window: a forged
+    future state is rejected, the real ones go on, a restarted source re-syncs.
+    """
+    from rclpy.parameter import Parameter
+    from modal_jump.nodes.efficiency_node import EfficiencyNode
+    from modal_jump.nodes.mode_matching_node import ModeMatchingNode
+    ctx, add, _ = ros
+    quiet = [Parameter('resync_quiet', value=0.0)]
+    eff = add(EfficiencyNode(context=ctx, parameter_overrides=quiet))
+    mm = add(ModeMatchingNode(context=ctx, parameter_overrides=quiet))
+    mm.pub_mode.publish = mm.pub_target.publish = lambda m: None
+    layout = mm.setup.layout
+    q = np.tile([0.3, -0.3], len(mm.setup.legs))
+    ms = 1_000_000
+    feed = [(k * ms) for k in range(1, 6)] + [5 * ms + 50 * ms] + [k * ms for k in range(6, 11)]
+    for stamp in feed:
+        msg = _state_msg(layout, stamp, q)
+        eff.on_state(msg)
+        mm.on_state(msg)
+    for node in (eff, mm):
+        assert node.reader.accepted == 10 and dict(node.reader.rejections) == {'stamp_ahead': 1}
+    assert eff._last_ns == 10 * ms and next(reversed(mm._trunk)) == 10 * ms
+    for stamp in (0, 0, 0, ms, 2 * ms):        # the bridge restarted: time back to 0
+        msg = _state_msg(layout, stamp, q)
+        eff.on_state(msg)
+        mm.on_state(msg)
+    assert eff.source_restarts == 1 and mm.counts['source_restarts'] == 1
+    assert eff._last_ns == 2 * ms and list(mm._trunk) == [0, ms, 2 * ms]

@@ -23,7 +23,7 @@ from modal_jump.core.efficiency import EfficiencyMeter
 from modal_jump.nodes.diagnostics import DiagnosticsPublisher
 from modal_jump.nodes.drain import DrainedSubscriptions
 from modal_jump.nodes.inputs import MOTOR_SUFFIX, JointStateReader, PhaseEventFilter
-from modal_jump.nodes.params import Param, declare_config
+from modal_jump.nodes.params import STAMP_WINDOW_PARAMS, Param, declare_config
 from modal_jump.nodes.qos import LATCHED_QOS, PHASE_EVENTS_QOS, STATE_DRAIN_SUB_QOS
 from modal_jump.nodes.stamps import ns_to_stamp, stamp_to_ns
 from modal_jump.nodes.startup import run_node
@@ -45,6 +45,9 @@ class EfficiencyConfig:
     cycle_leg: str           # leg whose touchdowns bound the cycles ('' = any leg)
     event_delay: float       # [s] of stamps: samples wait this long for a cycle boundary
     event_source: str             # node name of the /phase_events publisher
+    max_stamp_step: float         # [s] stamp window after the last accepted state
+    resync_count: int             # consistent out-of-window states that re-sync
+    resync_quiet: float           # [s] wall without an accepted state before a re-sync
 
 
 PARAMS = (
@@ -74,6 +77,7 @@ PARAMS = (
           'its stamp (deterministic per-cycle eta) [s]', low=0.0, high=1.0, read_only=True),
     Param('event_source', 'stance_control_node', 'node name of the one publisher whose '
           '/phase_events are accepted (inputs.PhaseEventFilter)', read_only=True),
+    *STAMP_WINDOW_PARAMS,
 )
 
 
@@ -90,7 +94,8 @@ class EfficiencyNode(Node):
             tuple(c.joint_names) + tuple(j + MOTOR_SUFFIX for j in c.joint_names),
             require_effort=True, max_abs_position=1e9, max_abs_velocity=c.max_abs_velocity,
             max_abs_effort=c.max_abs_effort, logger=self.get_logger(), label='/joint_states',
-            as_arrays=False, ignore_unknown=True)
+            as_arrays=False, ignore_unknown=True, max_stamp_step=c.max_stamp_step,
+            resync_count=c.resync_count, resync_quiet=c.resync_quiet, on_resync=self._on_resync)
         self._n = n
         self._last_ns = None
         self._held = collections.deque()      # paired samples not integrated yet
@@ -98,6 +103,7 @@ class EfficiencyNode(Node):
         self.late_boundaries = 0
         self._last_boundary_hop = None
         self.meter_errors = 0
+        self.source_restarts = 0
         self.event_rejections = 0
         self.published = 0
         self.pub = self.create_publisher(Efficiency, '/efficiency', LATCHED_QOS)
@@ -114,6 +120,20 @@ class EfficiencyNode(Node):
             c.event_source, logger=self.get_logger())
         self.timer = self.create_timer(1.0 / c.publish_rate, self.publish_window)
         self.diagnostics = DiagnosticsPublisher(self, self._status, c.diagnostics_period)
+
+    def _on_resync(self, previous_ns: int, new_ns: int) -> None:
+        """The state source's time went back (a restarted bridge): the figures start afresh
+        (the samples and cycle boundaries held belong to the old run).
+        """
+        if new_ns >= previous_ns:
+            return
+        c = self.config
+        self.meter = EfficiencyMeter(window=c.window, min_motor_work=c.min_motor_work,
+                                     max_gap=c.max_gap)
+        self._last_ns = self._last_boundary_hop = None
+        self._held.clear()
+        self._boundaries = []
+        self.source_restarts += 1
 
     def _on_config(self, c: EfficiencyConfig) -> None:
         self.config = c
@@ -240,7 +260,8 @@ class EfficiencyNode(Node):
             'rejected_joint_states': self.reader.rejected,
             'rejected_phase_events': self.event_rejections,
             **{f'rejected_event.{k}': n for k, n in sorted(self.events.rejections.items())},
-            'sample_gaps': self.meter.gaps, 'meter_errors': self.meter_errors,
+            'source_restarts': self.source_restarts, 'sample_gaps': self.meter.gaps,
+            'meter_errors': self.meter_errors,
             'late_boundaries': self.late_boundaries, 'held_samples': len(self._held),
             'drained_max_batch': self.inputs.max_batch,
             'drain_overflows': self.inputs.overflows,

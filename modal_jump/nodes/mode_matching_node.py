@@ -40,7 +40,7 @@ from modal_jump.core.matching import MatchingError
 from modal_jump.nodes.diagnostics import DiagnosticsPublisher
 from modal_jump.nodes.drain import DrainedSubscriptions
 from modal_jump.nodes.inputs import RobotStateReader, PhaseEventFilter
-from modal_jump.nodes.params import Param, declare_config, parameter_errors
+from modal_jump.nodes.params import STAMP_WINDOW_PARAMS, Param, declare_config, parameter_errors
 from modal_jump.nodes.qos import LATCHED_QOS, MODE_STATE_QOS, PHASE_EVENTS_QOS, STATE_DRAIN_SUB_QOS
 from modal_jump.nodes.stamps import ns_to_stamp, stamp_to_ns
 from modal_jump.nodes.startup import StartGate, run_node
@@ -63,6 +63,9 @@ class ModeMatchingConfig:
     drain_period: float           # [s] state streams read in batches (0: per message)
     event_delay: float            # [s] of stamps: modes are computed this much late
     event_source: str             # node name of the /phase_events publisher
+    max_stamp_step: float         # [s] stamp window after the last accepted state
+    resync_count: int             # consistent out-of-window states that re-sync
+    resync_quiet: float           # [s] wall without an accepted state before a re-sync
 
 
 PARAMS = (
@@ -97,6 +100,7 @@ PARAMS = (
           high=1.0, read_only=True),
     Param('event_source', 'stance_control_node', 'node name of the one publisher whose '
           '/phase_events are accepted (inputs.PhaseEventFilter)', read_only=True),
+    *STAMP_WINDOW_PARAMS,
 )
 
 
@@ -130,7 +134,10 @@ class ModeMatchingNode(Node):
                                        max_abs_velocity=c.max_abs_velocity,
                                        max_abs_effort=math.inf,
                                        max_abs_trunk_speed=c.max_abs_trunk_speed,
-                                       logger=self.get_logger(), label='/joint_states')
+                                       logger=self.get_logger(), label='/joint_states',
+                                       max_stamp_step=c.max_stamp_step,
+                                       resync_count=c.resync_count,
+                                       resync_quiet=c.resync_quiet, on_resync=self._on_resync)
         # trunk (pose, twist) by stamp, so the takeoff plan uses the state of the takeoff step
         self._trunk = collections.OrderedDict()
         self._trunk_keep = 2 * STATE_DRAIN_SUB_QOS.depth   # > one drained batch
@@ -142,7 +149,7 @@ class ModeMatchingNode(Node):
         self.counts = {'plans': 0, 'plan_failures': 0, 'match_iterations': 0,
                        'inexact_plans': 0,
                        'rejected_events': 0, 'mode_errors': 0,
-                       'mode_states': 0}
+                       'mode_states': 0, 'source_restarts': 0}
         self.pub_mode = self.create_publisher(ModeState, '/mode_state', MODE_STATE_QOS)
         self.pub_target = self.create_publisher(TouchdownTarget, '/touchdown_target', LATCHED_QOS)
         # Deep best-effort buffers: the mode decimation and the takeoff plan work by stamp,
@@ -230,6 +237,17 @@ class ModeMatchingNode(Node):
         upto = stamp - self._mode_delay_ns
         while backlog and backlog[0].stamp_ns <= upto:
             self._mode_state(backlog.popleft())
+
+    def _on_resync(self, previous_ns: int, new_ns: int) -> None:
+        """The state source's time went back (a restarted bridge): what is kept by stamp
+        belongs to the old run.
+        """
+        if new_ns < previous_ns:
+            self._trunk.clear()
+            self._mode_backlog.clear()
+            self._last_mode_slot = self._pending = None
+            self._plan_history = []
+            self.counts['source_restarts'] += 1
 
     def _plan_y_at(self, stamp_ns: int) -> dict:
         """Target mode angle per leg of the plan valid at ``stamp_ns`` ({} = none yet)."""

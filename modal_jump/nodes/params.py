@@ -15,7 +15,8 @@ from typing import Any, Callable, Sequence
 from rcl_interfaces.msg import (
     FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult)
 
-__all__ = ['ParameterError', 'Param', 'declare_config', 'parameter_errors']
+__all__ = ['ParameterError', 'Param', 'declare_config', 'parameter_errors',
+           'STAMP_WINDOW_PARAMS']
 
 
 class ParameterError(ValueError):
@@ -187,3 +188,18 @@ def parameter_errors(names: str, errors: tuple = (ValueError, OSError)):
         raise
     except errors as exc:
         raise ParameterError(f'{names}: {exc}' if names else str(exc)) from None
+
+
+#: the stamp window of a state reader (inputs.StampWindow), one table for every node that
+#: reads /joint_states (config fields ``max_stamp_step``, ``resync_count``, ``resync_quiet``)
+STAMP_WINDOW_PARAMS = (
+    Param('max_stamp_step', 0.04, 'a state stamped more than this after the last accepted one '
+          'is rejected (one forged future stamp must not make the real states old) [s]',
+          low=1e-3, high=10.0, read_only=True),
+    Param('resync_count', 3, 'this many consecutive out-of-window states consistent among '
+          'themselves re-sync to the source (a restarted bridge, time back to 0)', low=2,
+          high=1000, read_only=True),
+    Param('resync_quiet', 0.25, 'a re-sync also needs this wall time without an accepted '
+          "state (longer than the bridge's command_timeout: a lockstep bridge re-publishes "
+          'its state while it waits) [s]', low=0.0, high=60.0, read_only=True),
+)

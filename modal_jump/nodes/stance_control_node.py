@@ -64,7 +64,8 @@ from modal_jump.core.control.limits import MotorLimits
 from modal_jump.core.leg_state import leg_measurements
 from modal_jump.nodes.diagnostics import DiagnosticsPublisher
 from modal_jump.nodes.inputs import RobotStateReader
-from modal_jump.nodes.params import Param, declare_config, parameter_errors
+from modal_jump.nodes.params import (
+    STAMP_WINDOW_PARAMS, Param, declare_config, parameter_errors)
 from modal_jump.nodes.qos import (
     COMMAND_QOS, LATCHED_QOS, PHASE_EVENTS_QOS, QUIET_PUB, QUIET_SUB, STATE_SUB_QOS)
 from modal_jump.nodes.stamps import ns_to_stamp, stamp_to_ns
@@ -122,15 +123,6 @@ PARAMS = (
           high=1e6, read_only=True),
     Param('max_abs_trunk_speed', 50.0, 'trunk speeds beyond this are rejected [m/s]',
           low=0.1, high=1e3, read_only=True),
-    Param('max_stamp_step', 0.04, 'a state stamped more than this after the last accepted one '
-          'is rejected (one forged future stamp must not make the real states old) [s]',
-          low=1e-3, high=10.0, read_only=True),
-    Param('resync_count', 3, 'this many consecutive out-of-window states consistent among '
-          'themselves re-sync to the source (a restarted bridge, time back to 0)', low=2,
-          high=1000, read_only=True),
-    Param('resync_quiet', 0.25, 'a re-sync also needs this wall time without an accepted '
-          "state (longer than the bridge's command_timeout: a lockstep bridge re-publishes "
-          'its state while it waits) [s]', low=0.0, high=60.0, read_only=True),
     Param('diagnostics_period', 1.0, 'period of /diagnostics [s]', low=0.05, high=60.0,
           read_only=True),
     Param('target_timeout', 0.0, 'after a takeoff (and before the first step) wait up to this '
@@ -148,6 +140,7 @@ PARAMS = (
           "publisher has this many subscriptions, e.g. '/phase_events:3,/motor_commands:2' "
           '(DDS discovery must not decide which messages a late node misses); empty: no wait',
           read_only=True),
+    *STAMP_WINDOW_PARAMS,
     Param('start_delay', 0.0, 'after start_when is met, wait this wall time more before '
           'answering the first state [s]: a subscription matched on the publisher side may '
           'not be matched on the reader side yet; the lockstep bridge re-publishes state 0 '
