@@ -12,8 +12,10 @@ same measurements and drive the same motors through the same springs.  Cases:
 3. ``raibert``: ``RaibertController`` (``config/raibert_control.yaml``) on the modal leg;
 4. ``raibert_nonmodal_leg``: the same on the non-modal leg.
 
-Task: apex hip height and mean forward speed (hip x between takeoffs over time), set points
-per controller from ``TASK_SETPOINTS`` (tuned to the task, ``docs/notes/comparison.md``).
+Task (``TASK``): apex hip height and mean forward speed (hip x between takeoffs over time);
+gains per controller in ``TASK_SETPOINTS``, speed commands per case in ``SPEED_COMMANDS``
+(tuned to the task, ``docs/notes/comparison.md``); both controllers with a 50 ms minimum
+stance (``MIN_STANCE_TIME``).
 Per case, over the measured hops after a warm-up: eq. (25) efficiency (sampled power,
 ``efficiency.efficiency``; and once more at a 10x tighter solver tolerance), positive motor
 work per hop (``int max(tau . theta_dot, 0)``, eq. 25's denominator), mechanical cost of
@@ -22,6 +24,10 @@ growing backward pushes: at the apex of each following hop the hip's horizontal 
 whole chain's base coordinate, i.e. an impulse ``m dv`` on the robot) is changed by
 ``-k dv_step`` for the k-th hop, until the robot falls (hip below half its standing height,
 or no takeoff within 2 s) or ``--pushes`` hops are survived.
+
+The same cases then run on the pybullet hopper (``sim_bridge.sim.BridgeSim``, the plain
+1 kHz loop; :func:`bridge_row`): eq. (25), positive motor work, CoT, apex and speed from the
+bridge's energy ledger, no pushes.
 """
 from __future__ import annotations
 
@@ -158,7 +164,6 @@ def build(case, rtol=RTOL):
 # -- figures --------------------------------------------------------------------------------------
 def _window(hops, mass):
     """Task and energy figures of consecutive hops ``hops`` (takeoff to takeoff)."""
-    from modal_jump.core.efficiency import efficiency  # noqa: F401  (eq. 25 is per hop: hop.eta)
     n = len(hops)
     dist = hops[-1].x_takeoff - hops[0].x_takeoff
     dur = hops[-1].t_takeoff - hops[0].t_takeoff
