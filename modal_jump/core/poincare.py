@@ -96,6 +96,9 @@ class HybridReturnMap:
         self.max_time = max_time
         self.modes = (FREE,)
         self.slip_sign = (1.0,)
+        #: while True the contact mode on the section follows the map (settling); a change
+        #: of mode between neighbouring states is an error (the map is not smooth there)
+        self.adapt_modes = False
         self.n_evaluations = 0
 
     def controller(self) -> LegController:
@@ -157,7 +160,9 @@ class HybridReturnMap:
         out = sim.run(st, n_takeoffs=1, t_end=self.max_time)
         if len(sim.hops) < 1:
             raise RuntimeError('return map: no takeoff within max_time (the hopper fell)')
-        if out.modes != self.modes:
+        if out.modes != self.modes and self.adapt_modes:
+            self.modes, self.slip_sign = out.modes, out.slip_sign
+        elif out.modes != self.modes:
             raise RuntimeError(f'return map: contact mode at the section changed '
                                f'({self.modes} -> {out.modes}); the section is not smooth here')
         return self.vector(out, ctl)
@@ -330,8 +335,10 @@ def analyse(robot, config, *, perturb: float = 0.0, sign: int = 1, settle_hops: 
     else:
         P.modes, P.slip_sign = start.modes, start.slip_sign
         s0 = np.array(start.fixed_point, dtype=float)
+        P.adapt_modes = True
         for _ in range(settle_hops):
             s0 = P(s0)
+        P.adapt_modes = False
     n = len(STATE_NAMES)
     active = np.ones(n, dtype=bool)
     if P.modes[0] != STICK:
