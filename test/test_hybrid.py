@@ -50,7 +50,8 @@ def three_hops(robot, config):
 
 def test_float_kernel_equals_the_chain(robot):
     """Two implementations of one quantity: the float kernel of the vector field against
-    ``PlanarChain.dynamics_terms`` (random states, to round-off)."""
+    ``PlanarChain.dynamics_terms`` (random states, to round-off).
+    """
     phys = HopperPhysics(robot.two_segment_leg(), robot.make_actuator(), ground_from_robot(robot))
     rng = np.random.default_rng(3)
     for _ in range(20):
@@ -69,7 +70,8 @@ def test_energy_identities_per_cycle(three_hops):
     """On the simulated closed loop, per cycle (takeoff to takeoff):
     ``int P_m - int P_j = dU_spring`` and ``dE = int tau_m theta_d - int d q_d^2 + int f v``
     (module notes of hybrid.py), to the solver's accuracy (rtol 1e-7): < 1e-4 of the
-    positive motor work.  The ground is passive over a cycle (``int f v <= 0``)."""
+    positive motor work.  The ground is passive over a cycle (``int f v <= 0``).
+    """
     for h in three_hops.hops:
         assert h.balance_residual < 1e-4, h.balance_residual
         assert h.mechanical_residual < 1e-4, h.mechanical_residual
@@ -81,7 +83,8 @@ def test_events_are_roots_of_their_guards(three_hops):
     """Each transition lies on its threshold (not at the first sample past it): touchdown at
     the foot height ``touchdown_height``, push-off at ``tau_n = eps_tau_n``, takeoff at the
     estimated normal force ``takeoff_force``; physical contact onset at zero penetration and
-    release at zero normal force."""
+    release at zero normal force.
+    """
     sim = three_hops
     ctl, phys = sim.controller, sim.physics
     sm = ctl.config.state_machine
@@ -109,7 +112,8 @@ def test_events_are_roots_of_their_guards(three_hops):
 
 def test_eta_converges_in_tolerance_and_sampling(robot, config, three_hops):
     """000 eq. (25) on the simulated cycles changes < 1 % when the tolerance is halved, and
-    the sampled-power value agrees with the exact quadrature of max(P, 0) to 1 %."""
+    the sampled-power value agrees with the exact quadrature of max(P, 0) to 1 %.
+    """
     sim2, st = _sim(robot, config, rtol=5e-8, atol=5e-10)
     sim2.run(st, n_takeoffs=3, t_end=6.0)
     for a, b in zip(three_hops.hops, sim2.hops):
@@ -130,7 +134,8 @@ def test_drop_at_rest_is_free_and_lands(robot, config):
 @pytest.mark.slow
 def test_sampled_controller_mode_hops(robot, config):
     """The ROS-like mode (LegController.step every 1 ms, zero-order hold) hops too and its
-    cycles obey the same energy balance (physical events located, command held)."""
+    cycles obey the same energy balance (physical events located, command held).
+    """
     sim, st = _sim(robot, config, controller='sampled')
     sim.run(st, n_takeoffs=3, t_end=6.0)
     assert len(sim.hops) == 3

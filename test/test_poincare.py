@@ -91,7 +91,8 @@ def test_forward_fixed_point_converged_and_exponentially_stable():
     and with the controller's model off by +-10 %: residual far below a difference step,
     eigenvalue magnitudes that agree within 0.02 over steps spread by a factor of 10 and
     between central differences and the regression fit, all below one; iterated deviations
-    decay without differences."""
+    decay without differences.
+    """
     robot, cfg = _robot(), _config(24.0)
     nominal = None
     for perturb, sign in ((0.0, 1), (0.1, 1), (0.1, -1)):

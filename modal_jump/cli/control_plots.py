@@ -17,7 +17,8 @@ def _plt():
 
 def _last_cycle(sim):
     """``(t0, t1, hop)``: the last complete cycle touchdown -> next touchdown in the trace
-    (001 Fig. 5), or takeoff -> takeoff if the trace holds only one touchdown."""
+    (001 Fig. 5), or takeoff -> takeoff if the trace holds only one touchdown.
+    """
     T, _, _ = sim.trace
     tds = [h.t_touchdown for h in sim.hops if h.t_touchdown >= T[0]]
     if len(tds) >= 2:
@@ -29,7 +30,8 @@ def _last_cycle(sim):
 
 def plot_hop(path, sim, rows, alpha_des_deg: float) -> None:
     """001 Fig. 5 (stick figure of one cycle with TD/TO marks), Fig. 6 (limit cycle hip
-    angle / knee angle / trunk height) and Fig. 7 (takeoff angle per hop) in one PNG."""
+    angle / knee angle / trunk height) and Fig. 7 (takeoff angle per hop) in one PNG.
+    """
     plt = _plt()
     from mpl_toolkits.mplot3d import Axes3D  # noqa: F401  (registers the 3-D projection)
     fig = plt.figure(figsize=(13, 9))
@@ -83,7 +85,8 @@ def plot_hop(path, sim, rows, alpha_des_deg: float) -> None:
 
 def plot_poincare(path, results) -> None:
     """001 Fig. 8 / 9: deviations ``delta chi_k = chi_k - chi*`` of the joint coordinates per
-    hop of the iterated return map, one row per case (nominal, model error)."""
+    hop of the iterated return map, one row per case (nominal, model error).
+    """
     plt = _plt()
     fig, axes = plt.subplots(len(results), 2, figsize=(11, 3.2 * len(results)), squeeze=False)
     for row, r in zip(axes, results):

@@ -31,9 +31,10 @@ Event location
 A controller event (touchdown / push-off / takeoff) is detected on the sampled signals; the
 state machine reports where inside the last sample interval the threshold was crossed
 (``PhaseEvent.fraction``).  With ``locate_events`` the simulator re-integrates that interval
-with the new command from the interpolated crossing time on.  This makes the return map a smooth function of the initial
-state (central differences in ``poincare.py`` need that); the physical system it models is
-the continuous-time closed loop of 001 §VI.
+with the new command from the interpolated crossing time on.  The physical system it models
+is the continuous-time closed loop of 001 §VI; the event-accurate simulation of the analysis
+hopper, with every event located as the root of its guard, is ``hybrid.py`` (used by the
+command line and the Poincaré analysis); the planar quadruped runs here.
 """
 from __future__ import annotations
 
@@ -56,6 +57,7 @@ __all__ = ['GroundParams', 'SimParams', 'make_hopper_sim', 'drop_state', 'ground
 @dataclasses.dataclass(frozen=True)
 class GroundParams:
     """Compliant ground (module notes)."""
+
     k_n: float = 3.0e4      # [N/m] normal stiffness
     c_n: float = 300.0      # [N s/m] normal damping
     k_t: float = 3.0e4      # [N/m] tangential anchor stiffness
@@ -110,7 +112,8 @@ class PlanarChain:
 
     def dynamics_terms(self, X, V):
         """``(M, h, feet_pos (nf, 2), Jfx (nf, N), Jfz (nf, N), dfeet (nf, 2))``:
-        ``M X'' + h = Q``; feet positions, Jacobians and velocities."""
+        ``M X'' + h = Q``; feet positions, Jacobians and velocities.
+        """
         s, c = self.kinematics(X)
         dphi = self.G @ V
         Gc = c[:, None] * self.G
@@ -157,7 +160,8 @@ def _leg_bodies(leg):
 def hopper_chain(leg) -> PlanarChain:
     """Single leg on a translating trunk (001 Fig. 2): ``X = (x_hip, z_hip, q1, q2)``.
 
-    The trunk point mass is ``leg.m_t`` at the hip (as in the stance model)."""
+    The trunk point mass is ``leg.m_t`` at the hip (as in the stance model).
+    """
     segs, foot, rot, Amap, m_t = _leg_bodies(leg)
     masses = [m_t] + [m for m, _, _ in segs]
     coef = [[0.0, 0.0]] + [[a, b] for _, a, b in segs]
@@ -169,7 +173,8 @@ def hopper_chain(leg) -> PlanarChain:
 def quadruped_chain(leg, m_trunk: float, I_trunk: float, hip_offset: float) -> PlanarChain:
     """Planar quadruped (000 Fig. 5): ``X = (x, z, p, qf1, qf2, qh1, qh2)``, fore hip at
     ``+hip_offset`` along the trunk, hind at ``-hip_offset``; both legs are ``leg`` (its
-    ``m_t`` is ignored, the trunk is ``m_trunk``, ``I_trunk`` [kg m^2])."""
+    ``m_t`` is ignored, the trunk is ``m_trunk``, ``I_trunk`` [kg m^2]).
+    """
     segs, foot, rot, Amap, _ = _leg_bodies(leg)
     # angles: 0 trunk axis (pi/2 - p), 1-2 fore (A q - p), 3-4 hind
     na, N = 5, 7
@@ -199,7 +204,9 @@ def quadruped_chain(leg, m_trunk: float, I_trunk: float, hip_offset: float) -> P
 @dataclasses.dataclass
 class HopperState:
     """Full simulator state.  ``X, V`` rigid bodies; ``theta, dtheta`` motors (all joints);
-    ``anchor`` (nf,) tangential anchor x [m] (NaN: foot not in contact)."""
+    ``anchor`` (nf,) tangential anchor x [m] (NaN: foot not in contact).
+    """
+
     t: float
     X: np.ndarray
     V: np.ndarray
@@ -215,6 +222,7 @@ class HopperState:
 @dataclasses.dataclass
 class HopRecord:
     """Figures of one hop (takeoff to takeoff) of one leg."""
+
     hop_index: int
     t_touchdown: float = math.nan
     t_push_off: float = math.nan
@@ -454,7 +462,8 @@ class HopperSim:
 class _HopLog:
     """Hop bookkeeping of :meth:`HopperSim.run` (the task beside the physics): per-leg
     records from the controller events of each control step, apex tracking, the early-stance
-    hip path for the deflection angles, the takeoff count of the section leg."""
+    hip path for the deflection angles, the takeoff count of the section leg.
+    """
 
     def __init__(self, sim: HopperSim, section_leg: str):
         self.sim = sim
@@ -466,7 +475,8 @@ class _HopLog:
 
     def book(self, st_prev, st, meas, cmds, h):
         """Record the events of one control step; returns ``(t_event, fraction)`` of the
-        earliest one (None without events)."""
+        earliest one (None without events).
+        """
         sim = self.sim
         located = None
         for k, n in enumerate(sim.leg_names):
@@ -556,7 +566,8 @@ def make_hopper_sim(robot, controller, params: SimParams | None = None, leg=None
     """Analysis hopper from ``robots.load_robot('hopper')`` (001 Fig. 2).
 
     ``leg`` overrides the plant leg (default ``robot.two_segment_leg()``); ``params.ground`` is
-    replaced by the robot's ground unless ``params`` is given explicitly."""
+    replaced by the robot's ground unless ``params`` is given explicitly.
+    """
     leg = leg or robot.two_segment_leg()
     if params is None:
         params = SimParams(ground=ground_from_robot(robot))
@@ -566,7 +577,8 @@ def make_hopper_sim(robot, controller, params: SimParams | None = None, leg=None
 
 def drop_state(leg, q0, drop_height: float, velocity=(0.0, 0.0), n_feet: int = 1) -> HopperState:
     """Hopper at rest in the configuration ``q0`` [rad] with the foot ``drop_height`` [m] above
-    the ground, motors at ``q0`` (relaxed springs), hip velocity ``velocity`` [m/s]."""
+    the ground, motors at ``q0`` (relaxed springs), hip velocity ``velocity`` [m/s].
+    """
     q0 = np.asarray(q0, dtype=float)
     X = np.array([0.0, float(leg.hip_position(q0)[1]) + drop_height, q0[0], q0[1]])
     V = np.array([velocity[0], velocity[1], 0.0, 0.0])
@@ -610,7 +622,8 @@ def make_quadruped_controller(robot, config=None, planners: bool = True):
 
     The controller's leg model is :func:`quadruped_leg` (trunk share ``m_trunk / 2``);
     ``planners`` gives each leg its own ``FootPlacementPlanner`` with the initial (drop) plan
-    set, as the analysis simulations need (the ROS split plans in the mode-matching node)."""
+    set, as the analysis simulations need (the ROS split plans in the mode-matching node).
+    """
     from .control import (FootPlacementPlanner, LegController, QuadrupedConfig,
                           QuadrupedController, load_quadruped_control_config)
     from .stance import StanceModalModel

@@ -49,7 +49,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from .control.controller import LegMeasurement
-from .control.phases import EVENT_PUSH_OFF, EVENT_TAKEOFF, EVENT_TOUCHDOWN, Phase
+from .control.phases import EVENT_PUSH_OFF, EVENT_TOUCHDOWN, Phase
 from .efficiency import efficiency
 from .hopper import GroundParams, _deflection_angles, ground_from_robot, hopper_chain
 
@@ -80,6 +80,7 @@ class HybridParams:
     ``'sampled'`` (``LegController.step`` every ``control_dt`` [s], zero-order hold);
     ``sample_dt`` [s]: grid of the recorded trace and of the sampled power for eq. (25).
     """
+
     rtol: float = 1e-7
     atol: float = 1e-9
     method: str = 'LSODA'
@@ -104,7 +105,9 @@ class HybridParams:
 class HybridState:
     """Continuous state ``y`` (layout of :class:`HopperPhysics`) at time ``t`` [s] and the
     discrete contact state: ``modes`` per foot (FREE / STICK / SLIP), ``slip_sign`` (+-1, the
-    sign of the Coulomb force while slipping)."""
+    sign of the Coulomb force while slipping).
+    """
+
     t: float
     y: np.ndarray
     modes: tuple
@@ -178,7 +181,8 @@ class HopperPhysics:
 
     def jac_sparsity(self) -> np.ndarray:
         """Structure of ``d rhs / d y`` (the energy integrals feed nothing back), so implicit
-        solvers estimate the Jacobian with 13 instead of 20 evaluations."""
+        solvers estimate the Jacobian with 13 instead of 20 evaluations.
+        """
         S = np.zeros((self.n, self.n), dtype=bool)
         S[0:4, 4:8] = True
         S[4:8, 0:10] = True
@@ -191,7 +195,8 @@ class HopperPhysics:
 
     def atol(self, atol: float) -> np.ndarray:
         """Per-component absolute tolerances: ``atol`` on positions [m, rad], x10 on rates,
-        x100 on the energy integrals [J]."""
+        x100 on the energy integrals [J].
+        """
         a = np.full(self.n, atol)
         a[4:8] *= 10.0
         a[10:12] *= 10.0
@@ -265,7 +270,8 @@ class HopperPhysics:
     def dynamics_fast(self, X, V):
         """``PlanarChain.dynamics_terms`` of the single-leg chain in plain floats:
         ``(M (4, 4), h (4,), (Fx, Fz, vfx, vfz), Jfx (4,), Jfz (4,))`` (equal to round-off,
-        ``test_hybrid`` checks it; ~5x cheaper, it runs at every solver evaluation)."""
+        ``test_hybrid`` checks it; ~5x cheaper, it runs at every solver evaluation).
+        """
         x, z, q1, q2 = X.tolist()
         dx, dz, dq1, dq2 = V.tolist()
         (g00, g01), (g10, g11) = self._amap
@@ -427,7 +433,8 @@ class HopperPhysics:
     # -- energy -----------------------------------------------------------------------------
     def mechanical_energy(self, y) -> float:
         """Kinetic + gravitational energy of the chain, spring energy and rotor kinetic
-        energy [J] (the ground's stored energy is not included)."""
+        energy [J] (the ground's stored energy is not included).
+        """
         X, V, th, dth = self.split(y)
         q = X[2:4]
         return (self.chain.energy(X, V) + 0.5 * float(self.K @ (th - q) ** 2)
@@ -460,6 +467,7 @@ class HybridHop:
     of the cycle ending at this hop's takeoff (previous takeoff -> this one) in ``energy``
     [J]; ``eta`` eq. (25) from the sampled power (``efficiency.efficiency``).
     """
+
     hop_index: int
     t_start: float = math.nan
     t_touchdown: float = math.nan
@@ -516,7 +524,8 @@ class HybridHop:
     @property
     def balance_residual(self) -> float:
         """``|int P_m - int P_j - dU_spring| / int max(P_m, 0)``: the identity with the change
-        of the spring energy over the cycle (zero up to the solver's accuracy)."""
+        of the spring energy over the cycle (zero up to the solver's accuracy).
+        """
         e = self.energy
         return abs(e['motor_spring'] - e['joint'] - self.delta_spring) / e['motor_spring_pos']
 
@@ -531,7 +540,8 @@ class HybridHop:
 def hybrid_drop_state(physics: HopperPhysics, q0, drop_height: float,
                       velocity=(0.0, 0.0)) -> HybridState:
     """Hopper at rest in ``q0`` [rad], foot ``drop_height`` [m] above the ground, motors at
-    ``q0`` (relaxed springs), hip velocity ``velocity`` [m/s]."""
+    ``q0`` (relaxed springs), hip velocity ``velocity`` [m/s].
+    """
     q0 = np.asarray(q0, dtype=float)
     X = np.array([0.0, float(physics.leg.hip_position(q0)[1]) + drop_height, q0[0], q0[1]])
     V = np.array([velocity[0], velocity[1], 0.0, 0.0])
@@ -735,7 +745,8 @@ class HybridHopperSim:
 
     def _segment(self, st: HybridState, t_seg: float, gate_open: bool):
         """Integrate from ``st`` to ``t_seg`` or the first located event; returns the
-        solution and which event (``(source, kind)``) ended it, or None."""
+        solution and which event (``(source, kind)``) ended it, or None.
+        """
         p = self.params
         if p.controller == 'continuous':
             self.controller.restart(self.physics.measurement(st.t, st.y))
@@ -773,7 +784,8 @@ class HybridHopperSim:
         ``t_end`` [s].  Per-hop figures in :attr:`hops`, events in :attr:`events`.
 
         ``record_trace``: keep the state samples (``params.sample_dt``) of the last hops for
-        figures (True: all hops, an integer: that many)."""
+        figures (True: all hops, an integer: that many).
+        """
         if n_takeoffs is None and t_end is None:
             raise ValueError('run: give n_takeoffs or t_end')
         p = self.params

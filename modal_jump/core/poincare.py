@@ -55,7 +55,8 @@ PAPER_CHI_NAMES = ('x', 'z', 'q1', 'q2', 'vx', 'vz', 'dq1', 'dq2')
 
 def chi_of(s) -> tuple:
     """The 8 components of 001 Fig. 8 from a section state: ``(x = 0, z, q1, q2, vx, vz,
-    dq1, dq2)`` (x is 0 by translation invariance)."""
+    dq1, dq2)`` (x is 0 by translation invariance).
+    """
     s = np.asarray(s, dtype=float)
     return (0.0,) + tuple(float(v) for v in s[0:7])
 
@@ -63,7 +64,8 @@ def chi_of(s) -> tuple:
 def perturbed_model_leg(leg, fraction: float, sign: int = 1):
     """The controller's model leg with joint stiffness and trunk inertia off by ``fraction``,
     signs alternating (001 Fig. 9): ``k1 (1 + s f), k2 (1 - s f), m_t (1 + s f)``; ``fraction``
-    may be negative (the opposite alternation)."""
+    may be negative (the opposite alternation).
+    """
     if not (math.isfinite(fraction) and abs(fraction) < 1.0):
         raise ValueError(f'perturb: must be in (-1, 1) (got {fraction})')
     s = (1.0 if sign >= 0 else -1.0) * fraction
@@ -122,7 +124,8 @@ class HybridReturnMap:
 
     def settle(self, n_hops: int = 40, drop_height: float = 0.05):
         """Hop ``n_hops`` times from a drop; returns ``(s, sim)`` at the last takeoff (and
-        fixes the contact mode of the section, :attr:`modes`)."""
+        fixes the contact mode of the section, :attr:`modes`).
+        """
         ctl = self.controller()
         sim = self.simulator(ctl)
         self._phys = sim.physics
@@ -203,7 +206,8 @@ def jacobian_regression(P: Callable, s, steps, n_samples: int | None = None,
 
     ``dP = J ds`` is fitted to ``n_samples`` pairs ``P(s +- d_k)``, ``d_k = steps * u_k`` with
     ``u_k`` Rademacher signs.  Every pair is a central difference along a random direction,
-    so the fit keeps second-order accuracy (exact for affine and quadratic maps)."""
+    so the fit keeps second-order accuracy (exact for affine and quadratic maps).
+    """
     s = np.asarray(s, dtype=float)
     h = np.asarray(steps, dtype=float)
     n = s.shape[0]
@@ -227,7 +231,8 @@ def newton_fixed_point(P: Callable, s0, J, *, steps: int = 3, scale=None, active
 
     ``active`` (bool mask): components solved for (a component with a zero row and column,
     e.g. the anchor of a free foot, is left as it is).  Returns ``(s, residual, history)``
-    with the residual ``max |P(s) - s| / scale`` of the returned point."""
+    with the residual ``max |P(s) - s| / scale`` of the returned point.
+    """
     s = np.asarray(s0, dtype=float)
     n = s.shape[0]
     sc = np.ones(n) if scale is None else np.asarray(scale, dtype=float)
@@ -252,6 +257,7 @@ def newton_fixed_point(P: Callable, s0, J, *, steps: int = 3, scale=None, active
 @dataclasses.dataclass
 class PoincareResult:
     """Fixed point, Jacobians and eigenvalues of one case (nominal / model error)."""
+
     label: str
     fixed_point: np.ndarray
     residual: float                 # max |P(s*) - s*| / STEP_SCALE

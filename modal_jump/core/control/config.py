@@ -76,7 +76,8 @@ def quadruped_config_from_dict(s: dict, where: str = 'quadruped'):
 
 def control_config_from_dict(data: dict, where: str = '') -> ControlConfig:
     """Validate a mapping with sections ``stance``, ``state_machine``, ``foot_placement``,
-    ``limits`` (and an optional ``quadruped``) and build a :class:`ControlConfig`."""
+    ``limits`` (and an optional ``quadruped``) and build a :class:`ControlConfig`.
+    """
     pre = f'{where}.' if where else ''
     check_unknown(data, ('stance', 'state_machine', 'foot_placement', 'limits', 'quadruped'),
                   where)
@@ -151,7 +152,8 @@ def load_control_config(path: str | os.PathLike | None = None) -> ControlConfig:
 
 def load_quadruped_control_config(path: str | os.PathLike | None = None) -> ControlConfig:
     """Load ``config/quadruped_control.yaml`` (or ``path``): the per-leg gains plus the
-    ``quadruped:`` coordination section (``ControlConfig.quadruped``, required here)."""
+    ``quadruped:`` coordination section (``ControlConfig.quadruped``, required here).
+    """
     cfg = control_config_from_dict(load_yaml(path or DEFAULT_QUADRUPED_CONTROL_CONFIG))
     if cfg.quadruped is None:
         raise ConfigError('quadruped: missing section')

@@ -71,7 +71,9 @@ def _ground_force_f(j00, j01, j10, j11, t0, t1):
 @dataclasses.dataclass(frozen=True)
 class ContactEstimate:
     """``force`` (2,) [N] world-frame ground force on the foot, ``normal_force`` [N] its
-    z component, ``foot_height`` [m] foot above the ground."""
+    z component, ``foot_height`` [m] foot above the ground.
+    """
+
     force: np.ndarray
     normal_force: float
     foot_height: float

@@ -64,6 +64,7 @@ class LegMeasurement:
     the ground [m]; ``trunk_velocity`` hip velocity (vx, vz) [m/s]; ``trunk_pitch`` [rad],
     ``pitch_rate`` [rad/s].
     """
+
     t: float
     q: np.ndarray
     dq: np.ndarray
@@ -98,6 +99,7 @@ class MotorCommand:
     :class:`~modal_jump.core.control.phases.PhaseEvent`); ``diagnostics`` (dict of floats);
     ``safe`` True if the safe command was issued.
     """
+
     theta_des: np.ndarray
     phase: Phase
     events: tuple
@@ -108,6 +110,7 @@ class MotorCommand:
 @dataclasses.dataclass(frozen=True)
 class ControlConfig:
     """All controller settings (``config/hopper_control.yaml``, see ``load_control_config``)."""
+
     stance: StanceLawConfig
     state_machine: StateMachineConfig
     foot_placement: FootPlacementConfig
@@ -153,7 +156,8 @@ class LegController:
     def reset(self, phase: Phase = Phase.FLIGHT, hop_index: int = 0,
               t_phase_start: float | None = None) -> None:
         """Restart in ``phase``; ``t_phase_start`` [s] is when that phase began (default: the
-        first measurement), which matters for the minimum phase durations."""
+        first measurement), which matters for the minimum phase durations.
+        """
         self.machine.reset(phase, hop_index, t_phase_start)
         self._theta_cmd = None     # last emitted command
         self._t_cmd = None
@@ -265,7 +269,8 @@ class LegController:
     def force_push_off(self, t: float, meas: LegMeasurement) -> MotorCommand | None:
         """Switch a leg that is in stance to push-off now (eq. 23), e.g. to synchronize the
         legs of a pronk (``multi_leg.py``).  Returns the replacement command of this step, or
-        None if the leg is not in stance."""
+        None if the leg is not in stance.
+        """
         if self.phase != Phase.STANCE:
             return None
         try:
@@ -291,7 +296,8 @@ class LegController:
         points at ``y + pitch`` in the world (pitch about +y turns the trunk's up axis
         forward), so the trunk-frame set point is ``y_des - pitch`` (0 for the hopper).
         ``pitch_compensation = False`` keeps the trunk-frame ``y_des`` (the first quadruped
-        version; ``multi_leg.QuadrupedConfig.stance_pitch_compensation``)."""
+        version; ``multi_leg.QuadrupedConfig.stance_pitch_compensation``).
+        """
         if not self.pitch_compensation:
             return self.config.stance.y_des
         return self.config.stance.y_des - m.trunk_pitch
@@ -299,7 +305,8 @@ class LegController:
     @staticmethod
     def _at_event(ev, m, m_prev, name):
         """Measurement field interpolated to the located threshold crossing (removes the
-        dependence on where the sample grid falls relative to the event)."""
+        dependence on where the sample grid falls relative to the event).
+        """
         cur = np.asarray(getattr(m, name), dtype=float)
         if m_prev is None or ev.fraction >= 1.0:
             return cur.copy()
@@ -308,13 +315,15 @@ class LegController:
 
     def _push_off_amplitude(self):
         """``theta_hat`` of eq. (23): the plan's (apex regulation, ``foot_placement.py``), else
-        the configured constant."""
+        the configured constant.
+        """
         th = getattr(self.target, 'theta_hat', None)
         return self.config.stance.theta_hat if th is None else th
 
     def _on_event(self, ev, t, m, m_prev=None):
         """The actions of one transition (001 §V): theta0 := q(TD), eq. (23) at push-off, the
-        next plan at takeoff.  Measurements are interpolated to the crossing (``fraction``)."""
+        next plan at takeoff.  Measurements are interpolated to the crossing (``fraction``).
+        """
         if ev.event == EVENT_TOUCHDOWN:
             self._theta0 = self._at_event(ev, m, m_prev, 'q')    # theta0 := q_j(TD)
             self._theta_po = None
@@ -345,7 +354,8 @@ class LegController:
         ``(a, b) = hip_coefficients - (c_a, c_b)``, ``phi = A q``, so its velocity is
         ``v_hip + a e'(phi_a) phi_a' + b e'(phi_b) phi_b'``, ``e'(phi) = (cos phi, sin phi)``.
         After takeoff the trunk's velocity oscillates with the swinging leg while the centre
-        of mass flies ballistically, so its angle is the one that predicts the flight."""
+        of mass flies ballistically, so its angle is the one that predicts the flight.
+        """
         leg = self.model.leg
         A = np.asarray(leg.angle_map, dtype=float)
         phi = A @ np.asarray(q, dtype=float)
@@ -457,7 +467,8 @@ class LegController:
         :meth:`StanceLaw.oriented_nullspace`); with ``update`` the reference moves to this
         evaluation.  A continuous-time caller keeps the reference fixed between its restarts
         (``update=False``), so the law and its guards are functions of the state alone and
-        not of the order in which a solver evaluates them."""
+        not of the order in which a solver evaluates them.
+        """
         terms = self.law.evaluate(m.q, self._theta0, y_des=self._y_des(m), Z_ref=self._Z_ref)
         if update or self._Z_ref is None:
             self._Z_ref = terms.Z
@@ -471,7 +482,8 @@ class LegController:
     def guards(self, meas: LegMeasurement, terms=None) -> tuple:
         """Guard functions of the current phase at ``meas``: ``((event, g, gated), ...)``,
         see :meth:`PhaseStateMachine.guards` (the contact estimate and ``tau_n`` of eq. (20)
-        are those :meth:`step` uses)."""
+        are those :meth:`step` uses).
+        """
         m = meas
         est = self.contact.estimate(m.q, m.tau, m.trunk_z, m.trunk_pitch)
         tau_n = 0.0
@@ -484,7 +496,8 @@ class LegController:
     def fire(self, t: float, meas: LegMeasurement, event: str):
         """Perform the located transition ``event`` at ``t`` [s] with the state ``meas`` at
         that instant (continuous-time counterpart of the events of :meth:`step`).  Returns
-        the :class:`PhaseEvent`."""
+        the :class:`PhaseEvent`.
+        """
         m = meas.validate()
         est = self.contact.estimate(m.q, m.tau, m.trunk_z, m.trunk_pitch)
         tau_n = 0.0

@@ -21,8 +21,9 @@ amplitude ``theta_hat`` of eq. (23) becomes a second repetitive law,
 vertical, cannot pump energy into the hop.  The amplitude is clamped to
 ``[-theta_hat_max, theta_hat_max]``: a negative amplitude switches the motors *against* the
 mode direction and takes energy out (the stance law's rest-position shift ``theta(PO) -
-theta0`` injects energy of its own when the touchdown mode is far from ``y_des``).  The plan carries the amplitude to the stance
-controller (``TouchdownPlan.theta_hat``; None: the controller's constant).
+theta0`` injects energy of its own when the touchdown mode is far from ``y_des``).  The plan
+carries the amplitude to the stance controller (``TouchdownPlan.theta_hat``; None: the
+controller's constant).
 """
 from __future__ import annotations
 
@@ -71,6 +72,7 @@ def touchdown_angle(velocity, dz: float = 0.0, g: float = 9.81) -> float:
 @dataclasses.dataclass(frozen=True)
 class FootPlacementConfig:
     """Parameters of the foot placement (001 §V-B)."""
+
     q_nominal: tuple = (0.5, -0.5)   # [rad] configuration kept in the matching nullspace
     k_alpha: float = 0.3             # [-] gain of the repetitive beta law (signed, see notes)
     beta0: float = 0.0               # [rad] initial angle of attack
@@ -122,6 +124,7 @@ class TouchdownPlan:
     velocity angle, ``beta`` [rad] angle of attack used, ``y`` [rad] target mode angle
     ``alpha_td + beta``, ``iterations``, ``residual`` [rad] ``|y - y(q_td)|``, ``converged``.
     """
+
     hop_index: int
     q_td: np.ndarray
     alpha_td: float
@@ -138,7 +141,9 @@ class TouchdownPlan:
 @dataclasses.dataclass(frozen=True)
 class ModeInfo:
     """Current stance mode (= ``modal_jump_msgs/ModeState``): ``lam`` [1/s^2], ``w`` (2,),
-    ``y`` [rad], ``y_des`` [rad], ``distance`` = ``|w - w_des|``."""
+    ``y`` [rad], ``y_des`` [rad], ``distance`` = ``|w - w_des|``.
+    """
+
     lam: float
     w: np.ndarray
     y: float
@@ -200,7 +205,8 @@ class FootPlacementPlanner:
 
     def current_mode(self, q, y_des: float | None = None) -> ModeInfo:
         """Mode at ``q`` nearest ``w_des = (sin y_des, cos y_des)`` (default: the latest plan's
-        target angle, else vertical).  One 2x2 eigenproblem and its derivative."""
+        target angle, else vertical).  One 2x2 eigenproblem and its derivative.
+        """
         if y_des is None:
             y_des = self.last_plan.y if self.last_plan is not None else 0.0
         w_des = mode_from_angle(y_des)

@@ -27,7 +27,8 @@ def _vec(name, v, n=None):
 
 def _floats(v) -> list:
     """``np.asarray(v, dtype=float).reshape(-1).tolist()``, without the conversions for a 1-D
-    float64 array (the per-step case)."""
+    float64 array (the per-step case).
+    """
     if type(v) is np.ndarray and v.ndim == 1 and v.dtype.char == 'd':
         return v.tolist()
     return np.asarray(v, dtype=float).reshape(-1).tolist()
@@ -39,6 +40,7 @@ class MotorLimits:
 
     ``safe_posture`` [rad] is the command used when no valid previous command exists.
     """
+
     lower: np.ndarray
     upper: np.ndarray
     max_rate: np.ndarray

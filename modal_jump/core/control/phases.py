@@ -14,6 +14,7 @@ __all__ = ['Phase', 'PhaseEvent', 'EVENT_TOUCHDOWN', 'EVENT_PUSH_OFF', 'EVENT_TA
 
 class Phase(enum.IntEnum):
     """Finite states of 001 Fig. 3."""
+
     FLIGHT = 0
     STANCE = 1
     PUSH_OFF = 2
@@ -50,6 +51,7 @@ class PhaseEvent:
         interpolation of the sampled trigger signal: the crossing time is
         ``t_prev + fraction (t - t_prev)`` (1.0: at this sample / unknown).
     """
+
     t: float
     hop_index: int
     previous: Phase

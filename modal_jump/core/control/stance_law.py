@@ -34,6 +34,7 @@ __all__ = ['StanceLawConfig', 'LegSpring', 'StanceLaw', 'StanceTerms']
 @dataclasses.dataclass(frozen=True)
 class StanceLawConfig:
     """Gains of the stance and push-off laws."""
+
     k_y: float = 0.5         # [N m/rad] stiffness of the mode-angle potential (eq. 21)
     y_des: float = 0.0       # [rad] equilibrium of the mode angle (eq. 21)
     theta_hat: float = 0.3   # [rad] push-off switching amplitude (eq. 23)
@@ -112,6 +113,7 @@ class LegSpring:
 @dataclasses.dataclass(frozen=True)
 class StanceTerms:
     """Quantities of one evaluation of the stance law at ``q`` (for diagnostics and tests)."""
+
     y: float            # [rad] mode angle y(q)
     a: np.ndarray       # (2,) dy/dq [rad/rad]
     Z: np.ndarray       # (2,) oriented unit nullspace row
@@ -205,6 +207,7 @@ class StanceLaw:
         """``theta_des = theta(PO) + theta_hat J^{-1} w / |J^{-1} w|`` [rad] (001 eq. 23).
 
         ``theta_hat`` [rad]: the switching amplitude (default ``config.theta_hat``; the apex
-        regulation of ``foot_placement.py`` passes its own per hop)."""
+        regulation of ``foot_placement.py`` passes its own per hop).
+        """
         amp = self.config.theta_hat if theta_hat is None else float(theta_hat)
         return np.asarray(theta_po, dtype=float) + amp * self.push_off_direction(q)

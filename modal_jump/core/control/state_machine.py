@@ -36,6 +36,7 @@ __all__ = ['StateMachineConfig', 'PhaseStateMachine']
 @dataclasses.dataclass(frozen=True)
 class StateMachineConfig:
     """Thresholds of the state machine (units in brackets)."""
+
     touchdown_height: float = 0.002   # [m] foot height that counts as contact
     takeoff_height: float = 0.01      # [m] foot clearly off the ground
     touchdown_force: float = math.inf  # [N] optional force-based touchdown (inf: off)
@@ -79,7 +80,8 @@ class PhaseStateMachine:
 
     def gate_time(self) -> float | None:
         """[s] earliest time of the next contact transition (touchdown after
-        ``min_flight_time``, takeoff after ``min_stance_time``); None before the first update."""
+        ``min_flight_time``, takeoff after ``min_stance_time``); None before the first update.
+        """
         if self._t_enter is None:
             return None
         c = self.config
