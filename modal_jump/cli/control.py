@@ -256,22 +256,28 @@ def run_poincare(args) -> int:
     cases = [(0.0, 1)]
     if args.perturb:
         cases += [(args.perturb, 1), (args.perturb, -1)]
-    results = []
+    results, failed = [], []
     t0 = time.perf_counter()
     for frac, sign in cases:
-        prog = _Progress(not quiet, 'nominal' if not frac else f'{frac * sign:+.0%}')
+        label = 'nominal' if not frac else f'{frac * sign:+.0%}'
+        prog = _Progress(not quiet, label)
         # 001 Fig. 9: the model-error cases start from the nominal fixed point
         start = results[0] if results else None
-        results.append(analyse(robot, cfg, perturb=frac, sign=sign, start=start,
-                               settle_hops=args.settle_hops if start is None else 10,
-                               progress=prog))
+        try:
+            results.append(analyse(robot, cfg, perturb=frac, sign=sign, start=start,
+                                   settle_hops=args.settle_hops if start is None else 10,
+                                   progress=prog))
+        except RuntimeError as exc:          # the hopper fell: no fixed point to analyse
+            if start is None:
+                raise
+            failed.append({'label': label, 'error': str(exc)})
         prog.done()
     wall = time.perf_counter() - t0
-    stable = all(r.stable for r in results)
+    stable = all(r.stable for r in results) and not failed
     payload = {'command': 'poincare', 'exponentially_stable': stable,
                'takeoff_angle_des_deg': args.takeoff_angle, 'wall_time_s': wall,
-               'cases': [r.to_dict() for r in results]}
-    lines = []
+               'cases': [r.to_dict() for r in results] + failed}
+    lines = [f'{f["label"]:>8}: no fixed point ({f["error"]})' for f in failed]
     for r in results:
         chi = chi_of(r.fixed_point)
         lines.append(f'{r.label:>8}: takeoff angle {math.degrees(r.takeoff_angle):.2f} deg, '

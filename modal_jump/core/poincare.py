@@ -35,7 +35,7 @@ from typing import Callable
 import numpy as np
 
 from .control import FootPlacementPlanner, LegController, Phase
-from .hybrid import FREE, STICK, HybridParams, HybridState, hybrid_drop_state, make_hybrid_hopper
+from .hybrid import FREE, SLIP, STICK, HybridParams, HybridState, hybrid_drop_state, make_hybrid_hopper
 from .stance import StanceModalModel
 
 __all__ = ['STATE_NAMES', 'STEP_SCALE', 'PAPER_CHI', 'PAPER_CHI_NAMES', 'HybridReturnMap',
@@ -151,10 +151,11 @@ class HybridReturnMap:
         X = np.array([0.0, s[0], s[1], s[2]])
         V = np.array([s[3], s[4], s[5], s[6]])
         y = phys.pack(X, V, s[7:9], s[9:11])
-        if self.modes[0] == STICK:
+        modes, sgn = self._modes_of(phys, y)
+        if modes[0] == STICK:
             foot, _ = phys.foot(y)
             y[phys.i_anchor] = foot[0] + s[11]
-        st = HybridState(0.0, y, self.modes, self.slip_sign)
+        st = HybridState(0.0, y, modes, sgn)
         # the controller just after the takeoff event: flight, the plan of this takeoff
         ctl.reset(Phase.FLIGHT, hop_index=1, t_phase_start=0.0)
         plan = ctl.planner.on_takeoff(0.0, self._takeoff_velocity(ctl, s), 1,
@@ -163,12 +164,27 @@ class HybridReturnMap:
         out = sim.run(st, n_takeoffs=1, t_end=self.max_time)
         if len(sim.hops) < 1:
             raise RuntimeError('return map: no takeoff within max_time (the hopper fell)')
-        if out.modes != self.modes and self.adapt_modes:
+        if self.adapt_modes or out.modes[0] == STICK or self.modes[0] == STICK:
+            if out.modes[0] == STICK or self.modes[0] == STICK:
+                if out.modes != self.modes and not self.adapt_modes:
+                    raise RuntimeError(f'return map: the foot sticks on one side of the section '
+                                       f'only ({self.modes} -> {out.modes}); not smooth here')
             self.modes, self.slip_sign = out.modes, out.slip_sign
-        elif out.modes != self.modes:
-            raise RuntimeError(f'return map: contact mode at the section changed '
-                               f'({self.modes} -> {out.modes}); the section is not smooth here')
         return self.vector(out, ctl)
+
+    def _modes_of(self, phys, y):
+        """Contact mode of a section state: a foot still loaded (``k_n pen + c_n pen_d > 0``)
+        slides against its motion (or sticks, if the reference state stuck), else it is free.
+        At the boundary the force is zero in both, so the map is continuous across it.
+        """
+        g = phys.ground
+        (fx, fz), (vfx, vfz) = phys.foot(y)
+        pen = -fz
+        if not (pen > 0.0 and g.k_n * pen - g.c_n * vfz > 0.0):
+            return (FREE,), (1.0,)
+        if self.modes[0] == STICK:
+            return (STICK,), (1.0,)
+        return (SLIP,), (-math.copysign(1.0, vfx) if vfx != 0.0 else self.slip_sign[0],)
 
 
     @staticmethod
