@@ -90,14 +90,11 @@ def plot_poincare(path, results) -> None:
     plt = _plt()
     fig, axes = plt.subplots(len(results), 2, figsize=(11, 3.2 * len(results)), squeeze=False)
     for row, r in zip(axes, results):
-        D = np.vstack([np.zeros(r.deviations.shape[1]), r.deviations])
-        D[0, :7] = r.deviations[0, :7] * 0.0
-        k = np.arange(D.shape[0])
-        d0 = r.deviations[0]
+        k = np.arange(r.deviations.shape[0])
         for j, name in ((1, 'q1'), (2, 'q2')):
-            row[0].plot(k[1:], r.deviations[:, j], 'o-', ms=3, label=f'delta {name} [rad]')
+            row[0].plot(k, r.deviations[:, j], 'o-', ms=3, label=f'delta {name} [rad]')
         for j, name in ((5, 'dq1'), (6, 'dq2')):
-            row[1].plot(k[1:], r.deviations[:, j], 'o-', ms=3, label=f'delta {name} [rad/s]')
+            row[1].plot(k, r.deviations[:, j], 'o-', ms=3, label=f'delta {name} [rad/s]')
         for ax in row:
             ax.axhline(0.0, color='k', lw=0.6)
             ax.set_xlabel('hop k')
@@ -106,7 +103,6 @@ def plot_poincare(path, results) -> None:
         row[0].set_title(f'{r.label}: joint angles (max |eig| {mags[0]:.3f}, '
                          f'alpha_TO {math.degrees(r.takeoff_angle):.1f} deg)', fontsize=9)
         row[1].set_title(f'{r.label}: joint rates', fontsize=9)
-        del d0
     fig.suptitle('001 Fig. 8 / 9: Poincaré return map, deviations from the fixed point')
     fig.tight_layout()
     fig.savefig(path, dpi=90)

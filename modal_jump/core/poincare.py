@@ -341,8 +341,9 @@ def analyse(robot, config, *, perturb: float = 0.0, sign: int = 1, settle_hops: 
     Jacobian of step factor 1.  At the final point: central-difference Jacobians for each
     step ``factor * STEP_SCALE`` (``factors`` spread over a factor of 10) and the regression
     fit at factor 1; their eigenvalue magnitudes (sorted) are compared (``spread``).  Then
-    ``P`` is iterated ``decay_hops`` times from ``s* + delta`` (``delta = 10 STEP_SCALE`` in
-    every joint and trunk component) without any differences (001 Fig. 8/9).
+    ``P`` is iterated ``decay_hops`` times from ``s* + delta`` (``delta = 3 STEP_SCALE`` in
+    every joint and trunk component) without any differences (001 Fig. 8/9); ``deviations``
+    starts with ``delta``.
 
     ``perturb``/``sign``: controller model error (:func:`perturbed_model_leg`).  ``start``: a
     result whose fixed point is the initial condition (001 Fig. 9 starts the perturbed cases
@@ -394,11 +395,14 @@ def analyse(robot, config, *, perturb: float = 0.0, sign: int = 1, settle_hops: 
     spread = float(np.max(mags.max(axis=0) - mags.min(axis=0)))
     # decay of iterated deviations (no differences)
     delta = np.zeros(n)
-    delta[:7] = 10.0 * STEP_SCALE[:7]
+    delta[:7] = 3.0 * STEP_SCALE[:7]
     x = s + delta
-    devs = []
+    devs = [delta]
     for _ in range(decay_hops):
-        x = P(x)
+        try:
+            x = P(x)
+        except (RuntimeError, ValueError):      # left the basin: report the hops made
+            break
         devs.append(x - s)
     devs = np.array(devs)
     decay = [float(np.max(np.abs(d[:7]) / STEP_SCALE[:7])) for d in devs]

@@ -485,12 +485,16 @@ class LegController:
         are those :meth:`step` uses).
         """
         m = meas
-        est = self.contact.estimate(m.q, m.tau, m.trunk_z, m.trunk_pitch)
-        tau_n = 0.0
-        if self.phase == Phase.STANCE and self._theta0 is not None:
-            if terms is None:
-                terms = self.law_terms(m)
-            tau_n = terms.tau_n
+        try:
+            est = self.contact.estimate(m.q, m.tau, m.trunk_z, m.trunk_pitch)
+            tau_n = 0.0
+            if self.phase == Phase.STANCE and self._theta0 is not None:
+                if terms is None:
+                    terms = self.law_terms(m)
+                tau_n = terms.tau_n
+        except (ValueError, ArithmeticError):
+            # singular leg: no estimate, so no transition fires here (as step() holds)
+            return tuple((ev, -1.0, gated) for ev, _, gated in self.machine.guards(0.0, 0.0, 0.0))
         return self.machine.guards(est.foot_height, est.normal_force, tau_n)
 
     def fire(self, t: float, meas: LegMeasurement, event: str):
