@@ -12,7 +12,7 @@ from modal_jump.core.control import (ContactEstimator, FootPlacementPlanner, Leg
                                      ground_force_estimate, load_control_config, takeoff_angle,
                                      touchdown_angle)
 from modal_jump.core.config import load_yaml
-from modal_jump.core.control.config import DEFAULT_CONTROL_CONFIG
+from modal_jump.core.package_data import config_path
 from modal_jump.core.matching import nullspace_row
 from modal_jump.core.robots import load_robot
 from modal_jump.core.stance import StanceModalModel
@@ -42,7 +42,7 @@ def _y(model, q):
 
 @pytest.mark.parametrize('q', Q_SAMPLES)
 def test_stance_torque_is_gradient_of_mode_angle_potential(model, q):
-    """eq. (22): tau_des - Z^T Z tau_j(theta0, q) = -d/dq [k_y/2 (y(q) - y_des)^2]."""
+    """Eq. (22): tau_des - Z^T Z tau_j(theta0, q) = -d/dq [k_y/2 (y(q) - y_des)^2]."""
     law = StanceLaw(model, StanceLawConfig(k_y=3.0, y_des=0.05))
     theta0 = q + np.array([-0.05, 0.08])
     terms = law.evaluate(q, theta0)
@@ -62,7 +62,7 @@ def test_stance_torque_is_gradient_of_mode_angle_potential(model, q):
 
 @pytest.mark.parametrize('q', Q_SAMPLES)
 def test_stance_torque_in_augmented_coordinates(model, q):
-    """eq. (19)-(22) with J_aug = [dy/dq; Z] solved by a general solver."""
+    """Eq. (19)-(22) with J_aug = [dy/dq; Z] solved by a general solver."""
     law = StanceLaw(model, StanceLawConfig(k_y=2.0, y_des=0.0))
     theta0 = q + np.array([0.03, -0.02])
     terms = law.evaluate(q, theta0)
@@ -90,7 +90,7 @@ def test_modal_force_orientation_and_continuity(model):
 
 @pytest.mark.parametrize('q', Q_SAMPLES)
 def test_push_off_direction_moves_hip_along_the_eigenvector(model, leg, q):
-    """eq. (23): J_hip d is parallel to w (the generalized eigenvector of Mbar, Kbar)."""
+    """Eq. (23): J_hip d is parallel to w (the generalized eigenvector of Mbar, Kbar)."""
     law = StanceLaw(model, StanceLawConfig(theta_hat=0.2))
     d = law.push_off_direction(q)
     M, K = model.inertia(q), model.stiffness(q)
@@ -276,19 +276,19 @@ def test_controller_rejects_bad_target(model, config):
 def test_control_config_validation():
     cfg = load_control_config()
     assert cfg.stance.k_y > 0 and cfg.limits.n == 2
-    data = load_yaml(DEFAULT_CONTROL_CONFIG)
+    data = load_yaml(config_path('hopper_control.yaml'))
     data['stance']['k_y'] = -1.0
     with pytest.raises(ConfigError, match=r'stance\.k_y'):
         control_config_from_dict(data)
-    data = load_yaml(DEFAULT_CONTROL_CONFIG)
+    data = load_yaml(config_path('hopper_control.yaml'))
     data['limits']['max_rate'] = [1.0]
     with pytest.raises(ConfigError, match=r'limits\.max_rate'):
         control_config_from_dict(data)
-    data = load_yaml(DEFAULT_CONTROL_CONFIG)
+    data = load_yaml(config_path('hopper_control.yaml'))
     data['state_machine']['takeoff_height'] = 0.0
     with pytest.raises(ConfigError, match=r'state_machine\.takeoff_height'):
         control_config_from_dict(data)
-    data = load_yaml(DEFAULT_CONTROL_CONFIG)
+    data = load_yaml(config_path('hopper_control.yaml'))
     data['foot_placement']['typo'] = 1
     with pytest.raises(ConfigError, match=r'foot_placement\.typo'):
         control_config_from_dict(data)

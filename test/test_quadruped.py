@@ -16,7 +16,7 @@ from modal_jump.core.control import (LegMeasurement, Phase, QuadrupedController,
                                      load_control_config, load_quadruped_control_config,
                                      pitch_rotation, trunk_centre_velocity)
 from modal_jump.core.config import load_yaml
-from modal_jump.core.control.config import DEFAULT_QUADRUPED_CONTROL_CONFIG
+from modal_jump.core.package_data import config_path
 from modal_jump.core.hopper import (HopperState, make_quadruped_controller, make_quadruped_sim,
                                     quadruped_drop_state, quadruped_leg)
 from modal_jump.core.leg_state import hip_state
@@ -365,7 +365,7 @@ def test_gains_file_and_errors():
     assert q.moment_feedforward and q.sync_touchdown and q.common_velocity and q.common_plan
     assert q.hip_offset == pytest.approx(0.15) and q.momentum_gain > 0
     assert load_control_config().quadruped is None          # the hopper file has none
-    data = load_yaml(DEFAULT_QUADRUPED_CONTROL_CONFIG)
+    data = load_yaml(config_path('quadruped_control.yaml'))
     for key, value, match in (('momentum_gain', -1.0, 'quadruped.momentum_gain'),
                               ('sync_touchdown', 1, 'quadruped.sync_touchdown'),
                               ('pitch_ref', 0.7, 'quadruped.pitch_ref'),
@@ -375,8 +375,7 @@ def test_gains_file_and_errors():
         with pytest.raises(ConfigError, match=match):
             control_config_from_dict(bad)
     with pytest.raises(ConfigError, match='quadruped: missing section'):
-        from modal_jump.core.control.config import DEFAULT_CONTROL_CONFIG
-        load_quadruped_control_config(DEFAULT_CONTROL_CONFIG)
+        load_quadruped_control_config(config_path('hopper_control.yaml'))
 
 
 def test_core_pronk(robot, cfg):

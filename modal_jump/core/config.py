@@ -9,9 +9,6 @@ are refused, and an error names the file, the dotted field and the allowed range
 The schemas: ``modal_jump.core.robots`` (robot parameters), ``modal_jump.core.design``
 (design configurations), ``modal_jump.core.control.schema`` (controller gains).  Files are
 found by :mod:`modal_jump.core.package_data`.
-
-The scalar helpers (:func:`get_float`, :func:`get_int`, ...) read single values from a
-mapping for loaders that build their objects by hand.
 """
 from __future__ import annotations
 
@@ -44,75 +41,6 @@ def load_yaml(path: str | os.PathLike) -> dict:
     if not isinstance(data, dict):
         raise ConfigError(f'{path}: top level must be a mapping')
     return data
-
-
-def get_section(data: Mapping[str, Any], key: str, where: str = '') -> dict:
-    name = f'{where}.{key}' if where else key
-    if key not in data:
-        raise ConfigError(f'{name}: missing section')
-    sec = data[key]
-    if not isinstance(sec, dict):
-        raise ConfigError(f'{name}: must be a mapping')
-    return sec
-
-
-def get_float(data: Mapping[str, Any], key: str, where: str = '', *,
-              default: float | None = None, low: float | None = None,
-              high: float | None = None, low_open: bool = False,
-              high_open: bool = False) -> float:
-    """Fetch a finite float ``data[key]`` within ``[low, high]`` (open ends optional).
-
-    Raises
-    ------
-    ConfigError
-        Naming ``where.key`` when the value is missing, not a number, non-finite or
-        out of range.
-    """
-    name = f'{where}.{key}' if where else key
-    if key not in data or data[key] is None:
-        if default is None:
-            raise ConfigError(f'{name}: missing value')
-        value = default
-    else:
-        value = data[key]
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ConfigError(f'{name}: must be a number (got {value!r})')
-    value = float(value)
-    if not math.isfinite(value):
-        raise ConfigError(f'{name}: must be finite (got {value})')
-    if low is not None and (value < low or (low_open and value == low)):
-        op = '>' if low_open else '>='
-        raise ConfigError(f'{name}: must be {op} {low} (got {value})')
-    if high is not None and (value > high or (high_open and value == high)):
-        op = '<' if high_open else '<='
-        raise ConfigError(f'{name}: must be {op} {high} (got {value})')
-    return value
-
-
-def positive(data: Mapping[str, Any], key: str, where: str = '', **kw) -> float:
-    """A strictly positive finite float (masses, lengths, stiffnesses)."""
-    return get_float(data, key, where, low=0.0, low_open=True, **kw)
-
-
-def non_negative(data: Mapping[str, Any], key: str, where: str = '', **kw) -> float:
-    """A finite float >= 0 (inertias that may vanish, damping)."""
-    return get_float(data, key, where, low=0.0, **kw)
-
-
-def get_int(data: Mapping[str, Any], key: str, where: str = '', *,
-            default: int | None = None, low: int | None = None,
-            high: int | None = None) -> int:
-    name = f'{where}.{key}' if where else key
-    value = data.get(key, default)
-    if value is None:
-        raise ConfigError(f'{name}: missing value')
-    if isinstance(value, bool) or not isinstance(value, int):
-        raise ConfigError(f'{name}: must be an integer (got {value!r})')
-    if low is not None and value < low:
-        raise ConfigError(f'{name}: must be >= {low} (got {value})')
-    if high is not None and value > high:
-        raise ConfigError(f'{name}: must be <= {high} (got {value})')
-    return value
 
 
 def check_unknown(data: Mapping[str, Any], allowed, where: str = '') -> None:
