@@ -25,7 +25,6 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[2]
 
 
 @dataclass(frozen=True)
@@ -374,8 +373,10 @@ def build(out_dir: Path, page: Path, only=None, force: bool = False) -> dict:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog='python -m modal_jump.cli.results', description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument('--out', default=str(ROOT / 'docs' / 'results'), help='figure directory')
-    ap.add_argument('--page', default=str(ROOT / 'docs' / 'RESULTS.md'))
+    ap.add_argument('--out', default='docs/results', help='figure directory (default: '
+                    'docs/results under the current directory)')
+    ap.add_argument('--page', default='docs/RESULTS.md', help='the page (figure links are '
+                    'relative to its directory: results/<file>)')
     ap.add_argument('--only', nargs='*', default=None, metavar='TASK',
                     help=f'tasks to run (default all: {", ".join(t.name for t in TASKS)})')
     ap.add_argument('--force', action='store_true', help='ignore the cache')
