@@ -586,25 +586,18 @@ def drop_state(leg, q0, drop_height: float, velocity=(0.0, 0.0), n_feet: int = 1
 
 
 def quadruped_leg(robot):
-    """Analytic model of one lumped planar quadruped leg (``robots.load_robot('quadruped')``).
-
-    ``legs.TwoSegmentLeg`` has equal segment masses, so the lumped thigh and shank masses are
-    replaced by their mean (0.10 kg each instead of 0.12 / 0.08 kg; documented
-    simplification of the analysis model, the pybullet bridge uses the URDF's values).  The
-    trunk point mass of the leg model is half the trunk (the controller's per-leg share)."""
-    from .legs import TwoSegmentLeg
-    L = robot.leg
-    if abs(L.thigh_length - L.shank_length) > 1e-12:
-        raise ValueError('quadruped_leg: the analytic two-segment leg needs thigh = shank length')
-    K = robot.stiffness
-    return TwoSegmentLeg(m_t=0.5 * robot.trunk.mass,
-                         m_l=0.5 * (robot.lumped_thigh_mass + robot.lumped_shank_mass),
-                         l=L.thigh_length, k1=float(K[0, 0]), k2=float(K[1, 1]), g=robot.g)
+    """Analytic model of one lumped planar quadruped leg (``robots.load_robot('quadruped')``):
+    :meth:`~modal_jump.core.robots.QuadrupedParams.stance_leg` (mean of the lumped thigh and
+    shank masses, 0.10 kg each instead of 0.12 / 0.08 kg; half the trunk; the pybullet bridge
+    uses the URDF's values).
+    """
+    return robot.stance_leg('fore')
 
 
 def make_quadruped_sim(robot, controller, params: SimParams | None = None) -> HopperSim:
     """Planar quadruped (000 Fig. 5, ``robots.load_robot('quadruped')``) with a
-    ``multi_leg.QuadrupedController``: ``X = (x, z, pitch, qf1, qf2, qh1, qh2)``."""
+    ``multi_leg.QuadrupedController``: ``X = (x, z, pitch, qf1, qf2, qh1, qh2)``.
+    """
     leg = quadruped_leg(robot)
     d = robot.hip_offsets['fore']
     chain = quadruped_chain(leg, robot.trunk.mass, robot.trunk.pitch_inertia, d)
