@@ -227,7 +227,8 @@ def test_limits_apply_equals_clip_formula(n):
 
 def test_contact_estimate_fast_path_equals_generic_path():
     """The leg-kernel path of ContactEstimator (StanceModalModel of a ``core.legs`` leg) against
-    the public-method path and the rotation formula of the module notes."""
+    the public-method path and the rotation formula of the module notes.
+    """
     from modal_jump.core.control import ContactEstimator, ground_force_estimate, pitch_rotation
     from modal_jump.core.legs import segment_direction
     model, _, _ = _controller()

@@ -53,7 +53,8 @@ def test_chain_mass_matrix_against_finite_differences(leg):
 
 def test_chain_reduces_to_the_analytic_stance_leg(leg):
     """Foot pinned: T = 1/2 dq^T [J_hip; I]^T M_chain [J_hip; I] dq must be the stance mass
-    matrix of legs.TwoSegmentLeg (two implementations of one quantity)."""
+    matrix of legs.TwoSegmentLeg (two implementations of one quantity).
+    """
     chain = hopper_chain(leg)
     for q in (np.array([0.4, -0.4]), np.array([0.7, -0.2])):
         X = np.concatenate([leg.hip_position(q), q])
@@ -67,7 +68,8 @@ def test_chain_reduces_to_the_analytic_stance_leg(leg):
 def test_flight_conserves_energy_without_springs_and_ground(leg):
     """Free flight of the rigid chain (no springs, no contact, velocity-product terms and
     gravity only): semi-implicit Euler is first order, so the energy error over 0.2 s is
-    small (< 2e-4 relative) and halves with the step (order check, ratio 0.5 +- 0.1)."""
+    small (< 2e-4 relative) and halves with the step (order check, ratio 0.5 +- 0.1).
+    """
     chain = hopper_chain(leg)
     X0 = np.array([0.0, 1.0, 0.4, -0.6])
     V0 = np.array([0.3, 1.0, 5.0, -4.0])
@@ -87,7 +89,8 @@ def test_flight_conserves_energy_without_springs_and_ground(leg):
 
 def test_hopper_uses_the_actuator_law_of_the_core(robot, leg):
     """One actuator law for the analysis hopper and the bridge: the hopper steps its motors
-    with ``SeriesElasticActuator.step_unchecked`` (test_actuator checks it equals ``step``)."""
+    with ``SeriesElasticActuator.step_unchecked`` (test_actuator checks it equals ``step``).
+    """
     sim = make_hopper_sim(robot, controller=None)
     act = robot.make_actuator()
     rng = np.random.default_rng(0)
@@ -103,7 +106,8 @@ def test_hopper_uses_the_actuator_law_of_the_core(robot, leg):
 def test_standing_contact_force_estimate(robot, leg):
     """Motors hold a crouch and the hopper bounces on its springs in contact: over whole
     seconds the mean ground force equals the total weight (momentum balance), and the
-    light-leg estimate f = J^-T tau must agree with it to the segment mass fraction (10 %)."""
+    light-leg estimate f = J^-T tau must agree with it to the segment mass fraction (10 %).
+    """
     cfg = load_control_config()
     model = StanceModalModel(leg)
     ctl = LegController(model, cfg)
@@ -136,7 +140,8 @@ def _run(robot, cfg, t_end):
 @pytest.mark.slow
 def test_limit_cycle_from_a_drop(robot):
     """Acceptance: >= 50 hops from a drop, steady apex varies < 2 % hop to hop, early-stance
-    hip path along w_des (< 3 deg over the first third of the compression)."""
+    hip path along w_des (< 3 deg over the first third of the compression).
+    """
     sim = _run(robot, load_control_config(), t_end=26.0)
     hops = sim.hops['leg']
     assert len(hops) >= 50
@@ -172,7 +177,9 @@ def test_same_run_twice_is_identical(robot):
 def test_quadruped_variant_smoke():
     """Planar quadruped with the per-leg controllers and pitch/tension coordination
     (multi_leg.py): both legs cycle through the phases, commands finite and within limits.
-    (Sustained pronking is not tuned yet: docs/notes/control.md.)"""
+
+    Sustained pronking is tested on the pybullet physics (test_quadruped.py).
+    """
     from modal_jump.core.control.multi_leg import QuadrupedConfig, QuadrupedController
     from modal_jump.core.hopper import make_quadruped_sim, quadruped_drop_state, quadruped_leg
     robot = load_robot('quadruped')
@@ -202,7 +209,8 @@ def test_quadruped_variant_smoke():
 
 def test_quadruped_corrections_signs():
     """Nose down (p > 0) asks for more vertical force on the fore leg, less on the hind leg;
-    equal horizontal forces produce no tension correction."""
+    equal horizontal forces produce no tension correction.
+    """
     from modal_jump.core.control import Phase
     from modal_jump.core.control.multi_leg import QuadrupedConfig, QuadrupedController
     from modal_jump.core.control.controller import LegMeasurement

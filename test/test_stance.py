@@ -92,7 +92,7 @@ def test_app1_blocks_equal_direct_transformation():
 
 @pytest.mark.parametrize('leg', ALL_LEGS, ids=IDS)
 def test_task_matrix_derivatives_vs_fd(leg):
-    """h = 1e-6 on O(1)-curvature trig terms: truncation ~1e-12, round-off ~1e-10 relative."""
+    """H = 1e-6 on O(1)-curvature trig terms: truncation ~1e-12, round-off ~1e-10 relative."""
     sm = StanceModalModel(leg)
     for q in QS[:3]:
         scale_m = np.max(np.abs(sm.inertia(q)))
@@ -179,7 +179,8 @@ def test_contact_stance_matrices_hopper_equal_pinned_leg_model(qj):
 def test_contact_stance_matrices_quadruped_kinetic_energy_and_tension():
     """Quadruped (n_b = 3, n_j = 4, one relaxed row d): x^T Mbar x / 2 is the kinetic energy of
     every joint motion that keeps both feet on the ground, Kbar likewise the joint spring
-    energy, and the tension coordinate d has positive stiffness."""
+    energy, and the tension coordinate d has positive stiffness.
+    """
     from modal_jump.core.pin_model import FloatingBaseModel
     from modal_jump.core.robots import load_robot
     from modal_jump.core.stance import contact_stance_matrices
