@@ -24,7 +24,7 @@ MSG_SRC    := $(shell find msg_defs -type f 2>/dev/null)
 PKG_SRC    := setup.py setup.cfg package.xml resource/modal_jump \
               $(shell find modal_jump sim_bridge config launch -type f -not -name '*.pyc' 2>/dev/null)
 
-.PHONY: setup demo test test-fast fuzz bench soak results clean distclean
+.PHONY: setup demo test test-long test-fast fuzz bench soak results clean distclean
 
 setup: $(STAMP_PKG)
 
@@ -56,7 +56,11 @@ demo: $(STAMP_PKG)
 
 # Everything CI runs; the fuzz tests with 1 000 random messages each.
 test: $(STAMP_PKG)
-	$(PY) -m pytest -q test
+	$(PY) -m pytest -q test -m "not long"
+
+# The runs of over a minute each (CI runs them after make test).
+test-long: $(STAMP_PKG)
+	$(PY) -m pytest -q test -m long
 
 # Core tests only (no ROS, none of the tests marked slow: > 10 s), for an edit-test loop.
 test-fast: $(STAMP_PKG)

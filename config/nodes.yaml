@@ -14,7 +14,8 @@ mode_matching_node:
                               # used with quadruped.ramp_hops > 0 (common plan): the target then
                               # ramps 0 -> control file's foot_placement.takeoff_angle_des over
                               # the first ramp_hops plans, with the stance node's y_des ramp
-    forward_speed_des: -1.0e9 # [m/s] below -1000: not used
+    takeoff_set_point: angle  # angle: takeoff_angle_des | speed: forward_speed_des
+    forward_speed_des: 0.0    # [m/s] (takeoff_set_point: speed)
     max_abs_position: 6.283185307179586   # [rad]
     max_abs_velocity: 500.0   # [rad/s]
     max_abs_trunk_speed: 50.0 # [m/s]
@@ -30,7 +31,7 @@ stance_control_node:
     robot: quadruped
     robot_config: ""
     control_config: ""
-    stale_timeout: 0.25       # [s] wall: no valid /joint_states this long -> hold (longer
+    stale_timeout: 0.5        # [s] wall: no valid /joint_states this long -> hold (longer
                               # than the bridge's command_timeout, 0.1 s: a lost command)
     watchdog_period: 0.005    # [s]
     max_abs_position: 6.283185307179586

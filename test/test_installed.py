@@ -149,6 +149,7 @@ def test_bad_config_exits_2_naming_file_and_field(installed, tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.long
 def test_poincare(installed):
     d = run_json(installed, 'modal-jump', 'poincare', '--perturb', '0', '--json')
     assert d['command'] == 'poincare' and d['exponentially_stable'] is True

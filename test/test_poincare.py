@@ -90,6 +90,7 @@ def nominal():
     return analyse(_robot(), _config(24.0), settle_hops=40, decay_hops=10)
 
 
+@pytest.mark.long
 @pytest.mark.slow
 def test_forward_fixed_point_converged_and_exponentially_stable(nominal):
     """001 Fig. 8: the fixed point of the forward cycle at 24 deg, converged far below a
@@ -102,6 +103,7 @@ def test_forward_fixed_point_converged_and_exponentially_stable(nominal):
     assert min(r.decay[1:]) < r.decay[0]
 
 
+@pytest.mark.long
 @pytest.mark.slow
 @pytest.mark.xfail(reason='largest eigenvalue 0.89-0.98 over the step factors 0.3-3 '
                           '(docs/notes/control.md, Poincaré)', strict=False)
@@ -109,6 +111,7 @@ def test_eigenvalues_agree_across_steps_and_methods(nominal):
     assert nominal.spread < 0.02, nominal.spread
 
 
+@pytest.mark.long
 @pytest.mark.slow
 @pytest.mark.xfail(reason='with the model +-10 % off (001 Fig. 9) the hopper falls from the '
                           'nominal fixed point (docs/notes/control.md, Poincaré)',

@@ -12,6 +12,8 @@ import zlib
 import numpy as np
 import pytest
 
+from bag_content import SAMPLED_TOPICS, deterministic_content
+
 pytestmark = [pytest.mark.ros, pytest.mark.sim]
 
 SIM_SECONDS = 3.0
@@ -140,7 +142,7 @@ def test_composed_and_separate_processes_record_identical_messages(tmp_path, req
     """``modal-jump run --composed`` (every node in one process, one executor) and separate
     processes, same seed and parameters, lockstep: per topic the same distinct (stamp,
     decoded payload) pairs up to 1.2 s of simulated time (as the determinism test of two
-    separate-process runs, ``demo_system.deterministic_content``).
+    separate-process runs, ``bag_content.deterministic_content``).
     """
     from modal_jump.cli import demo_system
     domain = 166 + 2 * (zlib.crc32(request.node.nodeid.encode()) % 2)
@@ -151,11 +153,11 @@ def test_composed_and_separate_processes_record_identical_messages(tmp_path, req
                                  quiet=True, composed=composed)
         assert s['outcome'] == 'done', s
         assert s['complete'] and set(s['exit_codes'].values()) == {0}, s['exit_codes']
-        contents.append(demo_system.deterministic_content(s['bag'], until_ns=1_200_000_000))
+        contents.append(deterministic_content(s['bag'], until_ns=1_200_000_000))
     a, b = contents
     assert set(a) == set(b)
     assert len(a['/motor_commands']) >= 1100 and len(a['/touchdown_target']) >= 2
-    for topic in demo_system.SAMPLED_TOPICS:          # best-effort monitoring: common stamps
+    for topic in SAMPLED_TOPICS:          # best-effort monitoring: common stamps
         if topic in a:
             sa, sb = dict(a[topic]), dict(b[topic])
             common = sorted(set(sa) & set(sb))

@@ -5,6 +5,8 @@ import zlib
 
 import pytest
 
+from bag_content import SAMPLED_TOPICS, deterministic_content
+
 pytestmark = [pytest.mark.ros, pytest.mark.sim, pytest.mark.slow]
 
 
@@ -26,7 +28,7 @@ def test_processes_hop_record_and_stop_cleanly(tmp_path, request):
     # a discovery period of ~3 s), so raw counts differ; distinct stamps must not: every
     # state but the last is answered, and every command answers a state.
     assert c['/motor_commands'] >= 1400 and c['/joint_states'] >= 1400
-    content = demo_system.deterministic_content(s['bag'], until_ns=10**12)
+    content = deterministic_content(s['bag'], until_ns=10**12)
     states = {t for t, _ in content['/joint_states']}
     commands = {t for t, _ in content['/motor_commands']}
     assert commands <= states
@@ -42,7 +44,7 @@ def test_lockstep_runs_with_the_same_seed_record_identical_messages(tmp_path, re
 
     Two runs of the demo's processes (separate processes over DDS, recorder included); per
     topic the distinct (stamp, decoded payload) pairs up to 1.2 s of simulated time are compared
-    (``demo_system.deterministic_content``: /diagnostics left out, /efficiency compared by its
+    (``bag_content.deterministic_content``: /diagnostics left out, /efficiency compared by its
     per-cycle fields — both carry wall-clock-timer content).
     """
     from modal_jump.cli import demo_system
@@ -55,14 +57,14 @@ def test_lockstep_runs_with_the_same_seed_record_identical_messages(tmp_path, re
                                  quiet=True, composed=False)
         assert s['outcome'] == 'done', s
         assert s['complete']
-        contents.append(demo_system.deterministic_content(s['bag'], until_ns=1_200_000_000))
+        contents.append(deterministic_content(s['bag'], until_ns=1_200_000_000))
     a, b = contents
     assert set(a) == set(b)
     for topic in ('/joint_states', '/motor_states', '/odom', '/motor_commands',
                   '/phase_events', '/touchdown_target', '/clock'):
         assert topic in a, topic
     assert len(a['/motor_commands']) >= 1100 and len(a['/touchdown_target']) >= 2
-    for topic in demo_system.SAMPLED_TOPICS:
+    for topic in SAMPLED_TOPICS:
         if topic in a:
             sa, sb = dict(a[topic]), dict(b[topic])
             common = sorted(set(sa) & set(sb))

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import datetime
-import math
 import os
 import sys
 import time
@@ -54,20 +53,15 @@ def run_composed(names, params: str | None = None, extra: dict | None = None,
         0 after SIGINT or the duration; 1 if the bridge stopped on a simulation error; 2 on
         an invalid start-up parameter (named on stderr).
     """
-    import signal
-
     import rclpy
     from rclpy.executors import ExternalShutdownException
-    from rclpy.signals import SignalHandlerOptions
     from modal_jump.nodes.params import ParameterError
-    from modal_jump.nodes.startup import make_executor
-    # SIGINT/SIGTERM only set a flag: the loop ends after the current spin_once, no
-    # KeyboardInterrupt lands inside a node's callback, the context stays valid for the
-    # nodes' destroy_node (the recorder closes its bag there).
-    stop = []
-    handlers = {sig: signal.signal(sig, lambda *_: stop.append(1))
-                for sig in (signal.SIGINT, signal.SIGTERM)}
-    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    from modal_jump.nodes.startup import (close_executor, init_process, make_executor,
+                                          spin_until_shutdown)
+    # SIGINT/SIGTERM are recorded (startup.ShutdownSignals): the loop ends after the current
+    # spin_once, no KeyboardInterrupt lands inside a node's callback, the context stays valid
+    # for the nodes' destroy_node (the recorder closes its bag there).
+    stop = init_process()
     ex = make_executor()
     nodes = []
     status = 0
@@ -79,23 +73,21 @@ def run_composed(names, params: str | None = None, extra: dict | None = None,
             node = cls(cli_args=args)
             nodes.append(node)
             ex.add_node(node)
-        deadline = math.inf if duration is None else time.monotonic() + duration
-        while not stop and time.monotonic() < deadline:
-            ex.spin_once(timeout_sec=0.1)
+        deadline = None if duration is None else time.monotonic() + duration
+        spin_until_shutdown(ex, stop=stop, deadline=deadline)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ParameterError as exc:
         print(f'invalid parameter: {exc}', file=sys.stderr)
         status = 2
     finally:
-        ex.shutdown()
+        close_executor(ex)
         for node in reversed(nodes):       # bridge first, the recorder last (complete bag)
             if status == 0 and getattr(node, 'failed', ''):
                 status = 1
             node.destroy_node()
         rclpy.try_shutdown()
-        for sig, handler in handlers.items():
-            signal.signal(sig, handler)
+        stop.restore()
     return status
 
 

@@ -54,7 +54,8 @@ class ModeMatchingConfig:
     control_config: str
     mode_rate: float              # [Hz] of /mode_state (by message stamps)
     takeoff_angle_des: float      # [rad]
-    forward_speed_des: float      # [m/s], NaN-free: <= -1e3 means "not used"
+    takeoff_set_point: str        # 'angle' (takeoff_angle_des) or 'speed' (forward_speed_des)
+    forward_speed_des: float      # [m/s]
     max_abs_position: float       # [rad]
     max_abs_velocity: float       # [rad/s]
     max_abs_trunk_speed: float    # [m/s]
@@ -76,9 +77,12 @@ PARAMS = (
     Param('mode_rate', 100.0, 'rate of /mode_state by message stamps [Hz]', low=0.1,
           high=1000.0),
     Param('takeoff_angle_des', 0.0, 'desired takeoff velocity angle alpha_v,TO [rad] '
-          '(ignored when forward_speed_des is set)', low=-1.2, high=1.2),
-    Param('forward_speed_des', -1e9, 'forward speed set point [m/s]; below -1000: not used '
-          '(takeoff_angle_des applies)', low=-1e9, high=10.0),
+          "(takeoff_set_point 'angle')", low=-1.2, high=1.2),
+    Param('takeoff_set_point', 'angle', "what sets the takeoff angle: 'angle' "
+          "(takeoff_angle_des) or 'speed' (forward_speed_des: alpha = atan2(V, vz_TO))",
+          choices=('angle', 'speed')),
+    Param('forward_speed_des', 0.0, "forward speed set point [m/s] (takeoff_set_point "
+          "'speed')", low=-10.0, high=10.0),
     Param('max_abs_position', 2 * math.pi, 'joint positions beyond this are rejected [rad]',
           low=0.1, high=100.0, read_only=True),
     Param('max_abs_velocity', 500.0, 'joint velocities beyond this are rejected [rad/s]',
@@ -198,14 +202,14 @@ class ModeMatchingNode(Node):
             self._publish_target(plans, 0)
 
     def _ramped(self, c: ModeMatchingConfig) -> bool:
-        return self._ramp_hops > 0 and not c.forward_speed_des > -1e3
+        return self._ramp_hops > 0 and c.takeoff_set_point == 'angle'
 
     def _apply_set_points(self, c: ModeMatchingConfig) -> None:
         alpha = (ramp_fraction(self._common_plans, self._ramp_hops) * self._ramp_end
                  if self._ramped(c) else c.takeoff_angle_des)
         for p in self.planners.values():
             p.set_desired_takeoff_angle(alpha)
-            if c.forward_speed_des > -1e3:
+            if c.takeoff_set_point == 'speed':
                 p.set_desired_forward_speed(c.forward_speed_des)
 
     def _on_config(self, c: ModeMatchingConfig) -> None:
