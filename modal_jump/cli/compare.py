@@ -93,7 +93,7 @@ G = 9.81
 
 def register(subparsers) -> None:
     p = subparsers.add_parser('compare', help='modal leg + modal matching vs non-modal leg vs '
-                                              'Raibert on the analysis hopper (issue 14)')
+                                              'Raibert on the analysis hopper')
     p.add_argument('--quick', action='store_true',
                    help='few hops (a smoke test of the table; the figures are not settled)')
     p.add_argument('--cases', default=','.join(c[0] for c in CASES),
