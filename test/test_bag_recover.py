@@ -57,7 +57,7 @@ def test_malformed_recorded_message_is_skipped_and_counted(tmp_path):
 
 
 WRITER = textwrap.dedent('''
-    import sys, time
+    import signal, sys
     from modal_jump.nodes.recording import BagWriter
     from modal_jump.nodes.wire import JointStateEncoder
     enc = JointStateEncoder(['a', 'b'])
@@ -68,7 +68,7 @@ WRITER = textwrap.dedent('''
         if i % 100 == 99:
             bag.flush()
     print('flushed', flush=True)
-    time.sleep(60)
+    signal.pause()   # until the test's SIGKILL
 ''')
 
 
