@@ -222,7 +222,7 @@ def _fault(i, meas):
 
 
 def _build(variant):
-    """(step(t, meas) -> cmds, QuadrupedController, node-target helper or None)."""
+    """(step(t, meas) -> cmds, QuadrupedController, node-target function or None)."""
     from modal_jump.core.control import (LegController, QuadrupedConfig,
                                          load_quadruped_control_config)
     from modal_jump.core.hopper import make_quadruped_controller
