@@ -56,6 +56,10 @@ def _cli(*args, timeout: float = 1800.0) -> dict:
     env.setdefault('MPLBACKEND', 'Agg')
     r = subprocess.run([sys.executable, '-m', 'modal_jump.cli', *args, '--json'],
                        capture_output=True, text=True, timeout=timeout, env=env)
+    if r.returncode == 1 and r.stdout.strip().startswith('{'):
+        # the command ran and says its claim does not hold (e.g. a case that is not stable):
+        # the page shows its numbers and the exit status
+        return dict(json.loads(r.stdout), exit_status=1)
     if r.returncode != 0:
         raise RuntimeError(f'modal-jump {" ".join(args)} exited {r.returncode}: '
                            f'{r.stderr.strip().splitlines()[-1] if r.stderr.strip() else ""}')
