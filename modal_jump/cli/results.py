@@ -328,7 +328,21 @@ def render(results: dict, errors: dict) -> str:
     if po:
         L += ['## 001 Fig. 8, 9 — Poincaré return map of the forward cycle', '',
               '![poincare](results/001_fig8_9_poincare.png)', '',
-              'Command: `modal-jump poincare --perturb 0.1 --plot FILE --json`.', '',
+              'Command: `modal-jump poincare --perturb 0.1 --plot FILE --json`'
+              f' (exit status {po.get("exit_status", 0)}).', '',
+              '| case | takeoff angle [deg] | fixed-point residual [steps] | largest \\|λ\\| | '
+              'spread over steps and methods | exponentially stable |',
+              '| --- | --- | --- | --- | --- | --- |']
+        for c in po.get('cases', []):
+            if 'error' in c:
+                L.append(f'| {c["label"]} | – | – | – | – | no: {c["error"]} |')
+                continue
+            L.append(f'| {c["label"]} | {_fmt(c.get("takeoff_angle_deg"), ".4g")} | '
+                     f'{_fmt(c.get("residual_in_steps"), ".2g")} | '
+                     f'{_fmt(c.get("max_magnitude"), ".3f")} | {_fmt(c.get("eigenvalue_spread"), ".3f")} | '
+                     f'{"yes" if c.get("exponentially_stable") else "no"} |')
+        L += ['', 'The paper (Fig. 8, 9) finds the cycle stable with ±10 % model error; here the '
+              'nominal cycle is stable and the perturbed ones are not (docs/notes/control.md).', '',
               '<details><summary>fixed points, eigenvalues per step and method</summary>', '',
               '```json', json.dumps(po, indent=1, default=str)[:8000], '```', '</details>', '']
     cmp_ = results.get('comparison')
