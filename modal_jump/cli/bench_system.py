@@ -470,30 +470,45 @@ def bench_free_running_composed(n: int = 60000):
     return bench_free_running(n, composed=True)
 
 
+def _spin_process(name: str, setup) -> None:
+    """Body of a bench helper process: node ``name``, ``setup(node)`` adds its entities (and
+    returns a cleanup callable or None); spins until SIGINT/SIGTERM with the nodes' shutdown
+    mechanism (``startup.init_process``: the signal ends the loop between callbacks).
+    """
+    import rclpy
+
+    from modal_jump.nodes.startup import (close_executor, init_process, make_executor,
+                                          spin_until_shutdown)
+    stop = init_process()
+    node = rclpy.create_node(name)
+    cleanup = setup(node)
+    ex = make_executor()
+    ex.add_node(node)
+    try:
+        spin_until_shutdown(ex, stop=stop)
+    finally:
+        close_executor(ex, node)
+        if cleanup is not None:
+            cleanup()
+        node.destroy_node()
+        rclpy.try_shutdown()
+        stop.restore()
+
+
 def bare_subscriber(period: float = 0.05) -> None:
     """Process body of the efficiency bench's floor: ``/joint_states`` read exactly as the
     efficiency node reads it (drained every ``period``), nothing done with it.  Ends on SIGINT.
     """
-    import rclpy
     from sensor_msgs.msg import JointState
 
     from modal_jump.nodes.drain import DrainedSubscriptions
     from modal_jump.nodes.qos import STATE_DRAIN_SUB_QOS
-    from modal_jump.nodes.startup import make_executor, spin_until_shutdown
-    rclpy.init()
-    node = rclpy.create_node('bench_bare_subscriber')
-    inputs = DrainedSubscriptions(node, period)
-    inputs.add(JointState, '/joint_states', STATE_DRAIN_SUB_QOS, lambda b: None)
-    ex = make_executor()
-    ex.add_node(node)
-    try:
-        spin_until_shutdown(ex)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        inputs.destroy()
-        node.destroy_node()
-        rclpy.try_shutdown()
+
+    def setup(node):
+        inputs = DrainedSubscriptions(node, period)
+        inputs.add(JointState, '/joint_states', STATE_DRAIN_SUB_QOS, lambda b: None)
+        return inputs.destroy
+    _spin_process('bench_bare_subscriber', setup)
 
 
 def echo_answerer() -> None:
@@ -501,26 +516,16 @@ def echo_answerer() -> None:
     publishing the same bytes on ``/motor_commands`` — the stance node with nothing computed.
     Ends on SIGINT.
     """
-    import rclpy
     from sensor_msgs.msg import JointState
 
     from modal_jump.nodes.qos import COMMAND_QOS, QUIET_PUB, QUIET_SUB, STATE_SUB_QOS
-    from modal_jump.nodes.startup import make_executor, spin_until_shutdown
-    rclpy.init()
-    node = rclpy.create_node('bench_echo_answerer')
-    pub = node.create_publisher(JointState, '/motor_commands', COMMAND_QOS,
-                                event_callbacks=QUIET_PUB)
-    node.create_subscription(JointState, '/joint_states', pub.publish, STATE_SUB_QOS,
-                             event_callbacks=QUIET_SUB, raw=True)
-    ex = make_executor()
-    ex.add_node(node)
-    try:
-        spin_until_shutdown(ex)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+
+    def setup(node):
+        pub = node.create_publisher(JointState, '/motor_commands', COMMAND_QOS,
+                                    event_callbacks=QUIET_PUB)
+        node.create_subscription(JointState, '/joint_states', pub.publish, STATE_SUB_QOS,
+                                 event_callbacks=QUIET_SUB, raw=True)
+    _spin_process('bench_echo_answerer', setup)
 
 
 def bench_dds_floor(n: int = 10000, start_timeout: float = 20.0, max_wall: float = 10.0):
