@@ -3,8 +3,10 @@
 # Every parameter is declared with a description and range in the node
 # (ros2 param describe /stance_control_node stale_timeout); values out of range make the node
 # exit with status 2 naming the parameter.  Floats must be written with a decimal point.
+# Sections are '/**/<node>' (rcl's wildcard): they apply in every namespace, e.g. under
+# modal-jump run --namespace /robot1 or ros2 launch ... namespace:=/robot1.
 
-mode_matching_node:
+/**/mode_matching_node:
   ros__parameters:
     robot: quadruped
     robot_config: ""          # empty: share/modal_jump/config/robot_quadruped.yaml
@@ -26,7 +28,7 @@ mode_matching_node:
     resync_count: 3           # consistent out-of-window states re-sync (restarted bridge)
     resync_quiet: 0.25        # [s] wall ... once no state was accepted for this long
 
-stance_control_node:
+/**/stance_control_node:
   ros__parameters:
     robot: quadruped
     robot_config: ""
@@ -48,7 +50,7 @@ stance_control_node:
                               # modal-jump run --free-running, make bench, set it to 0.0)
     coordination: quadruped   # quadruped (QuadrupedController) | independent (per-leg)
 
-efficiency_node:
+/**/efficiency_node:
   ros__parameters:
     joint_names: [fore_thigh, fore_pulley, hind_thigh, hind_pulley]   # links; motors: <name>_motor
     window: 2.0               # [s] sliding window of eta_window
@@ -65,7 +67,7 @@ efficiency_node:
     resync_count: 3           # consistent out-of-window states re-sync (restarted bridge)
     resync_quiet: 0.25        # [s] wall ... once no state was accepted for this long
 
-recorder_node:
+/**/recorder_node:
   ros__parameters:
     # topics: default = the whole TOPICS table (docs/ARCHITECTURE.md)
     output: ""                # empty: runs/<timestamp>/bag

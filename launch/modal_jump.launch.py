@@ -3,10 +3,13 @@ efficiency and (optionally) the recorder, with the parameters and start gates of
 
     ros2 launch modal_jump modal_jump.launch.py [robot:=quadruped|hopper] [lockstep:=true|false]
                                                 [recorder:=true|false] [params_file:=FILE]
+                                                [namespace:=/robot1]
 
 The nodes and their arguments come from :func:`modal_jump.nodes.recipe.planned_nodes` (the one
 description of the system in :mod:`modal_jump.nodes.system`), the same as the README's
-``ros2 run`` recipe and ``modal-jump run``.
+``ros2 run`` recipe and ``modal-jump run``.  ``namespace`` puts every node and topic into it,
+``/clock`` included (:func:`modal_jump.nodes.system.namespace_arguments`), as
+``modal-jump run --namespace``.
 """
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction
@@ -26,13 +29,16 @@ def _nodes(context):
     cfg = context.launch_configurations
     planned = recipe.planned_nodes(robot=cfg['robot'], lockstep=_true(cfg['lockstep']),
                                    recorder=_true(cfg['recorder']),
-                                   params=cfg['params_file'] or None)
+                                   params=cfg['params_file'] or None,
+                                   namespace=cfg['namespace'])
     return [Node(package='modal_jump', executable=name, name=name, output='screen',
                  ros_arguments=args) for name, args in planned]
 
 
 def generate_launch_description():
-    """Launch arguments ``robot``, ``lockstep``, ``recorder``, ``params_file``; the nodes."""
+    """Launch arguments ``robot``, ``lockstep``, ``recorder``, ``params_file``, ``namespace``;
+    the nodes.
+    """
     return LaunchDescription([
         DeclareLaunchArgument('robot', default_value='quadruped', choices=list(recipe.ROBOTS),
                               description='robot of the bridge and the controllers'),
@@ -44,5 +50,8 @@ def generate_launch_description():
         DeclareLaunchArgument('params_file', default_value='',
                               description='node parameters (default: share/modal_jump/config/'
                                           'nodes.yaml)'),
+        DeclareLaunchArgument('namespace', default_value='',
+                              description='ROS namespace of the nodes and their topics, '
+                                          '/clock remapped into it (default: root)'),
         OpaqueFunction(function=_nodes),
     ])

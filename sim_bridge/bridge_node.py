@@ -252,24 +252,24 @@ class SimBridgeNode(Node):
 
         # The per-step endpoints go without rclpy's default QoS-event handlers (QUIET_*):
         # their waitables in every executor wait cost more than the physics at 1 kHz.
-        self.pub_joints = self.create_publisher(JointState, '/joint_states', STATE_PUB_QOS,
+        self.pub_joints = self.create_publisher(JointState, 'joint_states', STATE_PUB_QOS,
                                                 event_callbacks=QUIET_PUB)
-        self.pub_motors = self.create_publisher(JointState, '/motor_states', STATE_PUB_QOS,
+        self.pub_motors = self.create_publisher(JointState, 'motor_states', STATE_PUB_QOS,
                                                 event_callbacks=QUIET_PUB)
-        self.pub_odom = self.create_publisher(Odometry, '/odom', STATE_PUB_QOS,
+        self.pub_odom = self.create_publisher(Odometry, 'odom', STATE_PUB_QOS,
                                               event_callbacks=QUIET_PUB)
         self.pub_clock = self.create_publisher(Clock, '/clock', CLOCK_QOS,
                                                event_callbacks=QUIET_PUB)
-        self.pub_contacts = self.create_publisher(ContactState, '/ground_truth/contacts',
+        self.pub_contacts = self.create_publisher(ContactState, 'ground_truth/contacts',
                                                   CONTACTS_QOS, event_callbacks=QUIET_PUB)
         self.sub_cmd = self.create_subscription(
-            JointState, '/motor_commands', self._on_command, COMMAND_QOS,
+            JointState, 'motor_commands', self._on_command, COMMAND_QOS,
             event_callbacks=QUIET_SUB, raw=True)
         try:
             self.gate = StartGate(self, cfg.start_when, {
-                '/joint_states': self.pub_joints, '/motor_states': self.pub_motors,
-                '/odom': self.pub_odom, '/clock': self.pub_clock,
-                '/ground_truth/contacts': self.pub_contacts})
+                'joint_states': self.pub_joints, 'motor_states': self.pub_motors,
+                'odom': self.pub_odom, '/clock': self.pub_clock,
+                'ground_truth/contacts': self.pub_contacts})
         except ParameterError:
             self.destroy_node()
             raise
@@ -317,12 +317,13 @@ class SimBridgeNode(Node):
         self._watchdog_holding = False
 
     def _foreign_sources(self) -> tuple:
-        """Node names other than ``command_source`` publishing ``/motor_commands`` (the graph
+        """Node names other than ``command_source`` publishing ``motor_commands`` (the graph
         is queried again only when the number of publishers changed).
         """
-        n = self.count_publishers('/motor_commands')
+        topic = self.sub_cmd.topic_name     # resolved: namespace and remaps applied
+        n = self.count_publishers(topic)
         if n != self._source_cache[0]:
-            names = [i.node_name for i in self.get_publishers_info_by_topic('/motor_commands')]
+            names = [i.node_name for i in self.get_publishers_info_by_topic(topic)]
             self._source_cache = (n, tuple(sorted({x for x in names
                                                    if x != self.config.command_source})))
         return self._source_cache[1]

@@ -24,7 +24,7 @@ def deterministic_content(bag: str, until_ns: int) -> dict:
       eta_cycle, W_j+, W_m+)``, one entry per cycle — the window updates are published by a
       10 Hz wall timer.
     * :data:`WALL_CLOCK_TOPICS` left out (rates, wall-clock RTF), and unstamped messages
-      (``/stance_control/commands`` carries the values of the stamped ``/motor_commands``).
+      (``/stance_control_node/commands`` carries the values of the stamped ``/motor_commands``).
     """
     out: dict = {}
     for m in read_messages(bag):
@@ -32,7 +32,7 @@ def deterministic_content(bag: str, until_ns: int) -> dict:
             continue
         msg = m.message
         if not hasattr(msg, 'header') and m.topic != '/clock':
-            continue        # /stance_control/commands: no stamp; = /motor_commands values
+            continue        # /stance_control_node/commands: no stamp; = /motor_commands values
         stamp = msg.clock if m.topic == '/clock' else msg.header.stamp
         t_ns = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
         if t_ns > until_ns and m.topic != '/efficiency':

@@ -272,6 +272,9 @@ def test_nodes_yaml_matches_the_nodes_parameter_tables():
               for m in (efficiency_node, mode_matching_node, recorder_node, stance_control_node)}
     tables['sim_bridge_node'] = bridge_node.PARAMS
     data = yaml.load(P.config_path('nodes.yaml').read_text(encoding='utf-8'), _RclLoader)
+    # sections '/**/<node>': they apply in any namespace
+    assert all(key.startswith('/**/') for key in data)
+    data = {key[len('/**/'):]: section_ for key, section_ in data.items()}
     assert set(data) <= set(tables)
     for node, section_ in data.items():
         assert set(section_) == {'ros__parameters'}

@@ -63,8 +63,71 @@ def test_variants_robot_free_running_no_recorder():
         recipe.planned_nodes('biped')
 
 
+NS_ARGS = ['-r', '__ns:=/robot1', '-r', '/clock:=/robot1/clock']
+
+
+def test_namespace_plan_is_the_root_plan_moved_into_the_namespace():
+    """``namespace``: every node gets ``-r __ns:=`` and its system's ``/clock`` remapped into
+    the namespace, first, and otherwise the root plan's arguments; spellings of one namespace
+    give one plan; the root namespace adds nothing.
+    """
+    root = recipe.planned_nodes(params='P')
+    for ns in ('/robot1', 'robot1', '/robot1/'):
+        plan = recipe.planned_nodes(params='P', namespace=ns)
+        assert [n for n, _ in plan] == [n for n, _ in root]
+        for (_, args), (_, base) in zip(plan, root):
+            assert args == NS_ARGS + base
+    assert recipe.planned_nodes(params='P', namespace='/') == root
+    assert system.namespace_arguments('/a/b_2') == ('-r', '__ns:=/a/b_2', '-r',
+                                                    '/clock:=/a/b_2/clock')
+    for bad in ('/2robot', '/robot 1', '/a//b', '/a-b'):
+        with pytest.raises(ValueError, match='namespace'):
+            recipe.planned_nodes(namespace=bad)
+
+
+def test_readme_namespace_example_is_the_generated_line():
+    text = (ROOT / 'README.md').read_text(encoding='utf-8')
+    m = re.search(r'<!-- recipe-namespace:begin -->\n`(.*?)`\n<!-- recipe-namespace:end -->', text)
+    assert m, 'README.md has no namespaced recipe line'
+    assert m.group(1) == recipe.ros2_run_lines(namespace='/robot1')[-1]
+    assert m.group(1).split()[4:9] == ['--ros-args'] + NS_ARGS
+
+
+@pytest.mark.parametrize('composed', [False, True])
+def test_run_and_demo_start_the_namespaced_plan(tmp_path, monkeypatch, composed):
+    """``demo_system.start_processes(namespace=)`` (``modal-jump run --namespace``) starts each
+    node with the namespaced plan's arguments, or the composed process with ``--namespace``,
+    whose nodes get the same arguments (``run_composed`` -> ``system.ros_arguments``).
+    """
+    from modal_jump.cli import demo_system, run
+    started = []
+
+    class FakePopen:
+        def __init__(self, cmd, **kwargs):
+            started.append(cmd)
+
+    monkeypatch.setattr(demo_system.subprocess, 'Popen', FakePopen)
+    procs = demo_system.start_processes(tmp_path, {}, tmp_path / 'bag', 'P', composed=composed,
+                                        namespace='/robot1')
+    for _, _, log in procs:
+        log.close()
+    if composed:
+        (cmd,) = started
+        assert cmd[cmd.index('--namespace') + 1] == '/robot1'
+        return
+    plan = dict(recipe.planned_nodes(params='P', namespace='/robot1'))
+    assert len(started) == len(plan)
+    for cmd, name in zip(started, system.node_names()):
+        args = cmd[cmd.index('--ros-args') + 1:]
+        if name == 'recorder_node':          # the demo appends the bag directory
+            assert args[-2:] == ['-p', f'output:={tmp_path / "bag"}']
+            args = args[:-2]
+        assert args == plan[name], name
+    assert run.main(['--namespace', '/2x', '--composed']) == 2
+
+
 def test_launch_file_structure_without_launch():
-    """The launch file's code, read without ``launch`` installed: it declares the four launch
+    """The launch file's code, read without ``launch`` installed: it declares the five launch
     arguments and builds its nodes from ``recipe.planned_nodes``.
     """
     tree = ast.parse(LAUNCH_FILE.read_text(encoding='utf-8'))
@@ -72,7 +135,7 @@ def test_launch_file_structure_without_launch():
     assert 'generate_launch_description' in funcs
     declared = [c.args[0].value for c in ast.walk(tree) if isinstance(c, ast.Call)
                 and getattr(c.func, 'id', '') == 'DeclareLaunchArgument']
-    assert declared == ['robot', 'lockstep', 'recorder', 'params_file']
+    assert declared == ['robot', 'lockstep', 'recorder', 'params_file', 'namespace']
     calls = [ast.unparse(c.func) for c in ast.walk(tree) if isinstance(c, ast.Call)]
     assert 'recipe.planned_nodes' in calls
 
@@ -100,5 +163,8 @@ def test_launch_file_nodes_with_launch_ros():
     assert [n.node_executable for n in nodes] == system.node_names()
     ctx.launch_configurations['recorder'] = 'false'
     ctx.launch_configurations['robot'] = 'hopper'
+    nodes = opaque[0].execute(ctx)
+    assert [n.node_executable for n in nodes] == system.node_names(recorder=False)
+    ctx.launch_configurations['namespace'] = '/robot1'
     nodes = opaque[0].execute(ctx)
     assert [n.node_executable for n in nodes] == system.node_names(recorder=False)

@@ -712,18 +712,18 @@ def test_start_gates_count_every_subscriber_and_bad_specs_name_the_entry():
     from modal_jump.nodes.params import ParameterError
     from modal_jump.nodes.startup import parse_start_when
     assert parse_start_when('') == {}
-    assert parse_start_when('/a:2, /b/c:0') == {'/a': 2, '/b/c': 0}
-    for bad in ('a:1', '/a', '/a:x', '/a:-1'):
+    assert parse_start_when('/a:2, b/c:0, ~/d:1') == {'/a': 2, 'b/c': 0, '~/d': 1}
+    for bad in (':1', '/a', '/a:x', '/a:-1'):
         with pytest.raises(ParameterError, match='start_when'):
             parse_start_when(bad)
     names = [n for n, _, _ in ds.PROCESSES]
     g = ds.start_gates(names, ds.MONITOR_SUBSCRIPTIONS)
     spec = {k: parse_start_when(v[v.index('-p') + 1].split(':=', 1)[1]) for k, v in g.items()}
     # /phase_events: mode matching, efficiency, recorder + the demo monitor
-    assert spec['stance_control_node'] == {'/phase_events': 4, '/motor_commands': 2}
+    assert spec['stance_control_node'] == {'phase_events': 4, 'motor_commands': 2}
     # /joint_states: the three nodes and the recorder; /clock: stance node, recorder, monitor
-    assert spec['sim_bridge_node'] == {'/joint_states': 4, '/clock': 3}
-    assert spec['mode_matching_node'] == {'/mode_state': 1, '/touchdown_target': 2}
+    assert spec['sim_bridge_node'] == {'joint_states': 4, '/clock': 3}
+    assert spec['mode_matching_node'] == {'mode_state': 1, 'touchdown_target': 2}
     assert 'start_delay:=0.3' in g['stance_control_node']
 
 
@@ -760,6 +760,19 @@ def test_start_gate_counts_own_publishers_then_waits_the_delay(ctx, monkeypatch)
     assert not only_delay.is_open and not only_delay.poll()
     now['t'] = 100.82                      # 0.51 s after its first poll
     assert only_delay.poll()
+    # names resolve in the node's namespace: relative, private and absolute spellings of one
+    # publisher are the same entry; a topic of another namespace is not this node's
+    spaced = rclpy.create_node('gate_test', namespace='/robot7', context=ctx)
+    ctx.test_nodes.append(spaced)
+    pubs = {'gated': spaced.create_publisher(Empty, 'gated', 10),
+            '~/own': spaced.create_publisher(Empty, '~/own', 10)}
+    assert pubs['gated'].topic_name == '/robot7/gated'
+    for spec in ('gated:0', '/robot7/gated:0', '~/own:0', '/robot7/gate_test/own:0'):
+        assert startup.StartGate(spaced, spec, pubs).poll(), spec
+    with pytest.raises(ParameterError, match="'/gated' is not published"):
+        startup.StartGate(spaced, '/gated:1', pubs)
+    with pytest.raises(ParameterError, match='not a valid topic name'):
+        startup.StartGate(spaced, '9x:1', pubs)
 
 
 def test_drained_subscriptions_take_everything_in_order_and_count_overflows(ctx):

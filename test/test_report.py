@@ -17,19 +17,38 @@ APEX = 0.30            # [m]
 ETA = 2.5
 
 
-def _write_run(bag_dir, n_hops=6, with_efficiency=True, one_message=False):
+class _InNamespace:
+    """A :class:`BagWriter` whose topic names are put into ``namespace`` (``'/robot1'``)."""
+
+    def __init__(self, bag, namespace):
+        self.bag, self.ns, self.path = bag, namespace, bag.path
+
+    def add_topic(self, topic, type_name):
+        self.bag.add_topic(self.ns + topic, type_name)
+
+    def write(self, topic, *args, **kwargs):
+        self.bag.write(self.ns + topic, *args, **kwargs)
+
+    def close(self):
+        self.bag.close()
+
+
+def _write_run(bag_dir, n_hops=6, with_efficiency=True, one_message=False, namespace='',
+               bag=None):
     """A hopper run: parabolic flights, touchdown/push-off/takeoff events, targets, eta.
 
     ``one_message``: the robot state as one ``/joint_states`` per step (links, motors as
     ``<joint>_motor``, trunk as ``base_x``, ``base_z``, ``base_pitch``), no ``/odom`` and
-    ``/motor_states``; else the separate streams.
+    ``/motor_states``; else the separate streams.  ``namespace``: the topics of a system in
+    it (``/robot1/odom``, ...).  ``bag``: an open writer to add to (left open).
     """
     from rclpy.serialization import serialize_message
     from modal_jump_msgs.msg import Efficiency, PhaseEvent, TouchdownTarget
     from nav_msgs.msg import Odometry
     from sensor_msgs.msg import JointState
 
-    bag = BagWriter(str(bag_dir), chunk_size=1 << 14)
+    keep_open = bag is not None
+    bag = _InNamespace(bag or BagWriter(str(bag_dir), chunk_size=1 << 14), namespace)
     for topic, typ in (('/odom', 'nav_msgs/msg/Odometry'),
                        ('/phase_events', 'modal_jump_msgs/msg/PhaseEvent'),
                        ('/touchdown_target', 'modal_jump_msgs/msg/TouchdownTarget'),
@@ -85,7 +104,8 @@ def _write_run(bag_dir, n_hops=6, with_efficiency=True, one_message=False):
                             eta_cycle=ETA)
             stamp(ef, t0)
             bag.write('/efficiency', serialize_message(ef), log_time_ns=int(t0 * 1e9))
-    bag.close()
+    if not keep_open:
+        bag.close()
     return bag.path
 
 
@@ -125,6 +145,31 @@ def test_report_reads_both_state_layouts(tmp_path, one_message):
     assert ('/odom' in r['counts']) is not one_message
 
 
+def test_report_reads_a_namespaced_system(tmp_path):
+    """A bag of a system in ``/robot1`` gives the numbers of the same run in the root
+    namespace; a bag of two systems needs the namespace named, and then reads that one.
+    """
+    from modal_jump.nodes.recording import bag_namespace, topic_names
+    _write_run(tmp_path / 'root')
+    _write_run(tmp_path / 'ns', namespace='/robot1')
+    assert bag_namespace(topic_names(str(tmp_path / 'ns'))) == '/robot1'
+    assert bag_namespace(topic_names(str(tmp_path / 'root'))) == ''
+    a = make_report(str(tmp_path / 'root'), str(tmp_path / 'out_root'))
+    b = make_report(str(tmp_path / 'ns'), str(tmp_path / 'out_ns'))
+    for key in ('hops', 'apex_median', 'forward_speed', 'eta_median', 'takeoff_angle_last5_deg',
+                'counts', 'missing', 'figures'):
+        assert a[key] == b[key], key
+    assert a['hops'] == 6 and b['counts']['/odom'] == a['counts']['/odom'] > 0
+    both = BagWriter(str(tmp_path / 'both'), chunk_size=1 << 14)
+    _write_run(None, namespace='/robot1', bag=both)
+    _write_run(None, n_hops=4, namespace='/robot2', bag=both)
+    both.close()
+    with pytest.raises(ValueError, match=r"several namespaces: \['/robot1', '/robot2'\]"):
+        make_report(str(tmp_path / 'both'), str(tmp_path / 'out_both'))
+    assert make_report(str(tmp_path / 'both'), str(tmp_path / 'o1'), '/robot1')['hops'] == 6
+    assert make_report(str(tmp_path / 'both'), str(tmp_path / 'o2'), '/robot2')['hops'] == 4
+
+
 def test_report_names_missing_topic_and_reads_truncated_bag(tmp_path):
     path = _write_run(tmp_path / 'bag', with_efficiency=False)
     cut = tmp_path / 'cut'
@@ -154,7 +199,7 @@ def test_foxglove_layout_panels_and_topics():
     import re
 
     from modal_jump.core.package_data import config_path
-    from modal_jump.nodes.recording import DEFAULT_TOPICS, message_definition
+    from modal_jump.nodes.recording import DEFAULT_TOPICS, in_namespace, message_definition
 
     doc = json.loads(open(config_path('foxglove_layout.json'), encoding='utf-8').read())
 
@@ -163,6 +208,7 @@ def test_foxglove_layout_panels_and_topics():
             return [node]
         return leaves(node['first']) + leaves(node['second'])
 
+    types = {in_namespace(t, ''): ty for t, ty in DEFAULT_TOPICS.items()}  # root namespace
     panels = leaves(doc['layout'])
     assert sorted(panels) == sorted(doc['configById'])
     n_paths = 0
@@ -171,8 +217,8 @@ def test_foxglove_layout_panels_and_topics():
             m = re.fullmatch(r'(/[a-z_/]+?)(\{[^}]*\})?\.([a-z_.]+)(\[\d+\])?', p['value'])
             assert m, p['value']
             topic, field_path = m.group(1), m.group(3)
-            assert topic in DEFAULT_TOPICS, topic
-            text = message_definition(DEFAULT_TOPICS[topic])
+            assert topic in types, topic
+            text = message_definition(types[topic])
             for name in field_path.split('.'):
                 assert re.search(rf'^\S+ {name}\b', text, re.M), (topic, name)
             n_paths += 1

@@ -259,9 +259,9 @@ class _LoopProbe:
         self.states, self.commands = [], []
         self.diag = {}
         self.recording = False
-        self.node.create_subscription(JointState, '/joint_states',
+        self.node.create_subscription(JointState, 'joint_states',
                                       lambda m, i: self._keep(self.states, m, i), qos)
-        self.node.create_subscription(JointState, '/motor_commands',
+        self.node.create_subscription(JointState, 'motor_commands',
                                       lambda m, i: self._keep(self.commands, m, i), qos)
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag,
                                       DIAGNOSTICS_QOS)
@@ -351,7 +351,7 @@ def _loop_run(names, composed: bool, cycles: int, max_wall: float, warmup_sim: f
     procs, stop = [], None
     try:
         procs, stop = launch(names, run_dir, domain, extra=extra, composed=composed,
-                             extra_subscriptions=('/joint_states',))
+                             extra_subscriptions=('joint_states',))
         if not probe.spin_until(lambda: probe.last_stamp >= warmup_sim * 1e9, start_timeout,
                                 procs):
             raise RuntimeError(f'no state beyond {warmup_sim} s sim time within '

@@ -66,11 +66,12 @@ def demo_env(domain_id: int) -> dict:
 
 def start_processes(run_dir: Path, env: dict, bag_dir: Path, params: str | None = None,
                     extra: dict | None = None, extra_subscriptions=(), names=None,
-                    composed: bool = False):
+                    composed: bool = False, namespace: str = ''):
     """Start the nodes ``names`` (default: all of :data:`modal_jump.nodes.system.SYSTEM`) as
     one process each, or with ``composed`` as one process (``python -m modal_jump.cli.run
     --composed``, entry name ``composed``); logs go to ``run_dir/<name>.log``.  ``extra``:
-    ``{node: ROS arguments}`` appended to the node's own.
+    ``{node: ROS arguments}`` appended to the node's own.  ``namespace``: every node in it
+    (:func:`modal_jump.nodes.system.namespace_arguments`; ``''`` the default namespace).
     """
     params = params or _params_file()
     names = list(names) if names is not None else system.node_names()
@@ -79,7 +80,8 @@ def start_processes(run_dir: Path, env: dict, bag_dir: Path, params: str | None 
         extra['recorder_node'] = ('-p', f'output:={bag_dir}') + extra.get('recorder_node', ())
     if composed:
         cmd = [sys.executable, '-m', 'modal_jump.cli.run', '--composed', '--params-file',
-               params, '--extra-subscriptions', ','.join(extra_subscriptions)]
+               params, '--extra-subscriptions', ','.join(extra_subscriptions),
+               '--namespace', namespace or '']
         if 'recorder_node' not in names:
             cmd.append('--no-recorder')
         for name, args in extra.items():
@@ -88,7 +90,7 @@ def start_processes(run_dir: Path, env: dict, bag_dir: Path, params: str | None 
     else:
         runs = [(name, [sys.executable, '-m', system.spec(name).module]
                  + system.ros_arguments(name, names, params, extra.get(name, ()),
-                                        extra_subscriptions)) for name in names]
+                                        extra_subscriptions, namespace)) for name in names]
     procs = []
     for name, cmd in runs:
         log = open(run_dir / f'{name}.log', 'wb')
@@ -115,9 +117,11 @@ def stop_processes(procs, timeout: float = 10.0) -> dict:
 
 
 class _Monitor:
-    """Watches /clock and /phase_events from the demo process (its own context)."""
+    """Watches /clock and phase_events from the demo process (its own context), in
+    ``namespace`` as the system it watches.
+    """
 
-    def __init__(self, domain_id: int):
+    def __init__(self, domain_id: int, namespace: str = ''):
         import rclpy
         from modal_jump_msgs.msg import PhaseEvent
         from rclpy.executors import SingleThreadedExecutor
@@ -125,13 +129,15 @@ class _Monitor:
         from modal_jump.nodes.qos import PHASE_EVENTS_QOS, STATE_SUB_QOS
         self.ctx = rclpy.Context()
         rclpy.init(context=self.ctx, domain_id=domain_id)
-        self.node = rclpy.create_node('demo_monitor', context=self.ctx)
+        self.node = rclpy.create_node(
+            'demo_monitor', context=self.ctx,
+            cli_args=['--ros-args', *system.namespace_arguments(namespace)])
         self.ex = SingleThreadedExecutor(context=self.ctx)
         self.ex.add_node(self.node)
         self.sim_time = 0.0
         self.takeoffs = set()
         self.node.create_subscription(Clock, '/clock', self._clock, STATE_SUB_QOS)
-        self.node.create_subscription(PhaseEvent, '/phase_events', self._event, PHASE_EVENTS_QOS)
+        self.node.create_subscription(PhaseEvent, 'phase_events', self._event, PHASE_EVENTS_QOS)
 
     def _clock(self, msg):
         self.sim_time = msg.clock.sec + 1e-9 * msg.clock.nanosec
@@ -171,21 +177,24 @@ def _stamp(msg) -> float:
 def summarize_bag(bag: str, takeoff_angle_des: float = 0.0, ramp_hops: float = 0.0) -> dict:
     """Hopping figures read back from a recorded bag (see module notes).  With
     ``ramp_hops > 0`` the takeoff-angle target of the k-th plan (k = 1, 2, ..) is
-    ``min(1, (k - 1) / ramp_hops) * takeoff_angle_des`` (mode-matching node's ramp).
+    ``min(1, (k - 1) / ramp_hops) * takeoff_angle_des`` (mode-matching node's ramp).  A bag
+    of a namespaced system is read in its namespace (``/robot1/phase_events``, ...).
     """
     from modal_jump.cli.report import read_run
-    from modal_jump.nodes.recording import bag_summary, read_messages
+    from modal_jump.nodes.recording import bag_namespace, bag_summary, in_namespace, read_messages
     info = bag_summary(bag)
+    ns = bag_namespace(info.types)
     # the trunk, one row per stamp: base joints of /joint_states, else /odom (report.read_run)
-    run = read_run(bag)
+    run = read_run(bag, ns)
     t, x, z = run.odom_t, run.odom[:, 0], run.odom[:, 1]
     pitch = np.arctan2(np.sin(run.odom[:, 2]), np.cos(run.odom[:, 2]))
     events, targets, effs = [], [], []
-    for m in read_messages(bag, ['/phase_events', '/touchdown_target', '/efficiency']):
+    names = {in_namespace(t, ns): t for t in ('/phase_events', '/touchdown_target', '/efficiency')}
+    for m in read_messages(bag, names):
         msg = m.message
-        if m.topic == '/phase_events':
+        if names[m.topic] == '/phase_events':
             events.append((_stamp(msg), msg.event, msg.hop_index, msg.leg))
-        elif m.topic == '/touchdown_target':
+        elif names[m.topic] == '/touchdown_target':
             targets.append(msg)
         else:
             effs.append(msg)
@@ -312,7 +321,7 @@ def _takeoff_angle_from_params(path: str) -> tuple:
     from modal_jump.nodes.robot_setup import load_setup, ramp_hops
     with open(path, encoding='utf-8') as fh:
         data = yaml.safe_load(fh)
-    par = data['mode_matching_node']['ros__parameters']
+    par = system.params_section(data, 'mode_matching_node')
     alpha = float(par.get('takeoff_angle_des', 0.0))
     if par.get('takeoff_set_point', 'angle') == 'speed':
         return alpha, 0.0

@@ -18,6 +18,9 @@ figure                 content                                          topics
 ``pitch.png``          trunk pitch and height over time                 trunk
 =====================  ===============================================  ==========================
 
+A bag of a system in a namespace (``/robot1/odom``, ...) is read the same way: the names above
+are those of the root namespace, the report reads them in the one namespace the bag holds.
+
 Two layouts of the robot state are read: the one message per step on ``/joint_states``
 (links, motors as ``<joint>_motor``, trunk as the base joints ``base_x``, ``base_z``,
 ``base_pitch``; :class:`modal_jump.nodes.inputs.StateLayout`), and separate streams
@@ -136,11 +139,15 @@ def _power_rows(joints: dict, motors: dict) -> tuple:
     return ts, rows
 
 
-def read_run(bag: str) -> RunSeries:
+def read_run(bag: str, namespace: str | None = None) -> RunSeries:
     """Everything the report needs from ``bag`` in one streaming pass (either layout of the
-    robot state, module notes).
+    robot state, module notes).  The topics of a system in ``namespace`` (``'/robot1'``:
+    ``/robot1/odom``, ...; None: the one namespace the bag holds,
+    :func:`modal_jump.nodes.recording.bag_namespace`) are read under their root-namespace
+    names (``/odom``, ...).
     """
-    from modal_jump.nodes.recording import ReadStats, read_messages
+    from modal_jump.nodes.recording import (ReadStats, bag_namespace, in_namespace,
+                                            read_messages, topic_names)
 
     s = RunSeries()
     stats = ReadStats()
@@ -148,24 +155,28 @@ def read_run(bag: str) -> RunSeries:
     trunk: dict[float, tuple] = {}     # stamp -> trunk row from the base joints
     joints: dict[float, dict] = {}     # stamp -> name -> (tau, dq)
     motors: dict[float, dict] = {}     # stamp -> name -> dtheta
-    topics = ('/odom', '/phase_events', '/touchdown_target', '/efficiency', '/joint_states',
-              '/motor_states')
+    if namespace is None:
+        namespace = bag_namespace(topic_names(bag))
+    topics = {in_namespace(t, namespace): t for t in (
+        '/odom', '/phase_events', '/touchdown_target', '/efficiency', '/joint_states',
+        '/motor_states')}
     for m in read_messages(bag, topics, stats=stats):
-        s.counts[m.topic] = s.counts.get(m.topic, 0) + 1
+        topic = topics[m.topic]
+        s.counts[topic] = s.counts.get(topic, 0) + 1
         msg = m.message
-        if m.topic == '/odom':
+        if topic == '/odom':
             odom[_stamp(msg)] = _odom_row(msg)
-        elif m.topic == '/phase_events':
+        elif topic == '/phase_events':
             s.events.append((_stamp(msg), msg.leg, msg.event, int(msg.hop_index), int(msg.phase)))
-        elif m.topic == '/touchdown_target':
+        elif topic == '/touchdown_target':
             s.targets.append((_stamp(msg), int(msg.hop_index), float(msg.takeoff_velocity_angle),
                               float(msg.angle_of_attack)))
-        elif m.topic == '/efficiency':
+        elif topic == '/efficiency':
             if msg.cycle_duration > 0:
                 s.eta[int(msg.cycle_index)] = (float(msg.cycle_start), float(msg.eta_cycle))
-        elif m.topic == '/joint_states':
+        elif topic == '/joint_states':
             _state_rows(msg, joints, trunk)
-        elif m.topic == '/motor_states':
+        elif topic == '/motor_states':
             vel = list(msg.velocity)
             if len(vel) == len(msg.name):
                 motors[_stamp(msg)] = dict(zip(msg.name, vel))
@@ -281,9 +292,11 @@ def _draw_pitch(s: RunSeries):
     return draw
 
 
-def make_report(bag: str, out_dir: str) -> dict:
-    """Draw every figure the bag allows into ``out_dir``; the summary as a dict."""
-    s = read_run(bag)
+def make_report(bag: str, out_dir: str, namespace: str | None = None) -> dict:
+    """Draw every figure the bag allows into ``out_dir``; the summary as a dict.  The system
+    in ``namespace`` (None: the bag's one namespace, :func:`read_run`).
+    """
+    s = read_run(bag, namespace)
     hops = hop_table(s)
     os.makedirs(out_dir, exist_ok=True)
     have = {t for t, n in s.counts.items() if n > 0}

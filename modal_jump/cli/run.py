@@ -2,7 +2,10 @@
 (default) or composed (``--composed``: every node in this one process on one executor, the
 same parameters and start gates).
 
-Runs until Ctrl-C (SIGINT) or ``--duration`` seconds of wall time.  Processes log to
+Runs until Ctrl-C (SIGINT) or ``--duration`` seconds of wall time.  ``--namespace /robot1``
+puts every node and its topics into that namespace (``/robot1/joint_states``, ...,
+``/robot1/clock``; :func:`modal_jump.nodes.system.namespace_arguments`), so several systems
+share one ROS domain.  Processes log to
 ``<runs-dir>/<stamp>/<node>.log``, the recorder writes ``<run dir>/bag``.
 
 ``python -m modal_jump.cli.run --composed`` is also how the demo and the benchmarks start
@@ -41,7 +44,8 @@ def parse_settings(items) -> dict:
 
 
 def run_composed(names, params: str | None = None, extra: dict | None = None,
-                 extra_subscriptions=(), duration: float | None = None) -> int:
+                 extra_subscriptions=(), duration: float | None = None,
+                 namespace: str = '') -> int:
     """Every node of ``names`` in this process, on one executor, until SIGINT / ``duration``.
 
     Each node gets the ``--ros-args`` it would get as a process
@@ -69,7 +73,7 @@ def run_composed(names, params: str | None = None, extra: dict | None = None,
         for name in names:
             cls = system.node_factory(name)
             args = system.ros_arguments(name, names, params, (extra or {}).get(name, ()),
-                                        extra_subscriptions)
+                                        extra_subscriptions, namespace)
             node = cls(cli_args=args)
             nodes.append(node)
             ex.add_node(node)
@@ -91,11 +95,11 @@ def run_composed(names, params: str | None = None, extra: dict | None = None,
     return status
 
 
-def _run_processes(names, run_dir: Path, params, extra, duration) -> int:
+def _run_processes(names, run_dir: Path, params, extra, duration, namespace='') -> int:
     from modal_jump.cli import demo_system
     env = demo_system.demo_env(int(os.environ.get('ROS_DOMAIN_ID', '0')))
     procs = demo_system.start_processes(run_dir, env, run_dir / 'bag', params, extra,
-                                        names=names)
+                                        names=names, namespace=namespace)
     t_end = None if duration is None else time.monotonic() + duration
     try:
         while t_end is None or time.monotonic() < t_end:
@@ -114,6 +118,7 @@ def _command(args) -> int:
     names = system.node_names(recorder=not args.no_recorder)
     try:
         extra = parse_settings(args.set)
+        namespace = system.normalize_namespace(args.namespace)
     except (ValueError, KeyError) as exc:
         print(f'modal-jump run: {exc}', file=sys.stderr)
         return 2
@@ -124,14 +129,14 @@ def _command(args) -> int:
         extra['recorder_node'] = extra.get('recorder_node', ()) + ('-p', f'output:={args.bag}')
     subs = tuple(s for s in (args.extra_subscriptions or '').split(',') if s)
     if args.composed:
-        return run_composed(names, args.params_file, extra, subs, args.duration)
+        return run_composed(names, args.params_file, extra, subs, args.duration, namespace)
     stamp = datetime.datetime.now().strftime('%Y%m%d-%H%M%S')
     run_dir = Path(args.runs_dir) / stamp
     run_dir.mkdir(parents=True, exist_ok=True)
     if 'recorder_node' in names and not args.bag:
         extra['recorder_node'] = extra.get('recorder_node', ()) + (
             '-p', f'output:={run_dir / "bag"}')
-    return _run_processes(names, run_dir, args.params_file, extra, args.duration)
+    return _run_processes(names, run_dir, args.params_file, extra, args.duration, namespace)
 
 
 def _add_arguments(p: argparse.ArgumentParser) -> None:
@@ -147,6 +152,9 @@ def _add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--params-file', default=None, help='default: config/nodes.yaml')
     p.add_argument('--bag', default='', help='recorder output (default: <run dir>/bag; '
                    'composed: the recorder parameter)')
+    p.add_argument('--namespace', default='', metavar='NS',
+                   help='ROS namespace of every node and topic, e.g. /robot1 (/clock is '
+                        'remapped into it; default: the root namespace)')
     p.add_argument('--runs-dir', default='runs')
     p.add_argument('--set', action='append', metavar='NODE:PARAM:=VALUE',
                    help='one more parameter of one node (repeatable)')

@@ -225,7 +225,7 @@ class SystemMonitor:
         self.events = {}
         self.diag = {}
         self.node.create_subscription(Clock, '/clock', self._clock, STATE_SUB_QOS)
-        self.node.create_subscription(PhaseEvent, '/phase_events', self._event,
+        self.node.create_subscription(PhaseEvent, 'phase_events', self._event,
                                       PHASE_EVENTS_QOS)
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._diag,
                                       DIAGNOSTICS_QOS)

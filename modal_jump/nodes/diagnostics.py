@@ -17,7 +17,8 @@ class DiagnosticsPublisher:
     ``status_fn() -> (level, message, values)`` supplies the content; ``level`` is one of
     ``DiagnosticStatus.OK/WARN/ERROR``, ``values`` a mapping of key -> number/str (floats
     written with 6 significant digits, strings as they are).  The status is named after the
-    node.  :meth:`publish` may also be called directly (e.g. on a fatal error).
+    node (``robot1/stance_control_node`` in namespace ``/robot1``).  :meth:`publish` may also
+    be called directly (e.g. on a fatal error).
 
     Parameters
     ----------
@@ -40,7 +41,10 @@ class DiagnosticsPublisher:
         self._node = node
         self._stamp_ns = stamp_ns
         self._fn = status_fn
-        self._name = f'{node.get_name()}'
+        # the node's fully qualified name without the leading '/': unique when several
+        # namespaced systems share the absolute /diagnostics (the node name alone in the
+        # default namespace)
+        self._name = node.get_fully_qualified_name().lstrip('/')
         self._hw = hardware_id
         self.pub = node.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
         # Wall (steady) timer: diagnostics keep coming while simulated time stands still (a

@@ -93,8 +93,9 @@ class EfficiencyNode(Node):
         self.reader = JointStateReader(
             tuple(c.joint_names) + tuple(j + MOTOR_SUFFIX for j in c.joint_names),
             require_effort=True, max_abs_position=1e9, max_abs_velocity=c.max_abs_velocity,
-            max_abs_effort=c.max_abs_effort, logger=self.get_logger(), label='/joint_states',
-            as_arrays=False, ignore_unknown=True, max_stamp_step=c.max_stamp_step,
+            max_abs_effort=c.max_abs_effort, logger=self.get_logger(),
+            label=self.resolve_topic_name('joint_states'), as_arrays=False, ignore_unknown=True,
+            max_stamp_step=c.max_stamp_step,
             resync_count=c.resync_count, resync_quiet=c.resync_quiet, on_resync=self._on_resync)
         self._n = n
         self._last_ns = None
@@ -106,18 +107,18 @@ class EfficiencyNode(Node):
         self.source_restarts = 0
         self.event_rejections = 0
         self.published = 0
-        self.pub = self.create_publisher(Efficiency, '/efficiency', LATCHED_QOS)
+        self.pub = self.create_publisher(Efficiency, 'efficiency', LATCHED_QOS)
         # A deep best-effort buffer, read in batches every drain_period (and before each phase
         # event): a busy moment must not drop samples of the integral, and the 1 kHz of state
         # messages must not cost an executor wake-up each (budget: < 5 % of a core).
         self.inputs = DrainedSubscriptions(self, c.drain_period)
-        self.inputs.add(JointState, '/joint_states', STATE_DRAIN_SUB_QOS, self.on_state)
-        self.create_subscription(PhaseEvent, '/phase_events', self.on_phase_event,
+        self.inputs.add(JointState, 'joint_states', STATE_DRAIN_SUB_QOS, self.on_state)
+        sub_events = self.create_subscription(PhaseEvent, 'phase_events', self.on_phase_event,
                                  PHASE_EVENTS_QOS)
         # only the stance node's events, in order (inputs.PhaseEventFilter)
         self.events = PhaseEventFilter(
             lambda topic: [i.node_name for i in self.get_publishers_info_by_topic(topic)],
-            c.event_source, logger=self.get_logger())
+            c.event_source, topic=sub_events.topic_name, logger=self.get_logger())
         self.timer = self.create_timer(1.0 / c.publish_rate, self.publish_window)
         self.diagnostics = DiagnosticsPublisher(self, self._status, c.diagnostics_period)
 

@@ -138,7 +138,8 @@ class ModeMatchingNode(Node):
                                        max_abs_velocity=c.max_abs_velocity,
                                        max_abs_effort=math.inf,
                                        max_abs_trunk_speed=c.max_abs_trunk_speed,
-                                       logger=self.get_logger(), label='/joint_states',
+                                       logger=self.get_logger(),
+                                       label=self.resolve_topic_name('joint_states'),
                                        max_stamp_step=c.max_stamp_step,
                                        resync_count=c.resync_count,
                                        resync_quiet=c.resync_quiet, on_resync=self._on_resync)
@@ -154,23 +155,23 @@ class ModeMatchingNode(Node):
                        'inexact_plans': 0,
                        'rejected_events': 0, 'mode_errors': 0,
                        'mode_states': 0, 'source_restarts': 0}
-        self.pub_mode = self.create_publisher(ModeState, '/mode_state', MODE_STATE_QOS)
-        self.pub_target = self.create_publisher(TouchdownTarget, '/touchdown_target', LATCHED_QOS)
+        self.pub_mode = self.create_publisher(ModeState, 'mode_state', MODE_STATE_QOS)
+        self.pub_target = self.create_publisher(TouchdownTarget, 'touchdown_target', LATCHED_QOS)
         # Deep best-effort buffers: the mode decimation and the takeoff plan work by stamp,
         # a dropped sample would shift them (determinism).  Read in batches (every
         # drain_period and before each phase event): no executor wake-up per 1 kHz message.
         self.inputs = DrainedSubscriptions(self, c.drain_period)
-        self.inputs.add(JointState, '/joint_states', STATE_DRAIN_SUB_QOS, self.on_state)
-        self.create_subscription(PhaseEvent, '/phase_events', self.on_phase_event,
+        self.inputs.add(JointState, 'joint_states', STATE_DRAIN_SUB_QOS, self.on_state)
+        sub_events = self.create_subscription(PhaseEvent, 'phase_events', self.on_phase_event,
                                  PHASE_EVENTS_QOS)
         # only the stance node's events, in order (inputs.PhaseEventFilter)
         self.events = PhaseEventFilter(
             lambda topic: [i.node_name for i in self.get_publishers_info_by_topic(topic)],
-            c.event_source, logger=self.get_logger())
+            c.event_source, topic=sub_events.topic_name, logger=self.get_logger())
         self._msg_modes = {leg: ModeState(leg=leg) for leg in s.legs}
         self.diagnostics = DiagnosticsPublisher(self, self._status, c.diagnostics_period)
-        self.gate = StartGate(self, c.start_when, {'/mode_state': self.pub_mode,
-                                                   '/touchdown_target': self.pub_target})
+        self.gate = StartGate(self, c.start_when, {'mode_state': self.pub_mode,
+                                                   'touchdown_target': self.pub_target})
         self._gated_sample = None
         if self.gate.is_open:
             self._publish_drop_plan()

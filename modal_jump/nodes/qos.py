@@ -29,7 +29,7 @@ STATE_SUB_QOS = _qos(10, reliable=False)
 #: 50 ms by default; mode matching's odometry for the takeoff plan): still best effort, but
 #: deep enough for 10 kHz (lockstep runs faster than real time) between two drains.
 STATE_DRAIN_SUB_QOS = _qos(500, reliable=False)
-#: /motor_commands, /stance_control/commands
+#: /motor_commands, /stance_control_node/commands
 COMMAND_QOS = _qos(10, reliable=True)
 #: /phase_events: every transition matters, bursts of a few per step
 PHASE_EVENTS_QOS = _qos(50, reliable=True)

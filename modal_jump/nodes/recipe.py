@@ -3,8 +3,8 @@ the README's hand-typed ``ros2 run`` recipe come from here, so they start the sa
 with the same parameters as ``modal-jump run`` and ``make demo``.
 
 * :func:`planned_nodes`: ``[(node name, ros arguments)]`` in start order for a robot, lockstep
-  or free-running, with or without the recorder (``launch/modal_jump.launch.py`` turns each
-  into a ``launch_ros.actions.Node``).
+  or free-running, with or without the recorder, in a namespace or not
+  (``launch/modal_jump.launch.py`` turns each into a ``launch_ros.actions.Node``).
 * :func:`ros2_run_lines`: the same as ``ros2 run modal_jump <exe> --ros-args ...`` lines, one
   terminal each, in start order (the README's recipe is tested to equal them).
 """
@@ -32,14 +32,14 @@ PARAMS_FILE_SHELL = '"$(ros2 pkg prefix modal_jump)/share/modal_jump/config/node
 
 
 def planned_nodes(robot: str = 'quadruped', lockstep: bool = True, recorder: bool = True,
-                  params: str | None = None) -> list:
+                  params: str | None = None, namespace: str = '') -> list:
     """``[(name, ros_args)]`` of the system in start order (``ros_args`` without the leading
-    ``--ros-args``).
+    ``--ros-args``); ``namespace`` as :func:`modal_jump.nodes.system.namespace_arguments`.
 
     Raises
     ------
     ValueError
-        Unknown ``robot``.
+        Unknown ``robot``, invalid ``namespace``.
     """
     if robot not in ROBOT_ARGS:
         raise ValueError(f'robot: must be one of {", ".join(ROBOTS)} (got {robot!r})')
@@ -49,19 +49,21 @@ def planned_nodes(robot: str = 'quadruped', lockstep: bool = True, recorder: boo
         extra = list(ROBOT_ARGS[robot].get(name, ()))
         if not lockstep:
             extra += list(system.FREE_RUNNING_ARGS.get(name, ()))
-        args = system.ros_arguments(name, names, params or system.params_file(), extra)
+        args = system.ros_arguments(name, names, params or system.params_file(), extra,
+                                    namespace=namespace)
         out.append((name, args[1:]))
     return out
 
 
 def ros2_run_lines(robot: str = 'quadruped', lockstep: bool = True,
-                   recorder: bool = True) -> list:
+                   recorder: bool = True, namespace: str = '') -> list:
     """The ``ros2 run`` command of each node, in start order, params file as
     :data:`PARAMS_FILE_SHELL`.
     """
     marker = '\0params\0'
     lines = []
-    for name, args in planned_nodes(robot, lockstep, recorder, params=marker):
+    for name, args in planned_nodes(robot, lockstep, recorder, params=marker,
+                                    namespace=namespace):
         words = ['ros2', 'run', 'modal_jump', name, '--ros-args']
         words += [PARAMS_FILE_SHELL if a == marker else shlex.quote(a) for a in args]
         lines.append(' '.join(words))

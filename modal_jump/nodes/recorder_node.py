@@ -7,6 +7,11 @@
   keep-last ``depth`` (1000: a burst must not overwrite unread samples).  The graph is
   checked every ``discovery_period``: when publishers come or go and the adapted QoS
   changes, the topic is subscribed again with it (counted as ``resubscribed``).
+* **Topic names**: the ``topics`` parameter (default: the TOPICS table,
+  :data:`~modal_jump.nodes.recording.DEFAULT_TOPICS`) is resolved in the recorder's own
+  namespace with its remaps (``Node.resolve_topic_name``): ``joint_states`` of a recorder in
+  ``/robot1`` is ``/robot1/joint_states``, and the bag holds that resolved name.  In the root
+  namespace the names are those of the table with a leading ``/``.
 * **What the bag holds**: the CDR bytes as received (``raw``, no re-encoding; schemas are
   complete ``ros2msg`` definitions), log time = rmw reception time, publish time = the
   publisher's source time; per topic the publishers' offered QoS profiles and the RIHS01 type
@@ -41,7 +46,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from modal_jump.nodes.diagnostics import DiagnosticsPublisher
-from modal_jump.nodes.params import Param, declare_config
+from modal_jump.nodes.params import Param, ParameterError, declare_config
 from modal_jump.nodes.recording import DEFAULT_TOPICS, BagWriter, type_hash
 from modal_jump.nodes.startup import run_node
 
@@ -108,7 +113,8 @@ class RecorderConfig:
 
 
 PARAMS = (
-    Param('topics', list(DEFAULT_TOPICS), 'topics to record', read_only=True, min_length=1),
+    Param('topics', list(DEFAULT_TOPICS), 'topics to record (relative names resolve in the '
+          "recorder's namespace)", read_only=True, min_length=1),
     Param('output', '', 'bag directory (empty: runs/<timestamp>/bag)', read_only=True),
     Param('flush_period', 0.5, 'close the chunk and flush the file this often [s] '
           '(bounds the loss on SIGKILL)', low=0.01, high=1.0, read_only=True),
@@ -175,10 +181,18 @@ class RecorderNode(Node):
     def __init__(self, **kwargs):
         super().__init__('recorder_node', **kwargs)
         self.config = c = declare_config(self, PARAMS, RecorderConfig)
+        #: resolved name -> the name as the topics parameter gives it (for the type check)
+        self.requested = {}
+        for t in c.topics:
+            try:
+                self.requested.setdefault(self.resolve_topic_name(t), t)
+            except RuntimeError as exc:      # rclpy's RCLError: not a valid name
+                Node.destroy_node(self)      # no bag opened yet
+                raise ParameterError(f'topics: {t!r} is not a valid topic name ({exc})') from None
         self.bag = BagWriter(c.output or default_output_dir(), chunk_size=c.chunk_size,
                              compression=c.compression)
         self.get_logger().info(f'recording {len(c.topics)} topics to {self.bag.path}')
-        self.records = {t: TopicRecord(t) for t in c.topics}
+        self.records = {t: TopicRecord(t) for t in self.requested}
         self._subs: dict = {}       # topic -> [handle, msg_type]
         self._impl = None
         try:
@@ -236,7 +250,7 @@ class RecorderNode(Node):
 
     def _start(self, rec: TopicRecord, infos, qos: QoSProfile) -> None:
         type_name = infos[0].topic_type
-        expected = DEFAULT_TOPICS.get(rec.topic)
+        expected = DEFAULT_TOPICS.get(self.requested.get(rec.topic, rec.topic))
         if expected and expected != type_name:
             self.get_logger().warn(f'{rec.topic}: the graph has {type_name}, the topic table '
                                    f'{expected}: recording {type_name}')

@@ -48,24 +48,62 @@ from mcap.writer import CompressionType, Writer as McapWriter
 __all__ = [
     'message_definition', 'type_hash', 'qos_profiles_yaml', 'parse_qos_profiles',
     'METADATA_VERSION', 'BagWriter', 'BagMessage', 'ReadStats', 'read_messages', 'bag_summary',
-    'find_bag_file', 'recover_bag', 'RecoveredBag', 'DEFAULT_TOPICS',
+    'find_bag_file', 'recover_bag', 'RecoveredBag', 'DEFAULT_TOPICS', 'in_namespace',
+    'bag_namespace', 'topic_names',
 ]
 
-#: topic -> type of the ROS graph (docs/ARCHITECTURE.md, TOPICS table); recorded by default
+#: topic -> type of the ROS graph (docs/ARCHITECTURE.md, TOPICS table); recorded by default.
+#: Relative names resolve in the recorder's namespace (the stance node's private ``~/commands``
+#: as ``stance_control_node/commands``); ``/clock`` and ``/diagnostics`` are absolute.
 DEFAULT_TOPICS = {
-    '/joint_states': 'sensor_msgs/msg/JointState',
-    '/motor_states': 'sensor_msgs/msg/JointState',
-    '/odom': 'nav_msgs/msg/Odometry',
+    'joint_states': 'sensor_msgs/msg/JointState',
+    'motor_states': 'sensor_msgs/msg/JointState',
+    'odom': 'nav_msgs/msg/Odometry',
     '/clock': 'rosgraph_msgs/msg/Clock',
-    '/ground_truth/contacts': 'modal_jump_msgs/msg/ContactState',
-    '/motor_commands': 'sensor_msgs/msg/JointState',
-    '/stance_control/commands': 'std_msgs/msg/Float64MultiArray',
-    '/phase_events': 'modal_jump_msgs/msg/PhaseEvent',
-    '/touchdown_target': 'modal_jump_msgs/msg/TouchdownTarget',
-    '/mode_state': 'modal_jump_msgs/msg/ModeState',
-    '/efficiency': 'modal_jump_msgs/msg/Efficiency',
+    'ground_truth/contacts': 'modal_jump_msgs/msg/ContactState',
+    'motor_commands': 'sensor_msgs/msg/JointState',
+    'stance_control_node/commands': 'std_msgs/msg/Float64MultiArray',
+    'phase_events': 'modal_jump_msgs/msg/PhaseEvent',
+    'touchdown_target': 'modal_jump_msgs/msg/TouchdownTarget',
+    'mode_state': 'modal_jump_msgs/msg/ModeState',
+    'efficiency': 'modal_jump_msgs/msg/Efficiency',
     '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
 }
+
+
+def in_namespace(topic: str, namespace: str) -> str:
+    """The recorded name of ``topic`` of a system in ``namespace`` (``'/robot1'``, ``''`` =
+    root): a relative name or one with a leading ``/`` goes into it (``'odom'`` and
+    ``'/odom'`` -> ``'/robot1/odom'``), except ``/diagnostics``, which stays (shared by
+    convention).  ``/clock`` goes in too: a namespaced system remaps it there
+    (:func:`modal_jump.nodes.system.namespace_arguments`).  For reading bags; no rclpy.
+    """
+    name = topic.lstrip('/')
+    if topic == '/diagnostics' or not namespace:
+        return '/' + name
+    return namespace.rstrip('/') + '/' + name
+
+
+def bag_namespace(topics: Iterable[str]) -> str:
+    """The namespace of the system whose ``topics`` (a bag's topic names) a recorder wrote:
+    ``''`` when the table's topics appear un-namespaced (``/joint_states``, or none of them at
+    all), ``'/robot1'`` when they appear as ``/robot1/joint_states``, ...
+
+    Raises
+    ------
+    ValueError
+        Topics of several namespaces (named): the caller must say which one.
+    """
+    topics = set(topics)
+    tails = ['/' + t.lstrip('/') for t in DEFAULT_TOPICS if t != '/diagnostics']
+    found = set()
+    for t in topics:
+        for tail in tails:
+            if t.endswith(tail):
+                found.add(t[:-len(tail)])
+    if len(found) > 1:
+        raise ValueError(f'topics of several namespaces: {sorted(found)} (choose one)')
+    return found.pop() if found else ''
 
 _PRIMITIVES = frozenset((
     'bool', 'byte', 'char', 'float32', 'float64', 'int8', 'uint8', 'int16', 'uint16',
@@ -518,6 +556,22 @@ def read_messages(path: str, topics: Iterable[str] | None = None,
             yield BagMessage(ch.topic, sc.name if sc else '', rec.log_time, rec.data, msg)
     stats.complete = state['complete']
     stats.error = state.get('error', '')
+
+
+def topic_names(path: str) -> list:
+    """The topics of a bag (file or directory): from the summary section of a complete
+    file, else (a recorder killed before it closed the bag) from a streaming read.
+    """
+    from mcap.reader import make_reader
+    f = find_bag_file(path)
+    try:
+        with open(f, 'rb') as fh:
+            summary = make_reader(fh).get_summary()
+    except Exception:  # noqa: BLE001 - no readable summary: the streaming read below
+        summary = None
+    if summary is not None and summary.channels:
+        return sorted({ch.topic for ch in summary.channels.values()})
+    return sorted(bag_summary(f).types)
 
 
 def bag_summary(path: str) -> BagSummary:

@@ -17,8 +17,8 @@ the controller's motor box (``limits`` of the control config) is rejected
 the previous published one, holds included; the first one (start, restarted source) equals
 the measured motor position.
 
-Each state (stamp t_k) is answered by one controller step and one ``/motor_commands`` with
-``header.stamp = t_k`` (and the same values on ``/stance_control/commands``).  A state that
+Each state (stamp t_k) is answered by one controller step and one ``motor_commands`` with
+``header.stamp = t_k`` (and the same values on the private ``~/commands``).  A state that
 was answered already (the lockstep bridge re-publishes it if our command got lost) is answered
 again with the same command, without stepping.
 
@@ -161,7 +161,7 @@ class StanceControlNode(Node):
             self.setup.layout, max_abs_position=c.max_abs_position,
             max_abs_velocity=c.max_abs_velocity, max_abs_effort=c.max_abs_effort,
             max_abs_trunk_speed=c.max_abs_trunk_speed, logger=self.get_logger(),
-            label='/joint_states', max_stamp_step=c.max_stamp_step,
+            label=self.resolve_topic_name('joint_states'), max_stamp_step=c.max_stamp_step,
             resync_count=c.resync_count, resync_quiet=c.resync_quiet,
             on_resync=self._on_resync)
         self.watchdog = StaleWatchdog(c.stale_timeout)
@@ -194,21 +194,21 @@ class StanceControlNode(Node):
         self._now_ns = time.monotonic_ns     # the watchdog's clock: wall (steady) time
 
         # 1 kHz endpoints without rclpy's default QoS-event handlers (qos.QUIET_*).
-        self.pub_cmd = self.create_publisher(JointState, '/motor_commands', COMMAND_QOS,
+        self.pub_cmd = self.create_publisher(JointState, 'motor_commands', COMMAND_QOS,
                                              event_callbacks=QUIET_PUB)
-        self.pub_array = self.create_publisher(Float64MultiArray, '/stance_control/commands',
+        self.pub_array = self.create_publisher(Float64MultiArray, '~/commands',
                                                COMMAND_QOS, event_callbacks=QUIET_PUB)
-        self.pub_events = self.create_publisher(PhaseEvent, '/phase_events', PHASE_EVENTS_QOS)
+        self.pub_events = self.create_publisher(PhaseEvent, 'phase_events', PHASE_EVENTS_QOS)
         # The 1 kHz state stream arrives as CDR bytes (raw): modal_jump.nodes.wire decodes it
         # in a fraction of rclpy's message conversion (the callback accepts messages too).
-        self.create_subscription(JointState, '/joint_states', self.on_state, STATE_SUB_QOS,
+        self.create_subscription(JointState, 'joint_states', self.on_state, STATE_SUB_QOS,
                                  event_callbacks=QUIET_SUB, raw=True)
-        self.create_subscription(TouchdownTarget, '/touchdown_target', self.on_target,
+        self.create_subscription(TouchdownTarget, 'touchdown_target', self.on_target,
                                  LATCHED_QOS)
         self.gate = StartGate(self, c.start_when, {
-            '/motor_commands': self.pub_cmd, '/stance_control/commands': self.pub_array,
-            '/phase_events': self.pub_events}, delay=c.start_delay)
-        # /motor_commands (JointState, positions only) and /stance_control/commands
+            'motor_commands': self.pub_cmd, '~/commands': self.pub_array,
+            'phase_events': self.pub_events}, delay=c.start_delay)
+        # /motor_commands (JointState, positions only) and ~/commands
         # (Float64MultiArray, one dimension 'joints') pre-encoded: modal_jump.nodes.wire
         self._cmd_encoder = JointStateEncoder(names)
         self._array_encoder = Float64ArrayEncoder('joints', len(names))

@@ -1,8 +1,9 @@
 """Starting, running and stopping a node: start gates, executors, the Jazzy ``main()`` idiom.
 
 * :class:`StartGate` holds a node's first output until its own publishers have as many
-  matched subscriptions as its ``start_when`` parameter asks (``'/topic:N,...'``; lockstep
-  determinism must not depend on how fast DDS discovery is).
+  matched subscriptions as its ``start_when`` parameter asks (``'topic:N,...'``, names
+  resolved in the node's namespace; lockstep determinism must not depend on how fast DDS
+  discovery is).
 * :func:`make_executor` and :func:`spin_until_shutdown`: the executor kind of a process
   (``'events'`` default, ``'single'``; node parameter ``executor``, env ``MJ_EXECUTOR``).
 * :class:`ShutdownSignals` and :func:`init_process`: SIGINT/SIGTERM only *request* the
@@ -47,9 +48,10 @@ EXECUTORS = ('events', 'single')
 
 # --------------------------------------------------------------------------- start gate
 def parse_start_when(text: str, name: str = 'start_when') -> dict:
-    """``"/topic:N,/other:M"`` -> ``{'/topic': N, ...}`` (minimum matched subscriptions per
-    own publisher before a node starts the loop); ``''`` -> ``{}``.  :class:`ParameterError`
-    names the bad entry.
+    """``"topic:N,/other:M"`` -> ``{'topic': N, '/other': M}`` (minimum matched subscriptions
+    per own publisher before a node starts the loop); ``''`` -> ``{}``.  Names are kept as
+    written: relative (``joint_states``), private (``~/commands``) or absolute (``/clock``);
+    :class:`StartGate` resolves them in its node.  :class:`ParameterError` names the bad entry.
     """
     out = {}
     for item in (x.strip() for x in str(text).split(',')):
@@ -60,8 +62,8 @@ def parse_start_when(text: str, name: str = 'start_when') -> dict:
             n = int(count)
         except ValueError:
             n = -1
-        if not sep or not topic.startswith('/') or n < 0:
-            raise ParameterError(f"{name}: entries must look like '/topic:N' with N >= 0 "
+        if not sep or not topic or n < 0:
+            raise ParameterError(f"{name}: entries must look like 'topic:N' with N >= 0 "
                                  f'(got {item!r})')
         out[topic] = n
     return out
@@ -75,7 +77,9 @@ class StartGate:
     node : rclpy.node.Node
         Its logger reports the opening.
     spec : str
-        ``'/topic:N,...'`` (:func:`parse_start_when`); ``''``: no subscription count to wait for.
+        ``'topic:N,...'`` (:func:`parse_start_when`); ``''``: no subscription count to wait for.
+        Each name is resolved in the node (namespace, remaps: ``Node.resolve_topic_name``)
+        and matched to the publisher of that resolved name.
     publishers : mapping of str to rclpy.publisher.Publisher
         The node's own publishers by topic; ``spec`` may name only these.
     delay : float
@@ -93,13 +97,20 @@ class StartGate:
     def __init__(self, node, spec: str, publishers: Mapping[str, Any], delay: float = 0.0,
                  name: str = 'start_when'):
         counts = parse_start_when(spec, name)
-        unknown = sorted(set(counts) - set(publishers))
-        if unknown:
-            raise ParameterError(f'{name}: {unknown[0]!r} is not published by this node '
-                                 f'(one of {sorted(publishers)})')
+        own = {pub.topic_name: pub for pub in publishers.values()}
+        self._waits = []
+        for topic, n in counts.items():
+            try:
+                resolved = node.resolve_topic_name(topic)
+            except RuntimeError as exc:      # rclpy's RCLError: not a valid name
+                raise ParameterError(f'{name}: {topic!r} is not a valid topic name '
+                                     f'({exc})') from None
+            if resolved not in own:
+                raise ParameterError(f'{name}: {topic!r} is not published by this node '
+                                     f'(one of {sorted(own)})')
+            self._waits.append((own[resolved], n))
         self._logger = node.get_logger()
         self._spec = str(spec)
-        self._waits = [(publishers[t], n) for t, n in counts.items()]
         self.delay = float(delay)
         self._met_at: float | None = None
         #: True once the counts were met and the delay passed (it stays open)

@@ -12,15 +12,25 @@ launch file can be generated from the same table.
   subscribes (lockstep determinism must not depend on DDS discovery, docs/notes/ros_loop.md).
 * :func:`ros_arguments`: the complete ``--ros-args`` list of one node, the same for a
   process and for a composed node (``Node(cli_args=...)``).
+* :func:`namespace_arguments`: what puts the system into a namespace.
+
+Topic names are relative (``joint_states``, ``~/commands``): they resolve in the node's
+namespace, so ``-r __ns:=/robot1`` moves a node with its topics, and two systems in two
+namespaces share one graph.  Absolute by ROS convention: ``/clock`` (the time source every
+``use_sim_time`` node subscribes) and ``/diagnostics`` (read by diagnostic_aggregator).  Each
+system has a simulator of its own, so in a namespace its ``/clock`` is remapped into it
+(``-r /clock:=/robot1/clock`` for every node, the bridge and the stance node's time source
+alike); ``/diagnostics`` stays shared, each status named after the node's fully qualified name.
 """
 from __future__ import annotations
 
 import importlib
+import re
 from dataclasses import dataclass
 
 __all__ = ['NodeSpec', 'SYSTEM', 'PROCESSES', 'SUBSCRIPTIONS', 'GATED', 'START_DELAY',
            'MONITOR_SUBSCRIPTIONS', 'FREE_RUNNING_ARGS', 'node_names', 'spec', 'start_gates', 'ros_arguments',
-           'node_factory', 'params_file']
+           'node_factory', 'params_file', 'params_section', 'normalize_namespace', 'namespace_arguments']
 
 
 @dataclass(frozen=True)
@@ -40,7 +50,8 @@ class NodeSpec:
     params_file : bool
         Reads ``config/nodes.yaml`` (its section named after the node).
     subscriptions : tuple of str
-        Topics it subscribes (counted by the start gates).
+        Topics it subscribes (counted by the start gates), as the node names them (relative,
+        or absolute for ``/clock``).
     gated : tuple of str
         Own publishers whose subscribers it waits for before it starts (``start_when``).
     """
@@ -56,26 +67,26 @@ class NodeSpec:
 
 #: the nodes, in start order.  Only the stance node runs on sim time (its stale-input
 #: watchdog must not trip while the lockstep loop waits); the others work from message stamps.
-#: The bridge publishes /motor_states and /odom for tools at 100 Hz (tools_rate); the
-#: controller reads the one state message per step on /joint_states.
+#: The bridge publishes motor_states and odom for tools at 100 Hz (tools_rate); the
+#: controller reads the one state message per step on joint_states.
 SYSTEM = (
     NodeSpec('recorder_node', 'modal_jump.nodes.recorder_node', 'RecorderNode',
-             subscriptions=('/joint_states', '/motor_states', '/odom', '/phase_events',
-                            '/motor_commands', '/clock', '/ground_truth/contacts',
-                            '/mode_state', '/touchdown_target')),
+             subscriptions=('joint_states', 'motor_states', 'odom', 'phase_events',
+                            'motor_commands', '/clock', 'ground_truth/contacts',
+                            'mode_state', 'touchdown_target')),
     NodeSpec('efficiency_node', 'modal_jump.nodes.efficiency_node', 'EfficiencyNode',
-             subscriptions=('/joint_states', '/phase_events')),
+             subscriptions=('joint_states', 'phase_events')),
     NodeSpec('mode_matching_node', 'modal_jump.nodes.mode_matching_node', 'ModeMatchingNode',
-             subscriptions=('/joint_states', '/phase_events'),
-             gated=('/mode_state', '/touchdown_target')),
+             subscriptions=('joint_states', 'phase_events'),
+             gated=('mode_state', 'touchdown_target')),
     NodeSpec('stance_control_node', 'modal_jump.nodes.stance_control_node',
              'StanceControlNode', ('-p', 'use_sim_time:=true'),
-             subscriptions=('/joint_states', '/clock', '/touchdown_target'),
-             gated=('/phase_events', '/motor_commands')),
+             subscriptions=('joint_states', '/clock', 'touchdown_target'),
+             gated=('phase_events', 'motor_commands')),
     NodeSpec('sim_bridge_node', 'sim_bridge.bridge_node', 'SimBridgeNode',
              ('-p', 'robot:=quadruped', '-p', 'lockstep:=true', '-p', 'tools_rate:=100.0'),
-             params_file=False, subscriptions=('/motor_commands',),
-             gated=('/joint_states', '/clock')),
+             params_file=False, subscriptions=('motor_commands',),
+             gated=('joint_states', '/clock')),
 )
 
 #: (name, module, extra ROS arguments) of :data:`SYSTEM`
@@ -91,7 +102,40 @@ FREE_RUNNING_ARGS = {'sim_bridge_node': ('-p', 'lockstep:=false'),
 #: [s] wall: the stance node's extra wait after its start gate (reader-side matching)
 START_DELAY = 0.3
 #: the demo's own monitor subscribes these too; it counts for the gates
-MONITOR_SUBSCRIPTIONS = ('/clock', '/phase_events')
+MONITOR_SUBSCRIPTIONS = ('/clock', 'phase_events')
+
+_NAMESPACE = re.compile(r'^(/[A-Za-z_][A-Za-z0-9_]*)+$')
+
+
+def normalize_namespace(namespace: str | None) -> str:
+    """``'robot1'``, ``'/robot1/'`` -> ``'/robot1'``; ``''``, ``'/'``, None -> ``''`` (the
+    default namespace).
+
+    Raises
+    ------
+    ValueError
+        Not a valid ROS namespace (tokens of letters, digits and ``_``, not starting with a
+        digit).
+    """
+    text = (namespace or '').strip().strip('/')
+    if not text:
+        return ''
+    ns = '/' + text
+    if not _NAMESPACE.match(ns):
+        raise ValueError(f'namespace: {namespace!r} is not a valid ROS namespace (tokens of '
+                         "letters, digits and '_' separated by '/', none starting with a digit)")
+    return ns
+
+
+def namespace_arguments(namespace: str | None) -> tuple:
+    """ROS arguments that put a node into ``namespace``: ``-r __ns:=/robot1`` and this
+    system's own ``/clock`` inside it (``-r /clock:=/robot1/clock``; module notes); ``()``
+    for the default namespace.
+    """
+    ns = normalize_namespace(namespace)
+    if not ns:
+        return ()
+    return ('-r', f'__ns:={ns}', '-r', f'/clock:={ns}/clock')
 
 
 def node_names(recorder: bool = True) -> list:
@@ -131,13 +175,25 @@ def params_file() -> str:
     return str(config_path('nodes.yaml'))
 
 
+def params_section(data: dict, name: str) -> dict:
+    """The ``ros__parameters`` of node ``name`` in a loaded params file: its section
+    ``/**/name`` (any namespace, as ``config/nodes.yaml`` writes it), ``name`` or ``/name``;
+    ``{}`` if the file has none.
+    """
+    for key in (f'/**/{name}', name, f'/{name}'):
+        if key in (data or {}):
+            return dict((data[key] or {}).get('ros__parameters') or {})
+    return {}
+
+
 def ros_arguments(name: str, names, params: str | None = None, extra=(),
-                  extra_subscriptions=()) -> list:
-    """The ``--ros-args`` list of node ``name`` started with the nodes ``names``: params
-    file, the node's own arguments, its start gate, then ``extra`` (they win).
+                  extra_subscriptions=(), namespace: str | None = '') -> list:
+    """The ``--ros-args`` list of node ``name`` started with the nodes ``names``: the
+    namespace (:func:`namespace_arguments`), params file, the node's own arguments, its start
+    gate, then ``extra`` (they win).
     """
     s = spec(name)
-    args = ['--ros-args']
+    args = ['--ros-args', *namespace_arguments(namespace)]
     if s.params_file:
         args += ['--params-file', params or params_file()]
     args += list(s.arguments)
