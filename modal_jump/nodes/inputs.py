@@ -379,7 +379,7 @@ class RobotStateReader:
     def __init__(self, layout: StateLayout, *, max_abs_position: float = 2 * math.pi,
                  max_abs_velocity: float = 200.0, max_abs_effort: float = 100.0,
                  max_abs_trunk_speed: float = 50.0, max_abs_base_position: float = 1e6,
-                 logger=None, label: str = 'joint_states', log_period: float = 1.0,
+                 logger=None, label: str = '/joint_states', log_period: float = 1.0,
                  as_arrays: bool = True, max_stamp_step: float | None = None,
                  resync_count: int = 3, resync_quiet: float = 0.25, on_resync=None):
         self.layout = layout
@@ -463,7 +463,7 @@ class PhaseEventFilter:
     LEG_EVENTS = ('touchdown', 'push_off', 'takeoff')
 
     def __init__(self, publishers_of, source: str = 'stance_control_node', *,
-                 topic: str = 'phase_events', logger=None, log_period: float = 1.0):
+                 topic: str = '/phase_events', logger=None, log_period: float = 1.0):
         self.publishers_of = publishers_of
         self.source = source
         self.topic = topic
