@@ -1,6 +1,9 @@
 """``sim_bridge_node``: the pybullet robot (:class:`sim_bridge.sim.BridgeSim`) on ROS 2 topics.
 
-Publishes (docs/ARCHITECTURE.md, TOPICS table; every header stamped with *simulated* time):
+Publishes (docs/ARCHITECTURE.md, TOPICS table; every header stamped with *simulated* time;
+names relative to the node's namespace, written here as they resolve in the root namespace,
+except the absolute ``/clock`` and ``/diagnostics`` — a namespaced system remaps ``/clock``
+into its namespace, :func:`modal_jump.nodes.system.namespace_arguments`):
 
 * ``/joint_states`` (sensor_msgs/JointState), one message per control step with every joint
   the controller needs (:class:`modal_jump.nodes.inputs.StateLayout`): ``<leg>_thigh``,

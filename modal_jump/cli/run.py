@@ -159,7 +159,8 @@ def _add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--set', action='append', metavar='NODE:PARAM:=VALUE',
                    help='one more parameter of one node (repeatable)')
     p.add_argument('--extra-subscriptions', default='',
-                   help='topics a monitor outside the system subscribes (start gates)')
+                   help='topics a monitor outside the system subscribes (start gates), named '
+                        'as in system.SYSTEM (phase_events, /clock)')
     p.add_argument('--json', action='store_true', help='(no JSON output; accepted for '
                    'uniformity)')
 
