@@ -29,16 +29,17 @@ def _last_cycle(sim):
 
 
 def plot_hop(path, sim, rows, alpha_des_deg: float) -> None:
-    """001 Fig. 5 (stick figure of one cycle with TD/TO marks), Fig. 6 (limit cycle hip
-    angle / knee angle / trunk height) and Fig. 7 (takeoff angle per hop) in one PNG.
+    """001 Fig. 5 (stick figure of one cycle with TD/TO marks), Fig. 4a (the hip's deflection
+    path in that cycle's stance against the mode at touchdown), Fig. 6 (limit cycle hip angle /
+    knee angle / trunk height) and Fig. 7 (takeoff angle per hop) in one PNG.
     """
     plt = _plt()
     from mpl_toolkits.mplot3d import Axes3D  # noqa: F401  (registers the 3-D projection)
-    fig = plt.figure(figsize=(13, 9))
+    fig = plt.figure(figsize=(15, 9))
     phys = sim.physics
     T, Y, _ = sim.trace
     t0, t1, hop = _last_cycle(sim)
-    ax = fig.add_subplot(2, 2, (1, 2))
+    ax = fig.add_subplot(2, 3, (1, 3))
     sel = np.flatnonzero((T >= t0) & (T <= t1))
     every = max(1, int(round(0.008 / max(np.median(np.diff(T)), 1e-9))))
     x_ref = Y[0, sel[0]]
@@ -62,14 +63,15 @@ def plot_hop(path, sim, rows, alpha_des_deg: float) -> None:
     ax.set_ylabel('z [m]')
     ax.set_title(f'001 Fig. 5: one cycle TD -> TD (hop {hop.hop_index}); hip red, knee green, '
                  f'foot blue, every {1000 * every * np.median(np.diff(T)):.0f} ms')
-    ax3 = fig.add_subplot(2, 2, 3, projection='3d')
+    _deflection_path(fig.add_subplot(2, 3, 4), phys, T, Y, hop)
+    ax3 = fig.add_subplot(2, 3, 5, projection='3d')
     q1, q2, z = Y[2], Y[3], Y[1]
     ax3.plot(q1, q2 - q1, z, lw=0.8)
     ax3.set_xlabel('hip angle q1 [rad]')
     ax3.set_ylabel('knee angle q2 - q1 [rad]')
     ax3.set_zlabel('trunk height [m]')
     ax3.set_title('001 Fig. 6: limit cycle (last hops)')
-    ax7 = fig.add_subplot(2, 2, 4)
+    ax7 = fig.add_subplot(2, 3, 6)
     k = [r['hop'] for r in rows]
     a = [math.nan if r['takeoff_angle_deg'] is None else r['takeoff_angle_deg'] for r in rows]
     ax7.plot(k, a, '-', color='tab:blue', label='alpha_v,TO (located)')
@@ -81,6 +83,42 @@ def plot_hop(path, sim, rows, alpha_des_deg: float) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
+
+
+def _deflection_path(ax, phys, T, Y, hop) -> None:
+    """001 Fig. 4a: the hip's path relative to the foot from touchdown to takeoff, against the
+    selected stance mode at touchdown (direction ``(sin y_TD, cos y_TD)`` through the hip at
+    touchdown, dashed) and the touchdown velocity's direction (dash-dotted).  Perfect matching
+    moves the hip along the dashed line.
+    """
+    sel = np.flatnonzero((T >= hop.t_touchdown) & (T <= hop.t_takeoff))
+    if sel.size < 2 or not math.isfinite(hop.y_td):
+        ax.text(0.5, 0.5, 'no complete stance in the trace', ha='center', transform=ax.transAxes)
+        return
+    foot = phys.points(Y[:, sel[0]])[2]
+    rel = np.array([phys.points(Y[:, k])[0] - foot for k in sel])
+    k_low = int(np.argmin(rel[:, 1]))
+    ax.plot(rel[:k_low + 1, 0], rel[:k_low + 1, 1], '-', color='tab:red', lw=1.5,
+            label='hip, compression')
+    ax.plot(rel[k_low:, 0], rel[k_low:, 1], '-', color='tab:orange', lw=1.0,
+            label='hip, decompression')
+    reach = 1.3 * float(np.max(np.hypot(*(rel - rel[0]).T)))
+    w = np.array([math.sin(hop.y_td), math.cos(hop.y_td)])
+    ax.plot(*np.column_stack([rel[0] + reach * w, rel[0] - reach * w]), '--', color='k', lw=1.0,
+            label=f'mode at TD, y_TD = {math.degrees(hop.y_td):.1f} deg')
+    if math.isfinite(hop.alpha_td):
+        v = np.array([math.sin(hop.alpha_td), math.cos(hop.alpha_td)])
+        ax.plot(*np.column_stack([rel[0], rel[0] - reach * v]), '-.', color='tab:blue', lw=1.0,
+                label=f'TD velocity, beta = {math.degrees(hop.y_td - hop.alpha_td):.1f} deg')
+    ax.plot(*rel[0], 'o', color='k', ms=4)
+    ax.set_aspect('equal', adjustable='datalim')
+    ax.set_xlabel('hip x - foot x [m]')
+    ax.set_ylabel('hip z - foot z [m]')
+    dev = hop.deflection_angle
+    ax.set_title('001 Fig. 4a: deflection path vs mode' + (
+        f' (early stance {math.degrees(dev):+.1f} deg off)' if math.isfinite(dev) else ''),
+        fontsize=10)
+    ax.legend(fontsize=7, loc='best')
 
 
 def plot_poincare(path, results) -> None:

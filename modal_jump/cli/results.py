@@ -313,7 +313,7 @@ def render(results: dict, errors: dict) -> str:
     hop = results.get('001_hop')
     if hop:
         s = hop.get('summary', {})
-        L += ['## 001 Fig. 5, 6, 7 — forward hopping of the analysis hopper', '',
+        L += ['## 001 Fig. 4a, 5, 6, 7 — forward hopping of the analysis hopper', '',
               '![hop](results/001_fig5_6_7_hop.png)', '',
               'Command: `modal-jump hop --hops 100 --takeoff-angle 24 --plot FILE --json`.  '
               f'Steady takeoff angle {_fmt(s.get("steady_takeoff_angle_deg"), ".3g")}° '
@@ -323,7 +323,13 @@ def render(results: dict, errors: dict) -> str:
               f'{_fmt(s.get("steady_forward_speed"), ".3g")} m/s, η {_fmt(s.get("steady_eta"), ".3g")}, '
               f'largest energy-identity residual {_fmt(s.get("max_energy_identity_residual"), ".1e")}, '
               f'stance-law share of the stance {_fmt(s.get("stance_law_fraction"), ".2f")}, '
-              f'converged: {s.get("converged")}, fell: {s.get("fell")}.', '']
+              f'converged: {s.get("converged")}, fell: {s.get("fell")}.  Fig. 4a (bottom left): '
+              'the hip\'s path relative to the foot in the last stance against the mode at '
+              'touchdown (dashed) and the touchdown velocity (dash-dotted); the paper\'s example '
+              'moves almost along the mode early in the stance, ours leaves the touchdown along '
+              'the velocity and turns towards the tilted mode (early-stance angle to the mode '
+              f'{_fmt(_get((hop.get("per_hop") or [{}])[-1], "deflection_angle_mode_deg"), ".3g")}° in '
+              'the last hop), the tilting of Fig. 4b.', '']
     po = results.get('001_poincare')
     if po:
         L += ['## 001 Fig. 8, 9 — Poincaré return map of the forward cycle', '',
@@ -347,10 +353,65 @@ def render(results: dict, errors: dict) -> str:
               '```json', json.dumps(po, indent=1, default=str)[:8000], '```', '</details>', '']
     cmp_ = results.get('comparison')
     if cmp_:
-        L += ['## Comparison with a conventional hopping controller', '',
-              'Command: `modal-jump compare --json`.', '', '```json',
-              json.dumps(cmp_, indent=1, default=str)[:8000], '```', '']
+        L += _comparison_section(cmp_)
     return '\n'.join(L) + '\n'
+
+
+#: the comparison's tables: (key of ``modal-jump compare --json``, heading)
+COMPARISON_TABLES = (
+    ('rows', 'Analysis hopper (event-accurate, sampled 1 kHz control)'),
+    ('bridge_rows', 'pybullet hopper (the bridge\'s physics, plain 1 kHz loop)'),
+    ('quadruped_rows', 'pybullet quadruped (the bridge\'s physics, plain 1 kHz loop)'),
+)
+
+
+def _pct(v) -> str:
+    return f'{100.0 * v:+.1f} %' if isinstance(v, (int, float)) and math.isfinite(v) else '–'
+
+
+def _comparison_row(r: dict) -> str:
+    label = r.get('label', r.get('case', '?'))
+    if r.get('fell_before_measurement') or (r.get('fell') and 'eta' not in r):
+        return f'| {label} | fell before the measurement' + ' | –' * 9 + ' |'
+    pushes = '–'
+    if 'push_hops_survived' in r:
+        pushes = f'{r["push_hops_survived"]}/{r.get("push_limit", "?")} ' \
+                 f'({_fmt(r.get("largest_push"), ".2f")} m/s)'
+    matched = r.get('matched')
+    if matched is None and 'apex_error' in r:
+        matched = abs(r['apex_error']) <= 0.05 and abs(r.get('speed_error', math.inf)) <= 0.05
+    return (f'| {label} | {_fmt(r.get("eta"), ".3f")} | {_fmt(r.get("eta_tight_tolerance"), ".3f")} | '
+            f'{_fmt(r.get("motor_work_per_hop"), ".3f")} | {_fmt(r.get("cot"), ".2f")} | '
+            f'{_fmt(r.get("apex"), ".4f")} | {_fmt(r.get("speed"), ".3f")} | '
+            f'{_pct(r.get("apex_error"))} | {_pct(r.get("speed_error"))} | '
+            f'{"yes" if matched else "no"} | {pushes} |')
+
+
+def _comparison_section(cmp_: dict) -> list:
+    """The comparison as tables, one per simulated robot, from ``modal-jump compare --json``."""
+    task = cmp_.get('task', {})
+    L = ['## Comparison with a conventional hopping controller', '',
+         f'Command: `{cmp_.get("command", "modal-jump compare")} --json`'
+         f' ({_fmt(cmp_.get("wall_time_s"), ".0f")} s wall).  Task: apex hip height '
+         f'{_fmt(task.get("apex"), ".3f")} m and mean forward speed {_fmt(task.get("speed"), ".3f")} m/s, '
+         'each within 5 % (*matched*).  η: 000 eq. (25) per hop, mean over the measured hops; '
+         'η @ tol/10: the same with a 10× tighter solver tolerance; W⁺: positive motor work into '
+         'the springs per hop; CoT = W⁺ / (m g distance); pushes: hops survived under a growing '
+         'backward push at the apex (k × push step at the k-th hop) and the largest survived.  '
+         'Tuning and the controllers: docs/notes/comparison.md.', '']
+    for key, heading in COMPARISON_TABLES:
+        rows = cmp_.get(key)
+        if not rows:
+            continue
+        L += [f'**{heading}**', '',
+              '| case | η | η @ tol/10 | W⁺ / hop [J] | CoT | apex [m] | speed [m/s] | '
+              'apex error | speed error | matched | pushes survived |',
+              '| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |']
+        L += [_comparison_row(r) for r in rows] + ['']
+    L += ['<details><summary>settings of the run</summary>', '', '```json',
+          json.dumps(cmp_.get('settings', {}), indent=1, default=str)[:6000], '```', '</details>',
+          '']
+    return L
 
 
 def build(out_dir: Path, page: Path, only=None, force: bool = False) -> dict:
