@@ -10,10 +10,11 @@ mode_matching_node:
     robot_config: ""          # empty: share/modal_jump/config/robot_quadruped.yaml
     control_config: ""        # empty: config/quadruped_control.yaml, else hopper_control.yaml
     mode_rate: 100.0          # [Hz] /mode_state, by message stamps
-    takeoff_angle_des: 0.0    # [rad] desired takeoff velocity angle (hopper / no ramp).  Not
-                              # used with quadruped.ramp_hops > 0 (common plan): the target then
-                              # ramps 0 -> control file's foot_placement.takeoff_angle_des over
-                              # the first ramp_hops plans, with the stance node's y_des ramp
+    # takeoff_angle_des [rad], the desired takeoff velocity angle (default 0.0), is not set
+    # here: with quadruped.ramp_hops > 0 (common plan) the target ramps 0 -> the control
+    # file's foot_placement.takeoff_angle_des over the first ramp_hops plans, with the stance
+    # node's y_des ramp, until takeoff_angle_des is given (here, -p, or at runtime): then the
+    # parameter is the target from the next plan on.
     takeoff_set_point: angle  # angle: takeoff_angle_des | speed: forward_speed_des
     forward_speed_des: 0.0    # [m/s] (takeoff_set_point: speed)
     max_abs_position: 6.283185307179586   # [rad]

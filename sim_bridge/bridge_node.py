@@ -199,6 +199,13 @@ PARAMS = (
 )
 
 
+def _free_running_timeout(old: BridgeConfig, new: BridgeConfig, names) -> str | None:
+    """Reason to refuse ``command_timeout`` without lockstep, where nothing is re-published."""
+    if 'command_timeout' in names and not new.lockstep:
+        return 'command_timeout: not used without lockstep (lockstep is false)'
+    return None
+
+
 class SimBridgeNode(Node):
     """The simulated robot as a ROS 2 node.  ``kwargs`` go to :class:`rclpy.node.Node`.
 
@@ -213,7 +220,8 @@ class SimBridgeNode(Node):
         super().__init__('sim_bridge_node', **kwargs)
         self.sim = None
         try:
-            self.config = cfg = declare_config(self, PARAMS, BridgeConfig, self._on_config)
+            self.config = cfg = declare_config(self, PARAMS, BridgeConfig, self._on_config,
+                                               _free_running_timeout)
             with parameter_errors('robot_config'):
                 #: the validated robot parameters the simulation was built from
                 self.params = load_robot_params(cfg.robot, cfg.robot_config or None)
@@ -285,10 +293,10 @@ class SimBridgeNode(Node):
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._driver = None
-        # Stamped with the simulated time of the current state (the bridge is the clock).
+        # Stamped with wall time as every node's (diagnostics.py); the simulated time of the
+        # current state is the value sim_time.
         self.diagnostics = DiagnosticsPublisher(self, self._status, cfg.diagnostics_period,
-                                                hardware_id=cfg.robot,
-                                                stamp_ns=lambda: self.stamp_ns)
+                                                hardware_id=cfg.robot)
         self._last_publish_wall = time.monotonic()
         if self.gate.poll():
             self._publish_state()
@@ -343,8 +351,12 @@ class SimBridgeNode(Node):
         return out
 
     def _on_config(self, new: BridgeConfig) -> None:
-        """An accepted runtime change (``command_timeout``; the others are read-only)."""
+        """An accepted runtime change (``command_timeout``, lockstep only; the others are
+        read-only): the re-publish check runs at half the timeout (at most 5 ms).
+        """
         self.config = new
+        if self._timer is not None:
+            self._timer.timer_period_ns = int(round(min(new.command_timeout, 0.01) / 2 * 1e9))
 
     # -- state out -------------------------------------------------------------------
     def _prealloc_messages(self) -> None:

@@ -228,7 +228,8 @@ def test_bad_commands_are_rejected_and_counted(ros):
 
 def test_start_gate_holds_state_zero_until_the_subscribers_are_matched(ros):
     """``start_when``: no state before ``/joint_states`` has 3 subscriptions (the probe has
-    one); state 0 once two more subscribe.  Diagnostics carry the simulated stamp.
+    one); state 0 once two more subscribe.  Diagnostics are stamped with wall time
+    (diagnostics.py) and give the simulated time as ``sim_time``.
     """
     from rclpy.parameter import Parameter as P
     make_bridge, probe, spin_until, executor = ros
@@ -239,7 +240,10 @@ def test_start_gate_holds_state_zero_until_the_subscribers_are_matched(ros):
     for _ in range(20):
         executor.spin_once(timeout_sec=0.01)
     assert not probe.joints and not bridge.gate.is_open
-    assert stamp_to_ns(probe.diag[-1].header.stamp) == 0            # sim time of state 0
+    values = {kv.key: kv.value for kv in probe.diag[-1].status[0].values}
+    assert values['sim_time'] == '0.000000'                         # sim time of state 0
+    # wall stamp: published during this test, well within its 60 s
+    assert abs(stamp_to_ns(probe.diag[-1].header.stamp) * 1e-9 - time.time()) < 60.0
     late = [probe.node.create_subscription(JointState, '/joint_states', lambda m: None,
                                            qos_profile_sensor_data) for _ in range(2)]
     spin_until(lambda: probe.joints, 'state 0 after the gate opened')

@@ -547,14 +547,23 @@ def test_ramp_fraction_and_stance_ramp_saturate():
 
 
 def test_mode_matching_takeoff_target_ramp_quadruped_parameter_hopper(ctx):
-    """Quadruped (common plan, ramp_hops): the target starts at 0 whatever the parameter;
-    hopper: the parameter, as before.
+    """Quadruped (common plan, ramp_hops): the target starts at 0 and ramps while
+    takeoff_angle_des is not given; given at start-up or set at runtime (also to the value it
+    has) it is the target.  Hopper: the parameter.  Exact: the planners store the value.
     """
+    from rclpy.parameter import Parameter
     from modal_jump.nodes.mode_matching_node import ModeMatchingNode
-    quad = _make(ctx, ModeMatchingNode, takeoff_angle_des=0.3)
+    quad = _make(ctx, ModeMatchingNode)
+    assert quad._ramp_hops > 0
     assert {p.desired_takeoff_angle() for p in quad.planners.values()} == {0.0}
-    quad._on_config(quad.config)                          # a parameter update keeps the ramp
+    quad._on_config(quad.config)                  # another parameter's update keeps the ramp
     assert {p.desired_takeoff_angle() for p in quad.planners.values()} == {0.0}
+    assert quad.set_parameters([Parameter('takeoff_angle_des', value=0.0)])[0].successful
+    assert not quad._ramped(quad.config)          # the same value, set: the ramp is over
+    assert quad.set_parameters([Parameter('takeoff_angle_des', value=0.2)])[0].successful
+    assert {p.desired_takeoff_angle() for p in quad.planners.values()} == {0.2}
+    given = _make(ctx, ModeMatchingNode, takeoff_angle_des=0.3)
+    assert {p.desired_takeoff_angle() for p in given.planners.values()} == {0.3}
     hop = _make(ctx, ModeMatchingNode, robot='hopper', takeoff_angle_des=0.3)
     assert {p.desired_takeoff_angle() for p in hop.planners.values()} == {0.3}
 
@@ -638,7 +647,7 @@ def test_mode_matching_common_plan_once_per_hop_from_the_last_takeoff(ctx):
     from modal_jump.core.control import FootPlacementPlanner, Phase
     from modal_jump.core.leg_state import hip_state, planar_trunk_state
     from modal_jump.nodes.mode_matching_node import ModeMatchingNode
-    node = _make(ctx, ModeMatchingNode, takeoff_angle_des=0.0)
+    node = _make(ctx, ModeMatchingNode)          # takeoff_angle_des not given: the ramp
     assert node.plan_rule.common
     out = []
     node.pub_target.publish = out.append

@@ -112,8 +112,9 @@ def test_odometry_codec_matches_rclpy():
         assert back.header == m.header and back.child_frame_id == m.child_frame_id
         assert _same_floats([back.pose.pose.position.x, back.twist.twist.angular.y],
                             [p.x, w.y])
-        assert list(back.pose.covariance) == [0.0] * 36
-        assert list(back.twist.covariance) == [0.0] * 36
+        # unknown covariance (nav_msgs convention): element 0 is -1, the rest 0
+        assert list(back.pose.covariance) == [-1.0] + [0.0] * 35
+        assert list(back.twist.covariance) == [-1.0] + [0.0] * 35
         assert _same_floats(wire.decode_odometry(serialize_message(back)).orientation,
                             f.orientation)
 

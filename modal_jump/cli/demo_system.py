@@ -305,8 +305,8 @@ def run_demo(sim_time: float = 20.0, wall_timeout: float = 165.0, runs_dir: str 
 
 def _takeoff_angle_from_params(path: str) -> tuple:
     """``(takeoff_angle_des [rad], ramp_hops)`` the mode-matching node runs with: the
-    parameter, or with a forward-gait ramp (common plan, ``quadruped.ramp_hops``) the control
-    file's target reached over ``ramp_hops`` plans.
+    parameter if the file gives it, else with a forward-gait ramp (common plan,
+    ``quadruped.ramp_hops``) the control file's target reached over ``ramp_hops`` plans.
     """
     import yaml
     from modal_jump.nodes.robot_setup import load_setup, ramp_hops
@@ -314,7 +314,7 @@ def _takeoff_angle_from_params(path: str) -> tuple:
         data = yaml.safe_load(fh)
     par = data['mode_matching_node']['ros__parameters']
     alpha = float(par.get('takeoff_angle_des', 0.0))
-    if par.get('takeoff_set_point', 'angle') == 'speed':
+    if par.get('takeoff_set_point', 'angle') == 'speed' or 'takeoff_angle_des' in par:
         return alpha, 0.0
     setup = load_setup(par.get('robot', 'quadruped'), par.get('robot_config', '') or '',
                        par.get('control_config', '') or '')

@@ -1,4 +1,12 @@
-"""``/diagnostics``: one ``DiagnosticStatus`` per node, published on a timer."""
+"""``/diagnostics``: one ``DiagnosticStatus`` per node, published on a timer.
+
+Time base: every node stamps its ``DiagnosticArray`` with the wall clock (ROS system time),
+with or without ``use_sim_time``.  The diagnostics describe the processes (rates,
+rejections, watchdogs that measure wall time) and are published on a wall timer, also while
+simulated time stands still; a sim-time stamp would then stand still too, and the nodes of
+one system (the stance node on sim time, the others not) would report on two time bases.
+The bridge gives the simulated time as the value ``sim_time``.
+"""
 from __future__ import annotations
 
 from typing import Callable
@@ -6,7 +14,6 @@ from typing import Callable
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
 from modal_jump.nodes.qos import DIAGNOSTICS_QOS
-from modal_jump.nodes.stamps import ns_to_stamp
 
 __all__ = ['DiagnosticsPublisher']
 
@@ -25,10 +32,8 @@ class DiagnosticsPublisher:
     status_fn : callable
         ``() -> (level, message, values)``.
     period : float
-        [s] on the node's clock.
+        [s] of wall (steady) time.
     hardware_id : str
-    stamp_ns : callable, optional
-        ``() -> int`` [ns], the array's stamp; default the node clock's now.
     """
 
     OK = DiagnosticStatus.OK
@@ -36,16 +41,16 @@ class DiagnosticsPublisher:
     ERROR = DiagnosticStatus.ERROR
 
     def __init__(self, node, status_fn: Callable[[], tuple], period: float = 1.0,
-                 hardware_id: str = 'modal_jump', stamp_ns: Callable[[], int] | None = None):
+                 hardware_id: str = 'modal_jump'):
+        from rclpy.clock import Clock, ClockType
         self._node = node
-        self._stamp_ns = stamp_ns
+        self._wall = Clock(clock_type=ClockType.SYSTEM_TIME)   # the stamps (module notes)
         self._fn = status_fn
         self._name = f'{node.get_name()}'
         self._hw = hardware_id
         self.pub = node.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
         # Wall (steady) timer: diagnostics keep coming while simulated time stands still (a
-        # stalled bridge, a lockstep loop waiting); the stamp is still the node clock's.
-        from rclpy.clock import Clock, ClockType
+        # stalled bridge, a lockstep loop waiting).
         self.timer = node.create_timer(period, self.publish,
                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
 
@@ -62,9 +67,6 @@ class DiagnosticsPublisher:
                               hardware_id=self._hw)
         st.values = [KeyValue(key=str(k), value=self._fmt(v)) for k, v in values.items()]
         arr = DiagnosticArray()
-        if self._stamp_ns is None:
-            arr.header.stamp = self._node.get_clock().now().to_msg()
-        else:
-            ns_to_stamp(self._stamp_ns(), arr.header.stamp)
+        arr.header.stamp = self._wall.now().to_msg()
         arr.status = [st]
         self.pub.publish(arr)

@@ -49,6 +49,13 @@ class EfficiencyConfig:
     resync_count: int             # consistent out-of-window states that re-sync
     resync_quiet: float           # [s] wall without an accepted state before a re-sync
 
+    def __post_init__(self):
+        # a leg no event names would bound no cycle: '<leg>_<joint>' are the legs there are
+        legs = sorted({j.rpartition('_')[0] for j in self.joint_names})
+        if self.cycle_leg and self.cycle_leg not in legs:
+            raise ValueError(f"cycle_leg: must be '' or a leg of joint_names {legs} "
+                             f'(got {self.cycle_leg!r})')
+
 
 PARAMS = (
     Param('joint_names', list(DEFAULT_JOINTS), 'link joints summed in P_j; P_m sums their '

@@ -11,6 +11,15 @@
   from the trunk-centre velocity and the mean hip height at that stamp with one shared beta
   (core :func:`modal_jump.core.control.common_plan.common_plan`, as ``QuadrupedController``).
 
+Takeoff set point (runtime parameters): ``takeoff_set_point`` chooses ``takeoff_angle_des``
+or ``forward_speed_des``; a runtime change of the one not chosen is refused with the reason
+(set both at once to switch).  Forward-gait ramp (common plan with ``quadruped.ramp_hops``
+in the control file): the takeoff-angle target grows from 0 to the control file's
+``foot_placement.takeoff_angle_des`` over the first ``ramp_hops`` plans, in step with the
+stance node's ``y_des`` ramp, until ``takeoff_angle_des`` is given -- at start-up (``-p``, a
+params file) or set at runtime: from then on (the next plan) the parameter is the target and
+the ramp of the target is over (the stance node's ``y_des`` ramp goes on).
+
 Input: ``/joint_states``, the robot state (:class:`~modal_jump.nodes.inputs.StateLayout`):
 link positions for the modes, the trunk (planar base joints) for the plans.
 
@@ -108,10 +117,20 @@ PARAMS = (
 )
 
 
+def _unused_set_point(old: ModeMatchingConfig, new: ModeMatchingConfig, names) -> str | None:
+    """Reason to refuse a runtime change of the set point ``takeoff_set_point`` does not use."""
+    unused = {'angle': 'forward_speed_des', 'speed': 'takeoff_angle_des'}[new.takeoff_set_point]
+    if unused in names:
+        return (f"{unused}: not used while takeoff_set_point is {new.takeoff_set_point!r} "
+                "(set takeoff_set_point with it to switch)")
+    return None
+
+
 class ModeMatchingNode(Node):
     def __init__(self, **kwargs):
         super().__init__('mode_matching_node', **kwargs)
-        self.config = c = declare_config(self, PARAMS, ModeMatchingConfig, self._on_config)
+        self.config = c = declare_config(self, PARAMS, ModeMatchingConfig, self._on_config,
+                                         _unused_set_point)
         with parameter_errors('robot_config/control_config'):
             self.setup = load_setup(c.robot, c.robot_config, c.control_config)
         s = self.setup
@@ -119,12 +138,15 @@ class ModeMatchingNode(Node):
                          for leg in s.legs}
         # Forward-gait ramp (common plan with quadruped.ramp_hops): the takeoff-angle target
         # grows from 0 to the control file's value over the first ramp_hops common plans, in
-        # step with the stance node's y_des ramp (same event count, robot_setup.ramp_fraction);
-        # the parameter takeoff_angle_des then does not apply (hopper: unchanged).
+        # step with the stance node's y_des ramp (same event count, robot_setup.ramp_fraction),
+        # until takeoff_angle_des is given (module notes).  rclpy keeps the start-up
+        # overrides in Node._parameter_overrides (no public getter).
+        self._angle_given = 'takeoff_angle_des' in getattr(self, '_parameter_overrides', {})
         self._ramp_hops = ramp_hops(s)
         self._ramp_end = float(s.control.foot_placement.takeoff_angle_des)
         self._common_plans = 0        # common plans made so far (ramp)
         self._apply_set_points(c)
+        self.add_post_set_parameters_callback(self._on_set_done)
         quad = getattr(s.control, 'quadruped', None)
         self._common_velocity = (bool(getattr(quad, 'common_velocity', False))
                                  and set(s.legs) == {'fore', 'hind'})
@@ -202,7 +224,7 @@ class ModeMatchingNode(Node):
             self._publish_target(plans, 0)
 
     def _ramped(self, c: ModeMatchingConfig) -> bool:
-        return self._ramp_hops > 0 and c.takeoff_set_point == 'angle'
+        return self._ramp_hops > 0 and c.takeoff_set_point == 'angle' and not self._angle_given
 
     def _apply_set_points(self, c: ModeMatchingConfig) -> None:
         alpha = (ramp_fraction(self._common_plans, self._ramp_hops) * self._ramp_end
@@ -213,8 +235,19 @@ class ModeMatchingNode(Node):
                 p.set_desired_forward_speed(c.forward_speed_des)
 
     def _on_config(self, c: ModeMatchingConfig) -> None:
+        if c.mode_rate != self.config.mode_rate:
+            # slots of another width: the old index would hold back a slower rate's states
+            self._last_mode_slot = None
         self.config = c
         self._apply_set_points(c)
+
+    def _on_set_done(self, params) -> None:
+        """After an accepted runtime set: a set ``takeoff_angle_des`` ends the ramp of the
+        takeoff-angle target (module notes), also when its value did not change.
+        """
+        if any(p.name == 'takeoff_angle_des' for p in params) and not self._angle_given:
+            self._angle_given = True
+            self._apply_set_points(self.config)
 
     # ------------------------------------------------------------------ inputs
     def on_state(self, msg: JointState | bytes) -> None:

@@ -3,6 +3,12 @@
 :func:`declare_config` declares every :class:`Param` with a ``ParameterDescriptor``
 (description, ranges, read-only), reads the values into a frozen dataclass and validates
 runtime changes; :class:`ParameterError` names the parameter and its allowed range.
+
+Types are those of the declared defaults, with one conversion: an integer given for a double
+parameter (``-p window:=1``, ``ros2 param set ... window 1``) is taken as that double (1.0),
+at start-up and at runtime alike; it is then checked against the range like any value.  Any
+other mismatch is refused with the expected and the given type, e.g. ``resync_count: expected
+an integer (got double 3.0)``.
 """
 from __future__ import annotations
 
@@ -14,6 +20,7 @@ from typing import Any, Callable, Sequence
 
 from rcl_interfaces.msg import (
     FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult)
+from rclpy.parameter import Parameter
 
 __all__ = ['ParameterError', 'Param', 'declare_config', 'parameter_errors',
            'STAMP_WINDOW_PARAMS']
@@ -21,6 +28,33 @@ __all__ = ['ParameterError', 'Param', 'declare_config', 'parameter_errors',
 
 class ParameterError(ValueError):
     """A parameter value is invalid; the message names the parameter and its allowed values."""
+
+
+def _type_name(value) -> str:
+    """The ROS parameter type of ``value`` in words (``integer``, ``double``, ...)."""
+    if isinstance(value, bool):
+        return 'bool'
+    if isinstance(value, int):
+        return 'integer'
+    if isinstance(value, float):
+        return 'double'
+    if isinstance(value, str):
+        return 'string'
+    if isinstance(value, (list, tuple)):
+        return 'array'
+    return type(value).__name__
+
+
+def _with_article(type_name: str) -> str:
+    return ('an ' if type_name[0] in 'aeiou' else 'a ') + type_name
+
+
+def _is_double(default) -> bool:
+    return isinstance(default, float)
+
+
+def _is_integer(value) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
 
 
 @dataclass(frozen=True)
@@ -50,19 +84,30 @@ class Param:
         return f'in {lo}, {hi}'
 
     def check(self, value) -> Any:
-        """Return ``value`` converted to the default's type, or raise :class:`ParameterError`."""
+        """Return ``value`` converted to the default's type, or raise :class:`ParameterError`.
+
+        An integer for a double parameter is converted (module notes); any other type
+        mismatch raises ``<name>: expected <type> (got <type> <value>)``.
+        """
         d = self.default
+        expected = _type_name(d)
+        if isinstance(d, (list, tuple)):
+            ok = isinstance(value, (list, tuple)) and (
+                not d or all(_type_name(x) == _type_name(d[0]) for x in value))
+            expected = f'{_type_name(d[0])} array' if d else expected
+            if not ok and isinstance(value, (list, tuple)):
+                raise ParameterError(f'{self.name}: expected {_with_article(expected)} '
+                                     f'(got {value!r})')
+        elif _is_double(d):
+            ok = isinstance(value, float) or _is_integer(value)
+        else:
+            ok = _type_name(value) == expected
+        if not ok:
+            raise ParameterError(f'{self.name}: expected {_with_article(expected)} '
+                                 f'(got {_type_name(value)} {value!r})')
         if isinstance(d, bool):
-            if not isinstance(value, bool):
-                raise ParameterError(f'{self.name}: must be a bool (got {value!r})')
             return value
         if isinstance(d, (int, float)):
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ParameterError(f'{self.name}: must be a number {self.allowed()} '
-                                     f'(got {value!r})')
-            if isinstance(d, int) and not isinstance(value, int):
-                raise ParameterError(f'{self.name}: must be an integer {self.allowed()} '
-                                     f'(got {value!r})')
             v = type(d)(value)
             bad = (not math.isfinite(v)
                    or (self.positive and v <= 0)
@@ -72,14 +117,10 @@ class Param:
                 raise ParameterError(f'{self.name}: must be {self.allowed()} (got {value!r})')
             return v
         if isinstance(d, str):
-            if not isinstance(value, str):
-                raise ParameterError(f'{self.name}: must be a string (got {value!r})')
             if self.choices is not None and value not in self.choices:
                 raise ParameterError(f'{self.name}: must be {self.allowed()} (got {value!r})')
             return value
         if isinstance(d, (list, tuple)):
-            if not isinstance(value, (list, tuple)) or isinstance(value, str):
-                raise ParameterError(f'{self.name}: must be a list (got {value!r})')
             vals = list(value)
             if len(vals) < self.min_length:
                 raise ParameterError(f'{self.name}: needs at least {self.min_length} entries '
@@ -109,7 +150,8 @@ class Param:
 
 
 def declare_config(node, specs: Sequence[Param], cls,
-                   on_change: Callable[[Any], None] | None = None):
+                   on_change: Callable[[Any], None] | None = None,
+                   check_change: Callable[[Any, Any, frozenset], str | None] | None = None):
     """Declare ``specs`` on ``node``, return ``cls(**values)`` and validate runtime changes.
 
     Parameters
@@ -121,27 +163,29 @@ def declare_config(node, specs: Sequence[Param], cls,
         Frozen dataclass whose fields are the parameter names.
     on_change : callable, optional
         Called with the new ``cls`` instance after an accepted runtime change.
+    check_change : callable, optional
+        ``(old, new, names) -> reason or None``: a runtime change of the parameters ``names``
+        from config ``old`` to ``new`` that the node would accept but not apply (a value
+        another parameter or the control file overrides) is refused with ``reason``.
 
     Raises
     ------
     ParameterError
         A start-up value (from a params file or overrides) is invalid; names it and its range.
     """
-    from rclpy.exceptions import (InvalidParameterTypeException,
-                                  InvalidParameterValueException)
     by_name = {p.name: p for p in specs}
-    values = {}
-    for p in specs:
-        default = list(p.default) if isinstance(p.default, tuple) else p.default
-        try:
-            param = node.declare_parameter(p.name, default, p.descriptor())
-        except (InvalidParameterTypeException, InvalidParameterValueException) as exc:
-            raise ParameterError(f'{p.name}: must be {p.allowed()} ({exc})') from None
-        values[p.name] = p.check(param.value)
+    values = {p.name: p.check(_declare(node, p).value) for p in specs}
     try:
         state = {'config': cls(**values)}
     except (ValueError, TypeError) as exc:   # cross-field checks in __post_init__
         raise ParameterError(str(exc)) from None
+
+    def _pre_set(params):
+        # an integer for a double parameter is that double (module notes)
+        return [Parameter(prm.name, Parameter.Type.DOUBLE, float(prm.value))
+                if (prm.name in by_name and _is_double(by_name[prm.name].default)
+                    and prm.type_ == Parameter.Type.INTEGER) else prm
+                for prm in params]
 
     def _on_set(params) -> SetParametersResult:
         changes = {}
@@ -154,17 +198,46 @@ def declare_config(node, specs: Sequence[Param], cls,
             except ParameterError as exc:
                 return SetParametersResult(successful=False, reason=str(exc))
         if changes:
+            old = state['config']
             try:
-                new = dataclasses.replace(state['config'], **changes)
+                new = dataclasses.replace(old, **changes)
             except (ValueError, TypeError) as exc:  # cross-field checks in __post_init__
                 return SetParametersResult(successful=False, reason=str(exc))
+            reason = check_change(old, new, frozenset(changes)) if check_change else None
+            if reason:
+                return SetParametersResult(successful=False, reason=reason)
             state['config'] = new
             if on_change is not None:
                 on_change(new)
         return SetParametersResult(successful=True)
 
+    node.add_pre_set_parameters_callback(_pre_set)
     node.add_on_set_parameters_callback(_on_set)
     return state['config']
+
+
+def _declare(node, p: Param):
+    """Declare ``p`` on ``node`` with its start-up value (override or default); an integer
+    override of a double parameter is declared as that double.
+    """
+    from rclpy.exceptions import (InvalidParameterTypeException,
+                                  InvalidParameterValueException)
+    default = list(p.default) if isinstance(p.default, tuple) else p.default
+    # rclpy keeps the start-up overrides in Node._parameter_overrides (no public getter): the
+    # given value goes into the message, or is converted
+    given = getattr(node, '_parameter_overrides', {}).get(p.name)
+    try:
+        try:
+            return node.declare_parameter(p.name, default, p.descriptor())
+        except InvalidParameterTypeException:
+            if given is None:
+                raise ParameterError(f'{p.name}: expected '
+                                     f'{_with_article(_type_name(p.default))}') from None
+            return node.declare_parameter(p.name, p.check(given.value), p.descriptor(),
+                                          ignore_override=True)
+    except InvalidParameterValueException as exc:
+        got = f'got {given.value!r}' if given is not None else str(exc)
+        raise ParameterError(f'{p.name}: must be {p.allowed()} ({got})') from None
 
 
 @contextlib.contextmanager

@@ -115,6 +115,25 @@ class RobotControl:
         if self.ramp_hops > 0:
             self._multi.set_ramp_fraction(ramp_fraction(self.common_takeoffs, self.ramp_hops))
 
+    def event_modal_force(self, leg: str, ev, meas) -> float:
+        """``tau_n`` [N m] (001 eq. 20) of ``leg`` at the sample ``meas`` where ``ev`` fired.
+
+        The state machine's value is the one evaluated before the transition: 0 for a
+        touchdown (no stance law in flight).  For a touchdown this is the stance law's
+        ``tau_n`` at the same sample with ``theta0 := q(TD)`` just set -- about 0 by eq.
+        (19), the springs' deflection from the located crossing to the sample.
+        """
+        if ev.event != 'touchdown' or meas is None:
+            return float(ev.modal_force)
+        from modal_jump.core.control import Phase
+        c = self.leg_controllers[leg]
+        if c.phase == Phase.FLIGHT:
+            return float(ev.modal_force)
+        try:
+            return float(c.law_terms(meas).tau_n)
+        except (ValueError, ArithmeticError):      # singular leg: as the step's own value
+            return float(ev.modal_force)
+
     def step(self, t: float, meas: dict) -> dict:
         if self._multi is not None:
             return self._multi.step(t, meas)

@@ -132,7 +132,7 @@ PARAMS = (
           'the first (drop) touchdown target before answering the first state [s] (longer '
           'than target_timeout: the mode-matching node may still be in DDS discovery, which '
           'takes a discovery period of a few seconds when start-up announcements are missed)',
-          low=0.0, high=600.0),
+          low=0.0, high=600.0, read_only=True),
     Param('coordination', 'quadruped', "two legs: 'quadruped' = QuadrupedController (001 "
           "V-E, pitch + tension), 'independent' = one LegController per leg",
           choices=('quadruped', 'independent'), read_only=True),
@@ -383,7 +383,7 @@ class StanceControlNode(Node):
                 if cmd.safe:
                     self.counts['controller_safe'] += 1
                 for ev in cmd.events:
-                    self._publish_event(ev.event, t_ns, leg, ev)
+                    self._publish_event(ev.event, t_ns, leg, ev, meas[leg])
                     if self.plan_rule.feed(leg, ev.event, int(ev.phase),
                                            int(ev.hop_index)) is not None:
                         # The mode-matching node plans on exactly these events (same rule)
@@ -430,7 +430,8 @@ class StanceControlNode(Node):
             self.counts['rate_limited'] += 1
         return out
 
-    def _publish_event(self, event: str, stamp_ns: int, leg: str = '', ev=None) -> None:
+    def _publish_event(self, event: str, stamp_ns: int, leg: str = '', ev=None,
+                       meas=None) -> None:
         msg = PhaseEvent()
         ns_to_stamp(stamp_ns, msg.header.stamp)
         msg.leg = leg
@@ -438,8 +439,10 @@ class StanceControlNode(Node):
             msg.hop_index = int(ev.hop_index)
             msg.previous_phase = int(ev.previous)
             msg.phase = int(ev.phase)
-            msg.modal_force = float(ev.modal_force)
-            msg.normal_force_estimate = float(ev.normal_force)
+            msg.modal_force = float(self.control.event_modal_force(leg, ev, meas))
+            # the ground only pushes: the estimate from the spring torques (which ignores the
+            # leg's own inertia) dips below 0 around the contact changes (README "Topics")
+            msg.normal_force_estimate = max(0.0, float(ev.normal_force))
         else:
             phases = self.control.phases()
             first = phases[self.setup.legs[0]]

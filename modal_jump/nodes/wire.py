@@ -347,8 +347,18 @@ class JointStateEncoder:
                             key[2], *effort)
 
 
+#: first element of an unknown covariance (nav_msgs / sensor_msgs convention); the rest 0
+UNKNOWN_COVARIANCE = -1.0
+
+
 class OdometryEncoder:
-    """Serialized ``nav_msgs/Odometry`` with fixed frame ids and zero covariances."""
+    """Serialized ``nav_msgs/Odometry`` with fixed frame ids and unknown covariances.
+
+    Pose and twist covariance are "unknown" in the nav_msgs / sensor_msgs convention: element
+    0 is :data:`UNKNOWN_COVARIANCE` (-1), the other 35 are 0.  The bridge's odometry is the
+    simulator's ground truth; it has no uncertainty model, and an all-zero matrix would
+    claim an exact measurement in every coordinate, the unsimulated ones included.
+    """
 
     def __init__(self, frame_id: str = 'odom', child_frame_id: str = 'trunk'):
         prefix, off = _prefix(frame_id, plain=(child_frame_id,))
@@ -360,12 +370,13 @@ class OdometryEncoder:
         self._prefix = prefix
         head = lay.struct()
         self._head_fmt = head.format
-        self._s = struct.Struct(head.format + '7d288x6d288x')
+        # pose (7), covariance[0], 35 zeros; twist (6), covariance[0], 35 zeros
+        self._s = struct.Struct(head.format + '7dd280x6dd280x')
 
     def encode(self, stamp_ns: int, position, orientation, linear, angular) -> bytes:
         sec, nsec = split_stamp(stamp_ns)
-        return _LE + self._s.pack(sec, nsec, self._prefix, *position, *orientation, *linear,
-                                  *angular)
+        return _LE + self._s.pack(sec, nsec, self._prefix, *position, *orientation,
+                                  UNKNOWN_COVARIANCE, *linear, *angular, UNKNOWN_COVARIANCE)
 
 
 class ContactStateEncoder:
