@@ -85,6 +85,16 @@ def run(request, tmp_path):
                                           float(meas.t), out))
             return out
         control.event_modal_force = spy
+        estimate = control.event_normal_force
+
+        def spy_force(leg, ev, meas):
+            out = estimate(leg, ev, meas)
+            # the machine's own value where it has one (not a forced push-off)
+            assert out == ev.normal_force or ev.normal_force == 0.0
+            got['normal_forces'].append(out)
+            return out
+        control.event_normal_force = spy_force
+        got['normal_forces'] = []
         # the link positions of every state, by stamp (the sample before a touchdown)
         prev = {}
 
@@ -124,6 +134,9 @@ def test_phase_events_odom_and_diagnostics_mean_what_they_say(run):
     # normal force: finite, never negative (the ground only pushes)
     fn = np.array([e.normal_force_estimate for e in events])
     assert np.all(np.isfinite(fn)) and np.all(fn >= 0.0)
+    raw = np.array(run['normal_forces'])                # the estimates, before the clip
+    np.testing.assert_array_equal(fn, np.maximum(raw, 0.0))
+    assert np.any(raw < 0.0)                            # the clip is needed
     # takeoff fires when the estimate drops to takeoff_force (0.5 N) or the foot is clear
     fn_to = np.array([e.normal_force_estimate for e in events if e.event == 'takeoff'])
     assert np.all(fn_to <= 0.5 + 1e-12)

@@ -134,6 +134,21 @@ class RobotControl:
         except (ValueError, ArithmeticError):      # singular leg: as the step's own value
             return float(ev.modal_force)
 
+    def event_normal_force(self, leg: str, ev, meas) -> float:
+        """Ground normal force estimate [N] (``core.control.contact``) of ``leg`` at the
+        sample ``meas`` where ``ev`` fired: the value the state machine saw, also for a
+        push-off forced by the other leg (``sync_push_off``), whose event carries none.
+        """
+        if meas is None:
+            return float(ev.normal_force)
+        try:
+            m = meas.validate()
+            est = self.leg_controllers[leg].contact.estimate(m.q, m.tau, m.trunk_z,
+                                                             m.trunk_pitch)
+        except (ValueError, ArithmeticError):      # singular leg: as the event's own value
+            return float(ev.normal_force)
+        return float(est.normal_force)
+
     def step(self, t: float, meas: dict) -> dict:
         if self._multi is not None:
             return self._multi.step(t, meas)

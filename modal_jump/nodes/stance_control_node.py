@@ -442,7 +442,8 @@ class StanceControlNode(Node):
             msg.modal_force = float(self.control.event_modal_force(leg, ev, meas))
             # the ground only pushes: the estimate from the spring torques (which ignores the
             # leg's own inertia) dips below 0 around the contact changes (README "Topics")
-            msg.normal_force_estimate = max(0.0, float(ev.normal_force))
+            msg.normal_force_estimate = max(
+                0.0, self.control.event_normal_force(leg, ev, meas))
         else:
             phases = self.control.phases()
             first = phases[self.setup.legs[0]]
