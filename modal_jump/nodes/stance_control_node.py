@@ -441,7 +441,7 @@ class StanceControlNode(Node):
             msg.phase = int(ev.phase)
             msg.modal_force = float(self.control.event_modal_force(leg, ev, meas))
             # the ground only pushes: the estimate from the spring torques (which ignores the
-            # leg's own inertia) dips below 0 around the contact changes (README "Topics")
+            # leg's own inertia) dips below 0 around the contact changes (README "The ROS 2 system")
             msg.normal_force_estimate = max(
                 0.0, self.control.event_normal_force(leg, ev, meas))
         else:
