@@ -353,10 +353,11 @@ def test_stance_watchdog_and_diagnostics_run_on_wall_time_while_sim_time_stands(
     layout, q = node.setup.layout, np.tile([0.3, -0.3], len(node.setup.legs))
     for k in range(1, 6):
         n = len(cmds)
+        t0 = time.monotonic()               # the watchdog is fed after this, on reception
         pub.publish(_state_msg(layout, k * 1_000_000, q))
         spin_until(lambda: len(cmds) > n, 'answer')
     assert node.get_clock().now().nanoseconds == 0          # no /clock: sim time stands
-    t0, d0 = time.monotonic(), len(diags)
+    d0 = len(diags)
     spin_until(lambda: node.safe_hold, 'the stale trip on wall time')
     assert time.monotonic() - t0 >= 0.05 and events == ['safe_hold']
     assert node.counts['stale_trips'] == 1
