@@ -60,7 +60,7 @@ def test_design_human_output(capsys):
 
 
 def test_invariance_json_and_plot(capsys, tmp_path):
-    png = tmp_path / 'sub' / 'fig.png'
+    png = tmp_path / 'fig.png'
     rc, out, _ = run_main(capsys, ['invariance', '--case', 'matched', '--duration', '0.4',
                                    '--plot', str(png), '--json'])
     assert rc == 0

@@ -179,11 +179,15 @@ def test_cli_record_duration(tmp_path, request):
     r = subprocess.run([sys.executable, '-m', 'modal_jump.cli', 'record', '--topics',
                         '/phase_events', '--output', out, '--duration', '0.5', '--json'],
                        env=env, capture_output=True, text=True, timeout=60)
-    assert r.returncode == 0, r.stderr
+    # No publisher of /phase_events in this domain: the bag is written, and exit status 1
+    # says that a topic asked for recorded nothing.
+    assert r.returncode == 1, r.stderr
+    assert r.stderr.splitlines()[-1] == ('modal-jump record: recorded nothing on '
+                                         '/phase_events (no publisher)')
     import json
     payload = json.loads(r.stdout.strip().splitlines()[-1])
-    # No publisher of /phase_events in this domain: as rosbag2, the topic (its QoS, its type
-    # hash) is only added to the bag once a publisher offers it.
+    # As rosbag2, the topic (its QoS, its type hash) is only added to the bag once a
+    # publisher offers it.
     assert payload['complete'] and payload['counts'] == {}
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import os
 import sys
 
 from modal_jump.core.config import ConfigError
@@ -37,6 +38,22 @@ def build_parser() -> argparse.ArgumentParser:
     for name in SUBCOMMAND_MODULES:
         importlib.import_module(name).register(sub)
     return parser
+
+
+def output_file(path: str) -> str:
+    """Check an output file argument (``--plot FILE.png``), as an argparse ``type``.
+
+    Its directory must exist and be writable, checked before any work; no directory is
+    created.
+    """
+    parent = os.path.dirname(os.path.abspath(path))
+    if os.path.isdir(path):
+        raise argparse.ArgumentTypeError(f'{path} is a directory, not a file')
+    if not os.path.isdir(parent):
+        raise argparse.ArgumentTypeError(f'{path}: directory {parent} does not exist')
+    if not os.access(parent, os.W_OK):
+        raise argparse.ArgumentTypeError(f'{path}: directory {parent} is not writable')
+    return path
 
 
 def emit(args: argparse.Namespace, payload: dict, human: str) -> None:

@@ -26,7 +26,7 @@ import time
 
 import numpy as np
 
-from modal_jump.cli import emit
+from modal_jump.cli import emit, output_file
 from modal_jump.core.config import ConfigError
 
 __all__ = ['register', 'DEFAULT_ROBOT', 'DEFAULT_GAINS']
@@ -51,8 +51,9 @@ def register(subparsers) -> None:
     p.add_argument('--rtol', type=float, default=1e-6, help='solver relative tolerance')
     _files(p)
     p.add_argument('--json', action='store_true', help='one JSON object on stdout')
-    p.add_argument('--plot', metavar='FILE.png',
-                   help='001 Fig. 5 (stick figure), Fig. 6 (limit cycle), Fig. 7 (takeoff angle)')
+    p.add_argument('--plot', metavar='FILE.png', type=output_file,
+                   help='001 Fig. 5 (stick figure), Fig. 6 (limit cycle), Fig. 7 (takeoff '
+                        'angle); the directory must exist')
     p.set_defaults(func=run_hop)
 
     p = subparsers.add_parser('poincare', help='Poincaré return map stability (001 §VI)')
@@ -64,7 +65,8 @@ def register(subparsers) -> None:
     p.add_argument('--settle-hops', type=int, default=40, help='hops before the fixed point')
     _files(p)
     p.add_argument('--json', action='store_true', help='one JSON object on stdout')
-    p.add_argument('--plot', metavar='FILE.png', help='001 Fig. 8 / 9: deviations per hop')
+    p.add_argument('--plot', metavar='FILE.png', type=output_file,
+                   help='001 Fig. 8 / 9: deviations per hop (the directory must exist)')
     p.set_defaults(func=run_poincare)
 
 

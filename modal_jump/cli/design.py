@@ -10,10 +10,10 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 
 import numpy as np
 
+from modal_jump.cli import output_file
 from modal_jump.core.package_data import config_path
 
 _CONFIG_FILES = {'two-segment': 'two_segment.yaml', 'pantograph': 'pantograph.yaml'}
@@ -39,7 +39,8 @@ def register(subparsers) -> None:
                    help='#1 alpha of eq. 21 (matched) or #2 alpha x mismatch_factor')
     p.add_argument('--duration', type=_positive_float, metavar='S',
                    help='simulated time [s] (default: config invariance.duration)')
-    p.add_argument('--plot', metavar='FILE.png', help='write a Fig. 4-like figure')
+    p.add_argument('--plot', metavar='FILE.png', type=output_file,
+                   help='write a Fig. 4-like figure (the directory must exist)')
     p.add_argument('--config', metavar='FILE', help='YAML file (default: config/pantograph.yaml)')
     p.add_argument('--json', action='store_true', help='print one JSON object')
     p.set_defaults(func=_run_invariance)
@@ -143,8 +144,6 @@ def _run_invariance(args) -> int:
                                 alpha_factor=factor, rtol=inv['rtol'], atol=inv['atol'])
     payload = {'config': str(path), **res.summary()}
     if args.plot:
-        parent = os.path.dirname(os.path.abspath(args.plot))
-        os.makedirs(parent, exist_ok=True)
         payload['plot'] = I.plot_invariance([res], args.plot)
     human = (f'pantograph invariance (000 §V-A), case {args.case}: alpha = {res.leg.alpha:.6g}, '
              f'beta = {res.leg.beta:.6g}, {duration:g} s\n'

@@ -111,6 +111,13 @@ def _run_processes(names, run_dir: Path, params, extra, duration) -> int:
 
 
 def _command(args) -> int:
+    from modal_jump.nodes.startup import StartupError, check_params_file
+    if args.params_file:
+        try:
+            check_params_file(args.params_file)
+        except StartupError as exc:
+            print(f'modal-jump run: {exc}', file=sys.stderr)
+            return 2
     names = system.node_names(recorder=not args.no_recorder)
     try:
         extra = parse_settings(args.set)

@@ -35,7 +35,8 @@ def load_yaml(path: str | os.PathLike) -> dict:
     except UnicodeDecodeError as exc:
         raise ConfigError(f'{path}: not a text file (byte {exc.start} is not UTF-8)') from exc
     except yaml.YAMLError as exc:
-        raise ConfigError(f'{path}: not valid YAML ({exc})') from exc
+        # one line: PyYAML's message spans several (context, problem, position)
+        raise ConfigError(f'{path}: not valid YAML ({" ".join(str(exc).split())})') from exc
     if data is None:
         data = {}
     if not isinstance(data, dict):

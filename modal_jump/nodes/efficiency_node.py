@@ -49,6 +49,15 @@ class EfficiencyConfig:
     resync_count: int             # consistent out-of-window states that re-sync
     resync_quiet: float           # [s] wall without an accepted state before a re-sync
 
+    def __post_init__(self):
+        seen = set()
+        for name in self.joint_names:
+            if not isinstance(name, str) or not name:
+                raise ValueError(f'joint_names: entries must be non-empty strings (got {name!r})')
+            if name in seen:
+                raise ValueError(f'joint_names: {name!r} appears twice (names must be unique)')
+            seen.add(name)
+
 
 PARAMS = (
     Param('joint_names', list(DEFAULT_JOINTS), 'link joints summed in P_j; P_m sums their '

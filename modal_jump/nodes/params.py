@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import difflib
 import math
 from dataclasses import dataclass
 from typing import Any, Callable, Sequence
@@ -16,7 +17,7 @@ from rcl_interfaces.msg import (
     FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult)
 
 __all__ = ['ParameterError', 'Param', 'declare_config', 'parameter_errors',
-           'STAMP_WINDOW_PARAMS']
+           'check_overrides_declared', 'PROCESS_PARAMS', 'STAMP_WINDOW_PARAMS']
 
 
 class ParameterError(ValueError):
@@ -126,6 +127,8 @@ def declare_config(node, specs: Sequence[Param], cls,
     ------
     ParameterError
         A start-up value (from a params file or overrides) is invalid; names it and its range.
+        Or a params file / ``-p`` / ``parameter_overrides`` sets a parameter that the node does
+        not declare (:func:`check_overrides_declared`).
     """
     from rclpy.exceptions import (InvalidParameterTypeException,
                                   InvalidParameterValueException)
@@ -138,6 +141,7 @@ def declare_config(node, specs: Sequence[Param], cls,
         except (InvalidParameterTypeException, InvalidParameterValueException) as exc:
             raise ParameterError(f'{p.name}: must be {p.allowed()} ({exc})') from None
         values[p.name] = p.check(param.value)
+    check_overrides_declared(node)
     try:
         state = {'config': cls(**values)}
     except (ValueError, TypeError) as exc:   # cross-field checks in __post_init__
@@ -165,6 +169,35 @@ def declare_config(node, specs: Sequence[Param], cls,
 
     node.add_on_set_parameters_callback(_on_set)
     return state['config']
+
+
+#: parameters a node process declares besides its table: ``executor`` (declared by
+#: ``startup.run_node`` once the node is built)
+PROCESS_PARAMS = frozenset({'executor'})
+
+
+def check_overrides_declared(node, also=PROCESS_PARAMS) -> None:
+    """Raise :class:`ParameterError` if a value given for ``node`` (params file, ``-p``,
+    ``parameter_overrides``) names a parameter it has not declared (nor one of ``also``).
+
+    Called once every parameter of the node is declared: rclpy itself ignores such values
+    silently, so a typo in a params file would leave the default in force unseen.
+
+    Notes
+    -----
+    rclpy 7.1 keeps the overrides that apply to a node (its params-file sections, ``-p``,
+    the constructor's ``parameter_overrides``) in ``Node._parameter_overrides`` and offers no
+    public accessor for them.
+    """
+    overrides = getattr(node, '_parameter_overrides', None) or {}
+    unknown = sorted(n for n in overrides if n not in also and not node.has_parameter(n))
+    if not unknown:
+        return
+    declared = list(node.list_parameters([], 0).names)
+    close = difflib.get_close_matches(unknown[0], declared, n=1)
+    hint = f' (did you mean {close[0]!r}?)' if close else ''
+    what = 'not a parameter' if len(unknown) == 1 else 'not parameters'
+    raise ParameterError(f'{", ".join(unknown)}: {what} of {node.get_name()}{hint}')
 
 
 @contextlib.contextmanager

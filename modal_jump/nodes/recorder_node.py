@@ -21,6 +21,16 @@
   the executor's per-message dispatch costs more than writing; rclpy 7.1.6's EventsExecutor
   cannot deliver message info to callbacks at all).  The DDS reader queue (``depth``) holds
   what arrives between two takes.
+* **Which types**: a topic is recorded only if its advertised type is a strict
+  ``pkg/msg/Type`` name (:data:`TYPE_NAME`) of an interface package in
+  :data:`KNOWN_TYPE_PACKAGES` or of a message module this process has imported already,
+  and its ``.msg`` definition is installed (:func:`message_class`; the recorder never
+  imports a module named after an arbitrary type on the graph).  Any other topic is skipped,
+  with a warning (at most one per topic every :data:`SKIP_WARN_PERIOD`), counted and named
+  on ``/diagnostics`` (WARN); it is checked again when its publishers change.
+* **Start-up checks**: ``output`` must be a directory that can be created and written (not
+  an existing file, not an existing bag), every entry of ``topics`` a valid topic name;
+  else the node exits with status 2 naming the parameter.
 * **Crash safety**: every ``flush_period`` (steady clock) the open chunk is closed and the
   file flushed, so a SIGKILL loses at most that much.  SIGINT/SIGTERM end the spin
   (:func:`modal_jump.nodes.startup.run_node`); :meth:`RecorderNode.destroy_node` takes what
@@ -32,6 +42,7 @@ from __future__ import annotations
 import datetime
 import importlib
 import os
+import re
 import sys
 import time
 from dataclasses import dataclass, field
@@ -41,12 +52,26 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from modal_jump.nodes.diagnostics import DiagnosticsPublisher
-from modal_jump.nodes.params import Param, declare_config
-from modal_jump.nodes.recording import DEFAULT_TOPICS, BagWriter, type_hash
-from modal_jump.nodes.startup import run_node
+from modal_jump.nodes.params import Param, ParameterError, declare_config
+from modal_jump.nodes.recording import DEFAULT_TOPICS, BagWriter, message_definition, type_hash
+from modal_jump.nodes.startup import rcl_reason, run_node
 
 __all__ = ['RecorderNode', 'RecorderConfig', 'TopicRecord', 'adapted_qos', 'qos_profile_dict',
-           'default_output_dir', 'message_class', 'main']
+           'default_output_dir', 'message_class', 'UnknownTypeError', 'KNOWN_TYPE_PACKAGES',
+           'TYPE_NAME', 'SKIP_WARN_PERIOD', 'main']
+
+#: interface packages whose message modules the recorder may import to record a type (ROS 2
+#: core and common interfaces, and this project's messages)
+KNOWN_TYPE_PACKAGES = frozenset((
+    'action_msgs', 'actionlib_msgs', 'builtin_interfaces', 'diagnostic_msgs', 'geometry_msgs',
+    'lifecycle_msgs', 'modal_jump_msgs', 'nav_msgs', 'rcl_interfaces', 'rosgraph_msgs',
+    'sensor_msgs', 'service_msgs', 'shape_msgs', 'statistics_msgs', 'std_msgs', 'stereo_msgs',
+    'tf2_msgs', 'trajectory_msgs', 'type_description_interfaces', 'unique_identifier_msgs',
+    'visualization_msgs'))
+#: the only type names the recorder resolves: ``pkg/msg/Type``
+TYPE_NAME = re.compile(r'^[A-Za-z][A-Za-z0-9_]*/msg/[A-Z][A-Za-z0-9]*$')
+#: [s] steady clock: a skipped topic is warned about at most once per this period
+SKIP_WARN_PERIOD = 10.0
 
 
 def adapted_qos(publishers, depth: int = 1000) -> QoSProfile:
@@ -62,6 +87,22 @@ def adapted_qos(publishers, depth: int = 1000) -> QoSProfile:
             dur = DurabilityPolicy.VOLATILE
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=rel,
                       durability=dur)
+
+
+def _open_bag(path: str, c: 'RecorderConfig') -> BagWriter:
+    """The :class:`BagWriter` of ``output``; :class:`ParameterError` naming ``output`` when
+    the path is a file, a bag exists there already, or the directory cannot be created or
+    written.
+    """
+    if os.path.exists(path) and not os.path.isdir(path):
+        raise ParameterError(f'output: {path!r} exists and is not a directory')
+    try:
+        return BagWriter(path, chunk_size=c.chunk_size, compression=c.compression)
+    except FileExistsError as exc:
+        raise ParameterError(f'output: {exc}') from None
+    except OSError as exc:
+        raise ParameterError(f'output: cannot write a bag in {path!r} '
+                             f'({exc.strerror or exc})') from None
 
 
 def _duration(d) -> dict:
@@ -88,10 +129,39 @@ def default_output_dir(root: str = 'runs') -> str:
     return os.path.join(root, stamp, 'bag')
 
 
+class UnknownTypeError(LookupError):
+    """The recorder does not resolve a type name; the message says why."""
+
+
 def message_class(type_name: str):
-    """``pkg/msg/Type`` -> the Python message class."""
-    pkg, sub, name = type_name.split('/')
-    return getattr(importlib.import_module(f'{pkg}.{sub}'), name)
+    """``pkg/msg/Type`` -> the Python message class, for known packages only.
+
+    The name must match :data:`TYPE_NAME`; the module ``pkg.msg`` is imported only if ``pkg``
+    is in :data:`KNOWN_TYPE_PACKAGES`, otherwise it must have been imported already.  A type
+    name read from the graph therefore never makes the recorder import a module of its
+    choosing (``os/msg/System``, ``evil_pkg/msg/Payload``).
+
+    Raises
+    ------
+    UnknownTypeError
+        The name is malformed, names an unknown package, or the type is not installed.
+    """
+    if not isinstance(type_name, str) or not TYPE_NAME.match(type_name):
+        raise UnknownTypeError(f'{type_name!r} is not a message type name pkg/msg/Type')
+    pkg, _, name = type_name.split('/')
+    module = sys.modules.get(f'{pkg}.msg')
+    if module is None:
+        if pkg not in KNOWN_TYPE_PACKAGES:
+            raise UnknownTypeError(f'{type_name}: {pkg} is not an interface package the '
+                                   'recorder imports (KNOWN_TYPE_PACKAGES)')
+        try:
+            module = importlib.import_module(f'{pkg}.msg')
+        except ImportError as exc:
+            raise UnknownTypeError(f'{type_name}: {pkg} is not installed ({exc})') from None
+    cls = getattr(module, name, None)
+    if not isinstance(cls, type) or not hasattr(cls, 'get_fields_and_field_types'):
+        raise UnknownTypeError(f'{type_name}: no message {name} in {pkg}.msg')
+    return cls
 
 
 @dataclass(frozen=True)
@@ -153,6 +223,9 @@ class TopicRecord:
     last_seq: int | None = None
     resubscribed: int = 0
     full_takes: int = 0   # takes that emptied a full queue (keep-last may have dropped)
+    skipped: int = 0      # times the advertised type could not be recorded
+    skip_reason: str = ''  # why, the last time ('' once recording)
+    warned_at: float | None = None   # [s] steady clock, last skip warning
 
     @property
     def reliable(self) -> bool:
@@ -175,8 +248,15 @@ class RecorderNode(Node):
     def __init__(self, **kwargs):
         super().__init__('recorder_node', **kwargs)
         self.config = c = declare_config(self, PARAMS, RecorderConfig)
-        self.bag = BagWriter(c.output or default_output_dir(), chunk_size=c.chunk_size,
-                             compression=c.compression)
+        from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+        for topic in c.topics:
+            try:
+                self.resolve_topic_name(topic)
+            except _rclpy.RCLError as exc:
+                reason = rcl_reason(exc).removeprefix('failed to resolve name: ')
+                raise ParameterError(f'topics: {topic!r} is not a valid topic name '
+                                     f'({reason})') from None
+        self.bag = _open_bag(c.output or default_output_dir(), c)
         self.get_logger().info(f'recording {len(c.topics)} topics to {self.bag.path}')
         self.records = {t: TopicRecord(t) for t in c.topics}
         self._subs: dict = {}       # topic -> [handle, msg_type]
@@ -236,6 +316,12 @@ class RecorderNode(Node):
 
     def _start(self, rec: TopicRecord, infos, qos: QoSProfile) -> None:
         type_name = infos[0].topic_type
+        try:
+            msg_type = message_class(type_name)       # validates the name first
+            definition = message_definition(type_name)
+        except (UnknownTypeError, FileNotFoundError, ValueError) as exc:
+            self._skip(rec, str(exc))
+            return
         expected = DEFAULT_TOPICS.get(rec.topic)
         if expected and expected != type_name:
             self.get_logger().warn(f'{rec.topic}: the graph has {type_name}, the topic table '
@@ -250,18 +336,29 @@ class RecorderNode(Node):
             except FileNotFoundError:
                 type_hash_str = ''
         try:
-            msg_type = message_class(type_name)
-            self.bag.add_topic(rec.topic, type_name, offered_qos=list(rec.profiles.values()),
-                               type_hash_str=type_hash_str)
-        except (ImportError, AttributeError, FileNotFoundError) as exc:
-            self.get_logger().error(f'{rec.topic}: cannot record {type_name}: {exc}',
-                                    throttle_duration_sec=10.0)
-            rec.publishers = ()
+            self._subscribe(rec, qos, msg_type)
+        except Exception as exc:  # noqa: BLE001 - type support import / rcl failure
+            self._skip(rec, f'{type_name}: cannot subscribe ({exc})')
             return
+        self.bag.add_topic(rec.topic, type_name, definition,
+                           offered_qos=list(rec.profiles.values()), type_hash_str=type_hash_str)
         rec.type_name = type_name
-        self._subscribe(rec, qos, msg_type)
+        rec.skip_reason = ''
         self.get_logger().info(f'recording {rec.topic} ({type_name}, '
                                f'{qos.reliability.short_key}/{qos.durability.short_key})')
+
+    def _skip(self, rec: TopicRecord, reason: str) -> None:
+        """Leave ``rec`` unrecorded until its publishers change: counted, on /diagnostics,
+        warned about at most once every :data:`SKIP_WARN_PERIOD` per topic.
+        """
+        rec.skipped += 1
+        rec.skip_reason = reason
+        now = time.monotonic()
+        if rec.warned_at is None or now - rec.warned_at >= SKIP_WARN_PERIOD:
+            rec.warned_at = now
+            self.get_logger().warn(f'{rec.topic}: skipped, not recorded ({reason}); '
+                                   f'{rec.skipped} time(s) so far, checked again when its '
+                                   'publishers change')
 
     def _subscribe(self, rec: TopicRecord, qos: QoSProfile, msg_type=None) -> None:
         msg_type = msg_type or message_class(rec.type_name)
@@ -318,11 +415,15 @@ class RecorderNode(Node):
 
     # -- diagnostics -------------------------------------------------------------------
     def _status(self):
+        skipped = sorted(t for t, r in self.records.items() if r.skip_reason)
         values = {'messages': self.bag.message_count, 'topics': len(self._subs),
-                  'waiting_for_publishers': len(self.records) - len(self._subs),
-                  'file': self.bag.path}
+                  'waiting_for_publishers': len(self.records) - len(self._subs) - len(skipped),
+                  'skipped_topics': len(skipped), 'file': self.bag.path}
         lossy = []
         for topic, rec in self.records.items():
+            if rec.skip_reason:
+                values[f'{topic}.skipped'] = rec.skip_reason
+                values[f'{topic}.skips'] = rec.skipped
             if not rec.type_name:
                 continue
             lost = rec.lost if rec.lost_known else 'unknown'
@@ -337,9 +438,13 @@ class RecorderNode(Node):
                 values[f'{topic}.full_takes'] = rec.full_takes
             if rec.reliable and (rec.lost or rec.written != rec.received):
                 lossy.append(f'{topic} ({rec.received - rec.written + rec.lost})')
+        problems = []
         if lossy:
-            return DiagnosticsPublisher.WARN, 'lost on reliable topics: ' + ', '.join(lossy), \
-                values
+            problems.append('lost on reliable topics: ' + ', '.join(lossy))
+        if skipped:
+            problems.append('skipped (type not recordable): ' + ', '.join(skipped))
+        if problems:
+            return DiagnosticsPublisher.WARN, '; '.join(problems), values
         return DiagnosticsPublisher.OK, 'recording', values
 
     # -- shutdown ----------------------------------------------------------------------

@@ -7,8 +7,11 @@
   (``'events'`` default, ``'single'``; node parameter ``executor``, env ``MJ_EXECUTOR``).
 * :class:`ShutdownSignals` and :func:`init_process`: SIGINT/SIGTERM only *request* the
   shutdown; the spin loop carries it out between callbacks (see "Shutdown" below).
+* :func:`check_ros_arguments`: the ``--params-file`` files of a command line exist, are
+  readable YAML and have the params-file structure, checked before ``rclpy.init`` (whose
+  ``RCLError`` would otherwise end the process with a traceback).
 * :func:`run_node`: init, build the node, spin, clean up; exit status 0 after SIGINT/SIGTERM,
-  2 on an invalid start-up parameter.
+  2 on an invalid start-up parameter or command line (one line on stderr naming it).
 
 Shutdown
 --------
@@ -25,6 +28,7 @@ signal; :func:`spin_until_shutdown` sees it after the current ``spin_once`` (at 
 from __future__ import annotations
 
 import os
+import re
 import signal
 import sys
 import threading
@@ -35,11 +39,13 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.signals import SignalHandlerOptions
 
+from modal_jump.core.config import ConfigError, load_yaml
 from modal_jump.nodes.params import Param, ParameterError
 
 __all__ = ['parse_start_when', 'StartGate', 'EXECUTORS', 'default_executor_kind',
            'make_executor', 'spin_until_shutdown', 'ShutdownSignals', 'init_process',
-           'close_executor', 'run_node']
+           'close_executor', 'run_node', 'StartupError', 'check_ros_arguments',
+           'check_params_file', 'rcl_reason']
 
 #: executor kinds for :func:`make_executor` (node parameter / ``--executor`` / ``MJ_EXECUTOR``)
 EXECUTORS = ('events', 'single')
@@ -248,16 +254,119 @@ class ShutdownSignals:
         self.restore()
 
 
+# --------------------------------------------------------------------------- command line
+class StartupError(ValueError):
+    """The command line cannot start the process: a ``--params-file`` missing, unreadable or
+    not a ROS params file, or ROS arguments that rcl refuses.  The message is one line.
+    """
+
+
+_RCL_LOCATION = re.compile(r',? at /\S+:\d+')
+
+
+def rcl_reason(exc: BaseException) -> str:
+    """The text of an ``RCLError`` on one line, without rcl's source locations."""
+    return ' '.join(_RCL_LOCATION.sub('', str(exc)).split()).rstrip(', ')
+
+
+def _check_parameter_values(values, path: str, where: str) -> None:
+    """``ros__parameters`` content: a mapping whose sequences hold one scalar type (rcl
+    refuses ``[1, 2.0]`` and ``[1, 'a']``); nested mappings are parameter namespaces.
+    """
+    if values is None:
+        return
+    if not isinstance(values, dict):
+        raise StartupError(f'--params-file {path}: {where}: must be a mapping of parameter '
+                           f'names to values (got {type(values).__name__})')
+    for name, value in values.items():
+        here = f'{where}.{name}'
+        if isinstance(value, dict):
+            _check_parameter_values(value, path, here)
+        elif isinstance(value, list):
+            kinds = {type(v).__name__ for v in value}
+            if len(kinds) > 1:
+                raise StartupError(f'--params-file {path}: {here}: a list must hold one type '
+                                   f'(got {", ".join(sorted(kinds))})')
+
+
+def _check_node_sections(tree: dict, path: str, where: str) -> None:
+    """Node (or namespace) names mapping to sections that end in ``ros__parameters``."""
+    for key, value in tree.items():
+        here = f'{where}.{key}' if where else str(key)
+        if key == 'ros__parameters':
+            if not where:
+                raise StartupError(f'--params-file {path}: ros__parameters needs a node name '
+                                   "above it ('<node>: {ros__parameters: {...}}' or '/**')")
+            _check_parameter_values(value, path, here)
+        elif isinstance(value, dict):
+            _check_node_sections(value, path, here)
+        else:
+            raise StartupError(f'--params-file {path}: {here}: expected a node section with '
+                               f'ros__parameters (got {type(value).__name__} {value!r})'[:300])
+
+
+def check_params_file(path: str) -> None:
+    """Raise :class:`StartupError` unless ``path`` is a readable ROS params file.
+
+    The file must be YAML text whose top level maps node names (``node``, ``/ns/node``,
+    ``/**``; namespaces may nest) to sections with a ``ros__parameters`` mapping; an empty
+    file is accepted, as rcl does.
+    """
+    if not os.path.exists(path):
+        raise StartupError(f'--params-file {path}: no such file')
+    if not os.path.isfile(path):
+        raise StartupError(f'--params-file {path}: not a file')
+    try:
+        data = load_yaml(path)
+    except ConfigError as exc:
+        raise StartupError(f'--params-file {exc}') from None
+    _check_node_sections(data, path, '')
+
+
+def check_ros_arguments(args) -> None:
+    """Check every ``--params-file`` inside the ``--ros-args`` blocks of ``args`` (a full
+    command line, ``sys.argv`` style) with :func:`check_params_file`.
+
+    Raises
+    ------
+    StartupError
+        A ``--params-file`` without a file name or a file that is not a ROS params file.
+    """
+    args = list(args or ())
+    in_ros = False
+    for i, tok in enumerate(args):
+        if tok == '--ros-args':
+            in_ros = True
+        elif tok == '--':
+            in_ros = False
+        elif in_ros and tok == '--params-file':
+            if i + 1 >= len(args) or args[i + 1].startswith('-'):
+                raise StartupError('--params-file: needs a file name')
+            check_params_file(args[i + 1])
+
+
 def init_process(args=None) -> ShutdownSignals:
     """``rclpy.init`` of a process's default context without rclpy's signal handlers, and a
     :class:`ShutdownSignals` installed in their place (installed first, so a signal during
     ``rcl_init`` is recorded too).  Stop with :func:`spin_until_shutdown` (``stop=``), then
     :func:`close_executor`, ``destroy_node``, ``rclpy.try_shutdown()`` and
     :meth:`ShutdownSignals.restore`.
+
+    Raises
+    ------
+    StartupError
+        A ``--params-file`` of ``args`` (default ``sys.argv``) is not a ROS params file
+        (:func:`check_ros_arguments`), or rcl refuses the ROS arguments; nothing is
+        initialised then.
     """
+    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+    check_ros_arguments(sys.argv if args is None else args)
     stop = ShutdownSignals().install()
     try:
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except _rclpy.RCLError as exc:
+        stop.restore()
+        raise StartupError(f'invalid ROS arguments: {rcl_reason(exc)}') from None
     except BaseException:
         stop.restore()
         raise
@@ -302,10 +411,16 @@ def run_node(factory: Callable[[], Any], args=None,
     -------
     int
         0 after SIGINT/SIGTERM; 2 when a start-up parameter is invalid
-        (:class:`ParameterError` from the factory; the message on stderr names the parameter
-        and its allowed range); else as ``exit_status`` says.
+        (:class:`ParameterError` from the factory: the message on stderr names the parameter
+        and its allowed range, or the parameter the node does not declare) or the command
+        line cannot start the process (:class:`StartupError`: a missing or malformed
+        ``--params-file``, ROS arguments rcl refuses); else as ``exit_status`` says.
     """
-    stop = init_process(args)
+    try:
+        stop = init_process(args)
+    except StartupError as exc:
+        print(exc, file=sys.stderr)
+        return 2
     node = ex = None
     status = 0
     try:
