@@ -50,6 +50,13 @@ class EfficiencyConfig:
     resync_quiet: float           # [s] wall without an accepted state before a re-sync
 
     def __post_init__(self):
+        seen = set()
+        for name in self.joint_names:
+            if not isinstance(name, str) or not name:
+                raise ValueError(f'joint_names: entries must be non-empty strings (got {name!r})')
+            if name in seen:
+                raise ValueError(f'joint_names: {name!r} appears twice (names must be unique)')
+            seen.add(name)
         # a leg no event names would bound no cycle: '<leg>_<joint>' are the legs there are
         legs = sorted({j.rpartition('_')[0] for j in self.joint_names})
         if self.cycle_leg and self.cycle_leg not in legs:
