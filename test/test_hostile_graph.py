@@ -142,8 +142,20 @@ def test_stance_node_keeps_answering_after_a_forged_future_stamp_and_a_bridge_re
     for k in range(6, 16):
         real(k * ms)
     assert all(s <= 15 * ms for s, _ in cmds)
-    # A restarted bridge (time back to 0): state 0 re-published every 50 ms while unanswered
-    # (bounded), answered once the reader re-synced.
+    # The attacker alone cannot re-sync the reader while the bridge is on the graph ...
+    for _ in range(5):
+        seen = node.reader.rejected
+        bad.publish(_state_msg(layout, 0, q))
+        spin_until(lambda: node.reader.rejected > seen, 'the flooded state')
+        end = time.monotonic() + 0.05
+        spin_until(lambda: time.monotonic() > end, 'the flood period')
+    assert node.reader.reader.window.refused_resyncs >= 1 and node.counts['source_resyncs'] == 0
+    # ... a restarted bridge (a new publisher, time back to 0) can: state 0 re-published every
+    # 50 ms while unanswered (bounded), answered once the reader re-synced.
+    bridge.destroy_publisher(pub)
+    pub = add(Node('fake_bridge', context=ctx)).create_publisher(
+        JointState, '/joint_states', STATE_PUB_QOS)
+    spin_until(lambda: pub.get_subscription_count() >= 1, 'discovery of the new bridge')
     n = len(cmds)
     for _ in range(100):
         seen = node.reader.rejected + len(cmds)     # each state: rejected or answered

@@ -22,13 +22,17 @@ from sensor_msgs.msg import JointState
 from modal_jump.core.efficiency import EfficiencyMeter
 from modal_jump.nodes.diagnostics import DiagnosticsPublisher
 from modal_jump.nodes.drain import DrainedSubscriptions
-from modal_jump.nodes.inputs import MOTOR_SUFFIX, JointStateReader, PhaseEventFilter
+from modal_jump.nodes.inputs import (
+    MOTOR_SUFFIX, JointStateReader, PhaseEventFilter, SourcePin, graph_publishers)
 from modal_jump.nodes.params import STAMP_WINDOW_PARAMS, Param, declare_config
 from modal_jump.nodes.qos import LATCHED_QOS, PHASE_EVENTS_QOS, STATE_DRAIN_SUB_QOS
 from modal_jump.nodes.stamps import ns_to_stamp, stamp_to_ns
 from modal_jump.nodes.startup import run_node
 
 DEFAULT_JOINTS = ('fore_thigh', 'fore_pulley', 'hind_thigh', 'hind_pulley')
+#: most samples held for the event delay (20 ms of stamps: 20 at 1 kHz); the oldest of more
+#: (a stream stamped closer than its control period) are integrated early
+HELD_MAX = 2 * STATE_DRAIN_SUB_QOS.depth
 
 
 @dataclass(frozen=True)
@@ -95,7 +99,8 @@ class EfficiencyNode(Node):
             require_effort=True, max_abs_position=1e9, max_abs_velocity=c.max_abs_velocity,
             max_abs_effort=c.max_abs_effort, logger=self.get_logger(), label='/joint_states',
             as_arrays=False, ignore_unknown=True, max_stamp_step=c.max_stamp_step,
-            resync_count=c.resync_count, resync_quiet=c.resync_quiet, on_resync=self._on_resync)
+            resync_count=c.resync_count, resync_quiet=c.resync_quiet, on_resync=self._on_resync,
+            source=SourcePin(graph_publishers(self, '/joint_states')))
         self._n = n
         self._last_ns = None
         self._held = collections.deque()      # paired samples not integrated yet
@@ -154,8 +159,12 @@ class EfficiencyNode(Node):
         self._last_ns = t_ns
         n = self._n
         v = s.velocity
-        self._held.append((t_ns, v[:n], v[n:], s.effort[:n]))
-        self._integrate(t_ns - int(round(self.config.event_delay * 1e9)))
+        held = self._held
+        held.append((t_ns, v[:n], v[n:], s.effort[:n]))
+        upto = t_ns - int(round(self.config.event_delay * 1e9))
+        if len(held) > HELD_MAX:
+            upto = max(upto, held[-HELD_MAX - 1][0])
+        self._integrate(upto)
 
     def _integrate(self, upto_ns: int) -> None:
         """Integrate the held samples with stamps <= ``upto_ns``; a pending cycle boundary
@@ -258,6 +267,8 @@ class EfficiencyNode(Node):
             'eta_cycle': last.eta if last else math.nan,
             'eta_window': self.meter.window_figures().eta,
             'rejected_joint_states': self.reader.rejected,
+            **{f'rejected.{k}': n for k, n in sorted(self.reader.rejections.items())},
+            'refused_resyncs': self.reader.window.refused_resyncs,
             'rejected_phase_events': self.event_rejections,
             **{f'rejected_event.{k}': n for k, n in sorted(self.events.rejections.items())},
             'source_restarts': self.source_restarts, 'sample_gaps': self.meter.gaps,

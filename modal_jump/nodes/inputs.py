@@ -20,10 +20,12 @@ from typing import Sequence
 import numpy as np
 
 from modal_jump.nodes.stamps import stamp_to_ns
-from modal_jump.nodes.wire import WireError, decode_joint_state, decode_odometry
+from modal_jump.nodes.wire import (
+    JointStateEncoder, WireError, decode_joint_state, decode_odometry)
 
-__all__ = ['StampWindow', 'PhaseEventFilter', 'JointSample', 'JointStateReader', 'MOTOR_SUFFIX',
-           'StateLayout', 'RobotState', 'RobotStateReader', 'odometry_fields']
+__all__ = ['StampWindow', 'SourcePin', 'graph_publishers', 'state_size_bound', 'PhaseEventFilter',
+           'JointSample', 'JointStateReader', 'MOTOR_SUFFIX', 'StateLayout', 'RobotState',
+           'RobotStateReader', 'odometry_fields']
 
 
 class StampWindow:
@@ -41,6 +43,12 @@ class StampWindow:
     accepted and :attr:`resyncs` counts it.  An accepted in-window stamp drops the
     candidate, so while the real stream flows (the lockstep bridge re-publishes its state
     every ``command_timeout`` while it waits) another publisher never re-syncs the reader.
+    With a ``source`` (:class:`SourcePin`) a re-sync back in time also needs a publisher of
+    the stream's first accepted stamp to have left the graph (a restarted bridge is a new
+    publisher): a flood of old stamps from another publisher that holds the real states back
+    for ``quiet_ns`` does not take the reader over while the source it follows is still
+    there (refused re-syncs are counted in :attr:`refused_resyncs`).  A re-sync forward (the
+    followed source after a gap of lost states) needs no graph change.
 
     Parameters
     ----------
@@ -52,10 +60,13 @@ class StampWindow:
         Wall time without an accepted stamp before a re-sync [ns] (>= 0).
     wall_ns : callable
         Wall clock [ns] (``time.monotonic_ns``; tests pass their own).
+    source : SourcePin, optional
+        The stream's publishers; pinned at the first accepted stamp and at each re-sync.
     """
 
     def __init__(self, max_step_ns: int | None = None, resync_count: int = 3,
-                 quiet_ns: int = 250_000_000, wall_ns=time.monotonic_ns):
+                 quiet_ns: int = 250_000_000, wall_ns=time.monotonic_ns,
+                 source: 'SourcePin | None' = None):
         if max_step_ns is not None and max_step_ns <= 0:
             raise ValueError(f'max_step_ns: must be > 0 (got {max_step_ns})')
         if resync_count < 2:
@@ -69,6 +80,8 @@ class StampWindow:
         self._accepted_wall_ns = 0
         self.last_ns: int | None = None
         self.resyncs = 0
+        self.refused_resyncs = 0
+        self.source = source
         self._cand_ns: int | None = None
         self._cand_n = 0
 
@@ -82,6 +95,9 @@ class StampWindow:
             self._cand_ns, self._cand_n = None, 0
             if w is not None:
                 self._accepted_wall_ns = self._wall_ns()
+            src = self.source
+            if src is not None and not src.pinned:
+                src.pin()
             return None
         reason = 'stamp' if stamp_ns < last else 'stamp_ahead'
         if w is None:
@@ -94,12 +110,93 @@ class StampWindow:
         self._cand_ns = stamp_ns
         if (self._cand_n >= self.resync_count
                 and self._wall_ns() - self._accepted_wall_ns >= self.quiet_ns):
+            src = self.source
+            if src is not None and stamp_ns < last and not src.source_gone():
+                self.refused_resyncs += 1
+                return reason
+            if src is not None:
+                src.pin(refresh=True)
             self.last_ns = stamp_ns
             self._accepted_wall_ns = self._wall_ns()
             self._cand_ns, self._cand_n = None, 0
             self.resyncs += 1
             return 'resync'
         return reason
+
+
+class SourcePin:
+    """The publishers a state stream came from, read from the ROS graph.
+
+    rclpy's message info carries no publisher identity here, so a message cannot be
+    attributed to its sender; the graph can say whether the sender a reader follows is still
+    there.  :meth:`pin` records the publishers of the topic (their GIDs) when the reader
+    accepts its first stamp (and again at a re-sync); :meth:`source_gone` is True when one of
+    them has left the graph (a restarted bridge is a new publisher) or nothing was pinned.
+    The graph is read at most once per ``period_ns`` of wall time (a flood asks at every
+    message).
+
+    Parameters
+    ----------
+    publishers : callable
+        ``publishers() -> iterable`` of the topic's publisher GIDs (hashable), e.g. from a
+        node's ``get_publishers_info_by_topic``.
+    period_ns : int
+        Wall time [ns] a graph answer is reused.
+    wall_ns : callable
+        Wall clock [ns].
+    """
+
+    def __init__(self, publishers, period_ns: int = 100_000_000, wall_ns=time.monotonic_ns):
+        self.publishers = publishers
+        self.period_ns = int(period_ns)
+        self._wall_ns = wall_ns
+        self.pinned: frozenset = frozenset()
+        self._seen: frozenset = frozenset()
+        self._seen_wall_ns: int | None = None
+
+    def _current(self, refresh: bool = False) -> frozenset:
+        now = self._wall_ns()
+        if refresh or self._seen_wall_ns is None or now - self._seen_wall_ns >= self.period_ns:
+            self._seen = frozenset(self.publishers())
+            self._seen_wall_ns = now
+        return self._seen
+
+    def pin(self, refresh: bool = False) -> None:
+        """Follow the publishers on the graph now."""
+        self.pinned = self._current(refresh)
+
+    def source_gone(self) -> bool:
+        """Whether a pinned publisher has left the graph (True with none pinned)."""
+        return not self.pinned or not self.pinned <= self._current()
+
+
+def graph_publishers(node, topic: str):
+    """``() -> [GID bytes]`` of the publishers of ``topic`` seen by ``node`` (the
+    ``publishers`` of :class:`SourcePin`).
+    """
+    return lambda: [bytes(i.endpoint_gid) for i in node.get_publishers_info_by_topic(topic)]
+
+
+#: [bytes] per joint beyond the reader's own in :func:`state_size_bound`: a name of up to
+#: 32 bytes and its three doubles
+_EXTRA_JOINT_BYTES = 4 + 32 + 4 + 3 * 8
+#: [bytes] room for a ``header.frame_id`` in :func:`state_size_bound`
+_FRAME_ID_BYTES = 256
+
+
+def state_size_bound(names: Sequence[str], extra_joints: int = 16) -> int:
+    """Largest serialized ``sensor_msgs/JointState`` a reader of ``names`` decodes [bytes].
+
+    The CDR size of a state of exactly these joints (position, velocity and effort each),
+    plus a ``header.frame_id`` of up to 256 bytes and ``extra_joints`` more joints with
+    names of up to 32 bytes (joints of the message the reader ignores, e.g. the efficiency
+    node's base joints): for the quadruped's 11 joints 1 788 bytes.  A longer message is not
+    a state of this robot; rejecting it on its length keeps the cost of every message to a
+    few µs (decoding a 100 000-name message takes about half a second).
+    """
+    n = len(names)
+    exact = len(JointStateEncoder(names).encode(0, (0.0,) * n, (0.0,) * n, (0.0,) * n))
+    return exact + _FRAME_ID_BYTES + extra_joints * _EXTRA_JOINT_BYTES
 
 
 @dataclass(frozen=True)
@@ -124,7 +221,9 @@ class JointStateReader:
     missing or unknown; a required field's length differs from the names'; a required value
     is NaN/inf or outside its range; or its stamp is outside the window of
     :class:`StampWindow` (older than the last accepted one, or with ``max_stamp_step`` set,
-    more than that ahead of it; equal stamps are accepted).  Each rejection is counted in
+    more than that ahead of it; equal stamps are accepted).  Serialized bytes longer than
+    ``max_bytes`` are rejected (``'size'``) before they are decoded: the cost of a message is
+    bounded whatever its size.  Each rejection is counted in
     :attr:`rejections` by reason and logged as an error at most once per ``log_period``
     seconds per reason.  :attr:`last` keeps the last good sample.
 
@@ -154,6 +253,11 @@ class JointStateReader:
     on_resync : callable, optional
         ``on_resync(previous_ns, new_ns)`` when the reader re-synced (before the sample is
         returned): a source whose time restarted has ``new_ns < previous_ns``.
+    source : SourcePin, optional
+        Re-sync only when the followed publisher left the graph (:class:`StampWindow`).
+    max_bytes : int or None
+        Longest serialized message decoded [bytes]; None: :func:`state_size_bound` of
+        ``names``.
     """
 
     def __init__(self, names: Sequence[str], *, require_effort: bool = False,
@@ -161,11 +265,13 @@ class JointStateReader:
                  max_abs_effort=100.0, logger=None, label: str = 'joint_states',
                  log_period: float = 1.0, as_arrays: bool = True,
                  ignore_unknown: bool = False, max_stamp_step: float | None = None,
-                 resync_count: int = 3, resync_quiet: float = 0.25, on_resync=None):
+                 resync_count: int = 3, resync_quiet: float = 0.25, on_resync=None,
+                 source: SourcePin | None = None, max_bytes: int | None = None):
         self.names = tuple(names)
         self.window = StampWindow(None if max_stamp_step is None
                                   else int(round(max_stamp_step * 1e9)), resync_count,
-                                  int(round(resync_quiet * 1e9)))
+                                  int(round(resync_quiet * 1e9)), source=source)
+        self.max_bytes = state_size_bound(self.names) if max_bytes is None else int(max_bytes)
         self.on_resync = on_resync
         self.ignore_unknown = ignore_unknown
         if len(set(self.names)) != len(self.names) or not self.names:
@@ -238,6 +344,9 @@ class JointStateReader:
         counted).
         """
         if isinstance(msg, (bytes, bytearray, memoryview)):
+            if len(msg) > self.max_bytes:
+                return self._reject('size', f'{len(msg)} bytes, more than the {self.max_bytes} '
+                                    'of a state of these joints')
             try:
                 f = decode_joint_state(msg)
             except WireError as exc:
@@ -366,7 +475,8 @@ class RobotStateReader:
     """Validate the robot state ``sensor_msgs/JointState`` (:class:`StateLayout`) by name.
 
     The rules of :class:`JointStateReader` (names matched in any order, lengths, NaN/inf,
-    ranges, stamps in a window (:class:`StampWindow`); rejections counted by reason in :attr:`rejections`),
+    ranges, stamps in a window (:class:`StampWindow`), the size bound of the layout before
+    decoding; rejections counted by reason in :attr:`rejections`),
     with one range per joint: link and motor positions ``max_abs_position`` [rad],
     velocities ``max_abs_velocity`` [rad/s], efforts ``max_abs_effort`` [Nm]; the trunk
     position ``max_abs_base_position`` [m] (pitch ``max_abs_position``), its speed
@@ -381,7 +491,8 @@ class RobotStateReader:
                  max_abs_trunk_speed: float = 50.0, max_abs_base_position: float = 1e6,
                  logger=None, label: str = '/joint_states', log_period: float = 1.0,
                  as_arrays: bool = True, max_stamp_step: float | None = None,
-                 resync_count: int = 3, resync_quiet: float = 0.25, on_resync=None):
+                 resync_count: int = 3, resync_quiet: float = 0.25, on_resync=None,
+                 source: SourcePin | None = None):
         self.layout = layout
         n_j = len(layout.links) + len(layout.motors)
         base_pos = [max_abs_base_position, max_abs_base_position, max_abs_position]
@@ -393,7 +504,8 @@ class RobotStateReader:
             max_abs_velocity=[max_abs_velocity] * n_j + base_vel[:nb],
             max_abs_effort=[max_abs_effort] * (n_j + nb), logger=logger, label=label,
             log_period=log_period, as_arrays=as_arrays, max_stamp_step=max_stamp_step,
-            resync_count=resync_count, resync_quiet=resync_quiet, on_resync=on_resync)
+            resync_count=resync_count, resync_quiet=resync_quiet, on_resync=on_resync,
+            source=source)
         self.as_arrays = as_arrays
         n = len(layout.links)
         self._cuts = (n, 2 * n, 2 * n + nb)

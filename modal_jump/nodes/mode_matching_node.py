@@ -39,7 +39,8 @@ from modal_jump.core.leg_state import hip_state
 from modal_jump.core.matching import MatchingError
 from modal_jump.nodes.diagnostics import DiagnosticsPublisher
 from modal_jump.nodes.drain import DrainedSubscriptions
-from modal_jump.nodes.inputs import RobotStateReader, PhaseEventFilter
+from modal_jump.nodes.inputs import (
+    PhaseEventFilter, RobotStateReader, SourcePin, graph_publishers)
 from modal_jump.nodes.params import STAMP_WINDOW_PARAMS, Param, declare_config, parameter_errors
 from modal_jump.nodes.qos import LATCHED_QOS, MODE_STATE_QOS, PHASE_EVENTS_QOS, STATE_DRAIN_SUB_QOS
 from modal_jump.nodes.stamps import ns_to_stamp, stamp_to_ns
@@ -141,7 +142,9 @@ class ModeMatchingNode(Node):
                                        logger=self.get_logger(), label='/joint_states',
                                        max_stamp_step=c.max_stamp_step,
                                        resync_count=c.resync_count,
-                                       resync_quiet=c.resync_quiet, on_resync=self._on_resync)
+                                       resync_quiet=c.resync_quiet, on_resync=self._on_resync,
+                                       source=SourcePin(graph_publishers(
+                                           self, '/joint_states')))
         # trunk (pose, twist) by stamp, so the takeoff plan uses the state of the takeoff step
         self._trunk = collections.OrderedDict()
         self._trunk_keep = 2 * STATE_DRAIN_SUB_QOS.depth   # > one drained batch
@@ -237,9 +240,12 @@ class ModeMatchingNode(Node):
         # stamp (_plan_y_at): a takeoff event arriving after later states (batched input)
         # cannot change the y_des of the states before or after it (determinism).
         backlog = self._mode_backlog
+        if backlog and backlog[-1].stamp_ns == stamp:
+            return                      # a re-published state: its mode is due once
         backlog.append(s)
         upto = stamp - self._mode_delay_ns
-        while backlog and backlog[0].stamp_ns <= upto:
+        # at most _trunk_keep states held (the oldest of more are computed early)
+        while backlog and (backlog[0].stamp_ns <= upto or len(backlog) > self._trunk_keep):
             self._mode_state(backlog.popleft())
 
     def _on_resync(self, previous_ns: int, new_ns: int) -> None:
@@ -405,6 +411,8 @@ class ModeMatchingNode(Node):
         values['drained_max_batch'] = self.inputs.max_batch
         values['drain_overflows'] = self.inputs.overflows
         values['rejected_joint_states'] = self.reader.rejected
+        values.update({f'rejected.{k}': n for k, n in sorted(self.reader.rejections.items())})
+        values['refused_resyncs'] = self.reader.reader.window.refused_resyncs
         values.update({f'rejected_event.{k}': n for k, n in sorted(self.events.rejections.items())})
         values.update({f'beta.{leg}': p.beta for leg, p in self.planners.items()})
         bad = self.counts['plan_failures'] or self.reader.rejected or self.events.rejected

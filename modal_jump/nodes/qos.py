@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-__all__ = ['STATE_PUB_QOS', 'STATE_SUB_QOS', 'STATE_DRAIN_SUB_QOS', 'COMMAND_QOS',
+__all__ = ['STATE_PUB_QOS', 'STATE_SUB_QOS', 'CONTROL_STATE_SUB_QOS', 'STATE_DRAIN_SUB_QOS', 'COMMAND_QOS',
            'PHASE_EVENTS_QOS', 'LATCHED_QOS', 'MODE_STATE_QOS', 'DIAGNOSTICS_QOS', 'CLOCK_QOS',
            'CONTACTS_QOS', 'QUIET_PUB', 'QUIET_SUB']
 
@@ -25,6 +25,11 @@ def _qos(depth: int, reliable: bool, latched: bool = False) -> QoSProfile:
 STATE_PUB_QOS = _qos(10, reliable=True)
 #: the same streams, subscribed
 STATE_SUB_QOS = _qos(10, reliable=False)
+#: /joint_states of the stance node: one history per reader holds every publisher's messages,
+#: so a burst from another publisher (each rejected in a few µs) must not push the real state
+#: out before the node takes it: 100 = 10 ms of a 10 kHz flood.  Lockstep has one real state
+#: in flight; free-running, a controller that fell behind answers what is queued.
+CONTROL_STATE_SUB_QOS = _qos(100, reliable=False)
 #: State streams read in batches and buffered by stamp (:class:`DrainedSubscriptions`, every
 #: 50 ms by default; mode matching's odometry for the takeoff plan): still best effort, but
 #: deep enough for 10 kHz (lockstep runs faster than real time) between two drains.

@@ -63,11 +63,11 @@ from modal_jump.core.control import Phase, TouchdownPlan
 from modal_jump.core.control.limits import MotorLimits
 from modal_jump.core.leg_state import leg_measurements
 from modal_jump.nodes.diagnostics import DiagnosticsPublisher
-from modal_jump.nodes.inputs import RobotStateReader
+from modal_jump.nodes.inputs import RobotStateReader, SourcePin, graph_publishers
 from modal_jump.nodes.params import (
     STAMP_WINDOW_PARAMS, Param, declare_config, parameter_errors)
 from modal_jump.nodes.qos import (
-    COMMAND_QOS, LATCHED_QOS, PHASE_EVENTS_QOS, QUIET_PUB, QUIET_SUB, STATE_SUB_QOS)
+    COMMAND_QOS, CONTROL_STATE_SUB_QOS, LATCHED_QOS, PHASE_EVENTS_QOS, QUIET_PUB, QUIET_SUB)
 from modal_jump.nodes.stamps import ns_to_stamp, stamp_to_ns
 from modal_jump.nodes.startup import StartGate, run_node
 from modal_jump.nodes.watchdog import StaleWatchdog
@@ -163,7 +163,8 @@ class StanceControlNode(Node):
             max_abs_trunk_speed=c.max_abs_trunk_speed, logger=self.get_logger(),
             label='/joint_states', max_stamp_step=c.max_stamp_step,
             resync_count=c.resync_count, resync_quiet=c.resync_quiet,
-            on_resync=self._on_resync)
+            on_resync=self._on_resync,
+            source=SourcePin(graph_publishers(self, '/joint_states')))
         self.watchdog = StaleWatchdog(c.stale_timeout)
         limits = self.setup.control.limits
         n_legs = len(self.setup.legs)
@@ -201,7 +202,7 @@ class StanceControlNode(Node):
         self.pub_events = self.create_publisher(PhaseEvent, '/phase_events', PHASE_EVENTS_QOS)
         # The 1 kHz state stream arrives as CDR bytes (raw): modal_jump.nodes.wire decodes it
         # in a fraction of rclpy's message conversion (the callback accepts messages too).
-        self.create_subscription(JointState, '/joint_states', self.on_state, STATE_SUB_QOS,
+        self.create_subscription(JointState, '/joint_states', self.on_state, CONTROL_STATE_SUB_QOS,
                                  event_callbacks=QUIET_SUB, raw=True)
         self.create_subscription(TouchdownTarget, '/touchdown_target', self.on_target,
                                  LATCHED_QOS)
@@ -454,6 +455,7 @@ class StanceControlNode(Node):
         values.update({'rejected_joint_states': self.reader.rejected,
                        **{f'rejected.{k}': n for k, n in sorted(self.reader.rejections.items())},
                        'resyncs': self.reader.reader.window.resyncs,
+                       'refused_resyncs': self.reader.reader.window.refused_resyncs,
                        **{f'rejected_target.{k}': n
                           for k, n in sorted(self.target_rejections.items())},
                        'safe_hold': self.safe_hold})
