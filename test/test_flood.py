@@ -92,6 +92,25 @@ def test_oversized_state_is_rejected_on_its_length_without_decoding(monkeypatch)
     assert tight.read(_state_bytes(layout, MS)) is None and tight.rejections['size'] == 1
 
 
+def test_rejections_are_logged_once_per_reason_and_period():
+    class Logger:
+        def __init__(self):
+            self.lines = []
+
+        def error(self, text, **kw):
+            assert not kw               # throttled by the reader, not by rclpy
+            self.lines.append(text)
+    log = Logger()
+    layout = _layout()
+    reader = inputs.RobotStateReader(layout, logger=log, log_period=60.0)
+    assert reader.read(_state_bytes(layout, 2 * MS)) is not None
+    for _ in range(100):
+        reader.read(_state_bytes(layout, MS))
+        reader.read(_big_state(1000))
+    assert dict(reader.rejections) == {'stamp': 100, 'size': 100}
+    assert len(log.lines) == 2 and 'bytes, more than' in log.lines[1]
+
+
 # --------------------------------------------------------------------------- source pin
 def test_old_stamps_re_sync_only_after_the_followed_publisher_left_the_graph():
     graph = {'pubs': [b'bridge']}

@@ -152,10 +152,45 @@ def bench_eigen_derivative(n=2000):
     }
 
 
+def bench_state_reader(n=5000):
+    """Cost per ``/joint_states`` message of the stance node's reader under a flood
+    (target: every rejection < 10 µs, docs/notes/ros_loop.md "Floods on the state topic"):
+    a real state, a plausible one with an old stamp, a 360 kB message and one of 100 000
+    names (both rejected on their length, never decoded).
+    """
+    from modal_jump.nodes import wire
+    from modal_jump.nodes.inputs import RobotStateReader
+    from modal_jump.nodes.robot_setup import load_setup
+
+    layout = load_setup('quadruped', '', '').layout
+    names = layout.names
+    k = len(names)
+    enc = wire.JointStateEncoder(names)
+    reader = RobotStateReader(layout, max_stamp_step=0.04)
+    stamp = [10 ** 9]
+
+    def real():
+        stamp[0] += 1_000_000
+        return reader.read(enc.encode(stamp[0], [0.1] * k, [0.0] * k, [0.0] * k))
+
+    old = enc.encode(0, [0.1] * k, [0.0] * k, [0.0] * k)
+    # a header and 0-filled counts: only the length matters to the reader
+    big, huge = (wire._LE + bytes(size) for size in (360_000, 3_600_000))
+    t_encode = _time_calls(lambda: enc.encode(stamp[0], [0.1] * k, [0.0] * k, [0.0] * k), n)
+    figs = {'real_state_read_median_us': _percentiles(_time_calls(real, n))[0]
+            - _percentiles(t_encode)[0]}
+    for key, msg in (('old_stamp', old), ('size_360kB', big), ('names_1e5', huge)):
+        figs[f'{key}_rejected_median_us'] = _percentiles(
+            _time_calls(lambda: reader.read(msg), n))[0]
+    figs['rejected'] = sum(reader.rejections.values())
+    return figs
+
+
 SECTIONS = [
     ('modal matching (2-DoF, |dy| < 1e-9)', bench_matching),
     ('stance mode() per call', bench_mode_call),
     ('eigenvector derivative', bench_eigen_derivative),
+    ('state reader under a flood (rejection < 10 us)', bench_state_reader),
 ]
 
 

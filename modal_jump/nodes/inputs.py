@@ -285,6 +285,7 @@ class JointStateReader:
         self.log_period = log_period
         self.as_arrays = as_arrays
         self.rejections: collections.Counter = collections.Counter()
+        self._log_after: dict = {}      # reason -> wall time [s] of its next error log
         self.accepted = 0
         self.last: JointSample | None = None
         # (names tuple, permutation array, limits in message order, perm is the identity)
@@ -305,8 +306,12 @@ class JointStateReader:
     def _reject(self, reason: str, detail: str) -> None:
         self.rejections[reason] += 1
         if self.logger is not None:
-            self.logger.error(f'{self.label}: rejected message: {detail}',
-                              throttle_duration_sec=self.log_period)
+            # throttled here: rclpy's throttled call costs ~80 µs even when it logs nothing
+            # (it inspects the caller's frame), too much per message of a flood
+            now = time.monotonic()
+            if now >= self._log_after.get(reason, -math.inf):
+                self._log_after[reason] = now + self.log_period
+                self.logger.error(f'{self.label}: rejected message: {detail}')
         return None
 
     def _out_of_range(self, fname: str, data, lim: float) -> None:
@@ -372,7 +377,6 @@ class JointStateReader:
         fields = [('position', position, lim_p), ('velocity', velocity, lim_v)]
         if self.require_effort:
             fields.append(('effort', effort, lim_e))
-        out = []
         for fname, data, lim in fields:
             if len(data) != n:
                 return self._reject('length', f'{fname} has {len(data)} entries for {n} names')
@@ -386,14 +390,6 @@ class JointStateReader:
                 for x, b in zip(data, lim):
                     if not -b <= x <= b:
                         return self._out_of_range(fname, data, b)
-            if self.as_arrays:
-                a = np.array(data, dtype=float)
-                out.append(a if identity else a[perm])
-            else:
-                if not identity:
-                    out.append(tuple(float(data[i]) for i in perm))
-                else:
-                    out.append(data if type(data) is tuple else tuple(map(float, data)))
         previous = self.window.last_ns
         verdict = self.window.check(stamp_ns)
         if verdict == 'resync':
@@ -405,6 +401,16 @@ class JointStateReader:
         elif verdict is not None:
             return self._reject(verdict, f'stamp {stamp_ns} ns outside the window after '
                                 f'{previous} ns')
+        # the output only for an accepted message (a flood of old stamps costs less)
+        out = []
+        for _, data, _ in fields:
+            if self.as_arrays:
+                a = np.array(data, dtype=float)
+                out.append(a if identity else a[perm])
+            elif not identity:
+                out.append(tuple(float(data[i]) for i in perm))
+            else:
+                out.append(data if type(data) is tuple else tuple(map(float, data)))
         sample = JointSample(stamp_ns, out[0], out[1], out[2] if self.require_effort else None)
         self.last = sample
         self.accepted += 1
