@@ -47,6 +47,7 @@ from sensor_msgs.msg import JointState
 
 from modal_jump_msgs.msg import ContactState
 from modal_jump.nodes.diagnostics import DiagnosticsPublisher
+from modal_jump.nodes.inputs import state_size_bound
 from modal_jump.nodes.params import Param, ParameterError, declare_config, parameter_errors
 from modal_jump.nodes.qos import (
     CLOCK_QOS, COMMAND_QOS, CONTACTS_QOS, QUIET_PUB, QUIET_SUB, STATE_PUB_QOS)
@@ -242,6 +243,9 @@ class SimBridgeNode(Node):
                                   'late_commands': 0, 'missed_cycles': 0,
                                   'watchdog_trips': 0, 'watchdog_ticks': 0})
         self.rejections: dict[str, int] = {}
+        # a longer command is not one for these motors: rejected on its length, not decoded
+        self._max_command_bytes = state_size_bound(self.names)
+        self._log_after = -math.inf      # wall time [s] of the next rejection error log
         self.last_error = ''
         self.failed = ''                     # SimulationError text; the bridge stops
         self._last_cmd_ns = -1
@@ -396,8 +400,12 @@ class SimBridgeNode(Node):
             self.get_logger().debug(f'rejected motor command: {message}')
             return
         self.last_error = message
-        self.get_logger().error(f'rejected motor command: {message}',
-                                throttle_duration_sec=1.0)
+        # throttled here: rclpy's throttled call inspects the caller's frame (~80 µs) even
+        # when it logs nothing, too much per message of a flood
+        now = time.monotonic()
+        if now >= self._log_after:
+            self._log_after = now + 1.0
+            self.get_logger().error(f'rejected motor command: {message}')
 
     def _on_command(self, msg: JointState | bytes) -> None:
         """A motor command: the message, or its CDR bytes (the subscription is raw)."""
@@ -405,6 +413,9 @@ class SimBridgeNode(Node):
             return
         try:
             if isinstance(msg, bytes):
+                if len(msg) > self._max_command_bytes:
+                    raise CommandError('oversized', f'motor command: {len(msg)} bytes, more than '
+                                       f'the {self._max_command_bytes} of these motors')
                 try:
                     f = decode_joint_state(msg)
                 except WireError as exc:

@@ -79,17 +79,17 @@ def test_oversized_state_is_rejected_on_its_length_without_decoding(monkeypatch)
     huge = _big_state(100_000)                 # 100 000 names: 3.6 MB
     assert len(huge) > 100_000 * 36
     assert reader.read(huge) is None
-    assert dict(reader.rejections) == {'size': 1} and calls == []
+    assert dict(reader.rejections) == {'oversized': 1} and calls == []
     assert reader.read(_state_bytes(layout, MS)) is not None and len(calls) == 1
     # one byte over the bound: rejected, the bound itself: decoded (here: no names)
     bound = reader.reader.max_bytes
     assert reader.read(b'\x00\x01\x00\x00' + bytes(bound - 3)) is None
-    assert reader.rejections['size'] == 2 and len(calls) == 1
+    assert reader.rejections['oversized'] == 2 and len(calls) == 1
     assert reader.read(b'\x00\x01\x00\x00' + bytes(bound - 4)) is None
     assert reader.rejections['names'] == 1 and calls[-1] == bound
     # an explicit bound
     tight = inputs.JointStateReader(layout.names, max_bytes=100)
-    assert tight.read(_state_bytes(layout, MS)) is None and tight.rejections['size'] == 1
+    assert tight.read(_state_bytes(layout, MS)) is None and tight.rejections['oversized'] == 1
 
 
 def test_rejections_are_logged_once_per_reason_and_period():
@@ -107,7 +107,7 @@ def test_rejections_are_logged_once_per_reason_and_period():
     for _ in range(100):
         reader.read(_state_bytes(layout, MS))
         reader.read(_big_state(1000))
-    assert dict(reader.rejections) == {'stamp': 100, 'size': 100}
+    assert dict(reader.rejections) == {'stamp': 100, 'oversized': 100}
     assert len(log.lines) == 2 and 'bytes, more than' in log.lines[1]
 
 
@@ -295,7 +295,7 @@ def _rss_bytes():
 def test_huge_states_are_rejected_undecoded_and_memory_stays_bounded(ros, monkeypatch):
     """360 kB states (10 000 joints) and one of 100 000 names from another publisher,
     interleaved with the real ones, to the stance node, efficiency and mode matching: each
-    is rejected on its length (``rejected.size``, on /diagnostics) without a decoder call,
+    is rejected on its length (``rejected.oversized``, on /diagnostics) without a decoder call,
     the real states are answered, and the process (the nodes and both publishers) grows by
     less than 20 MB while 100 of them (36 MB) go to each of the three readers.
     """
@@ -328,21 +328,21 @@ def test_huge_states_are_rejected_undecoded_and_memory_stays_bounded(ros, monkey
     _first_state(pub, bad, layout, big, node.reader, cmds, spin_until, drain)
     spin_until(lambda: drain() or all(r.accepted == 1 and r.rejected >= 1 for r in readers),
                'the first states everywhere')
-    base = [r.rejections['size'] for r in readers]
+    base = [r.rejections['oversized'] for r in readers]
     calls.clear()
     rss0 = _rss_bytes()
     rounds = 100
     for k in range(2, rounds + 2):
         pub.publish(_state_bytes(layout, k * MS))
         bad.publish(big)
-        spin_until(lambda: drain() or all(r.rejections['size'] >= b + k - 1 and r.accepted >= k
+        spin_until(lambda: drain() or all(r.rejections['oversized'] >= b + k - 1 and r.accepted >= k
                                           for r, b in zip(readers, base)),
                    f'state {k} and the huge one')
     growth = _rss_bytes() - rss0
     huge = _big_state(100_000)
     assert len(huge) > 3_000_000
     bad.publish(huge)
-    spin_until(lambda: drain() or all(r.rejections['size'] == b + rounds + 1
+    spin_until(lambda: drain() or all(r.rejections['oversized'] == b + rounds + 1
                                       for r, b in zip(readers, base)), 'the 100 000-name state')
     assert all(n < 2000 for n in calls)       # no huge message reached the decoder
     assert len(calls) == 3 * rounds
@@ -350,10 +350,10 @@ def test_huge_states_are_rejected_undecoded_and_memory_stays_bounded(ros, monkey
     assert len(f.name) == 10_000 and len(f.effort) == 10_000
     assert cmds[-1] == (rounds + 1) * MS and len(cmds) == rounds + 1
     for r in readers:
-        assert set(r.rejections) == {'size'} and r.accepted == rounds + 1
+        assert set(r.rejections) == {'oversized'} and r.accepted == rounds + 1
     assert growth < 20 * 2**20, f'RSS grew by {growth / 2**20:.1f} MB'
     for n, r in zip((node, eff, mm), readers):
-        assert n._status()[2]['rejected.size'] == r.rejections['size']
+        assert n._status()[2]['rejected.oversized'] == r.rejections['oversized']
 
 
 @pytest.mark.ros
@@ -380,3 +380,27 @@ def test_node_queues_hold_a_bounded_number_of_states(ros):
         assert len(eff._held) <= HELD_MAX and len(mm._mode_backlog) <= mm._trunk_keep
     assert eff.reader.accepted == n and mm.reader.accepted == n + 2
     assert eff.meter.samples >= n - HELD_MAX
+
+
+@pytest.mark.ros
+@pytest.mark.sim
+def test_bridge_rejects_an_oversized_command_without_decoding(ros, monkeypatch):
+    """A ``/motor_commands`` message longer than a command for the bridge's motors is
+    ``rejected.oversized`` on its length; the decoder is not called.
+    """
+    import sim_bridge.bridge_node as bridge_node
+    from rclpy.parameter import Parameter
+    calls = []
+
+    def counting_decode(buf):
+        calls.append(len(buf))
+        return wire.decode_joint_state(buf)
+    monkeypatch.setattr(bridge_node, 'decode_joint_state', counting_decode)
+    ctx, add, _ = ros
+    bridge = add(bridge_node.SimBridgeNode(context=ctx, parameter_overrides=[
+        Parameter('robot', value='hopper'), Parameter('command_source', value='')]))
+    bridge._on_command(_big_state(100_000))
+    assert bridge.rejections == {'oversized': 1} and calls == []
+    assert bridge._status()[2]['rejected.oversized'] == 1
+    bridge._on_command(wire.JointStateEncoder(bridge.names).encode(0, [0.0] * len(bridge.names)))
+    assert len(calls) == 1

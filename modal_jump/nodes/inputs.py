@@ -222,8 +222,8 @@ class JointStateReader:
     is NaN/inf or outside its range; or its stamp is outside the window of
     :class:`StampWindow` (older than the last accepted one, or with ``max_stamp_step`` set,
     more than that ahead of it; equal stamps are accepted).  Serialized bytes longer than
-    ``max_bytes`` are rejected (``'size'``) before they are decoded: the cost of a message is
-    bounded whatever its size.  Each rejection is counted in
+    ``max_bytes`` are rejected (``'oversized'``) before they are decoded: the cost of a
+    message is bounded whatever its size.  Each rejection is counted in
     :attr:`rejections` by reason and logged as an error at most once per ``log_period``
     seconds per reason.  :attr:`last` keeps the last good sample.
 
@@ -350,8 +350,8 @@ class JointStateReader:
         """
         if isinstance(msg, (bytes, bytearray, memoryview)):
             if len(msg) > self.max_bytes:
-                return self._reject('size', f'{len(msg)} bytes, more than the {self.max_bytes} '
-                                    'of a state of these joints')
+                return self._reject('oversized', f'{len(msg)} bytes, more than the '
+                                    f'{self.max_bytes} of a state of these joints')
             try:
                 f = decode_joint_state(msg)
             except WireError as exc:
