@@ -3,17 +3,20 @@
 # Every parameter is declared with a description and range in the node
 # (ros2 param describe /stance_control_node stale_timeout); values out of range make the node
 # exit with status 2 naming the parameter.  Floats must be written with a decimal point.
+# Sections are '/**/<node>' (rcl's wildcard): they apply in every namespace, e.g. under
+# modal-jump run --namespace /robot1 or ros2 launch ... namespace:=/robot1.
 
-mode_matching_node:
+/**/mode_matching_node:
   ros__parameters:
     robot: quadruped
     robot_config: ""          # empty: share/modal_jump/config/robot_quadruped.yaml
     control_config: ""        # empty: config/quadruped_control.yaml, else hopper_control.yaml
     mode_rate: 100.0          # [Hz] /mode_state, by message stamps
-    takeoff_angle_des: 0.0    # [rad] desired takeoff velocity angle (hopper / no ramp).  Not
-                              # used with quadruped.ramp_hops > 0 (common plan): the target then
-                              # ramps 0 -> control file's foot_placement.takeoff_angle_des over
-                              # the first ramp_hops plans, with the stance node's y_des ramp
+    # takeoff_angle_des [rad], the desired takeoff velocity angle (default 0.0), is not set
+    # here: with quadruped.ramp_hops > 0 (common plan) the target ramps 0 -> the control
+    # file's foot_placement.takeoff_angle_des over the first ramp_hops plans, with the stance
+    # node's y_des ramp, until takeoff_angle_des is given (here, -p, or at runtime): then the
+    # parameter is the target from the next plan on.
     takeoff_set_point: angle  # angle: takeoff_angle_des | speed: forward_speed_des
     forward_speed_des: 0.0    # [m/s] (takeoff_set_point: speed)
     max_abs_position: 6.283185307179586   # [rad]
@@ -26,7 +29,7 @@ mode_matching_node:
     resync_count: 3           # consistent out-of-window states re-sync (restarted bridge)
     resync_quiet: 0.25        # [s] wall ... once no state was accepted for this long
 
-stance_control_node:
+/**/stance_control_node:
   ros__parameters:
     robot: quadruped
     robot_config: ""
@@ -48,7 +51,7 @@ stance_control_node:
                               # modal-jump run --free-running, make bench, set it to 0.0)
     coordination: quadruped   # quadruped (QuadrupedController) | independent (per-leg)
 
-efficiency_node:
+/**/efficiency_node:
   ros__parameters:
     joint_names: [fore_thigh, fore_pulley, hind_thigh, hind_pulley]   # links; motors: <name>_motor
     window: 2.0               # [s] sliding window of eta_window
@@ -65,7 +68,7 @@ efficiency_node:
     resync_count: 3           # consistent out-of-window states re-sync (restarted bridge)
     resync_quiet: 0.25        # [s] wall ... once no state was accepted for this long
 
-recorder_node:
+/**/recorder_node:
   ros__parameters:
     # topics: default = the whole TOPICS table (docs/ARCHITECTURE.md)
     output: ""                # empty: runs/<timestamp>/bag
