@@ -11,6 +11,12 @@ BUILD  := $(CURDIR)/build
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export ROS_DOMAIN_ID ?= 77
 export RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
+# Fast DDS binds its sockets to the loopback interface only (the LOCALHOST range above only
+# limits whom discovery talks to); Fast DDS 2.x reads FASTRTPS_..., Fast DDS 3 FASTDDS_...
+export FASTRTPS_DEFAULT_PROFILES_FILE ?= $(CURDIR)/config/fastdds_localhost.xml
+export FASTDDS_DEFAULT_PROFILES_FILE ?= $(FASTRTPS_DEFAULT_PROFILES_FILE)
+# ROS logs of the tools started here; the demo and `modal-jump run` log into their run folder.
+export ROS_LOG_DIR ?= $(CURDIR)/runs/ros_log
 export AMENT_PREFIX_PATH := $(VENV)
 export VIRTUAL_ENV := $(VENV)
 export PATH := $(VENV)/bin:$(PATH)

@@ -9,12 +9,14 @@ setup(
     name=package_name,
     version='0.1.0',
     packages=find_packages(include=['modal_jump', 'modal_jump.*', 'sim_bridge', 'sim_bridge.*']),
-    # Data files (config/*.yaml, *.json, the URDFs) live in share/modal_jump only, where
-    # modal_jump.core.package_data finds them (its KINDS mirror these entries).
+    # Data files (config/*.yaml, *.json, the Fast DDS profile *.xml, the URDFs) live in
+    # share/modal_jump only, where modal_jump.core.package_data finds them (its KINDS mirror
+    # these entries).
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
-        ('share/' + package_name + '/config', glob('config/*.yaml') + glob('config/*.json')),
+        ('share/' + package_name + '/config', glob('config/*.yaml') + glob('config/*.json')
+         + glob('config/*.xml')),
         ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
         ('share/' + package_name + '/urdf', glob('modal_jump/urdf/*.urdf')),
     ],

@@ -12,6 +12,30 @@ _ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 os.environ['PYTHONPATH'] = os.pathsep.join(
     p for p in (_ROOT, os.environ.get('PYTHONPATH', '')) if p)
 
+# Fast DDS binds every socket to the loopback interface (config/fastdds_localhost.xml, the
+# profile of the demo); Fast DDS 2.x reads FASTRTPS_DEFAULT_PROFILES_FILE, 3.x FASTDDS_...
+if not (os.environ.get('FASTRTPS_DEFAULT_PROFILES_FILE')
+        or os.environ.get('FASTDDS_DEFAULT_PROFILES_FILE')):
+    _PROFILE = os.path.join(_ROOT, 'config', 'fastdds_localhost.xml')
+    os.environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = _PROFILE
+    os.environ['FASTDDS_DEFAULT_PROFILES_FILE'] = _PROFILE
+
+
+@pytest.fixture(scope='session', autouse=True)
+def ros_log_dir(tmp_path_factory):
+    """ROS logs of the test process and of every node it starts go to a directory of this
+    session (``ROS_LOG_DIR``, read at the first ``rclpy.init`` of a process), never to
+    ``~/.ros/log``.
+    """
+    path = tmp_path_factory.mktemp('ros_log')
+    old = os.environ.get('ROS_LOG_DIR')
+    os.environ['ROS_LOG_DIR'] = str(path)
+    yield path
+    if old is None:
+        os.environ.pop('ROS_LOG_DIR', None)
+    else:
+        os.environ['ROS_LOG_DIR'] = old
+
 
 @pytest.fixture
 def fuzz_count() -> int:

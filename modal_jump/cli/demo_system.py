@@ -19,6 +19,7 @@ through ``modal_jump.cli.demo``):
 from __future__ import annotations
 
 import argparse
+import contextlib
 import datetime
 import json
 import math
@@ -53,11 +54,40 @@ def _params_file() -> str:
     return system.params_file()
 
 
-def demo_env(domain_id: int) -> dict:
+#: the Fast DDS profile of the demo and the tests: every DDS socket on the loopback interface
+DDS_PROFILE = 'fastdds_localhost.xml'
+#: the variables naming a Fast DDS profiles file: Fast DDS 2.x (Jazzy) reads the first, 3.x the
+#: second
+DDS_PROFILE_VARIABLES = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
+
+
+def dds_profile_env(environ=None) -> dict:
+    """``{variable: path}`` selecting :data:`DDS_PROFILE` for Fast DDS, or ``{}`` when
+    ``environ`` (default ``os.environ``) already names a profiles file (the caller's own wins).
+
+    ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` only limits whom discovery talks to; without
+    the profile Fast DDS binds its UDP sockets to 0.0.0.0 and to every interface address.
+    """
+    environ = os.environ if environ is None else environ
+    if any(environ.get(v) for v in DDS_PROFILE_VARIABLES):
+        return {}
+    from modal_jump.core.package_data import config_path
+    path = str(config_path(DDS_PROFILE))
+    return dict.fromkeys(DDS_PROFILE_VARIABLES, path)
+
+
+def demo_env(domain_id: int, log_dir: str | os.PathLike | None = None) -> dict:
+    """The environment of the demo's processes: DDS on this machine (LOCALHOST discovery,
+    :data:`DDS_PROFILE`) on ``domain_id``; ROS logs into ``log_dir`` (``ROS_LOG_DIR``) when
+    given.
+    """
     env = dict(os.environ)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env['ROS_DOMAIN_ID'] = str(domain_id)
     env.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
+    env.update(dds_profile_env(env))
+    if log_dir is not None:
+        env['ROS_LOG_DIR'] = str(log_dir)
     # The working tree first, so `python -m modal_jump.cli.demo_system` from a checkout runs it.
     env['PYTHONPATH'] = os.pathsep.join(p for p in (str(ROOT), env.get('PYTHONPATH', '')) if p)
     env['PYTHONUNBUFFERED'] = '1'
@@ -69,10 +99,12 @@ def start_processes(run_dir: Path, env: dict, bag_dir: Path, params: str | None 
                     composed: bool = False):
     """Start the nodes ``names`` (default: all of :data:`modal_jump.nodes.system.SYSTEM`) as
     one process each, or with ``composed`` as one process (``python -m modal_jump.cli.run
-    --composed``, entry name ``composed``); logs go to ``run_dir/<name>.log``.  ``extra``:
-    ``{node: ROS arguments}`` appended to the node's own.
+    --composed``, entry name ``composed``); output goes to ``run_dir/<name>.log``, the ROS
+    log files to ``run_dir/ros_log`` (``ROS_LOG_DIR``).  ``extra``: ``{node: ROS arguments}``
+    appended to the node's own.
     """
     params = params or _params_file()
+    env = dict(env, ROS_LOG_DIR=str(Path(run_dir) / 'ros_log'))
     names = list(names) if names is not None else system.node_names()
     extra = {k: tuple(v) for k, v in (extra or {}).items()}
     if 'recorder_node' in names:
@@ -112,6 +144,21 @@ def stop_processes(procs, timeout: float = 10.0) -> dict:
         codes[name] = proc.poll()
         log.close()
     return codes
+
+
+@contextlib.contextmanager
+def _environ(updates: dict):
+    """``os.environ`` with ``updates`` inside the block, as before after it."""
+    old = {k: os.environ.get(k) for k in updates}
+    os.environ.update(updates)
+    try:
+        yield
+    finally:
+        for k, v in old.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
 
 
 class _Monitor:
@@ -284,7 +331,10 @@ def run_demo(sim_time: float = 20.0, wall_timeout: float = 165.0, runs_dir: str 
     how = 'composed in one process' if composed else f'{len(PROCESSES)} processes'
     say(f'starting {how} (ROS_DOMAIN_ID={domain_id}), logs in {run_dir}')
     t_wall = time.monotonic()
-    monitor = _Monitor(domain_id)
+    # The monitor's participant in this process: the same DDS profile and log folder
+    # (both read at the first rclpy.init / participant of a process).
+    with _environ({**dds_profile_env(), 'ROS_LOG_DIR': str(run_dir / 'ros_log')}):
+        monitor = _Monitor(domain_id)
     procs = start_processes(run_dir, env, bag_dir, params_file,
                             extra_subscriptions=MONITOR_SUBSCRIPTIONS, composed=composed)
     try:
