@@ -3,23 +3,19 @@
   Fast DDS profile of the demo and the tests: the sockets Fast DDS listens on are bound to the
   loopback interface only.  Selected with FASTRTPS_DEFAULT_PROFILES_FILE (the variable Fast DDS
   2.14, ROS 2 Jazzy, reads) or FASTDDS_DEFAULT_PROFILES_FILE (Fast DDS 3); the Makefile, the
-  tests and modal_jump.cli.demo_system set both.
+  tests and modal_jump.cli.demo_system set both.  Meant for ROS_AUTOMATIC_DISCOVERY_RANGE=
+  LOCALHOST, which every process here runs with.
 
-  ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST only limits whom discovery talks to (initial peer
-  127.0.0.1, no multicast); Fast DDS still binds its UDP sockets to 0.0.0.0 and to every
-  interface address.  The transports below come first in the participant, so they take the
-  participant's ports on 127.0.0.1.  rmw_fastrtps appends its own SHM and UDPv4 transports
-  for LOCALHOST; that UDPv4 transport cannot bind those ports any more and keeps only its
-  send sockets (README, "DDS on this machine").
-
-  Shared memory stays the data path between processes on this machine.
+  The LOCALHOST range only limits whom discovery talks to (initial peer 127.0.0.1, no
+  multicast); Fast DDS still binds its UDP sockets to 0.0.0.0 and to every interface address.
+  For that range rmw_fastrtps appends its own shared-memory and UDPv4 transports to the ones
+  named here.  The UDPv4 transport below comes first, so it takes the participant's ports on
+  127.0.0.1; rmw's UDPv4 transport cannot bind them any more and keeps only its send sockets
+  (README, "DDS on this machine").  Shared memory, the data path between processes on this
+  machine, is rmw's transport: a second one here would carry every message twice.
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>
-    <transport_descriptor>
-      <transport_id>modal_jump_shm</transport_id>
-      <type>SHM</type>
-    </transport_descriptor>
     <transport_descriptor>
       <transport_id>modal_jump_udp_loopback</transport_id>
       <type>UDPv4</type>
@@ -33,7 +29,6 @@
   <participant profile_name="modal_jump_localhost" is_default_profile="true">
     <rtps>
       <userTransports>
-        <transport_id>modal_jump_shm</transport_id>
         <transport_id>modal_jump_udp_loopback</transport_id>
       </userTransports>
       <useBuiltinTransports>false</useBuiltinTransports>

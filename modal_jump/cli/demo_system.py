@@ -9,7 +9,9 @@ through ``modal_jump.cli.demo``):
    (``python -m modal_jump.cli.run --composed``, the faster mode in ``make bench``:
    :data:`DEMO_COMPOSED`), or with ``--separate`` one process each
    (``sys.executable -m <module>``); parameters from ``config/nodes.yaml``, DDS confined to
-   this machine (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``) on a demo domain;
+   this machine (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and the loopback-only Fast DDS
+   profile ``config/fastdds_localhost.xml``) on a demo domain, ROS log files in
+   ``runs/<timestamp>/ros_log``;
 2. lets the robot hop for ``--sim-time`` seconds of simulated time (watching ``/clock``);
 3. stops everything (SIGINT, wait, then SIGTERM, then SIGKILL), the recorder last so the
    bag is complete;
