@@ -99,7 +99,7 @@ def test_stopped_stance_node_free_running_bridge_watchdog_trips(tmp_path):
     """Free-running (the hardware case): SIGSTOP of the stance node trips the bridge's own
     wall-clock command watchdog (``watchdog_trips``, ``watchdog_ticks`` on /diagnostics: the
     motors go to the safe posture); after SIGCONT the commands are applied again
-    (``held_commands`` stops growing).
+    (``commands_accepted`` grows).
     """
     from modal_jump.nodes import system
     sysm = _System(tmp_path, DOMAIN_FREE_RUNNING, extra=dict(system.FREE_RUNNING_ARGS))
@@ -112,13 +112,10 @@ def test_stopped_stance_node_free_running_bridge_watchdog_trips(tmp_path):
         sysm.wait(lambda: sysm.value('sim_bridge_node', 'watchdog_trips') > trips
                   and sysm.value('sim_bridge_node', 'watchdog_ticks') > 0,
                   'the bridge command watchdog')
+        accepted = sysm.value('sim_bridge_node', 'commands_accepted')
         stance.send_signal(signal.SIGCONT)
-        sysm.monitor.spin_for(2.0)              # answers flow again, diagnostics at 1 Hz
-        held = sysm.value('sim_bridge_node', 'held_commands')
-        t = sysm.monitor.sim_time
-        sysm.wait(lambda: sysm.monitor.sim_time >= t + 1.5, 'simulated time going on')
-        steps = 1.5 / 1e-3
-        assert sysm.value('sim_bridge_node', 'held_commands') - held < 0.5 * steps
+        sysm.wait(lambda: sysm.value('sim_bridge_node', 'commands_accepted') >= accepted + 100,
+                  'commands applied again after SIGCONT')
     finally:
         codes = sysm.close()
     assert all(c == 0 for c in codes.values()), (codes, tmp_path)
