@@ -15,6 +15,7 @@ export RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
 # limits whom discovery talks to); Fast DDS 2.x reads FASTRTPS_..., Fast DDS 3 FASTDDS_...
 export FASTRTPS_DEFAULT_PROFILES_FILE ?= $(CURDIR)/config/fastdds_localhost.xml
 export FASTDDS_DEFAULT_PROFILES_FILE ?= $(FASTRTPS_DEFAULT_PROFILES_FILE)
+export RMW_FASTRTPS_USE_QOS_FROM_XML ?= 1
 # ROS logs of the tools started here; the demo and `modal-jump run` log into their run folder.
 export ROS_LOG_DIR ?= $(CURDIR)/runs/ros_log
 export AMENT_PREFIX_PATH := $(VENV)

@@ -34,4 +34,20 @@
       <useBuiltinTransports>false</useBuiltinTransports>
     </rtps>
   </participant>
+  <!-- With RMW_FASTRTPS_USE_QOS_FROM_XML=1 (set next to this file's variable) rmw_fastrtps takes
+       the history memory policy and the publication mode from here; every other QoS still
+       comes from the code.  Readers allocate each sample's payload when it arrives and free it
+       when taken (DYNAMIC): a flood of large messages leaves no queue slots grown to its size.
+       Writers keep rmw's own choices (preallocated with realloc, synchronous). -->
+  <data_reader profile_name="modal_jump_reader" is_default_profile="true">
+    <historyMemoryPolicy>DYNAMIC</historyMemoryPolicy>
+  </data_reader>
+  <data_writer profile_name="modal_jump_writer" is_default_profile="true">
+    <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
+    <qos>
+      <publishMode>
+        <kind>SYNCHRONOUS</kind>
+      </publishMode>
+    </qos>
+  </data_writer>
 </profiles>

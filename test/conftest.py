@@ -19,6 +19,7 @@ if not (os.environ.get('FASTRTPS_DEFAULT_PROFILES_FILE')
     _PROFILE = os.path.join(_ROOT, 'config', 'fastdds_localhost.xml')
     os.environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = _PROFILE
     os.environ['FASTDDS_DEFAULT_PROFILES_FILE'] = _PROFILE
+    os.environ['RMW_FASTRTPS_USE_QOS_FROM_XML'] = '1'     # its readers' memory policy
 
 
 @pytest.fixture(scope='session', autouse=True)

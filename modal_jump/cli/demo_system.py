@@ -75,7 +75,9 @@ def dds_profile_env(environ=None) -> dict:
         return {}
     from modal_jump.core.package_data import config_path
     path = str(config_path(DDS_PROFILE))
-    return dict.fromkeys(DDS_PROFILE_VARIABLES, path)
+    # rmw_fastrtps reads the profile's history memory policy and publication mode only with
+    # this set (the profile's comment)
+    return dict(dict.fromkeys(DDS_PROFILE_VARIABLES, path), RMW_FASTRTPS_USE_QOS_FROM_XML='1')
 
 
 def demo_env(domain_id: int, log_dir: str | os.PathLike | None = None) -> dict:
