@@ -641,6 +641,28 @@ class BridgeSim:
         lowest = min(self._foot_bottom(j) for j in self._foot_idx)
         return InitialState(q=tuple(q), base_pose=(x, height - lowest, pitch))
 
+    def push(self, dvx: float) -> SimState:
+        """Add ``dvx`` [m/s] to the horizontal velocity of the base joint, the links' joint
+        velocities unchanged: every link's x velocity changes by ``dvx``, i.e. a horizontal
+        impulse ``m_total dvx`` on the whole robot.  Returns the state after the push.
+
+        Raises
+        ------
+        RuntimeError
+            Before :meth:`reset`.
+        ValueError
+            Non-finite ``dvx``.
+        """
+        if self._state is None:
+            raise RuntimeError('BridgeSim: call reset() before push()')
+        if not math.isfinite(dvx):
+            raise ValueError(f'dvx: must be finite (got {dvx})')
+        j = self._base_idx[0]
+        pos, vel = self._client.getJointState(self._robot, j)[:2]
+        self._client.resetJointState(self._robot, j, pos, vel + float(dvx))
+        self._state = self._read_state()
+        return self._state
+
     def _foot_bottom(self, link: int) -> float:
         c = self._client
         z = c.getLinkState(self._robot, link, computeForwardKinematics=1)[0][2]

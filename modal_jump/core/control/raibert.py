@@ -376,8 +376,12 @@ class RaibertController:
         hold = self._theta_cmd if self._theta_cmd is not None else self.limits.safe_posture
         return self._finish(t, hold, (), {'reason_code': 1.0, 'reason': reason}, True)
 
-    def step(self, t: float, meas: LegMeasurement) -> MotorCommand:
-        """One control step; never raises on bad measurements (the safe command instead)."""
+    def step(self, t: float, meas: LegMeasurement, apex_z: float | None = None) -> MotorCommand:
+        """One control step; never raises on bad measurements (the safe command instead).
+
+        ``apex_z`` [m]: the height whose flight maximum the thrust law regulates (default the
+        hip height ``meas.trunk_z``; a quadruped passes its trunk centre's).
+        """
         try:
             m = meas.validate()
             t = float(t)
@@ -388,7 +392,10 @@ class RaibertController:
             est = self.contact.estimate(m.q, m.tau, m.trunk_z, m.trunk_pitch)
             rate = self.extension_rate(m, t) if self.phase == Phase.STANCE else 0.0
             if self.phase == Phase.FLIGHT:
-                self.apex = max(self.apex, m.trunk_z)
+                z = m.trunk_z if apex_z is None else float(apex_z)
+                if not math.isfinite(z):
+                    raise ValueError('apex_z: must be finite')
+                self.apex = max(self.apex, z)
             events = self.machine.update(t, est.foot_height, est.normal_force, rate)
             for ev in events:
                 self._on_event(ev)
