@@ -203,3 +203,86 @@ def test_hops_stably_at_a_speed_target(robot):
     assert 0.03 < speed < 0.3
     assert ctl.n_safe == 0
     assert all(0 < h.eta < 2 for h in hops[-4:])
+
+
+# --------------------------------------------------------------------------- quadruped
+def test_quadruped_legs_get_the_common_flight_and_synchronous_lengths():
+    """Both legs place their feet from the same speed; the lower hip's leg is shorter by
+    ``2 d sin(pitch)`` than the other's (same foot height).
+    """
+    from modal_jump.core.control.raibert_quadruped import make_raibert_quadruped_controller
+    from modal_jump.core.leg_state import leg_measurements
+    quad = load_robot('quadruped')
+    qc = make_raibert_quadruped_controller(quad)
+    q = np.tile(two_segment_inverse_kinematics(0.0, 0.1842, 0.1), 2)
+    pitch = 0.05
+    meas = leg_measurements(0.0, ('fore', 'hind'), q, np.zeros(4), q, np.zeros(4),
+                            (0.0, 0.5, pitch), (0.3, 0.1, 0.2), quad.hip_offsets,
+                            quad.leg.foot_radius)
+    cmds = qc.step(0.0, meas)
+    assert all(c.phase == Phase.FLIGHT and not c.safe for c in cmds.values())
+    leg = qc.legs['fore'].leg
+    # at rest (dq = 0) the flight damping adds nothing: the first command is the flight
+    # target q_des itself (inside the motor box, no rate limit before a previous command)
+    x = {n: leg.task_coordinates(cmds[n].theta_des) for n in ('fore', 'hind')}
+    np.testing.assert_allclose(x['hind'][1] - x['fore'][1], 2 * 0.15 * math.sin(pitch),
+                               rtol=1e-9)
+    # the same foot position ahead of the hip in the world (leg angle relative to the trunk)
+    foot = {n: x[n][1] * math.sin(x[n][0] - pitch) for n in x}
+    np.testing.assert_allclose(foot['fore'], foot['hind'], rtol=0, atol=1e-12)
+    assert foot['fore'] > 0.0           # moving forward at 0.3 m/s: the foot goes ahead
+
+
+def test_quadruped_bad_state_gives_safe_commands():
+    from modal_jump.core.control.raibert_quadruped import make_raibert_quadruped_controller
+    quad = load_robot('quadruped')
+    qc = make_raibert_quadruped_controller(quad)
+    bad = _meas(0.0, [0.4, -0.4], z=math.nan)
+    cmds = qc.step(0.0, {'fore': bad, 'hind': bad})
+    assert all(c.safe and np.all(np.isfinite(c.theta_des)) for c in cmds.values())
+
+
+# --------------------------------------------------------------------------- ROS
+@pytest.mark.ros
+@pytest.mark.parametrize('robot_name, domain', [('quadruped', 222), ('hopper', 223)])
+def test_stance_node_runs_raibert(robot_name, domain):
+    """``controller:=raibert``: the stance node builds Raibert's controller and answers
+    states with finite commands inside the motor box.
+    """
+    import rclpy
+    from rclpy.parameter import Parameter
+    from sensor_msgs.msg import JointState
+
+    from modal_jump.core.control.raibert import RaibertController as RC
+    from modal_jump.nodes import wire
+    from modal_jump.nodes.stance_control_node import StanceControlNode
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    node = None
+    try:
+        node = StanceControlNode(context=ctx, parameter_overrides=[
+            Parameter('robot', value=robot_name), Parameter('controller', value='raibert')])
+        assert all(isinstance(c, RC) for c in node.control.leg_controllers.values())
+        cmds = []
+        node.pub_cmd.publish = lambda b: cmds.append(wire.decode_joint_state(b).position)
+        node.pub_array.publish = lambda m: None
+        node.pub_events.publish = lambda m: None
+        layout = node.setup.layout
+        n = len(layout.links)
+        q = np.tile([0.4, -0.4], n // 2)
+        for k in range(1, 31):
+            pos, vel, eff = layout.message_fields(q, np.zeros(n), np.zeros(n), q, np.zeros(n),
+                                                  (0.0, 0.4, 0.0), (0.1, -0.5, 0.0))
+            msg = JointState(name=list(layout.names), position=list(map(float, pos)),
+                             velocity=list(map(float, vel)), effort=list(map(float, eff)))
+            msg.header.stamp.sec, msg.header.stamp.nanosec = 0, k * 1_000_000
+            node.on_state(msg)
+        assert len(cmds) == 30
+        th = np.asarray(cmds)
+        assert np.all(np.isfinite(th))
+        assert np.all(th >= node._lower) and np.all(th <= node._upper)
+        assert node.counts['controller_safe'] == 0
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown(context=ctx)

@@ -75,6 +75,48 @@ from modal_jump.nodes.wire import Float64ArrayEncoder, JointStateEncoder
 from modal_jump.nodes.robot_setup import RobotControl, TakeoffPlanRule, load_setup
 
 
+class _RaibertControl:
+    """``RobotControl``'s interface over Raibert's controller (``controller: raibert``): one
+    ``RaibertController`` per leg, the pronk coordination of ``RaibertQuadrupedController``
+    for fore/hind; touchdown targets and the forward-gait ramp do not apply.
+    """
+
+    def __init__(self, setup, path: str):
+        from modal_jump.core.control.raibert import RaibertController, load_raibert_config
+        from modal_jump.core.control.raibert_quadruped import RaibertQuadrupedController
+        from modal_jump.core.package_data import config_path
+        quad = set(setup.legs) == {'fore', 'hind'}
+        cfg = load_raibert_config(path or config_path(
+            'raibert_quadruped_control.yaml' if quad else 'raibert_control.yaml'))
+        self.legs = setup.legs
+        self.leg_controllers = {leg: RaibertController(setup.models[leg], cfg)
+                                for leg in setup.legs}
+        self._multi = (RaibertQuadrupedController(self.leg_controllers,
+                                                  abs(float(setup.hip_offsets['fore'])))
+                       if quad else None)
+
+    def step(self, t: float, meas: dict) -> dict:
+        if self._multi is not None:
+            return self._multi.step(t, meas)
+        return {leg: self.leg_controllers[leg].step(t, meas[leg]) for leg in self.legs}
+
+    def set_touchdown_target(self, leg: str, plan) -> None:
+        """Raibert places its feet from the measured speed: the target is not used."""
+
+    def advance_ramp(self) -> None:
+        """No forward-gait ramp."""
+
+    def phases(self) -> dict:
+        return {leg: c.phase for leg, c in self.leg_controllers.items()}
+
+
+def _robot_control(setup, c):
+    """The per-leg controllers of parameter ``controller`` (``c`` the node's config)."""
+    if c.controller == 'raibert':
+        return _RaibertControl(setup, c.raibert_config)
+    return RobotControl(setup, c.coordination)
+
+
 class _TargetError(ValueError):
     """A rejected ``/touchdown_target`` with its counted reason."""
 
@@ -103,6 +145,8 @@ class StanceControlConfig:
     coordination: str           # 'quadruped' (QuadrupedController) | 'independent'
     start_when: str             # '/topic:N,...' subscribers before the first answer
     start_delay: float          # [s] wall, after start_when is met, before the first answer
+    controller: str             # 'modal' (LegController) | 'raibert' (RaibertController)
+    raibert_config: str         # Raibert gains YAML ('' = the packaged one of the robot)
 
 
 PARAMS = (
@@ -145,6 +189,11 @@ PARAMS = (
           'answering the first state [s]: a subscription matched on the publisher side may '
           'not be matched on the reader side yet; the lockstep bridge re-publishes state 0 '
           'meanwhile, so every node gets it', low=0.0, high=10.0, read_only=True),
+    Param('controller', 'modal', "per-leg controller: 'modal' = LegController (001), "
+          "'raibert' = RaibertController (Raibert 1986; plans its own foot placement, "
+          '/touchdown_target is ignored)', choices=('modal', 'raibert'), read_only=True),
+    Param('raibert_config', '', 'Raibert gains YAML (empty: config/raibert_control.yaml, '
+          'config/raibert_quadruped_control.yaml for the quadruped)', read_only=True),
 )
 
 
@@ -154,8 +203,9 @@ class StanceControlNode(Node):
         self.config = c = declare_config(self, PARAMS, StanceControlConfig, self._on_config)
         with parameter_errors('robot_config/control_config'):
             self.setup = load_setup(c.robot, c.robot_config, c.control_config)
-        with parameter_errors('coordination/control_config', (ValueError,)):
-            self.control = RobotControl(self.setup, c.coordination)
+        with parameter_errors('coordination/control_config/raibert_config',
+                              (ValueError, OSError)):
+            self.control = _robot_control(self.setup, c)
         names = self.setup.joint_names
         self.reader = RobotStateReader(
             self.setup.layout, max_abs_position=c.max_abs_position,
@@ -244,7 +294,7 @@ class StanceControlNode(Node):
         self.counts['source_restarts'] += 1
         self.get_logger().warn(f'/joint_states time went back from {previous_ns} ns to '
                                f'{new_ns} ns: source restarted, controller reset')
-        self.control = RobotControl(self.setup, self.config.coordination)
+        self.control = _robot_control(self.setup, self.config)
         for leg, plan in self._plans.items():
             self.control.set_touchdown_target(leg, plan)
         self.plan_rule = TakeoffPlanRule.for_setup(self.setup)

@@ -324,14 +324,19 @@ class RaibertController:
         """Centre-of-mass velocity (vx, vz) [m/s] at the measurement ``m``."""
         return self.takeoff_velocity(m.q, m.dq, m.trunk_velocity)
 
-    def flight_command(self, m: LegMeasurement) -> np.ndarray:
-        """Motor positions in flight [rad]: the leg at the foot-placement angle and rest length."""
+    def flight_command(self, m: LegMeasurement, length_offset: float = 0.0,
+                       speed: float | None = None) -> np.ndarray:
+        """Motor positions in flight [rad]: the leg at the foot-placement angle and the rest
+        length plus ``length_offset`` [m]; ``speed`` [m/s] the forward speed of the foot
+        placement (default :meth:`com_velocity`).
+        """
         g = self.config.gains
-        v = self.com_velocity(m)[0]
+        v = self.com_velocity(m)[0] if speed is None else float(speed)
+        length = g.leg_length + float(length_offset)
         x_f = neutral_point(v, self.stance_time, g.k_v, g.forward_speed_des)
         # planned in the world; leg angles are trunk-relative (absolute = relative - pitch)
-        x1 = touchdown_leg_angle(x_f, g.leg_length) + m.trunk_pitch
-        q_des = two_segment_inverse_kinematics(x1, g.leg_length, self.leg.l)
+        x1 = touchdown_leg_angle(x_f, length) + m.trunk_pitch
+        q_des = two_segment_inverse_kinematics(x1, length, self.leg.l)
         if g.flight_damping > 0.0:
             return q_des - self.spring.theta_for_torque(g.flight_damping * m.dq, m.q) + m.q
         return q_des
@@ -376,11 +381,16 @@ class RaibertController:
         hold = self._theta_cmd if self._theta_cmd is not None else self.limits.safe_posture
         return self._finish(t, hold, (), {'reason_code': 1.0, 'reason': reason}, True)
 
-    def step(self, t: float, meas: LegMeasurement, apex_z: float | None = None) -> MotorCommand:
+    def step(self, t: float, meas: LegMeasurement, apex_z: float | None = None,
+             length_offset: float = 0.0, speed: float | None = None) -> MotorCommand:
         """One control step; never raises on bad measurements (the safe command instead).
 
         ``apex_z`` [m]: the height whose flight maximum the thrust law regulates (default the
         hip height ``meas.trunk_z``; a quadruped passes its trunk centre's).
+        ``length_offset`` [m]: added to the flight leg length (a quadruped's synchronous
+        touchdown).  ``speed`` [m/s]: the forward speed of the foot placement (default the
+        centre-of-mass speed of this leg's model, :meth:`com_velocity`; a quadruped passes the
+        whole robot's).
         """
         try:
             m = meas.validate()
@@ -400,7 +410,7 @@ class RaibertController:
             for ev in events:
                 self._on_event(ev)
             if self.phase == Phase.FLIGHT:
-                theta = self.flight_command(m)
+                theta = self.flight_command(m, length_offset, speed)
             else:
                 tau = self.stance_torque(m, thrusting=self.phase == Phase.PUSH_OFF)
                 theta = self.spring.theta_for_torque(tau, m.q)

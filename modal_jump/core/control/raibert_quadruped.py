@@ -6,9 +6,14 @@ Coordination, the same as the modal quadruped's for a pronk:
 
 * **common flight** — both legs see the trunk-centre velocity (mean of the hips,
   :func:`~modal_jump.core.control.multi_leg.trunk_centre_velocity`) as their trunk velocity,
-  so both place their feet from the same forward speed (``neutral_point``);
+  and both place their feet from the same forward speed (``neutral_point``): that of the
+  whole robot's centre of mass, the mean of the two legs' models' (each carries half the
+  trunk), constant in flight (one leg's own is not: it moves with that leg's swing);
 * **common hop height** — both thrust laws regulate the apex of the trunk centre (mean of the
   hip heights), so both legs thrust alike;
+* **synchronous touchdown** — in flight the leg of the lower hip is shortened and the other
+  lengthened by ``d sin(pitch)`` (``d`` the half hip spacing), so both feet are at the same
+  height and land together (the modal quadruped's ``sync_touchdown``);
 * **attitude** — each leg's stance hip servo acts on the trunk pitch and its rate
   (``hip_servo_torque``; with both feet down the moment is twice one leg's); flight targets
   are planned in the world (``RaibertController.flight_command`` adds the pitch).
@@ -17,6 +22,8 @@ Interface as ``QuadrupedController``: ``step(t, {'fore': LegMeasurement, 'hind':
 ``{'fore': MotorCommand, 'hind': ...}``.
 """
 from __future__ import annotations
+
+import math
 
 from .multi_leg import _with_velocity, trunk_centre_velocity
 
@@ -34,10 +41,11 @@ class RaibertQuadrupedController:
 
     SIDES = ('fore', 'hind')
 
-    def __init__(self, legs: dict):
+    def __init__(self, legs: dict, hip_offset: float):
         if set(legs) != set(self.SIDES):
             raise ValueError(f'legs: need exactly {self.SIDES} (got {sorted(legs)})')
         self.legs = dict(legs)
+        self.hip_offset = float(hip_offset)
 
     def step(self, t: float, meas: dict) -> dict:
         """One control step of both legs; a non-finite trunk state is left to the legs (each
@@ -46,9 +54,21 @@ class RaibertQuadrupedController:
         try:
             v = trunk_centre_velocity(meas)
             z = 0.5 * (float(meas['fore'].trunk_z) + float(meas['hind'].trunk_z))
+            dl = self.hip_offset * math.sin(float(meas['fore'].trunk_pitch))
+            if not math.isfinite(dl):
+                raise ValueError('trunk_pitch: must be finite')
         except (ValueError, TypeError, AttributeError):
             return {n: self.legs[n].step(t, meas[n]) for n in self.SIDES}
-        return {n: self.legs[n].step(t, _with_velocity(meas[n], v), apex_z=z)
+        common = {n: _with_velocity(meas[n], v) for n in self.SIDES}
+        try:
+            speed = 0.5 * sum(float(self.legs[n].com_velocity(common[n].validate())[0])
+                              for n in self.SIDES)
+        except (ValueError, ArithmeticError):
+            return {n: self.legs[n].step(t, meas[n]) for n in self.SIDES}
+        # pitch > 0 (nose down) lowers the fore hip by d sin(pitch): shorten the fore leg
+        offset = {'fore': -dl, 'hind': dl}
+        return {n: self.legs[n].step(t, common[n], apex_z=z, length_offset=offset[n],
+                                     speed=speed)
                 for n in self.SIDES}
 
     @property
@@ -69,4 +89,5 @@ def make_raibert_quadruped_controller(robot, config=None) -> RaibertQuadrupedCon
         config = load_raibert_config(config_path('raibert_quadruped_control.yaml'))
     model = StanceModalModel(quadruped_leg(robot))
     return RaibertQuadrupedController({n: RaibertController(model, config)
-                                       for n in RaibertQuadrupedController.SIDES})
+                                       for n in RaibertQuadrupedController.SIDES},
+                                      robot.hip_offsets['fore'])
