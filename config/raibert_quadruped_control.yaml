@@ -6,18 +6,18 @@
 raibert:
   leg_length: 0.1842        # [m] rest length l0 = 2 l cos(0.4): the modal quadruped's q_nominal
   forward_speed_des: 0.0    # [m/s] v_des (modal-jump compare sets the task's speed)
-  k_v: 0.05                 # [s] foot placement speed gain, x_f = v T_s / 2 + k_v (v - v_des)
+  k_v: 0.1                  # [s] foot placement speed gain, x_f = v T_s / 2 + k_v (v - v_des)
   stance_time0: 0.08        # [s] T_s before the first stance is measured
   leg_stiffness: null       # [N/m] virtual leg spring; null: the leg springs' radial stiffness at l0
-  leg_damping: 3.0          # [N s/m]
+  leg_damping: 10.0         # [N s/m] (3: the virtual spring gained energy, the pronk fell in 2 s)
   apex_des: 0.21            # [m] apex of the trunk centre (modal-jump compare sets the task's apex)
   thrust0: 0.005            # [m] thrust of the first hop
   k_thrust: 0.03            # [-] integral: thrust change per m of apex error (once per hop)
   k_thrust_p: 0.1           # [-] proportional: thrust per m of apex error
   thrust_max: 0.04          # [m]
   thrust_min: -0.04         # [m]
-  k_pitch: 1.0              # [N m/rad] stance hip servo on the trunk pitch, per leg
-  d_pitch: 0.05             # [N m s/rad]
+  k_pitch: 2.0              # [N m/rad] stance hip servo on the trunk pitch, per leg
+  d_pitch: 0.15             # [N m s/rad]
   pitch_des: 0.0            # [rad]
   flight_damping: 0.01      # [N m s/rad] as stance.flight_damping of quadruped_control.yaml
   min_compression_time: 0.005  # [s] no thrust on the touchdown transient

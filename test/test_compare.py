@@ -2,20 +2,67 @@
 from __future__ import annotations
 
 import json
-import math
+import numpy as np
 
 import pytest
 
 from modal_jump.cli import main
-from modal_jump.cli.compare import CASES, TASK, _human, compare
+from modal_jump.cli.compare import (CASES, QUADRUPED_CASES, QUADRUPED_TASK, TASK, _human,
+                                    calibrate, compare, quadruped_row)
 
-ROW_KEYS = {'case', 'label', 'robot', 'controller', 'k2_over_k1', 'fell_before_measurement',
-            'apex', 'speed', 'eta', 'eta_window', 'motor_work_per_hop', 'cot', 'apex_error',
-            'speed_error', 'matched', 'push_hops_survived', 'largest_push',
-            'largest_push_impulse', 'push_limit', 'wall_time_s', 'max_identity_residual'}
+#: keys every measured row has, on every robot
+COMMON_KEYS = {'case', 'label', 'fell', 'apex', 'speed', 'eta', 'motor_work_per_hop', 'cot',
+               'apex_error', 'speed_error', 'matched', 'push_hops_survived', 'largest_push',
+               'largest_push_impulse', 'push_limit', 'wall_time_s', 'speed_command',
+               'apex_command', 'calibration'}
+ROW_KEYS = COMMON_KEYS | {'robot', 'controller', 'k2_over_k1', 'fell_before_measurement',
+                          'eta_window', 'max_identity_residual'}
+
+
+def _linear_plant(fall_above=None):
+    """A plant whose speed is 0.8 x its command + 0.01 and whose apex is its command - 0.02
+    (falls for speed commands above ``fall_above``); counts its runs.
+    """
+    runs = []
+
+    def measure(c):
+        runs.append(c)
+        if fall_above is not None and c[0] > fall_above:
+            return None, None
+        return {'speed': 0.8 * c[0] + 0.01, 'apex': c[1] - 0.02}, len(runs)
+    return measure, runs
+
+
+def test_calibration_hits_a_linear_plant_in_two_steps():
+    """First step: speed taken proportional to its command (0.8 x + 0.01 is not), apex one to
+    one (exact); the secant step is then exact for the linear speed law.
+    """
+    measure, runs = _linear_plant()
+    fig, payload, cmd, hist = calibrate(measure, (0.1, 0.38), {'speed': 0.1, 'apex': 0.38},
+                                        steps=2, tol=1e-9)
+    assert len(runs) == 3 and payload == 3
+    np.testing.assert_allclose(cmd, ((0.1 - 0.01) / 0.8, 0.40), rtol=1e-12)
+    np.testing.assert_allclose([fig['speed'], fig['apex']], [0.1, 0.38], rtol=1e-12)
+    assert [h['fell'] for h in hist] == [False] * 3
+
+
+def test_calibration_stops_within_tolerance_and_backs_off_a_fall():
+    measure, runs = _linear_plant()
+    _, _, cmd, hist = calibrate(measure, (0.1125, 0.40), {'speed': 0.1, 'apex': 0.38},
+                                steps=2, tol=0.02)
+    assert len(runs) == 1 and cmd == (0.1125, 0.40)          # already within 2 %
+    # the first correction (command 0.1 / 0.09 x 0.1 = 0.111) falls: halfway back
+    measure, runs = _linear_plant(fall_above=0.108)
+    fig, _, cmd, hist = calibrate(measure, (0.1, 0.38), {'speed': 0.1, 'apex': 0.38},
+                                  steps=2, tol=1e-9)
+    assert [h['fell'] for h in hist] == [False, True, False]
+    assert runs[2][0] == pytest.approx(0.5 * (runs[0][0] + runs[1][0]), rel=1e-12)
+    assert fig['speed'] == pytest.approx(0.8 * runs[2][0] + 0.01)  # the best standing run
 
 
 def test_cases_cover_the_issue():
+    quad = {(c[2], c[3]) for c in QUADRUPED_CASES}
+    assert ('robot_quadruped.yaml', 'modal') in quad and ('robot_quadruped.yaml', 'raibert') in quad
     kinds = {(c[2], c[3]) for c in CASES}
     assert ('robot_hopper_analysis.yaml', 'modal') in kinds       # modal leg + modal control
     assert ('robot_hopper_nonmodal.yaml', 'modal') in kinds       # same control, non-modal leg
@@ -62,20 +109,50 @@ def test_quick_table_raibert_json(capsys):
     # quadrature of the cycle ends (< 1 % of the positive motor work)
     assert row['max_identity_residual'] < 0.01
     assert 0 <= row['push_hops_survived'] <= row['push_limit'] == 2
-    # the same controller in the pybullet hopper (3 s, energy ledger)
+    # the same controller in the pybullet hopper (3 s, energy ledger), pushed as well
     (b,) = table['bridge_rows']
+    assert COMMON_KEYS <= set(b)
     assert not b['fell'] and 0.0 < b['eta'] < 2.0 and b['cot'] > 0.0
     assert b['motor_work_per_hop'] > 0.0
+    assert 0 <= b['push_hops_survived'] <= b['push_limit'] == 2
+    assert table['quadruped_rows'] == []
 
 
 @pytest.mark.slow
-def test_default_table_matches_the_task_for_the_raibert_case():
-    """Default hop counts for the Raibert case alone: the task is matched within 5 %, the
-    eta figure is converged in the solver tolerance, pushes up to 0.8 m/s survived.
+def test_default_table_modal_against_raibert_on_the_modal_leg():
+    """Default hop counts, modal and Raibert on the modal leg, both simulators: every row that
+    stands matches the task within 5 % after the calibration, eq. (25) ranks the modal
+    controller above Raibert's on the same leg, the Raibert rows survive pushes (measured:
+    all 8 on the analysis hopper), the pushes are counted within the ladder.
     """
-    table = compare(cases=['raibert'])
-    (row,) = table['rows']
-    assert row['matched']
-    assert abs(row['apex_error']) <= 0.05 and abs(row['speed_error']) <= 0.05
-    assert row['eta_tolerance_change'] < 1e-3 * row['eta']
-    assert math.isfinite(row['largest_push_impulse']) and row['largest_push_impulse'] >= 0
+    table = compare(cases=['modal', 'raibert'])
+    rows = {r['case']: r for r in table['rows']}
+    bridge = {r['case']: r for r in table['bridge_rows']}
+    for r in list(rows.values()) + list(bridge.values()):
+        assert not r['fell']
+        assert r['matched'], r['case']
+        assert abs(r['apex_error']) <= 0.05 and abs(r['speed_error']) <= 0.05
+        assert 0 <= r['push_hops_survived'] <= r['push_limit'] == 8
+        assert r['largest_push'] == pytest.approx(0.2 * r['push_hops_survived'])
+    for t in (rows, bridge):
+        assert t['modal']['eta'] > t['raibert']['eta']
+        assert t['modal']['motor_work_per_hop'] < t['raibert']['motor_work_per_hop']
+    assert rows['raibert']['push_hops_survived'] >= 4
+    r = rows['raibert']
+    assert r['eta_tolerance_change'] < 1e-3 * r['eta']
+
+
+@pytest.mark.slow
+@pytest.mark.sim
+def test_quadruped_modal_row_defines_the_task():
+    """The modal quadruped's packaged pronk (16 s from a 2 cm drop, last 10 hops) is the
+    quadruped task within 5 %; eq. (25) > 1 (the springs return energy each hop; measured
+    2.6), one push counted.
+    """
+    (case,) = [c for c in QUADRUPED_CASES if c[0] == 'quadruped_modal']
+    row = quadruped_row(case, pushes=1)
+    assert not row['fell'] and row['matched']
+    assert row['apex'] == pytest.approx(QUADRUPED_TASK['apex'], rel=0.05)
+    assert row['speed'] == pytest.approx(QUADRUPED_TASK['speed'], rel=0.05)
+    assert 1.0 < row['eta'] < 5.0
+    assert row['push_limit'] == 1 and row['push_hops_survived'] in (0, 1)

@@ -13,21 +13,28 @@ same measurements and drive the same motors through the same springs.  Cases:
 4. ``raibert_nonmodal_leg``: the same on the non-modal leg.
 
 Task (``TASK``): apex hip height and mean forward speed (hip x between takeoffs over time);
-gains per controller in ``TASK_SETPOINTS``, speed commands per case in ``SPEED_COMMANDS``
-(tuned to the task, ``docs/notes/comparison.md``); both controllers with a 50 ms minimum
-stance (``MIN_STANCE_TIME``).
+gains per controller in ``TASK_SETPOINTS``, both controllers with a 50 ms minimum stance
+(``MIN_STANCE_TIME``).  The speed and apex commands of every case are **calibrated** before
+the measurement (:func:`calibrate`): from the first guess in ``COMMANDS`` up to
+``CALIBRATION_STEPS`` secant corrections, each a new run from the drop, until apex and speed
+are within ``CALIBRATION_TOLERANCE`` (2 %) of the task; the row is the best run (its commands
+and the history in the row).  A row is ``matched`` when both are within 5 %.
 Per case, over the measured hops after a warm-up: eq. (25) efficiency (sampled power,
 ``efficiency.efficiency``; and once more at a 10x tighter solver tolerance), positive motor
 work per hop (``int max(tau . theta_dot, 0)``, eq. 25's denominator), mechanical cost of
 transport (that work / (m g distance)), apex and speed errors; then hops before failure under
-growing backward pushes: at the apex of each following hop the hip's horizontal velocity (the
-whole chain's base coordinate, i.e. an impulse ``m dv`` on the robot) is changed by
-``-k dv_step`` for the k-th hop, until the robot falls (hip below half its standing height,
-or no takeoff within 2 s) or ``--pushes`` hops are survived.
+growing backward pushes: at the apex of each second following hop the horizontal velocity of
+the whole robot (the base coordinate, i.e. an impulse ``m dv`` on the robot) is changed by
+``-k dv_step`` for the k-th push, until the robot falls (hip below half its standing height,
+or no takeoff within 2 s) or ``--pushes`` pushes are survived.
 
 The same cases then run on the pybullet hopper (``sim_bridge.sim.BridgeSim``, the plain
-1 kHz loop; :func:`bridge_row`): eq. (25), positive motor work, CoT, apex and speed from the
-bridge's energy ledger, no pushes.
+1 kHz loop, :class:`BridgeRun`, calibrated to the same task with ``BRIDGE_COMMANDS``), and the
+quadruped cases (``QUADRUPED_CASES``: the modal ``QuadrupedController`` with its packaged
+gains on modal and on non-modal legs, ``RaibertQuadrupedController`` calibrated to the modal
+pronk's speed and apex, ``QUADRUPED_TASK``) on the pybullet quadruped: eq. (25), positive
+motor work, CoT from the bridge's energy ledger, apex of the trunk and speed, and the same
+push ladder (``BridgeSim.push``).
 """
 from __future__ import annotations
 
@@ -107,6 +114,10 @@ QUADRUPED_COMMANDS = {'quadruped_raibert': (0.2, 0.21)}
 #: leg rings in flight and lands with ~0.5 m/s tangential foot speed) was taken for a takeoff
 #: and both controllers fell within 10 hops
 MIN_STANCE_TIME = 0.05
+
+#: [rad] a pybullet robot whose trunk pitches beyond this has fallen (the modal quadruped's
+#: pronk stays within 0.12 rad)
+MAX_PITCH = 1.0
 
 #: solver: the controllers are sampled, so the plant between samples is smooth; RK45 gives
 #: the figures of LSODA (the module default) to the printed digits at a third of the cost
@@ -427,8 +438,8 @@ class BridgeRun:
         """Step until ``takeoffs`` more common takeoffs, or (``apex``) the top of the current or
         next flight (trunk vertical speed <= 0 with every leg in flight), or ``t_end`` [s].
         Returns True when the condition was met, False at ``t_end`` or a fall (``fell``: the
-        trunk or a link touched the ground, the trunk sank below half its standing height, or
-        the physics blew up).
+        trunk or a link touched the ground, the trunk sank below half its standing height or
+        pitched beyond ``MAX_PITCH``, or the physics blew up).
         """
         from modal_jump.core.control import Phase
         from modal_jump.core.leg_state import leg_measurements
@@ -458,7 +469,8 @@ class BridgeRun:
             except SimulationError:          # the robot tumbled and the physics blew up
                 self.fell = True
             else:
-                self.fell = bool(self.st.body_contact or self.st.base_pose[1] < self.z_fall)
+                self.fell = bool(self.st.body_contact or self.st.base_pose[1] < self.z_fall
+                                 or abs(self.st.base_pose[2]) > MAX_PITCH)
             if takeoffs is not None and len(self.takeoffs) - n0 >= takeoffs:
                 return not self.fell
         return False
