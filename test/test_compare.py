@@ -35,14 +35,16 @@ def _linear_plant(fall_above=None):
 
 def test_calibration_hits_a_linear_plant_in_two_steps():
     """First step: speed taken proportional to its command (0.8 x + 0.01 is not), apex one to
-    one (exact); the secant step is then exact for the linear speed law.
+    one (exact); after Broyden's update the second step leaves the speed error at
+    ``1 - 0.8 / J00`` of the first step's residual (J00 = 0.876 here): < 0.2 %.
     """
     measure, runs = _linear_plant()
     fig, payload, cmd, hist = calibrate(measure, (0.1, 0.38), {'speed': 0.1, 'apex': 0.38},
                                         steps=2, tol=1e-9)
     assert len(runs) == 3 and payload == 3
-    np.testing.assert_allclose(cmd, ((0.1 - 0.01) / 0.8, 0.40), rtol=1e-12)
-    np.testing.assert_allclose([fig['speed'], fig['apex']], [0.1, 0.38], rtol=1e-12)
+    np.testing.assert_allclose(cmd, ((0.1 - 0.01) / 0.8, 0.40), rtol=2e-3)
+    np.testing.assert_allclose([fig['speed'], fig['apex']], [0.1, 0.38], rtol=2e-3)
+    assert abs(hist[2]['speed_error']) < 0.1 * abs(hist[1]['speed_error'])
     assert [h['fell'] for h in hist] == [False] * 3
 
 

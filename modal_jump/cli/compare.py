@@ -17,7 +17,7 @@ gains per controller in ``TASK_SETPOINTS``, both controllers with a 50 ms minimu
 (``MIN_STANCE_TIME``).  The speed and apex commands of every case are **calibrated** before
 the measurement (:func:`calibrate`): from the first guess in ``COMMANDS`` up to
 ``CALIBRATION_STEPS`` secant corrections, each a new run from the drop, until apex and speed
-are within ``CALIBRATION_TOLERANCE`` (2 %) of the task; the row is the best run (its commands
+are within ``CALIBRATION_TOLERANCE`` (3 %) of the task; the row is the best run (its commands
 and the history in the row).  A row is ``matched`` when both are within 5 %.
 Per case, over the measured hops after a warm-up: eq. (25) efficiency (sampled power,
 ``efficiency.efficiency``; and once more at a 10x tighter solver tolerance), positive motor
@@ -87,7 +87,7 @@ BRIDGE_COMMANDS = {'modal': (0.113, 0.395), 'modal_nonmodal_leg': (0.113, 0.395)
 #: calibration: at most this many secant corrections of the commands (each one more run of
 #: warm-up and measurement), stopping when both errors are within ``CALIBRATION_TOLERANCE``
 CALIBRATION_STEPS = 2
-CALIBRATION_TOLERANCE = 0.02
+CALIBRATION_TOLERANCE = 0.03
 
 #: the matching criterion of the task: apex and speed within 5 %
 MATCH_TOLERANCE = 0.05
@@ -201,14 +201,16 @@ def build(case, command, rtol=RTOL):
 
 # -- calibration to the task --------------------------------------------------------------------
 def calibrate(measure, command, task, steps=CALIBRATION_STEPS, tol=CALIBRATION_TOLERANCE):
-    """Commands ``(speed, apex)`` that make ``measure`` meet ``task``: secant iterations.
+    """Commands ``(speed, apex)`` that make ``measure`` meet ``task``: secant (Broyden)
+    iterations.
 
-    Each axis on its own (speed command -> mean speed, apex command -> apex).  The first
-    correction takes the speed proportional to its command and the apex moving one to one with
-    its command; later ones the secant slope of the last two standing runs, bounded to
-    1/4 .. 4 times the first slope.  A run that falls is followed by one halfway back to the
-    last standing command.  Stops when both relative errors are within ``tol`` or after
-    ``steps`` corrections.
+    The first correction takes the speed proportional to its command and the apex moving one
+    to one with its command (a diagonal Jacobian ``J0``); each later one the Jacobian after
+    Broyden's secant update from the last two standing runs,
+    ``J <- J + (dm - J dc) dc^T / (dc^T dc)`` (so the coupling of the two, e.g. the modal
+    controller's speed falling with its apex command, is learned from the step).  A run that
+    falls is followed by one halfway back to the last standing command.  Stops when both
+    relative errors are within ``tol`` or after ``steps`` corrections.
 
     Parameters
     ----------
@@ -229,13 +231,13 @@ def calibrate(measure, command, task, steps=CALIBRATION_STEPS, tol=CALIBRATION_T
     """
     target = np.array([task['speed'], task['apex']], dtype=float)
     c = np.array(command, dtype=float)
-    history, best, last_ok, slope0, last = [], None, None, None, None
+    history, best, last_ok, jac, last = [], None, None, None, None
     for i in range(steps + 1):
         figures, payload = measure((float(c[0]), float(c[1])))
         entry = {'speed_command': float(c[0]), 'apex_command': float(c[1]),
                  'fell': figures is None}
+        history.append(entry)
         if figures is None:
-            history.append(entry)
             if best is None:
                 _release(last)
                 last = (figures, payload, (float(c[0]), float(c[1])))
@@ -249,7 +251,6 @@ def calibrate(measure, command, task, steps=CALIBRATION_STEPS, tol=CALIBRATION_T
         err = m / target - 1.0
         entry.update(speed=float(m[0]), apex=float(m[1]), speed_error=float(err[0]),
                      apex_error=float(err[1]))
-        history.append(entry)
         score = float(np.max(np.abs(err)))
         if best is None or score <= best[0]:
             if best is not None:
@@ -261,16 +262,17 @@ def calibrate(measure, command, task, steps=CALIBRATION_STEPS, tol=CALIBRATION_T
             _release((None, payload))
         if score <= tol or i == steps:
             break
-        if slope0 is None:
-            slope0 = np.array([max(m[0] / c[0], 0.1) if c[0] > 0 else 1.0, 1.0])
-        slope = slope0
-        if last_ok is not None:
+        if jac is None:
+            jac = np.diag([max(m[0] / c[0], 0.1) if c[0] > 0 else 1.0, 1.0])
+        elif last_ok is not None:
             dc, dm = c - last_ok[0], m - last_ok[1]
-            with np.errstate(divide='ignore', invalid='ignore'):
-                secant = np.where(np.abs(dc) > 1e-6, dm / dc, slope0)
-            slope = np.clip(secant, slope0 / 4.0, slope0 * 4.0)
+            if float(dc @ dc) > 1e-12:
+                jac = jac + np.outer(dm - jac @ dc, dc) / float(dc @ dc)
         last_ok = (c.copy(), m)
-        c = c + (target - m) / slope
+        try:
+            c = c + np.linalg.solve(jac, target - m)
+        except np.linalg.LinAlgError:
+            break
         c[0] = float(np.clip(c[0], -2.0, 2.0))
     figures, payload, cmd = best[1] if best is not None else last
     return figures, payload, cmd, history
