@@ -158,3 +158,20 @@ def test_quadruped_modal_row_defines_the_task():
     assert row['speed'] == pytest.approx(QUADRUPED_TASK['speed'], rel=0.05)
     assert 1.0 < row['eta'] < 5.0
     assert row['push_limit'] == 1 and row['push_hops_survived'] in (0, 1)
+
+
+@pytest.mark.sim
+def test_bridge_push_changes_the_horizontal_velocity_only():
+    """``BridgeSim.push(dv)``: the base's horizontal velocity changes by ``dv`` exactly, the
+    vertical one and the joint velocities not at all (an impulse on the whole robot).
+    """
+    from sim_bridge.sim import BridgeSim
+    with BridgeSim('hopper') as sim:
+        st0 = sim.reset(sim.drop_state(0.05))
+        st1 = sim.push(-0.4)
+        np.testing.assert_allclose(st1.base_twist[0] - st0.base_twist[0], -0.4, rtol=1e-12)
+        np.testing.assert_allclose(st1.base_twist[1:], st0.base_twist[1:], rtol=0, atol=1e-15)
+        np.testing.assert_allclose(st1.dq, st0.dq, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(st1.base_pose, st0.base_pose, rtol=0, atol=1e-15)
+        with pytest.raises(ValueError):
+            sim.push(float('nan'))
