@@ -592,7 +592,7 @@ def _quadruped_maker(kind, robot):
     return make
 
 
-def quadruped_row(case, seconds=16.0, measure=10, pushes=8, push_step=0.2,
+def quadruped_row(case, seconds=20.0, measure=20, pushes=8, push_step=0.2,
                   calibration_steps=CALIBRATION_STEPS):
     """``case`` (an entry of ``QUADRUPED_CASES``) on the pybullet quadruped from a 2 cm drop:
     the modal quadruped with its packaged gains (it defines ``QUADRUPED_TASK``), Raibert's
@@ -618,7 +618,7 @@ def compare(cases=None, quick=False, warmup=None, measure=None, pushes=None, pus
                      calibration_steps=steps) for c in chosen]
     bridge = [bridge_row(c, 3.0 if quick else 8.0, 2 if quick else 5, pushes, push_step, steps)
               for c in chosen]
-    quad = [quadruped_row(c, 6.0 if quick else 16.0, 3 if quick else 10, pushes, push_step,
+    quad = [quadruped_row(c, 6.0 if quick else 20.0, 3 if quick else 20, pushes, push_step,
                           steps)
             for c in QUADRUPED_CASES if cases is None or c[0] in cases]
     return {'task': dict(TASK), 'quadruped_task': dict(QUADRUPED_TASK), 'settings': {
