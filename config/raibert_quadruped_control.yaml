@@ -2,14 +2,15 @@
 # quadruped (config/robot_quadruped.yaml) pronking (modal_jump.core.control.raibert_quadruped),
 # the peer of the modal quadruped (quadruped_control.yaml) in `modal-jump compare`.  Loaded by
 # load_raibert_config(config_path('raibert_quadruped_control.yaml')); schema RaibertFile.
-# Tuning to the comparison task: docs/notes/comparison.md.
+# Tuning: docs/notes/comparison.md (no gains were found with which this pronk stands: it falls
+# within a few hops; the variants tried are listed there).
 raibert:
   leg_length: 0.1842        # [m] rest length l0 = 2 l cos(0.4): the modal quadruped's q_nominal
   forward_speed_des: 0.0    # [m/s] v_des (modal-jump compare sets the task's speed)
   k_v: 0.1                  # [s] foot placement speed gain, x_f = v T_s / 2 + k_v (v - v_des)
   stance_time0: 0.08        # [s] T_s before the first stance is measured
   leg_stiffness: null       # [N/m] virtual leg spring; null: the leg springs' radial stiffness at l0
-  leg_damping: 10.0         # [N s/m] (3: the virtual spring gained energy, the pronk fell in 2 s)
+  leg_damping: 10.0         # [N s/m] as modal-jump compare's hopper Raibert
   apex_des: 0.21            # [m] apex of the trunk centre (modal-jump compare sets the task's apex)
   thrust0: 0.005            # [m] thrust of the first hop
   k_thrust: 0.03            # [-] integral: thrust change per m of apex error (once per hop)
