@@ -1,6 +1,9 @@
 """``sim_bridge_node``: the pybullet robot (:class:`sim_bridge.sim.BridgeSim`) on ROS 2 topics.
 
-Publishes (docs/ARCHITECTURE.md, TOPICS table; every header stamped with *simulated* time):
+Publishes (docs/ARCHITECTURE.md, TOPICS table; every header stamped with *simulated* time;
+names relative to the node's namespace, written here as they resolve in the root namespace,
+except the absolute ``/clock`` and ``/diagnostics`` — a namespaced system remaps ``/clock``
+into its namespace, :func:`modal_jump.nodes.system.namespace_arguments`):
 
 * ``/joint_states`` (sensor_msgs/JointState), one message per control step with every joint
   the controller needs (:class:`modal_jump.nodes.inputs.StateLayout`): ``<leg>_thigh``,
@@ -199,6 +202,13 @@ PARAMS = (
 )
 
 
+def _free_running_timeout(old: BridgeConfig, new: BridgeConfig, names) -> str | None:
+    """Reason to refuse ``command_timeout`` without lockstep, where nothing is re-published."""
+    if 'command_timeout' in names and not new.lockstep:
+        return 'command_timeout: not used without lockstep (lockstep is false)'
+    return None
+
+
 class SimBridgeNode(Node):
     """The simulated robot as a ROS 2 node.  ``kwargs`` go to :class:`rclpy.node.Node`.
 
@@ -213,7 +223,8 @@ class SimBridgeNode(Node):
         super().__init__('sim_bridge_node', **kwargs)
         self.sim = None
         try:
-            self.config = cfg = declare_config(self, PARAMS, BridgeConfig, self._on_config)
+            self.config = cfg = declare_config(self, PARAMS, BridgeConfig, self._on_config,
+                                               _free_running_timeout)
             with parameter_errors('robot_config'):
                 #: the validated robot parameters the simulation was built from
                 self.params = load_robot_params(cfg.robot, cfg.robot_config or None)
@@ -252,24 +263,24 @@ class SimBridgeNode(Node):
 
         # The per-step endpoints go without rclpy's default QoS-event handlers (QUIET_*):
         # their waitables in every executor wait cost more than the physics at 1 kHz.
-        self.pub_joints = self.create_publisher(JointState, '/joint_states', STATE_PUB_QOS,
+        self.pub_joints = self.create_publisher(JointState, 'joint_states', STATE_PUB_QOS,
                                                 event_callbacks=QUIET_PUB)
-        self.pub_motors = self.create_publisher(JointState, '/motor_states', STATE_PUB_QOS,
+        self.pub_motors = self.create_publisher(JointState, 'motor_states', STATE_PUB_QOS,
                                                 event_callbacks=QUIET_PUB)
-        self.pub_odom = self.create_publisher(Odometry, '/odom', STATE_PUB_QOS,
+        self.pub_odom = self.create_publisher(Odometry, 'odom', STATE_PUB_QOS,
                                               event_callbacks=QUIET_PUB)
         self.pub_clock = self.create_publisher(Clock, '/clock', CLOCK_QOS,
                                                event_callbacks=QUIET_PUB)
-        self.pub_contacts = self.create_publisher(ContactState, '/ground_truth/contacts',
+        self.pub_contacts = self.create_publisher(ContactState, 'ground_truth/contacts',
                                                   CONTACTS_QOS, event_callbacks=QUIET_PUB)
         self.sub_cmd = self.create_subscription(
-            JointState, '/motor_commands', self._on_command, COMMAND_QOS,
+            JointState, 'motor_commands', self._on_command, COMMAND_QOS,
             event_callbacks=QUIET_SUB, raw=True)
         try:
             self.gate = StartGate(self, cfg.start_when, {
-                '/joint_states': self.pub_joints, '/motor_states': self.pub_motors,
-                '/odom': self.pub_odom, '/clock': self.pub_clock,
-                '/ground_truth/contacts': self.pub_contacts})
+                'joint_states': self.pub_joints, 'motor_states': self.pub_motors,
+                'odom': self.pub_odom, '/clock': self.pub_clock,
+                'ground_truth/contacts': self.pub_contacts})
         except ParameterError:
             self.destroy_node()
             raise
@@ -285,10 +296,10 @@ class SimBridgeNode(Node):
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._driver = None
-        # Stamped with the simulated time of the current state (the bridge is the clock).
+        # Stamped with wall time as every node's (diagnostics.py); the simulated time of the
+        # current state is the value sim_time.
         self.diagnostics = DiagnosticsPublisher(self, self._status, cfg.diagnostics_period,
-                                                hardware_id=cfg.robot,
-                                                stamp_ns=lambda: self.stamp_ns)
+                                                hardware_id=cfg.robot)
         self._last_publish_wall = time.monotonic()
         if self.gate.poll():
             self._publish_state()
@@ -317,12 +328,13 @@ class SimBridgeNode(Node):
         self._watchdog_holding = False
 
     def _foreign_sources(self) -> tuple:
-        """Node names other than ``command_source`` publishing ``/motor_commands`` (the graph
+        """Node names other than ``command_source`` publishing ``motor_commands`` (the graph
         is queried again only when the number of publishers changed).
         """
-        n = self.count_publishers('/motor_commands')
+        topic = self.sub_cmd.topic_name     # resolved: namespace and remaps applied
+        n = self.count_publishers(topic)
         if n != self._source_cache[0]:
-            names = [i.node_name for i in self.get_publishers_info_by_topic('/motor_commands')]
+            names = [i.node_name for i in self.get_publishers_info_by_topic(topic)]
             self._source_cache = (n, tuple(sorted({x for x in names
                                                    if x != self.config.command_source})))
         return self._source_cache[1]
@@ -343,8 +355,12 @@ class SimBridgeNode(Node):
         return out
 
     def _on_config(self, new: BridgeConfig) -> None:
-        """An accepted runtime change (``command_timeout``; the others are read-only)."""
+        """An accepted runtime change (``command_timeout``, lockstep only; the others are
+        read-only): the re-publish check runs at half the timeout (at most 5 ms).
+        """
         self.config = new
+        if self._timer is not None:
+            self._timer.timer_period_ns = int(round(min(new.command_timeout, 0.01) / 2 * 1e9))
 
     # -- state out -------------------------------------------------------------------
     def _prealloc_messages(self) -> None:

@@ -17,8 +17,8 @@ the controller's motor box (``limits`` of the control config) is rejected
 the previous published one, holds included; the first one (start, restarted source) equals
 the measured motor position.
 
-Each state (stamp t_k) is answered by one controller step and one ``/motor_commands`` with
-``header.stamp = t_k`` (and the same values on ``/stance_control/commands``).  A state that
+Each state (stamp t_k) is answered by one controller step and one ``motor_commands`` with
+``header.stamp = t_k`` (and the same values on the private ``~/commands``).  A state that
 was answered already (the lockstep bridge re-publishes it if our command got lost) is answered
 again with the same command, without stepping.
 
@@ -176,7 +176,7 @@ PARAMS = (
           'the first (drop) touchdown target before answering the first state [s] (longer '
           'than target_timeout: the mode-matching node may still be in DDS discovery, which '
           'takes a discovery period of a few seconds when start-up announcements are missed)',
-          low=0.0, high=600.0),
+          low=0.0, high=600.0, read_only=True),
     Param('coordination', 'quadruped', "two legs: 'quadruped' = QuadrupedController (001 "
           "V-E, pitch + tension), 'independent' = one LegController per leg",
           choices=('quadruped', 'independent'), read_only=True),
@@ -211,7 +211,7 @@ class StanceControlNode(Node):
             self.setup.layout, max_abs_position=c.max_abs_position,
             max_abs_velocity=c.max_abs_velocity, max_abs_effort=c.max_abs_effort,
             max_abs_trunk_speed=c.max_abs_trunk_speed, logger=self.get_logger(),
-            label='/joint_states', max_stamp_step=c.max_stamp_step,
+            label=self.resolve_topic_name('joint_states'), max_stamp_step=c.max_stamp_step,
             resync_count=c.resync_count, resync_quiet=c.resync_quiet,
             on_resync=self._on_resync)
         self.watchdog = StaleWatchdog(c.stale_timeout)
@@ -244,21 +244,21 @@ class StanceControlNode(Node):
         self._now_ns = time.monotonic_ns     # the watchdog's clock: wall (steady) time
 
         # 1 kHz endpoints without rclpy's default QoS-event handlers (qos.QUIET_*).
-        self.pub_cmd = self.create_publisher(JointState, '/motor_commands', COMMAND_QOS,
+        self.pub_cmd = self.create_publisher(JointState, 'motor_commands', COMMAND_QOS,
                                              event_callbacks=QUIET_PUB)
-        self.pub_array = self.create_publisher(Float64MultiArray, '/stance_control/commands',
+        self.pub_array = self.create_publisher(Float64MultiArray, '~/commands',
                                                COMMAND_QOS, event_callbacks=QUIET_PUB)
-        self.pub_events = self.create_publisher(PhaseEvent, '/phase_events', PHASE_EVENTS_QOS)
+        self.pub_events = self.create_publisher(PhaseEvent, 'phase_events', PHASE_EVENTS_QOS)
         # The 1 kHz state stream arrives as CDR bytes (raw): modal_jump.nodes.wire decodes it
         # in a fraction of rclpy's message conversion (the callback accepts messages too).
-        self.create_subscription(JointState, '/joint_states', self.on_state, STATE_SUB_QOS,
+        self.create_subscription(JointState, 'joint_states', self.on_state, STATE_SUB_QOS,
                                  event_callbacks=QUIET_SUB, raw=True)
-        self.create_subscription(TouchdownTarget, '/touchdown_target', self.on_target,
+        self.create_subscription(TouchdownTarget, 'touchdown_target', self.on_target,
                                  LATCHED_QOS)
         self.gate = StartGate(self, c.start_when, {
-            '/motor_commands': self.pub_cmd, '/stance_control/commands': self.pub_array,
-            '/phase_events': self.pub_events}, delay=c.start_delay)
-        # /motor_commands (JointState, positions only) and /stance_control/commands
+            'motor_commands': self.pub_cmd, '~/commands': self.pub_array,
+            'phase_events': self.pub_events}, delay=c.start_delay)
+        # /motor_commands (JointState, positions only) and ~/commands
         # (Float64MultiArray, one dimension 'joints') pre-encoded: modal_jump.nodes.wire
         self._cmd_encoder = JointStateEncoder(names)
         self._array_encoder = Float64ArrayEncoder('joints', len(names))
@@ -433,7 +433,7 @@ class StanceControlNode(Node):
                 if cmd.safe:
                     self.counts['controller_safe'] += 1
                 for ev in cmd.events:
-                    self._publish_event(ev.event, t_ns, leg, ev)
+                    self._publish_event(ev.event, t_ns, leg, ev, meas[leg])
                     if self.plan_rule.feed(leg, ev.event, int(ev.phase),
                                            int(ev.hop_index)) is not None:
                         # The mode-matching node plans on exactly these events (same rule)
@@ -480,7 +480,8 @@ class StanceControlNode(Node):
             self.counts['rate_limited'] += 1
         return out
 
-    def _publish_event(self, event: str, stamp_ns: int, leg: str = '', ev=None) -> None:
+    def _publish_event(self, event: str, stamp_ns: int, leg: str = '', ev=None,
+                       meas=None) -> None:
         msg = PhaseEvent()
         ns_to_stamp(stamp_ns, msg.header.stamp)
         msg.leg = leg
@@ -488,8 +489,11 @@ class StanceControlNode(Node):
             msg.hop_index = int(ev.hop_index)
             msg.previous_phase = int(ev.previous)
             msg.phase = int(ev.phase)
-            msg.modal_force = float(ev.modal_force)
-            msg.normal_force_estimate = float(ev.normal_force)
+            msg.modal_force = float(self.control.event_modal_force(leg, ev, meas))
+            # the ground only pushes: the estimate from the spring torques (which ignores the
+            # leg's own inertia) dips below 0 around the contact changes (README "The ROS 2 system")
+            msg.normal_force_estimate = max(
+                0.0, self.control.event_normal_force(leg, ev, meas))
         else:
             phases = self.control.phases()
             first = phases[self.setup.legs[0]]
