@@ -103,6 +103,16 @@ class _RaibertControl:
     def set_touchdown_target(self, leg: str, plan) -> None:
         """Raibert places its feet from the measured speed: the target is not used."""
 
+    def event_modal_force(self, leg: str, ev, meas) -> float:
+        """0: Raibert's stance has no modal force (its phase guard is the leg-extension
+        rate, which the event carries in ``modal_force``).
+        """
+        return 0.0
+
+    #: the ground normal force estimate at the event's sample, as for the modal controller
+    #: (the same ``ContactEstimator`` in each leg controller)
+    event_normal_force = RobotControl.event_normal_force
+
     def advance_ramp(self) -> None:
         """No forward-gait ramp."""
 
@@ -191,7 +201,7 @@ PARAMS = (
           'meanwhile, so every node gets it', low=0.0, high=10.0, read_only=True),
     Param('controller', 'modal', "per-leg controller: 'modal' = LegController (001), "
           "'raibert' = RaibertController (Raibert 1986; plans its own foot placement, "
-          '/touchdown_target is ignored)', choices=('modal', 'raibert'), read_only=True),
+          'touchdown_target is ignored)', choices=('modal', 'raibert'), read_only=True),
     Param('raibert_config', '', 'Raibert gains YAML (empty: config/raibert_control.yaml, '
           'config/raibert_quadruped_control.yaml for the quadruped)', read_only=True),
 )
