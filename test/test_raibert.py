@@ -244,10 +244,12 @@ def test_quadruped_bad_state_gives_safe_commands():
 
 # --------------------------------------------------------------------------- ROS
 @pytest.mark.ros
-@pytest.mark.parametrize('robot_name, domain', [('quadruped', 222), ('hopper', 223)])
-def test_stance_node_runs_raibert(robot_name, domain):
+@pytest.mark.parametrize('robot_name, domain, z_low', [('quadruped', 222, 0.18),
+                                                       ('hopper', 223, 0.27)])
+def test_stance_node_runs_raibert(robot_name, domain, z_low):
     """``controller:=raibert``: the stance node builds Raibert's controller and answers
-    states with finite commands inside the motor box.
+    states with finite commands inside the motor box; lowering the hips below the leg's rest
+    length (``z_low`` [m]) is a touchdown, published with finite forces.
     """
     import rclpy
     from rclpy.parameter import Parameter
@@ -263,16 +265,17 @@ def test_stance_node_runs_raibert(robot_name, domain):
         node = StanceControlNode(context=ctx, parameter_overrides=[
             Parameter('robot', value=robot_name), Parameter('controller', value='raibert')])
         assert all(isinstance(c, RC) for c in node.control.leg_controllers.values())
-        cmds = []
+        cmds, events = [], []
         node.pub_cmd.publish = lambda b: cmds.append(wire.decode_joint_state(b).position)
         node.pub_array.publish = lambda m: None
-        node.pub_events.publish = lambda m: None
+        node.pub_events.publish = events.append
         layout = node.setup.layout
         n = len(layout.links)
         q = np.tile([0.4, -0.4], n // 2)
         for k in range(1, 31):
+            z = 0.4 if k <= 10 else z_low
             pos, vel, eff = layout.message_fields(q, np.zeros(n), np.zeros(n), q, np.zeros(n),
-                                                  (0.0, 0.4, 0.0), (0.1, -0.5, 0.0))
+                                                  (0.0, z, 0.0), (0.1, -0.5, 0.0))
             msg = JointState(name=list(layout.names), position=list(map(float, pos)),
                              velocity=list(map(float, vel)), effort=list(map(float, eff)))
             msg.header.stamp.sec, msg.header.stamp.nanosec = 0, k * 1_000_000
@@ -282,6 +285,10 @@ def test_stance_node_runs_raibert(robot_name, domain):
         assert np.all(np.isfinite(th))
         assert np.all(th >= node._lower) and np.all(th <= node._upper)
         assert node.counts['controller_safe'] == 0
+        touchdowns = [e for e in events if e.event == 'touchdown']
+        assert len(touchdowns) == len(node.setup.legs)
+        assert all(math.isfinite(e.modal_force) and e.normal_force_estimate >= 0.0
+                   for e in touchdowns)
     finally:
         if node is not None:
             node.destroy_node()
