@@ -34,6 +34,8 @@
     robot: quadruped
     robot_config: ""
     control_config: ""
+    controller: modal         # modal: LegController (001) | raibert: Raibert's hopping controller
+    raibert_config: ""        # empty: the packaged Raibert gains of the robot
     stale_timeout: 0.5        # [s] wall: no valid /joint_states this long -> hold (longer
                               # than the bridge's command_timeout, 0.1 s: a lost command)
     watchdog_period: 0.005    # [s]

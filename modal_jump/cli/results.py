@@ -391,12 +391,15 @@ def _comparison_row(r: dict) -> str:
 
 def _comparison_section(cmp_: dict) -> list:
     """The comparison as tables, one per simulated robot, from ``modal-jump compare --json``."""
-    task = cmp_.get('task', {})
+    task, qtask = cmp_.get('task', {}), cmp_.get('quadruped_task', {})
     L = ['## Comparison with a conventional hopping controller', '',
          f'Command: `{cmp_.get("command", "modal-jump compare")} --json`'
          f' ({_fmt(cmp_.get("wall_time_s"), ".0f")} s wall).  Task: apex hip height '
-         f'{_fmt(task.get("apex"), ".3f")} m and mean forward speed {_fmt(task.get("speed"), ".3f")} m/s, '
-         'each within 5 % (*matched*).  η: 000 eq. (25) per hop, mean over the measured hops; '
+         f'{_fmt(task.get("apex"), ".3f")} m and mean forward speed {_fmt(task.get("speed"), ".3f")} m/s '
+         '(hoppers)' + (f', trunk apex {_fmt(qtask.get("apex"), ".3f")} m and '
+                        f'{_fmt(qtask.get("speed"), ".3f")} m/s (quadruped, the modal pronk\'s own '
+                        'operating point)' if qtask else '') +
+         ', each within 5 % (*matched*).  η: 000 eq. (25) per hop, mean over the measured hops; '
          'η @ tol/10: the same with a 10× tighter solver tolerance; W⁺: positive motor work into '
          'the springs per hop; CoT = W⁺ / (m g distance); pushes: hops survived under a growing '
          'backward push at the apex (k × push step at the k-th hop) and the largest survived.  '
