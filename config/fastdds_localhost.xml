@@ -38,16 +38,26 @@
        the history memory policy and the publication mode from here; every other QoS still
        comes from the code.  Readers allocate each sample's payload when it arrives and free it
        when taken (DYNAMIC): a flood of large messages leaves no queue slots grown to its size.
-       Writers keep rmw's own choices (preallocated with realloc, synchronous). -->
+       Writers keep rmw's own choices (preallocated with realloc, synchronous), and data
+       sharing stays off as rmw sets it: with it a KEEP_LAST writer overwrites samples in the
+       shared pool that a slow reliable reader has not taken yet. -->
   <data_reader profile_name="modal_jump_reader" is_default_profile="true">
+    <qos>
+      <data_sharing>
+        <kind>OFF</kind>
+      </data_sharing>
+    </qos>
     <historyMemoryPolicy>DYNAMIC</historyMemoryPolicy>
   </data_reader>
   <data_writer profile_name="modal_jump_writer" is_default_profile="true">
-    <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
     <qos>
       <publishMode>
         <kind>SYNCHRONOUS</kind>
       </publishMode>
+      <data_sharing>
+        <kind>OFF</kind>
+      </data_sharing>
     </qos>
+    <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
   </data_writer>
 </profiles>

@@ -223,3 +223,34 @@ def test_processes_discover_each_other_and_exchange_with_the_profile(tmp_path):
         code = _stop(talker)
     assert got and got[0] == 'over loopback', (tmp_path / 'talker.log').read_text()
     assert code == 0, (tmp_path / 'talker.log').read_text()
+
+
+def _queue_memory(env: dict, domain: int) -> tuple:
+    """``(rss_before, rss_queued, rss_after) [kB], taken`` of ``dds_queue_memory.py sub``."""
+    helper = str(Path(__file__).with_name('dds_queue_memory.py'))
+    env = dict(env, ROS_DOMAIN_ID=str(domain))
+    pub = subprocess.Popen([sys.executable, helper, 'pub', str(domain)], env=env,
+                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        out = subprocess.run([sys.executable, helper, 'sub', str(domain)], env=env,
+                             capture_output=True, text=True, timeout=90).stdout.split()
+    finally:
+        pub.kill()
+        pub.wait()
+    before, queued, after, taken = (int(x) for x in out)
+    return before, queued, after, taken
+
+
+def test_reader_queue_memory_is_released_after_a_flood_of_large_messages():
+    """With the profile (readers' history memory DYNAMIC, RMW_FASTRTPS_USE_QOS_FROM_XML=1) the
+    36 MB of 100 queued 360 kB messages are freed once taken; rmw's own policy (preallocated
+    with realloc) keeps every queue slot at the size of the largest message it held.
+    """
+    env = dict(os.environ)
+    assert env['RMW_FASTRTPS_USE_QOS_FROM_XML'] == '1'             # conftest, as the Makefile
+    before, queued, after, taken = _queue_memory(env, DOMAIN_SOCKETS)
+    assert taken == 100 and queued - before > 30_000               # the flood was queued
+    assert after - before < 8_000                                   # and released: < 8 MB
+    before, queued, after, taken = _queue_memory(
+        dict(env, RMW_FASTRTPS_USE_QOS_FROM_XML='0'), DOMAIN_EXCHANGE)
+    assert taken == 100 and after - before > 30_000                 # rmw's policy keeps it
