@@ -1,10 +1,11 @@
-"""Helper process of ``test_dds_profile.py``: ``python dds_queue_memory.py pub|sub DOMAIN``.
+"""Side process of ``test_dds_profile.py``: ``python dds_queue_memory.py pub|sub DOMAIN``.
 
-``pub`` publishes 100 JointStates of ~360 kB (30 000 names) on ``/flood`` as fast as it can
+``pub`` publishes 100 JointStates of 600 kB (30 000 names and positions) on ``/flood`` as fast as it can
 once a reader matched, then idles.  ``sub`` subscribes (depth 500, reliable) without taking
 anything until the 100 are queued, takes them all, and prints one line
 ``rss_before_kb rss_queued_kb rss_after_kb taken``.
 """
+import signal
 import sys
 import time
 
@@ -15,6 +16,8 @@ from sensor_msgs.msg import JointState
 
 N, NAMES = 100, 30000
 QOS = QoSProfile(depth=500, reliability=ReliabilityPolicy.RELIABLE)
+#: [kB] resident growth taken as "the flood is queued": over half of the 100 payloads
+QUEUED_KB = 50 * 600
 
 
 def _rss_kb() -> int:
@@ -31,10 +34,9 @@ def main(role: str, domain: int) -> None:
         msg = JointState(name=[f'j{i:05d}' for i in range(NAMES)], position=[0.0] * NAMES)
         while pub.get_subscription_count() < 1:
             time.sleep(0.05)
-        time.sleep(0.5)
         for _ in range(N):
             pub.publish(msg)
-        time.sleep(60.0)
+        signal.pause()                       # keeps the writer alive until the test kills it
         return
     taken = []
     sub = node.create_subscription(JointState, '/flood', lambda b: taken.append(len(b)), QOS,
@@ -43,15 +45,12 @@ def main(role: str, domain: int) -> None:
     ex.add_node(node)
     before = _rss_kb()
     end = time.monotonic() + 30.0
-    while sub.handle is not None and time.monotonic() < end:
-        time.sleep(0.2)                      # the messages queue in the reader, untaken
-        if _rss_kb() - before > 30_000:      # 100 x 360 kB arrived (or most of them)
-            time.sleep(1.0)
-            break
+    # the messages queue in the reader, untaken, until (nearly) all 100 x 600 kB are there
+    while sub.handle is not None and time.monotonic() < end and _rss_kb() - before < QUEUED_KB:
+        time.sleep(0.05)
     queued = _rss_kb()
     while len(taken) < N and time.monotonic() < end:
         ex.spin_once(timeout_sec=0.1)
-    time.sleep(0.5)
     print(before, queued, _rss_kb(), len(taken), flush=True)
 
 

@@ -22,6 +22,8 @@ DOMAIN_SOCKETS = 204
 DOMAIN_EXCHANGE = 205
 #: [s] a node process is up (participant created, sockets bound) well within this
 START_TIMEOUT = 30.0
+#: [s] the socket set of a node is complete once unchanged for this long
+SOCKETS_SETTLED = 1.0
 
 
 def _dds_ports(domain_id: int, participants: int = 120) -> set:
@@ -87,14 +89,19 @@ def _start_node(env: dict, log: Path) -> subprocess.Popen:
 def _wait_for_listening(proc: subprocess.Popen, ports: set) -> list:
     """The UDP sockets of ``proc`` once it listens on one of ``ports``."""
     deadline = time.monotonic() + START_TIMEOUT
+    last, since = None, 0.0
     while time.monotonic() < deadline:
         assert proc.poll() is None, f'node exited {proc.returncode}'
-        socks = _udp_sockets(proc.pid)
+        socks = sorted(_udp_sockets(proc.pid))
         if any(port in ports for _, port in socks):
-            time.sleep(1.0)     # endpoints of the node (its readers' unique flows) follow
-            return _udp_sockets(proc.pid)
-        time.sleep(0.2)
-    raise AssertionError(f'no DDS socket within {START_TIMEOUT} s')
+            # the endpoints of the node (its readers' unique flows) follow the participant's
+            # ports: the set is complete once it stays the same for SOCKETS_SETTLED
+            if socks != last:
+                last, since = socks, time.monotonic()
+            elif time.monotonic() - since >= SOCKETS_SETTLED:
+                return socks
+        time.sleep(0.05)
+    raise AssertionError(f'no settled DDS sockets within {START_TIMEOUT} s: {last}')
 
 
 def _stop(proc: subprocess.Popen) -> int:
@@ -243,7 +250,7 @@ def _queue_memory(env: dict, domain: int) -> tuple:
 
 def test_reader_queue_memory_is_released_after_a_flood_of_large_messages():
     """With the profile (readers' history memory DYNAMIC, RMW_FASTRTPS_USE_QOS_FROM_XML=1) the
-    36 MB of 100 queued 360 kB messages are freed once taken; rmw's own policy (preallocated
+    60 MB of 100 queued 600 kB messages are freed once taken; rmw's own policy (preallocated
     with realloc) keeps every queue slot at the size of the largest message it held.
     """
     env = dict(os.environ)

@@ -471,7 +471,7 @@ def bench_free_running_composed(n: int = 60000):
 
 
 def _spin_process(name: str, setup) -> None:
-    """Body of a bench helper process: node ``name``, ``setup(node)`` adds its entities (and
+    """Body of a bench side process: node ``name``, ``setup(node)`` adds its entities (and
     returns a cleanup callable or None); spins until SIGINT/SIGTERM with the nodes' shutdown
     mechanism (``startup.init_process``: the signal ends the loop between callbacks).
     """
