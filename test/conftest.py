@@ -68,3 +68,43 @@ def pytest_terminal_summary(terminalreporter):
         terminalreporter.write_sep('-', f'longer than {SLOW_SECONDS:g} s, not marked slow')
         for nodeid, duration in _unmarked_slow:
             terminalreporter.write_line(f'{duration:6.1f} s  {nodeid}')
+
+
+@pytest.fixture
+def ros_graph(request):
+    """``(context, add, spin_until)``: an rclpy Context and a SingleThreadedExecutor of the
+    test's own; ``add(node)`` puts a node on it (destroyed at the end), ``spin_until(cond,
+    what)`` spins until ``cond()`` or fails after the module's ``DEADLINE`` [s].  The domain id
+    is one of the module's ``ROS_GRAPH_DOMAINS = (first, count)``, chosen by the test's id.
+    """
+    import time
+    import zlib
+
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    first, count = request.module.ROS_GRAPH_DOMAINS
+    deadline = request.module.DEADLINE
+    domain = first + zlib.crc32(request.node.nodeid.encode()) % count
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    ex = SingleThreadedExecutor(context=ctx)
+    nodes = []
+
+    def add(node):
+        nodes.append(node)
+        ex.add_node(node)
+        return node
+
+    def spin_until(cond, what):
+        end = time.monotonic() + deadline
+        while not cond():
+            if time.monotonic() > end:
+                raise AssertionError(f'timed out waiting for {what}')
+            ex.spin_once(timeout_sec=0.01)
+
+    yield ctx, add, spin_until
+    for n in nodes:
+        ex.remove_node(n)
+        n.destroy_node()
+    ex.shutdown()
+    rclpy.try_shutdown(context=ctx)

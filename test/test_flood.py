@@ -11,7 +11,6 @@ and the attacker in one executor of their own Context and ROS_DOMAIN_ID (224-227
 import os
 import struct
 import time
-import zlib
 
 import pytest
 
@@ -155,35 +154,13 @@ def test_without_a_graph_the_window_re_syncs_as_before():
 
 
 # --------------------------------------------------------------------------- ROS
+#: domain ids of the ``ros_graph`` fixture (conftest): (first, count)
+ROS_GRAPH_DOMAINS = (224, 4)
+
+
 @pytest.fixture
-def ros(request):
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-    domain = 224 + zlib.crc32(request.node.nodeid.encode()) % 4
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=domain)
-    ex = SingleThreadedExecutor(context=ctx)
-    nodes = []
-
-    def add(node):
-        nodes.append(node)
-        ex.add_node(node)
-        return node
-
-    def spin_until(cond, what):
-        end = time.monotonic() + DEADLINE
-        while not cond():
-            if time.monotonic() > end:
-                raise AssertionError(f'timed out waiting for {what}')
-            ex.spin_once(timeout_sec=0.01)
-
-    yield ctx, add, spin_until
-    for n in nodes:
-        ex.remove_node(n)
-        n.destroy_node()
-    ex.shutdown()
-    rclpy.try_shutdown(context=ctx)
+def ros(ros_graph):
+    return ros_graph
 
 
 def _wait(spin_until, cond, timeout=1.0) -> bool:

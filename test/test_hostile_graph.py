@@ -6,9 +6,7 @@ The ROS tests run the stance node and separate publisher nodes (the "bridge" and
 attacker) in one executor of their own Context and ROS_DOMAIN_ID (200-219).
 """
 import math
-import os
 import time
-import zlib
 
 import numpy as np
 import pytest
@@ -20,35 +18,13 @@ pytestmark = pytest.mark.ros
 DEADLINE = 10.0   # [s] wall, per awaited condition (discovery on a loaded machine)
 
 
+#: domain ids of the ``ros_graph`` fixture (conftest): (first, count)
+ROS_GRAPH_DOMAINS = (200, 20)
+
+
 @pytest.fixture
-def ros(request):
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-    domain = 200 + zlib.crc32(request.node.nodeid.encode()) % 20
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=domain)
-    ex = SingleThreadedExecutor(context=ctx)
-    nodes = []
-
-    def add(node):
-        nodes.append(node)
-        ex.add_node(node)
-        return node
-
-    def spin_until(cond, what):
-        end = time.monotonic() + DEADLINE
-        while not cond():
-            if time.monotonic() > end:
-                raise AssertionError(f'timed out waiting for {what}')
-            ex.spin_once(timeout_sec=0.01)
-
-    yield ctx, add, spin_until
-    for n in nodes:
-        ex.remove_node(n)
-        n.destroy_node()
-    ex.shutdown()
-    rclpy.try_shutdown(context=ctx)
+def ros(ros_graph):
+    return ros_graph
 
 
 def _state_msg(layout, stamp_ns, q, theta=None):
