@@ -374,7 +374,9 @@ def _pct(v) -> str:
 def _comparison_row(r: dict) -> str:
     label = r.get('label', r.get('case', '?'))
     if r.get('fell_before_measurement') or (r.get('fell') and 'eta' not in r):
-        return f'| {label} | fell before the measurement' + ' | –' * 9 + ' |'
+        when = f'after {r["hops"]} hops' if isinstance(r.get('hops'), int) else \
+            'before the measurement'
+        return f'| {label} | fell {when}' + ' | –' * 9 + ' |'
     pushes = '–'
     if 'push_hops_survived' in r:
         pushes = f'{r["push_hops_survived"]}/{r.get("push_limit", "?")} ' \
