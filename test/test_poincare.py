@@ -7,7 +7,7 @@ import pytest
 
 from modal_jump.core.control import load_control_config
 from modal_jump.core.package_data import config_path
-from modal_jump.core.poincare import (STATE_NAMES, STEP_SCALE, HybridReturnMap, analyse,
+from modal_jump.core.poincare import (SECTIONS, STATE_NAMES, STEP_SCALE, HybridReturnMap, analyse,
                                       chi_of, jacobian_central, jacobian_regression,
                                       newton_fixed_point, perturbed_model_leg)
 from modal_jump.core.robots import load_robot
@@ -49,16 +49,23 @@ def test_newton_finds_the_fixed_point_of_an_affine_map():
 
 
 def test_perturbed_model_leg_alternates_signs():
+    """001 Fig. 9: stiffness and trunk inertia off by 10 %, signs alternating between them."""
     leg = _robot().two_segment_leg()
     p = perturbed_model_leg(leg, 0.1, +1)
-    assert np.isclose(p.k1, 1.1 * leg.k1) and np.isclose(p.k2, 0.9 * leg.k2)
-    assert np.isclose(p.m_t, 1.1 * leg.m_t) and p.l == leg.l
+    assert np.isclose(p.k1, 1.1 * leg.k1) and np.isclose(p.k2, 1.1 * leg.k2)
+    assert np.isclose(p.m_t, 0.9 * leg.m_t) and p.l == leg.l
     m = perturbed_model_leg(leg, 0.1, -1)
-    assert np.isclose(m.k1, 0.9 * leg.k1) and np.isclose(m.m_t, 0.9 * leg.m_t)
+    assert np.isclose(m.k1, 0.9 * leg.k1) and np.isclose(m.k2, 0.9 * leg.k2)
+    assert np.isclose(m.m_t, 1.1 * leg.m_t)
     n = perturbed_model_leg(leg, -0.1, +1)           # a negative fraction: the other signs
     assert np.isclose(n.k1, m.k1) and np.isclose(n.k2, m.k2) and np.isclose(n.m_t, m.m_t)
+    j = perturbed_model_leg(leg, 0.1, +1, pattern='joints')   # signs alternating over the joints
+    assert np.isclose(j.k1, 1.1 * leg.k1) and np.isclose(j.k2, 0.9 * leg.k2)
+    assert np.isclose(j.m_t, 1.1 * leg.m_t)
     with pytest.raises(ValueError):
         perturbed_model_leg(leg, 1.5)
+    with pytest.raises(ValueError):
+        perturbed_model_leg(leg, 0.1, pattern='mass')
 
 
 def test_chi_has_the_components_of_001_fig8():
@@ -68,21 +75,41 @@ def test_chi_has_the_components_of_001_fig8():
 
 
 def test_return_map_rejects_bad_states():
-    P = HybridReturnMap(_robot(), _config(10.0))
+    for section in SECTIONS:
+        P = HybridReturnMap(_robot(), _config(10.0), section=section)
+        with pytest.raises(ValueError):
+            P(np.full(len(P.names), np.nan))
+        with pytest.raises(ValueError):
+            P(np.zeros(3))
     with pytest.raises(ValueError):
-        P(np.full(len(STATE_NAMES), np.nan))
-    with pytest.raises(ValueError):
-        P(np.zeros(3))
+        HybridReturnMap(_robot(), _config(10.0), section='touchdown')
 
 
 @pytest.mark.slow
-def test_return_map_is_deterministic():
-    P = HybridReturnMap(_robot(), _config(10.0))
+@pytest.mark.parametrize('section', SECTIONS)
+def test_return_map_is_deterministic(section):
+    P = HybridReturnMap(_robot(), _config(10.0), section=section)
     s, _ = P.settle(5)
-    assert s.shape == (len(STATE_NAMES),) and np.all(np.isfinite(s))
+    assert s.shape == (len(P.names),) and np.all(np.isfinite(s))
     a, b = P(s), P(s)
     np.testing.assert_array_equal(a, b)
-    assert np.all(np.isfinite(a)) and a.shape == (len(STATE_NAMES),)
+    assert np.all(np.isfinite(a)) and a.shape == (len(P.names),)
+
+
+@pytest.mark.slow
+def test_apex_section_is_the_centre_of_mass_apex():
+    """The apex state has the centre of mass at rest vertically (located root, to the
+    solver's event tolerance) and the controller's plan; its takeoff state is a takeoff.
+    """
+    P = HybridReturnMap(_robot(), _config(10.0), section='apex')
+    s, sim = P.settle(5)
+    ctl = P.controller()
+    y = s
+    v = ctl.takeoff_velocity(y[1:3], y[5:7], y[3:5])
+    assert abs(v[1]) < 1e-6, v
+    np.testing.assert_allclose(s[14:16], sim.controller.target.q_td, rtol=0, atol=1e-12)
+    to = P.to_takeoff(s)
+    assert to.shape == (len(STATE_NAMES),) and to[4] > 0.5     # leaving the ground upwards
 
 
 @pytest.fixture(scope='module')

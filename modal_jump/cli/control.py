@@ -11,9 +11,10 @@ hopper (``config/robot_hopper_analysis.yaml``, gains ``config/hopper_analysis_co
   stance under eq. (22), eq. (25) efficiency and the energy identity of the cycle; the plot
   shows 001 Fig. 5 (stick figure of the last cycle), Fig. 6 (limit cycle) and Fig. 7
   (takeoff angle per hop).
-* ``poincare [--takeoff-angle DEG] [--perturb F] [--json] [--plot FILE.png]``: fixed point
-  of the takeoff-to-takeoff return map, its Jacobian by central differences (three step
-  sizes) and by regression, eigenvalues, and the decay of iterated deviations (001 Fig. 8,
+* ``poincare [--takeoff-angle DEG] [--perturb F] [--section apex|takeoff]
+  [--model-error stiffness-inertia|joints] [--json] [--plot FILE.png]``: fixed point
+  of the apex-to-apex (or takeoff-to-takeoff) return map, 001's chi* at the takeoff, its
+  Jacobian by central differences (three step sizes) and by regression, eigenvalues, and the decay of iterated deviations (001 Fig. 8,
   9); ``--perturb F`` adds the cases with the controller's model off by +F and -F (joint
   stiffness and trunk mass, alternating signs), ``--perturb 0`` the nominal case only.
 """
@@ -62,6 +63,13 @@ def register(subparsers) -> None:
                    help='controller model error: also the cases +F and -F (default 0.1; '
                         '0: nominal only; a negative F swaps the alternation)')
     p.add_argument('--settle-hops', type=int, default=40, help='hops before the fixed point')
+    p.add_argument('--section', choices=('apex', 'takeoff'), default='apex',
+                   help='Poincaré section: the apex of the flight (centre of mass, default; the '
+                        'map is smooth there) or the controller takeoff event (001)')
+    p.add_argument('--model-error', choices=('stiffness-inertia', 'joints'),
+                   default='stiffness-inertia',
+                   help='signs of the model error: stiffness +F with trunk inertia -F (default), '
+                        'or k1 +F, k2 -F, trunk inertia +F')
     _files(p)
     p.add_argument('--json', action='store_true', help='one JSON object on stdout')
     p.add_argument('--plot', metavar='FILE.png', help='001 Fig. 8 / 9: deviations per hop')
@@ -266,6 +274,7 @@ def run_poincare(args) -> int:
         try:
             results.append(analyse(robot, cfg, perturb=frac, sign=sign, start=start,
                                    settle_hops=args.settle_hops if start is None else 10,
+                                   section=args.section, pattern=args.model_error,
                                    progress=prog))
         except RuntimeError as exc:          # the hopper fell: no fixed point to analyse
             if start is None:
@@ -276,11 +285,13 @@ def run_poincare(args) -> int:
     stable = all(r.stable for r in results) and not failed
     payload = {'command': 'poincare', 'exponentially_stable': stable,
                'takeoff_angle_des_deg': args.takeoff_angle, 'wall_time_s': wall,
+               'section': args.section, 'model_error': args.model_error,
                'cases': [r.to_dict() for r in results] + failed}
     lines = [f'{f["label"]:>8}: no fixed point ({f["error"]})' for f in failed]
     for r in results:
-        chi = chi_of(r.fixed_point)
-        lines.append(f'{r.label:>8}: takeoff angle {math.degrees(r.takeoff_angle):.2f} deg, '
+        chi = chi_of(r.takeoff_state if r.takeoff_state is not None else r.fixed_point)
+        lines.append(f'{r.label:>8}: {r.section} section, takeoff angle '
+                     f'{math.degrees(r.takeoff_angle):.2f} deg, '
                      f'fixed-point residual {r.residual:.1e} (in steps)')
         lines.append('          chi*  = (' + ', '.join(f'{v:.3g}' for v in chi) + ')')
         lines.append('          paper = (' + ', '.join(f'{v:.3g}' for v in PAPER_CHI) + ')  '

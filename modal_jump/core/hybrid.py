@@ -706,6 +706,7 @@ class HybridHopperSim:
         self.n_rhs = 0
         self._theta_hold = None
         self._sparsity = physics.jac_sparsity()
+        self._apex_section = False
 
     @property
     def hops(self) -> list:
@@ -743,6 +744,17 @@ class HybridHopperSim:
             out.append((g, 1, ('controller', name)))
         return out
 
+    def com_vertical_velocity(self, y) -> float:
+        """[m/s] vertical velocity of the centre of mass of trunk and leg at the state ``y``
+        (``LegController.takeoff_velocity``); ballistic in flight.
+        """
+        return float(self.controller.takeoff_velocity(y[2:4], y[6:8], y[4:6])[1])
+
+    def _com_apex_guard(self):
+        def vz_com(t, y):
+            return self.com_vertical_velocity(y)
+        return vz_com
+
     def _segment(self, st: HybridState, t_seg: float, gate_open: bool):
         """Integrate from ``st`` to ``t_seg`` or the first located event; returns the
         solution and which event (``(source, kind)``) ended it, or None.
@@ -757,6 +769,11 @@ class HybridHopperSim:
         fns = []
         for g, d, _ in events:
             g.terminal, g.direction = True, d
+            fns.append(g)
+        if self._apex_section and self.controller.phase == Phase.FLIGHT:
+            g = self._com_apex_guard()
+            events.append((g, -1, ('section', 'apex')))
+            g.terminal, g.direction = True, -1
             fns.append(g)
         fns.append(_apex_event())
         extra = {'jac_sparsity': self._sparsity} if p.method in ('BDF', 'Radau') else {}
@@ -778,10 +795,16 @@ class HybridHopperSim:
     # -- main loop --------------------------------------------------------------------------
     def run(self, state: HybridState, *, n_takeoffs: int | None = None,
             t_end: float | None = None, record_trace: bool | int = False,
-            stop_on_fall: bool = True) -> HybridState:
+            stop_on_fall: bool = True, stop_at_apex: bool = False) -> HybridState:
         """Integrate the closed loop from ``state`` until ``n_takeoffs`` controller takeoffs
-        (the returned state is then *at* the located takeoff, the Poincaré section) or
+        (the returned state is then *at* the located takeoff, the takeoff section) or
         ``t_end`` [s].  Per-hop figures in :attr:`hops`, events in :attr:`events`.
+
+        ``stop_at_apex``: after the ``n_takeoffs``-th takeoff, continue to the apex of the
+        flight that follows, the root of the centre of mass's vertical velocity (falling
+        through zero, :meth:`com_vertical_velocity`), and return the state there (the apex
+        section).  The apex of the centre of mass is a transversal crossing of a ballistic
+        flight, away from every contact and controller event.
 
         ``record_trace``: keep the state samples (``params.sample_dt``) of the last hops for
         figures (True: all hops, an integer: that many).
@@ -800,6 +823,7 @@ class HybridHopperSim:
         n_to = 0
         t_stop = math.inf if t_end is None else float(t_end)
         sampled = p.controller == 'sampled'
+        self._apex_section = False
         if sampled:
             self._theta_hold = ctl.step(st.t, phys.measurement(st.t, st.y)).theta_des.copy()
             t_tick = st.t + p.control_dt
@@ -818,6 +842,8 @@ class HybridHopperSim:
             book.on_segment(grid, Yg, [ya[1] for ya in sol.y_events[-1]], y1)
             st = HybridState(t1, y1, st.modes, st.slip_sign)
             controller_events = []
+            if fired == ('section', 'apex'):
+                break
             if fired is not None and fired[0] == 'physics':
                 self.events.append((t1, fired[1], 'physics'))
                 self.event_states.append(y1)
@@ -837,7 +863,9 @@ class HybridHopperSim:
                 if book.on_controller_event(ev, t1, y1):
                     n_to += 1
             if n_takeoffs is not None and n_to >= n_takeoffs:
-                break
+                if not stop_at_apex:
+                    break
+                self._apex_section = True
             if stop_on_fall and not self._healthy(st):
                 break
         return st

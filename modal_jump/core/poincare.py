@@ -1,12 +1,23 @@
 """Poincaré return map of the forward hopping cycle (001 §VI, Fig. 8-9), event-accurate.
 
-Section: the controller's takeoff event (001: "the takeoff condition as Poincaré section"),
-located as the root of its guard function by the hybrid simulation (``core/hybrid.py``), so
-the map ``P`` (state on the section -> state on the section one hop later) is a smooth
-function of the state: every event inside the hop is located the same way, none is taken at
-a sample.
+Two sections, both located as roots of guard functions by the hybrid simulation
+(``core/hybrid.py``), so every event inside a hop is located and none is taken at a sample:
 
-State on the section (``STATE_NAMES``), right after the takeoff event was processed::
+* ``'apex'`` (default): the apex of the flight, where the vertical velocity of the centre of
+  mass of trunk and leg falls through zero (a ballistic flight crosses it transversally,
+  50-150 ms away from every contact and controller event).  The map ``P`` (apex -> next
+  apex) passes the touchdown, contact, push-off, release and takeoff events each at a
+  transversal crossing in a fixed order, so it is smooth at the fixed point.
+* ``'takeoff'``: the controller's takeoff event (001: "the takeoff condition as Poincaré
+  section").  On the forward cycle the foot's release and the controller's takeoff are
+  1-2 ms apart; the state on this section (the foot still loaded or not, its contact mode)
+  changes with the perturbation, and the map is only piecewise smooth there.
+
+The eigenvalues of the two maps agree (the maps are conjugate by the flow from one section
+to the other), except for zeros from the differing dimensions and the direction along the
+flow.
+
+State on the takeoff section (``STATE_NAMES``), right after the takeoff event was processed::
 
     s = (z, q1, q2, vx, vz, dq1, dq2, theta1, theta2, dtheta1, dtheta2, u, beta, theta_hat)
 
@@ -15,12 +26,26 @@ hip height [m], link angles [rad], hip velocity [m/s], link rates [rad/s], motor
 stretch of the ground's tangential spring; 0 unless the foot sticks), and the controller's
 memory: the angle of attack ``beta`` and the push-off amplitude ``theta_hat`` [rad] of the
 repetitive laws (001 §V-B and the apex regulation).  The horizontal position is dropped
-(translation invariance).  001 Fig. 8 lists 8 components ``chi = (x, z, q1, q2, vx, vz,
-dq1, dq2)``: the trunk (base) and joint positions and velocities, with the motor positions
-treated as inputs (singular perturbation, 001 §III-B); :data:`PAPER_CHI` and
-:func:`chi_of` give that part of ours for the comparison.
+(translation invariance).  On the apex section (``APEX_STATE_NAMES``) the foot is in the air
+(no anchor) and the controller's memory also holds what it planned at the takeoff before:
+the push-off amplitude of the coming stance ``theta_hat_po`` and the touchdown configuration
+``q_TD`` it drives the leg to::
 
-Jacobian: central differences with per-component steps (:data:`STEP_SCALE` times a
+    s = (z, q1, q2, vx, vz, dq1, dq2, theta1, theta2, dtheta1, dtheta2, beta, theta_hat,
+         theta_hat_po, q_td1, q_td2)
+
+``beta`` and ``theta_hat`` are the integral states of the two repetitive laws
+(``FootPlacementPlanner.beta_integral``, ``theta_hat_integral``); with proportional terms
+(``k_alpha_p``, ``k_theta_hat_p``) the applied values follow from them and the takeoff's
+errors, so on the takeoff section they are recomputed from the state.
+
+001 Fig. 8 lists 8 components ``chi = (x, z, q1, q2, vx, vz, dq1, dq2)`` at the takeoff: the
+trunk (base) and joint positions and velocities, with the motor positions treated as inputs
+(singular perturbation, 001 §III-B); :data:`PAPER_CHI` and :func:`chi_of` give that part of
+ours for the comparison (for the apex section, of the takeoff state the flow reaches from the
+fixed point, :meth:`HybridReturnMap.to_takeoff`).
+
+Jacobian: central differences with per-component steps (the map's ``step_scale`` times a
 factor), or a least-squares fit over random antithetic pairs; eigenvalues are compared
 across step factors spread over a factor of 10 and between the two methods.  The fixed point
 comes from hopping from a drop, then Newton steps ``s <- s - (J - I)^-1 (P(s) - s)``.
@@ -34,13 +59,15 @@ from typing import Callable
 
 import numpy as np
 
-from .control import FootPlacementPlanner, LegController, Phase
+from .control import FootPlacementPlanner, LegController, Phase, TouchdownPlan
+from .control.foot_placement import repetitive_update
 from .hybrid import FREE, SLIP, STICK, HybridParams, HybridState, hybrid_drop_state, make_hybrid_hopper
 from .stance import StanceModalModel
 
-__all__ = ['STATE_NAMES', 'STEP_SCALE', 'PAPER_CHI', 'PAPER_CHI_NAMES', 'HybridReturnMap',
-           'PoincareResult', 'perturbed_model_leg', 'jacobian_central', 'jacobian_regression',
-           'newton_fixed_point', 'chi_of', 'analyse']
+__all__ = ['STATE_NAMES', 'STEP_SCALE', 'APEX_STATE_NAMES', 'APEX_STEP_SCALE', 'SECTIONS',
+           'PAPER_CHI', 'PAPER_CHI_NAMES', 'HybridReturnMap', 'PoincareResult',
+           'MODEL_ERROR_PATTERNS', 'perturbed_model_leg', 'jacobian_central',
+           'jacobian_regression', 'newton_fixed_point', 'chi_of', 'analyse']
 
 STATE_NAMES = ('z', 'q1', 'q2', 'vx', 'vz', 'dq1', 'dq2', 'theta1', 'theta2', 'dtheta1',
                'dtheta2', 'u', 'beta', 'theta_hat')
@@ -48,6 +75,10 @@ STATE_NAMES = ('z', 'q1', 'q2', 'vx', 'vz', 'dq1', 'dq2', 'theta1', 'theta2', 'd
 #: ``factor * STEP_SCALE`` (units of the components)
 STEP_SCALE = np.array([1e-3, 5e-3, 5e-3, 1e-2, 1e-2, 0.1, 0.1, 5e-3, 5e-3, 0.1, 0.1, 1e-4,
                        5e-3, 5e-3])
+APEX_STATE_NAMES = ('z', 'q1', 'q2', 'vx', 'vz', 'dq1', 'dq2', 'theta1', 'theta2', 'dtheta1',
+                    'dtheta2', 'beta', 'theta_hat', 'theta_hat_po', 'q_td1', 'q_td2')
+APEX_STEP_SCALE = np.concatenate([STEP_SCALE[:11], STEP_SCALE[12:14], [5e-3, 5e-3, 5e-3]])
+SECTIONS = ('apex', 'takeoff')
 #: 001 Fig. 8: fixed point of the paper's forward cycle, (x, z, q1, q2, vx, vz, dq1, dq2)
 PAPER_CHI = (0.0, -0.02, 0.77, -0.89, 0.64, 1.41, -19.55, 40.48)
 PAPER_CHI_NAMES = ('x', 'z', 'q1', 'q2', 'vx', 'vz', 'dq1', 'dq2')
@@ -61,19 +92,35 @@ def chi_of(s) -> tuple:
     return (0.0,) + tuple(float(v) for v in s[0:7])
 
 
-def perturbed_model_leg(leg, fraction: float, sign: int = 1):
-    """The controller's model leg with joint stiffness and trunk inertia off by ``fraction``,
-    signs alternating (001 Fig. 9): ``k1 (1 + s f), k2 (1 - s f), m_t (1 + s f)``; ``fraction``
-    may be negative (the opposite alternation).
+#: patterns of the controller's model error (:func:`perturbed_model_leg`)
+MODEL_ERROR_PATTERNS = ('stiffness-inertia', 'joints')
+
+
+def perturbed_model_leg(leg, fraction: float, sign: int = 1, pattern: str = 'stiffness-inertia'):
+    """The controller's model leg with joint stiffness and trunk inertia off by ``fraction``.
+
+    001 Fig. 9: "joint stiffness and trunk inertia of the model deviate by 10 %, sign
+    alternately"; ``fraction`` may be negative (the opposite signs).  With ``f = sign *
+    fraction``:
+
+    * ``'stiffness-inertia'``: the signs alternate between the two parameters,
+      ``k1 (1 + f), k2 (1 + f), m_t (1 - f)`` (the trunk's inertia is its mass: it only
+      translates);
+    * ``'joints'``: the signs alternate over the joints as well, ``k1 (1 + f), k2 (1 - f),
+      m_t (1 + f)``.
     """
     if not (math.isfinite(fraction) and abs(fraction) < 1.0):
         raise ValueError(f'perturb: must be in (-1, 1) (got {fraction})')
+    if pattern not in MODEL_ERROR_PATTERNS:
+        raise ValueError(f'pattern: one of {MODEL_ERROR_PATTERNS} (got {pattern!r})')
     s = (1.0 if sign >= 0 else -1.0) * fraction
-    return leg.with_params(k1=leg.k1 * (1 + s), k2=leg.k2 * (1 - s), m_t=leg.m_t * (1 + s))
+    if pattern == 'joints':
+        return leg.with_params(k1=leg.k1 * (1 + s), k2=leg.k2 * (1 - s), m_t=leg.m_t * (1 + s))
+    return leg.with_params(k1=leg.k1 * (1 + s), k2=leg.k2 * (1 + s), m_t=leg.m_t * (1 - s))
 
 
 class HybridReturnMap:
-    """``P(s)`` of the analysis hopper on the takeoff section (module notes).
+    """``P(s)`` of the analysis hopper on the apex or the takeoff section (module notes).
 
     Parameters
     ----------
@@ -85,10 +132,14 @@ class HybridReturnMap:
     params : hybrid.HybridParams
     max_time : float
         [s] a hop longer than this is a failure (``RuntimeError``).
+    section : str
+        ``'apex'`` (default) or ``'takeoff'`` (:data:`SECTIONS`).
     """
 
     def __init__(self, robot, config, model_leg=None, params: HybridParams | None = None,
-                 max_time: float = 2.0):
+                 max_time: float = 2.0, section: str = 'apex'):
+        if section not in SECTIONS:
+            raise ValueError(f'section: one of {SECTIONS} (got {section!r})')
         self.robot = robot
         self.plant_leg = robot.two_segment_leg()
         self.model_leg = model_leg or self.plant_leg
@@ -96,6 +147,13 @@ class HybridReturnMap:
         self.config = config
         self.params = params or HybridParams()
         self.max_time = max_time
+        self.section = section
+        self.apex = section == 'apex'
+        #: component names and typical hop-to-hop deviations (difference steps are
+        #: ``factor * step_scale``) of this section's state
+        self.names = APEX_STATE_NAMES if self.apex else STATE_NAMES
+        self.step_scale = APEX_STEP_SCALE if self.apex else STEP_SCALE
+        self.i_theta_hat = self.names.index('theta_hat')
         self.modes = (FREE,)
         self.slip_sign = (1.0,)
         #: while True the contact mode on the section follows the map (settling); a change
@@ -111,26 +169,58 @@ class HybridReturnMap:
         return make_hybrid_hopper(self.robot, ctl, self.params, leg=self.plant_leg)
 
     def vector(self, st: HybridState, ctl) -> np.ndarray:
-        """Section vector of a simulator state at a takeoff (module notes)."""
+        """Section vector of a simulator state on this map's section (module notes)."""
+        return (self._apex_vector if self.apex else self._takeoff_vector)(st, ctl)
+
+    def _takeoff_vector(self, st, ctl):
         y = st.y
         sim_phys = self._phys
         u = 0.0
         if st.modes[0] == STICK:
             foot, _ = sim_phys.foot(y)
             u = float(y[sim_phys.i_anchor] - foot[0])
-        th = ctl.planner.theta_hat
         return np.concatenate([[y[1]], y[2:4], y[4:6], y[6:8], y[8:10], y[10:12], [u],
-                               [ctl.planner.beta, th if th is not None else math.nan]])
+                               self._memory(ctl)])
+
+    @classmethod
+    def _apex_vector(cls, st, ctl):
+        y = st.y
+        th = getattr(ctl.target, 'theta_hat', None)
+        return np.concatenate([[y[1]], y[2:4], y[4:6], y[6:8], y[8:10], y[10:12],
+                               cls._memory(ctl), [th if th is not None else math.nan],
+                               np.asarray(ctl.target.q_td, dtype=float)])
+
+    @staticmethod
+    def _memory(ctl):
+        # integral states of the two repetitive laws (the applied values when never updated)
+        pl = ctl.planner
+        th = pl.theta_hat_integral if pl.theta_hat_integral is not None else pl.theta_hat
+        b = pl.beta_integral if pl.beta_integral is not None else pl.beta
+        return [b, th if th is not None else math.nan]
+
+    def active(self) -> np.ndarray:
+        """Components that are states of the map (bool mask): the tangential anchor only for
+        a sticking foot on the takeoff section, ``theta_hat`` only with the apex regulation.
+        """
+        act = np.ones(len(self.names), dtype=bool)
+        if not self.apex and self.modes[0] != STICK:
+            act[11] = False
+        if self.controller().planner.theta_hat is None:
+            act[self.i_theta_hat] = False
+            if self.apex:
+                act[self.i_theta_hat + 1] = False
+        return act
 
     def settle(self, n_hops: int = 40, drop_height: float = 0.05):
-        """Hop ``n_hops`` times from a drop; returns ``(s, sim)`` at the last takeoff (and
-        fixes the contact mode of the section, :attr:`modes`).
+        """Hop ``n_hops`` times from a drop; returns ``(s, sim)`` on the section after the last
+        takeoff (and fixes the contact mode of the takeoff section, :attr:`modes`).
         """
         ctl = self.controller()
         sim = self.simulator(ctl)
         self._phys = sim.physics
         st = hybrid_drop_state(sim.physics, ctl.planner.initial_plan().q_td, drop_height)
-        st = sim.run(st, n_takeoffs=n_hops, t_end=n_hops * self.max_time)
+        st = sim.run(st, n_takeoffs=n_hops, t_end=n_hops * self.max_time,
+                     stop_at_apex=self.apex)
         if len(sim.hops) < n_hops:
             raise RuntimeError(f'settle: the hopper made only {len(sim.hops)} hops')
         self.modes, self.slip_sign = st.modes, st.slip_sign
@@ -138,44 +228,99 @@ class HybridReturnMap:
 
     def __call__(self, s) -> np.ndarray:
         """One hop from the section state ``s`` to the next section state."""
+        out, ctl = self._hop(s, stop_at_apex=self.apex)
+        if not self.apex:
+            self._check_modes(out)
+        return self.vector(out, ctl)
+
+    def to_takeoff(self, s) -> np.ndarray:
+        """The takeoff-section state (``STATE_NAMES``) the flow reaches from ``s``: ``s`` itself
+        on the takeoff section, the next takeoff from an apex state.
+        """
         s = np.asarray(s, dtype=float)
-        if s.shape != (len(STATE_NAMES),) or not np.all(np.isfinite(s)):
-            raise ValueError(f'section state: need {len(STATE_NAMES)} finite values')
+        if not self.apex:
+            return s.copy()
+        out, ctl = self._hop(s, stop_at_apex=False)
+        return self._takeoff_vector(out, ctl)
+
+    def _hop(self, s, stop_at_apex):
+        s = np.asarray(s, dtype=float)
+        if s.shape != (len(self.names),) or not np.all(np.isfinite(s)):
+            raise ValueError(f'section state: need {len(self.names)} finite values')
         self.n_evaluations += 1
         ctl = self.controller()
         sim = self.simulator(ctl)
         phys = self._phys = sim.physics
-        ctl.planner.beta = float(s[12])
-        if ctl.planner.theta_hat is not None:
-            ctl.planner.theta_hat = float(s[13])
         X = np.array([0.0, s[0], s[1], s[2]])
         V = np.array([s[3], s[4], s[5], s[6]])
         y = phys.pack(X, V, s[7:9], s[9:11])
+        if self.apex:
+            st = self._apex_start(ctl, phys, y, s)
+        else:
+            st = self._takeoff_start(ctl, phys, y, s)
+        out = sim.run(st, n_takeoffs=1, t_end=self.max_time, stop_at_apex=stop_at_apex)
+        if len(sim.hops) < 1:
+            raise RuntimeError('return map: no takeoff within max_time (the hopper fell)')
+        if stop_at_apex and ctl.phase != Phase.FLIGHT:
+            raise RuntimeError('return map: no apex after the takeoff')
+        return out, ctl
+
+    def _takeoff_start(self, ctl, phys, y, s):
+        pl, c = ctl.planner, ctl.planner.config
+        # the applied values from the integral states and this takeoff's errors
+        v = self._takeoff_velocity(ctl, s)
+        e_alpha = math.atan2(v[0], v[1]) - pl.desired_takeoff_angle(v)
+        pl.beta_integral = float(s[12])
+        _, pl.beta = repetitive_update(pl.beta_integral, e_alpha, 0.0, -c.k_alpha_p, c.beta_max)
+        if pl.theta_hat is not None:
+            pl.theta_hat_integral = float(s[13])
+            if c.vz_takeoff_des is not None:
+                _, pl.theta_hat = repetitive_update(pl.theta_hat_integral,
+                                                    c.vz_takeoff_des - float(v[1]), 0.0,
+                                                    c.k_theta_hat_p, c.theta_hat_max)
+            else:
+                pl.theta_hat = pl.theta_hat_integral
         modes, sgn = self._modes_of(phys, y)
         if modes[0] == STICK:
             foot, _ = phys.foot(y)
             y[phys.i_anchor] = foot[0] + s[11]
-        st = HybridState(0.0, y, modes, sgn)
         # the controller just after the takeoff event: flight, the plan of this takeoff
         ctl.reset(Phase.FLIGHT, hop_index=1, t_phase_start=0.0)
         plan = ctl.planner.on_takeoff(0.0, self._takeoff_velocity(ctl, s), 1,
                                       takeoff_height=float(s[0]), update_beta=False)
         ctl.set_touchdown_target(plan)
-        out = sim.run(st, n_takeoffs=1, t_end=self.max_time)
-        if len(sim.hops) < 1:
-            raise RuntimeError('return map: no takeoff within max_time (the hopper fell)')
+        return HybridState(0.0, y, modes, sgn)
+
+    @staticmethod
+    def _apex_start(ctl, phys, y, s):
+        # the controller in the middle of a flight (its minimum flight time passed), driving
+        # the leg to the q_TD planned at the takeoff before, with this hop's amplitude
+        pl = ctl.planner
+        pl.beta = pl.beta_integral = float(s[11])
+        th = None
+        if pl.theta_hat is not None:
+            pl.theta_hat = pl.theta_hat_integral = float(s[12])
+            th = float(s[13])
+        ctl.reset(Phase.FLIGHT, hop_index=1, t_phase_start=-1.0)
+        plan = TouchdownPlan(hop_index=1, q_td=np.array(s[14:16], dtype=float),
+                             alpha_td=math.nan, alpha_to=math.nan, beta=pl.beta, y=math.nan,
+                             iterations=0, residual=0.0, converged=True, t=0.0, theta_hat=th)
+        pl.last_plan = plan
+        ctl.set_touchdown_target(plan)
+        return HybridState(0.0, y, (FREE,), (1.0,))
+
+    def _check_modes(self, out):
         if self.adapt_modes or out.modes[0] == STICK or self.modes[0] == STICK:
             if out.modes[0] == STICK or self.modes[0] == STICK:
                 if out.modes != self.modes and not self.adapt_modes:
                     raise RuntimeError(f'return map: the foot sticks on one side of the section '
                                        f'only ({self.modes} -> {out.modes}); not smooth here')
             self.modes, self.slip_sign = out.modes, out.slip_sign
-        return self.vector(out, ctl)
 
     def _modes_of(self, phys, y):
-        """Contact mode of a section state: a foot still loaded (``k_n pen + c_n pen_d > 0``)
-        slides against its motion (or sticks, if the reference state stuck), else it is free.
-        At the boundary the force is zero in both, so the map is continuous across it.
+        """Contact mode of a takeoff-section state: a foot still loaded (``k_n pen + c_n pen_d
+        > 0``) slides against its motion (or sticks, if the reference state stuck), else it is
+        free.  At the boundary the force is zero in both, so the map is continuous across it.
         """
         g = phys.ground
         (fx, fz), (vfx, vfz) = phys.foot(y)
@@ -186,7 +331,6 @@ class HybridReturnMap:
             return (STICK,), (1.0,)
         return (SLIP,), (-math.copysign(1.0, vfx) if vfx != 0.0 else self.slip_sign[0],)
 
-
     @staticmethod
     def _takeoff_velocity(ctl, s):
         v = np.array([s[3], s[4]])
@@ -195,7 +339,9 @@ class HybridReturnMap:
         return v
 
     def takeoff_angle(self, s) -> float:
-        """[rad] the regulated takeoff angle of the section state ``s``."""
+        """[rad] the regulated takeoff angle of the takeoff-section state ``s``
+        (``STATE_NAMES``; :meth:`to_takeoff` maps an apex state there).
+        """
         v = self._takeoff_velocity(self.controller(), s)
         return math.atan2(v[0], v[1])
 
@@ -276,17 +422,20 @@ class PoincareResult:
 
     label: str
     fixed_point: np.ndarray
-    residual: float                 # max |P(s*) - s*| / STEP_SCALE
+    residual: float                 # max |P(s*) - s*| / step_scale
     residual_abs: np.ndarray        # |P(s*) - s*| per component
     eigenvalues: dict               # method label -> complex eigenvalues (sorted by magnitude)
     jacobians: dict
     spread: float                   # max difference of sorted magnitudes over all methods
-    decay: list                     # max_j |delta chi_j| / STEP_SCALE per hop of P iterated
+    decay: list                     # max_j |delta chi_j| / step_scale per hop of P iterated
     deviations: np.ndarray          # (hops, n) deviations s_k - s* of the iteration
-    takeoff_angle: float            # [rad] at the fixed point
+    takeoff_angle: float            # [rad] at the takeoff the fixed point flows to
     evaluations: int
-    modes: tuple = (FREE,)          # contact mode of the foot on the section
+    modes: tuple = (FREE,)          # contact mode of the foot on the takeoff section
     slip_sign: tuple = (1.0,)
+    section: str = 'takeoff'
+    names: tuple = STATE_NAMES      # components of fixed_point
+    takeoff_state: np.ndarray | None = None   # STATE_NAMES: the takeoff of the fixed point
 
     @property
     def magnitudes(self) -> np.ndarray:
@@ -301,15 +450,18 @@ class PoincareResult:
         return bool(max(float(np.max(np.abs(v))) for v in self.eigenvalues.values()) < 1.0)
 
     def to_dict(self) -> dict:
-        chi = chi_of(self.fixed_point)
+        to = self.fixed_point if self.takeoff_state is None else self.takeoff_state
+        chi = chi_of(to)
         return {
             'label': self.label,
-            'fixed_point': dict(zip(STATE_NAMES, (float(v) for v in self.fixed_point))),
+            'section': self.section,
+            'fixed_point': dict(zip(self.names, (float(v) for v in self.fixed_point))),
+            'takeoff_state': dict(zip(STATE_NAMES, (float(v) for v in to))),
             'chi': dict(zip(PAPER_CHI_NAMES, chi)),
             'chi_paper': dict(zip(PAPER_CHI_NAMES, PAPER_CHI)),
             'takeoff_angle_deg': math.degrees(self.takeoff_angle),
             'residual_in_steps': self.residual,
-            'residual': dict(zip(STATE_NAMES, (float(v) for v in self.residual_abs))),
+            'residual': dict(zip(self.names, (float(v) for v in self.residual_abs))),
             'eigenvalue_magnitudes': [float(v) for v in self.magnitudes],
             'max_magnitude': self.max_magnitude,
             'eigenvalue_magnitudes_by_method': {k: [float(abs(x)) for x in v]
@@ -334,42 +486,43 @@ def analyse(robot, config, *, perturb: float = 0.0, sign: int = 1, settle_hops: 
             factors=(0.3, 1.0, 3.0), regression_samples: int | None = None,
             newton_steps: int = 3, decay_hops: int = 12, label: str | None = None,
             params: HybridParams | None = None, start: PoincareResult | None = None,
+            section: str = 'apex', pattern: str = 'stiffness-inertia',
             progress: Callable | None = None) -> PoincareResult:
     """Fixed point, Jacobians and eigenvalues of the return map (001 §VI, Fig. 8-9).
 
     The fixed point: ``settle_hops`` hops from a drop, then Newton steps with the central
     Jacobian of step factor 1.  At the final point: central-difference Jacobians for each
-    step ``factor * STEP_SCALE`` (``factors`` spread over a factor of 10) and the regression
+    step ``factor * step_scale`` (``factors`` spread over a factor of 10) and the regression
     fit at factor 1; their eigenvalue magnitudes (sorted) are compared (``spread``).  Then
-    ``P`` is iterated ``decay_hops`` times from ``s* + delta`` (``delta = 3 STEP_SCALE`` in
+    ``P`` is iterated ``decay_hops`` times from ``s* + delta`` (``delta = 3 step_scale`` in
     every joint and trunk component) without any differences (001 Fig. 8/9); ``deviations``
     starts with ``delta``.
 
-    ``perturb``/``sign``: controller model error (:func:`perturbed_model_leg`).  ``start``: a
-    result whose fixed point is the initial condition (001 Fig. 9 starts the perturbed cases
-    from the nominal fixed point); then ``settle_hops`` iterations of ``P`` from there
+    ``section``: ``'apex'`` or ``'takeoff'`` (module notes).  ``perturb``/``sign``/``pattern``:
+    controller model error (:func:`perturbed_model_leg`).  ``start``: a result (on the same
+    section) whose fixed point is the initial condition (001 Fig. 9 starts the perturbed
+    cases from the nominal fixed point); then ``settle_hops`` iterations of ``P`` from there
     replace the drop.
     """
     leg = robot.two_segment_leg()
-    model_leg = perturbed_model_leg(leg, perturb, sign) if perturb else leg
-    P = HybridReturnMap(robot, config, model_leg, params)
+    model_leg = perturbed_model_leg(leg, perturb, sign, pattern) if perturb else leg
+    P = HybridReturnMap(robot, config, model_leg, params, section=section)
     if start is None:
         s0, _ = P.settle(settle_hops)
     else:
+        if start.section != section:
+            raise ValueError(f'start: a result on the {section} section needed')
         P.modes, P.slip_sign = start.modes, start.slip_sign
         s0 = np.array(start.fixed_point, dtype=float)
         P.adapt_modes = True
         for _ in range(settle_hops):
             s0 = P(s0)
         P.adapt_modes = False
-    n = len(STATE_NAMES)
-    active = np.ones(n, dtype=bool)
-    if P.modes[0] != STICK:
-        active[11] = False            # the anchor of a free or slipping foot is no state
-    if P.controller().planner.theta_hat is None or not math.isfinite(s0[13]):
-        active[13] = False
-        s0[13] = 0.0
-    steps_base = STEP_SCALE * active + (~active) * 1.0
+    n = len(P.names)
+    scale = P.step_scale
+    active = P.active()
+    s0[~active & ~np.isfinite(s0)] = 0.0
+    steps_base = scale * active + (~active) * 1.0
     cnt = [0]
 
     def tick(i, m):
@@ -379,7 +532,7 @@ def analyse(robot, config, *, perturb: float = 0.0, sign: int = 1, settle_hops: 
 
     J1 = jacobian_central(P, s0, steps_base, progress=tick)
     J1[:, ~active] = 0.0
-    s, res, _ = newton_fixed_point(P, s0, J1, steps=newton_steps, scale=STEP_SCALE,
+    s, res, _ = newton_fixed_point(P, s0, J1, steps=newton_steps, scale=scale,
                                    active=active)
     r_abs = np.abs(P(s) - s)
     eigs, jacs = {}, {}
@@ -395,7 +548,7 @@ def analyse(robot, config, *, perturb: float = 0.0, sign: int = 1, settle_hops: 
     spread = float(np.max(mags.max(axis=0) - mags.min(axis=0)))
     # decay of iterated deviations (no differences)
     delta = np.zeros(n)
-    delta[:7] = 3.0 * STEP_SCALE[:7]
+    delta[:7] = 3.0 * scale[:7]
     x = s + delta
     devs = [delta]
     for _ in range(decay_hops):
@@ -405,11 +558,13 @@ def analyse(robot, config, *, perturb: float = 0.0, sign: int = 1, settle_hops: 
             break
         devs.append(x - s)
     devs = np.array(devs)
-    decay = [float(np.max(np.abs(d[:7]) / STEP_SCALE[:7])) for d in devs]
+    decay = [float(np.max(np.abs(d[:7]) / scale[:7])) for d in devs]
+    s_to = P.to_takeoff(s)
     if label is None:
         label = 'nominal' if not perturb else f'{perturb * (1 if sign >= 0 else -1):+.0%}'
     return PoincareResult(label=label, fixed_point=s, residual=res, residual_abs=r_abs,
                           eigenvalues=eigs, jacobians=jacs, spread=spread, decay=decay,
-                          deviations=devs, takeoff_angle=P.takeoff_angle(s),
+                          deviations=devs, takeoff_angle=P.takeoff_angle(s_to),
                           evaluations=P.n_evaluations, modes=P.modes,
-                          slip_sign=P.slip_sign)
+                          slip_sign=P.slip_sign, section=section, names=P.names,
+                          takeoff_state=s_to)

@@ -36,7 +36,7 @@ from ..matching import MatchingError, match_mode
 from ..modal import mode_from_angle
 
 __all__ = ['FootPlacementConfig', 'TouchdownPlan', 'ModeInfo', 'FootPlacementPlanner',
-           'takeoff_angle', 'touchdown_angle']
+           'takeoff_angle', 'touchdown_angle', 'repetitive_update']
 
 
 def takeoff_angle(velocity) -> float:
@@ -69,18 +69,46 @@ def touchdown_angle(velocity, dz: float = 0.0, g: float = 9.81) -> float:
     return math.atan2(-vx, -vz_td)
 
 
+def repetitive_update(integral: float, error: float, k_i: float, k_p: float,
+                      limit: float) -> tuple[float, float]:
+    """One step of a proportional-integral repetitive law (001 §V-B with a proportional term).
+
+    Parameters
+    ----------
+    integral : float
+        Integral state ``u_I(l)`` (units of the input, e.g. [rad]).
+    error : float
+        This hop's error ``e(l)`` (e.g. ``alpha_v,TO - alpha_des`` [rad]).
+    k_i, k_p : float
+        Integral and proportional gains (signed: the input moves by ``+k e``).
+    limit : float
+        ``|u| <= limit`` for both the integral state and the applied input.
+
+    Returns
+    -------
+    (float, float)
+        ``u_I(l+1) = clip(u_I(l) + k_i e(l))`` and the applied input
+        ``u(l+1) = clip(u_I(l+1) + k_p e(l))``.  With ``k_p = 0`` this is 001's integral law
+        ``u(l+1) = u(l) + k_i e(l)``.
+    """
+    u_i = float(np.clip(integral + k_i * error, -limit, limit))
+    return u_i, float(np.clip(u_i + k_p * error, -limit, limit))
+
+
 @dataclasses.dataclass(frozen=True)
 class FootPlacementConfig:
     """Parameters of the foot placement (001 §V-B)."""
 
     q_nominal: tuple = (0.5, -0.5)   # [rad] configuration kept in the matching nullspace
     k_alpha: float = 0.3             # [-] gain of the repetitive beta law (signed, see notes)
+    k_alpha_p: float = 0.0           # [-] proportional term of the beta law (0: 001's law)
     beta0: float = 0.0               # [rad] initial angle of attack
     beta_max: float = 0.5            # [rad] |beta| clamp
     takeoff_angle_des: float = 0.0   # [rad] alpha_v,TO^des
     forward_speed_des: float | None = None  # [m/s] if set, alpha_des = atan2(V, vz_TO)
     vz_takeoff_des: float | None = None   # [m/s] apex regulation set point (None: off)
     k_theta_hat: float = 0.0         # [rad s/m] gain of the theta_hat law (apex regulation)
+    k_theta_hat_p: float = 0.0       # [rad s/m] proportional term of the theta_hat law
     theta_hat_max: float = 1.0       # [rad] clamp of the regulated theta_hat
     #: velocity whose angle is alpha_v,TO: 'trunk' (001: the base) or 'com' (centre of mass
     #: of trunk and leg, whose flight is ballistic; see LegController.takeoff_velocity)
@@ -94,7 +122,8 @@ class FootPlacementConfig:
         q = np.asarray(self.q_nominal, dtype=float)
         if q.shape != (2,) or not np.all(np.isfinite(q)):
             raise ValueError('foot_placement.q_nominal: must be 2 finite angles [rad]')
-        for name in ('k_alpha', 'beta0', 'beta_max', 'takeoff_angle_des', 'gravity', 'gamma', 'tol'):
+        for name in ('k_alpha', 'k_alpha_p', 'beta0', 'beta_max', 'takeoff_angle_des', 'gravity',
+                     'gamma', 'tol'):
             if not math.isfinite(getattr(self, name)):
                 raise ValueError(f'foot_placement.{name}: must be finite')
         if self.beta_max <= 0 or abs(self.beta0) > self.beta_max:
@@ -106,8 +135,10 @@ class FootPlacementConfig:
         if self.vz_takeoff_des is not None and not (math.isfinite(self.vz_takeoff_des)
                                                     and self.vz_takeoff_des > 0):
             raise ValueError('foot_placement.vz_takeoff_des: must be > 0 or null')
-        if not (math.isfinite(self.k_theta_hat) and self.k_theta_hat >= 0):
-            raise ValueError('foot_placement.k_theta_hat: must be >= 0')
+        for name in ('k_theta_hat', 'k_theta_hat_p'):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f'foot_placement.{name}: must be >= 0')
         if not (math.isfinite(self.theta_hat_max) and self.theta_hat_max > 0):
             raise ValueError('foot_placement.theta_hat_max: must be > 0')
         if self.takeoff_velocity not in ('trunk', 'com'):
@@ -172,6 +203,10 @@ class FootPlacementPlanner:
         #: [rad] push-off amplitude of the apex regulation (module notes); None until set
         #: (``LegController`` starts it at ``stance.theta_hat``)
         self.theta_hat: float | None = None
+        #: [rad] integral states of the two laws (module notes); None: equal to ``beta`` /
+        #: ``theta_hat`` (so a value set from outside starts the law there)
+        self.beta_integral: float | None = None
+        self.theta_hat_integral: float | None = None
 
     @property
     def regulates_apex(self) -> bool:
@@ -261,13 +296,13 @@ class FootPlacementPlanner:
             return self._fallback(t, hop_index, prev_q, 0.0, 0.0)
         alpha_to = takeoff_angle(v)
         if update_beta:
-            alpha_des = self.desired_takeoff_angle(v)
-            self.beta = float(np.clip(self.beta - c.k_alpha * (alpha_to - alpha_des),
-                                      -c.beta_max, c.beta_max))
+            e_alpha = alpha_to - self.desired_takeoff_angle(v)
+            self.beta_integral, self.beta = repetitive_update(
+                self._integral('beta'), e_alpha, -c.k_alpha, -c.k_alpha_p, c.beta_max)
             if self.regulates_apex:
-                self.theta_hat = float(np.clip(
-                    self.theta_hat + c.k_theta_hat * (c.vz_takeoff_des - float(v[1])),
-                    -c.theta_hat_max, c.theta_hat_max))
+                self.theta_hat_integral, self.theta_hat = repetitive_update(
+                    self._integral('theta_hat'), c.vz_takeoff_des - float(v[1]),
+                    c.k_theta_hat, c.k_theta_hat_p, c.theta_hat_max)
         dz = 0.0
         res = None
         try:
@@ -297,6 +332,12 @@ class FootPlacementPlanner:
                              t=float(t), theta_hat=self.theta_hat if self.regulates_apex else None)
         self.last_plan = plan
         return plan
+
+    def _integral(self, name):
+        # the integral state of a law; None (never updated, or the applied value was set from
+        # outside, e.g. LegController's start value) means: the applied value
+        v = getattr(self, f'{name}_integral')
+        return getattr(self, name) if v is None else v
 
     def _fallback(self, t, hop_index, q, alpha_to, alpha_td):
         # residual = inf marks "no solution"; q_td stays the previous (finite) target

@@ -70,6 +70,8 @@ class FootPlacementSchema(Schema):
 
     q_nominal: tuple = vector(2, 'rad', doc='configuration kept in the matching nullspace')
     k_alpha: float = number('-', ge=-2, le=2, doc='repetitive beta law gain (signed)')
+    k_alpha_p: float = number('-', ge=-2, le=2, default=0.0,
+                              doc='proportional term of the beta law; 0: the integral law of 001')
     beta0: float = number('rad', default=0.0, doc='initial angle of attack, |beta0| <= beta_max')
     beta_max: float = number('rad', gt=0, le=1, default=0.5, doc='|beta| clamp')
     takeoff_angle_des: float = number('rad', ge=-1.2, le=1.2, default=0.0,
@@ -84,6 +86,8 @@ class FootPlacementSchema(Schema):
                                           doc='apex regulation set point; null: off')
     k_theta_hat: float = number('rad s/m', ge=0, le=5, default=0.0,
                                 doc='apex regulation gain on theta_hat')
+    k_theta_hat_p: float = number('rad s/m', ge=0, le=5, default=0.0,
+                                  doc='proportional term of the theta_hat law; 0: integral only')
     theta_hat_max: float = number('rad', gt=0, le=1.5, default=1.0,
                                   doc='clamp of the regulated theta_hat')
     takeoff_velocity: str = choice('trunk', 'com', default='trunk',
