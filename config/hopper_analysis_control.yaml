@@ -19,13 +19,17 @@ state_machine:
   debounce: 1
 foot_placement:
   q_nominal: [0.4, -0.4]    # [rad] configuration kept in the matching nullspace
-  k_alpha: 0.2              # [-] repetitive beta law gain, 001's sign (k_alpha > 0)
+  k_alpha: 0.53             # [-] repetitive beta law gain, 001's sign (k_alpha > 0), at alpha_des = 0
+  k_alpha_p: 0.0            # [-] proportional term of the beta law (0: 001's integral law)
+  k_alpha_taper: 3.8        # [1/rad] beta gains / (1 + taper |alpha_des|): 0.30 at 10 deg, 0.20 at 25
   beta0: 0.0                # [rad]
   beta_max: 1.0             # [rad] (25 deg forward needs beta ~ 38 deg)
   takeoff_angle_des: 0.0    # [rad] alpha_v,TO^des
   forward_speed_des: null   # [m/s] alternative set point: alpha_des = atan2(V, vz_TO)
   vz_takeoff_des: 1.41      # [m/s] apex regulation: vertical takeoff speed (001 Fig. 8: 1.41)
-  k_theta_hat: 0.1          # [rad s/m] gain of the theta_hat law
+  k_theta_hat: 0.1          # [rad s/m] gain of the theta_hat law (integral)
+  k_theta_hat_p: 0.2        # [rad s/m] its proportional term: damps the slow leg mode at 0-15 deg
+  theta_hat_p_fade: [0.262, 0.349]  # [rad] ... full up to 15 deg, off from 20 deg (period-2 mode)
   theta_hat_max: 1.0        # [rad] |theta_hat| clamp
   takeoff_velocity: com     # alpha_v,TO of the centre of mass (the trunk's swings with the leg)
   gravity: 9.81             # [m/s^2]

@@ -1,4 +1,5 @@
 """Control laws of 001 §V against independent computations."""
+import dataclasses
 import math
 
 import numpy as np
@@ -11,6 +12,7 @@ from modal_jump.core.control import (ContactEstimator, FootPlacementPlanner, Leg
                                      StateMachineConfig, control_config_from_dict,
                                      ground_force_estimate, load_control_config, takeoff_angle,
                                      touchdown_angle)
+from modal_jump.core.control.foot_placement import repetitive_update, scheduled_gain
 from modal_jump.core.config import load_yaml
 from modal_jump.core.package_data import config_path
 from modal_jump.core.matching import nullspace_row
@@ -161,6 +163,40 @@ def test_foot_placement_matches_the_target_mode(model, config):
     assert abs(y_td - plan.y) < 1e-8
     info = planner.current_mode(plan.q_td)
     assert info.distance < 1e-8 and abs(info.y - plan.y) < 1e-8
+
+
+def test_repetitive_update_is_a_pi_law():
+    """``u_I += k_i e``, ``u = u_I + k_p e``; ``k_p = 0`` is 001's integral law; clamps."""
+    ui, u = repetitive_update(0.1, 0.02, -0.3, 0.0, 1.0)
+    assert ui == u and abs(u - (0.1 - 0.3 * 0.02)) < 1e-15
+    ui, u = repetitive_update(0.1, 0.02, -0.3, -0.5, 1.0)
+    assert abs(ui - (0.1 - 0.006)) < 1e-15 and abs(u - (ui - 0.01)) < 1e-15
+    ui, u = repetitive_update(0.95, 1.0, 0.2, 0.2, 1.0)
+    assert ui == 1.0 and u == 1.0
+    assert scheduled_gain(0.5, 0.0, 0.4) == 0.5
+    assert abs(scheduled_gain(0.5, 3.0, -0.2) - 0.5 / 1.6) < 1e-15
+
+
+def test_foot_placement_proportional_terms(model, config):
+    """With proportional terms the planner keeps the integral states and applies
+    ``beta = beta_I - g k_alpha_p e_alpha``, ``theta_hat = theta_hat_I + g k_theta_hat_p e_vz``
+    with the scheduled factor ``g = 1 / (1 + taper |alpha_des|)``.
+    """
+    fp = dataclasses.replace(config.foot_placement, k_alpha=0.3, k_alpha_p=0.2,
+                             k_alpha_taper=2.0, takeoff_angle_des=0.1, vz_takeoff_des=1.4,
+                             k_theta_hat=0.1, k_theta_hat_p=0.2)
+    planner = FootPlacementPlanner(model, fp)
+    planner.beta, planner.theta_hat = 0.05, 0.08
+    v = np.array([0.2, 1.3])
+    plan = planner.on_takeoff(1.0, v, hop_index=2)
+    e_a, e_v, g = math.atan2(0.2, 1.3) - 0.1, 1.4 - 1.3, 1.0 / 1.2
+    assert abs(planner.beta_integral - (0.05 - g * 0.3 * e_a)) < 1e-15
+    assert abs(plan.beta - (planner.beta_integral - g * 0.2 * e_a)) < 1e-15
+    assert abs(planner.theta_hat_integral - (0.08 + 0.1 * e_v)) < 1e-15
+    assert abs(plan.theta_hat - (planner.theta_hat_integral + g * 0.2 * e_v)) < 1e-15
+    # the next update starts from the integral states, not from the applied values
+    planner.on_takeoff(2.0, v, hop_index=3)
+    assert abs(planner.beta_integral - (0.05 - 2 * g * 0.3 * e_a)) < 1e-15
 
 
 def test_foot_placement_bad_velocity_keeps_previous_target(model, config):

@@ -14,9 +14,10 @@ hopper (``config/robot_hopper_analysis.yaml``, gains ``config/hopper_analysis_co
 * ``poincare [--takeoff-angle DEG] [--perturb F] [--section apex|takeoff]
   [--model-error stiffness-inertia|joints] [--json] [--plot FILE.png]``: fixed point
   of the apex-to-apex (or takeoff-to-takeoff) return map, 001's chi* at the takeoff, its
-  Jacobian by central differences (three step sizes) and by regression, eigenvalues, and the decay of iterated deviations (001 Fig. 8,
-  9); ``--perturb F`` adds the cases with the controller's model off by +F and -F (joint
-  stiffness and trunk mass, alternating signs), ``--perturb 0`` the nominal case only.
+  Jacobian by central differences (three step sizes) and by regression, eigenvalues, and
+  the decay of iterated deviations (001 Fig. 8, 9); ``--perturb F`` adds the cases with the
+  controller's model off by +F and -F (joint stiffness and trunk mass, alternating signs),
+  ``--perturb 0`` the nominal case only.
 """
 from __future__ import annotations
 

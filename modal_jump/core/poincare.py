@@ -60,7 +60,7 @@ from typing import Callable
 import numpy as np
 
 from .control import FootPlacementPlanner, LegController, Phase, TouchdownPlan
-from .control.foot_placement import repetitive_update
+from .control.foot_placement import faded_gain, repetitive_update, scheduled_gain
 from .hybrid import FREE, SLIP, STICK, HybridParams, HybridState, hybrid_drop_state, make_hybrid_hopper
 from .stance import StanceModalModel
 
@@ -271,13 +271,16 @@ class HybridReturnMap:
         v = self._takeoff_velocity(ctl, s)
         e_alpha = math.atan2(v[0], v[1]) - pl.desired_takeoff_angle(v)
         pl.beta_integral = float(s[12])
-        _, pl.beta = repetitive_update(pl.beta_integral, e_alpha, 0.0, -c.k_alpha_p, c.beta_max)
+        k_p = scheduled_gain(c.k_alpha_p, c.k_alpha_taper, pl.desired_takeoff_angle(v))
+        _, pl.beta = repetitive_update(pl.beta_integral, e_alpha, 0.0, -k_p, c.beta_max)
         if pl.theta_hat is not None:
             pl.theta_hat_integral = float(s[13])
             if c.vz_takeoff_des is not None:
+                k_p = faded_gain(c.k_theta_hat_p, c.theta_hat_p_fade,
+                                 pl.desired_takeoff_angle(v))
                 _, pl.theta_hat = repetitive_update(pl.theta_hat_integral,
                                                     c.vz_takeoff_des - float(v[1]), 0.0,
-                                                    c.k_theta_hat_p, c.theta_hat_max)
+                                                    k_p, c.theta_hat_max)
             else:
                 pl.theta_hat = pl.theta_hat_integral
         modes, sgn = self._modes_of(phys, y)

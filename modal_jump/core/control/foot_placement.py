@@ -36,7 +36,8 @@ from ..matching import MatchingError, match_mode
 from ..modal import mode_from_angle
 
 __all__ = ['FootPlacementConfig', 'TouchdownPlan', 'ModeInfo', 'FootPlacementPlanner',
-           'takeoff_angle', 'touchdown_angle', 'repetitive_update']
+           'takeoff_angle', 'touchdown_angle', 'repetitive_update', 'scheduled_gain',
+           'faded_gain']
 
 
 def takeoff_angle(velocity) -> float:
@@ -95,6 +96,26 @@ def repetitive_update(integral: float, error: float, k_i: float, k_p: float,
     return u_i, float(np.clip(u_i + k_p * error, -limit, limit))
 
 
+def scheduled_gain(k: float, taper: float, alpha_des: float) -> float:
+    """Gain of the beta law at the target ``alpha_des`` [rad]: ``k / (1 + taper |alpha_des|)``.
+
+    The loop gain of the beta law is ``k_alpha * d alpha_TO / d beta``; on the forward cycle
+    the sensitivity grows about linearly with the target, ``d alpha_TO / d beta ~ s0 (1 +
+    taper |alpha_des|)`` (docs/notes/control.md), so this schedule holds the loop gain
+    constant over the targets.  ``taper = 0``: the constant gain of 001.
+    """
+    return k / (1.0 + taper * abs(alpha_des))
+
+
+def faded_gain(k: float, fade, alpha_des: float) -> float:
+    """Gain ``k`` for ``|alpha_des| <= a0``, linearly down to 0 at ``a1`` (``fade = (a0, a1)``
+    [rad]), 0 beyond: the proportional theta_hat term damps the slow leg mode of the low
+    targets and feeds the period-2 mode of the high ones (docs/notes/control.md).
+    """
+    a0, a1 = float(fade[0]), float(fade[1])
+    return k * float(np.clip((a1 - abs(alpha_des)) / (a1 - a0), 0.0, 1.0))
+
+
 @dataclasses.dataclass(frozen=True)
 class FootPlacementConfig:
     """Parameters of the foot placement (001 §V-B)."""
@@ -102,6 +123,9 @@ class FootPlacementConfig:
     q_nominal: tuple = (0.5, -0.5)   # [rad] configuration kept in the matching nullspace
     k_alpha: float = 0.3             # [-] gain of the repetitive beta law (signed, see notes)
     k_alpha_p: float = 0.0           # [-] proportional term of the beta law (0: 001's law)
+    #: [1/rad] gain schedule over the target: both beta gains are divided by
+    #: ``1 + k_alpha_taper |alpha_des|`` (0: constant gains; :func:`scheduled_gain`)
+    k_alpha_taper: float = 0.0
     beta0: float = 0.0               # [rad] initial angle of attack
     beta_max: float = 0.5            # [rad] |beta| clamp
     takeoff_angle_des: float = 0.0   # [rad] alpha_v,TO^des
@@ -109,6 +133,9 @@ class FootPlacementConfig:
     vz_takeoff_des: float | None = None   # [m/s] apex regulation set point (None: off)
     k_theta_hat: float = 0.0         # [rad s/m] gain of the theta_hat law (apex regulation)
     k_theta_hat_p: float = 0.0       # [rad s/m] proportional term of the theta_hat law
+    #: [rad] (a0, a1): the proportional theta_hat term is full for |alpha_des| <= a0 and fades
+    #: linearly to 0 at a1 (:func:`faded_gain`; the default keeps it over the whole range)
+    theta_hat_p_fade: tuple = (1.2, 1.5)
     theta_hat_max: float = 1.0       # [rad] clamp of the regulated theta_hat
     #: velocity whose angle is alpha_v,TO: 'trunk' (001: the base) or 'com' (centre of mass
     #: of trunk and leg, whose flight is ballistic; see LegController.takeoff_velocity)
@@ -135,7 +162,10 @@ class FootPlacementConfig:
         if self.vz_takeoff_des is not None and not (math.isfinite(self.vz_takeoff_des)
                                                     and self.vz_takeoff_des > 0):
             raise ValueError('foot_placement.vz_takeoff_des: must be > 0 or null')
-        for name in ('k_theta_hat', 'k_theta_hat_p'):
+        fade = tuple(float(a) for a in self.theta_hat_p_fade)
+        if len(fade) != 2 or not (0.0 <= fade[0] < fade[1] and math.isfinite(fade[1])):
+            raise ValueError('foot_placement.theta_hat_p_fade: need 0 <= a0 < a1 [rad]')
+        for name in ('k_theta_hat', 'k_theta_hat_p', 'k_alpha_taper'):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f'foot_placement.{name}: must be >= 0')
@@ -296,13 +326,16 @@ class FootPlacementPlanner:
             return self._fallback(t, hop_index, prev_q, 0.0, 0.0)
         alpha_to = takeoff_angle(v)
         if update_beta:
-            e_alpha = alpha_to - self.desired_takeoff_angle(v)
+            alpha_des = self.desired_takeoff_angle(v)
+            e_alpha = alpha_to - alpha_des
+            g = scheduled_gain(1.0, c.k_alpha_taper, alpha_des)
             self.beta_integral, self.beta = repetitive_update(
-                self._integral('beta'), e_alpha, -c.k_alpha, -c.k_alpha_p, c.beta_max)
+                self._integral('beta'), e_alpha, -g * c.k_alpha, -g * c.k_alpha_p, c.beta_max)
             if self.regulates_apex:
                 self.theta_hat_integral, self.theta_hat = repetitive_update(
                     self._integral('theta_hat'), c.vz_takeoff_des - float(v[1]),
-                    c.k_theta_hat, c.k_theta_hat_p, c.theta_hat_max)
+                    c.k_theta_hat, faded_gain(c.k_theta_hat_p, c.theta_hat_p_fade, alpha_des),
+                    c.theta_hat_max)
         dz = 0.0
         res = None
         try:

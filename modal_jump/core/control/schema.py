@@ -72,6 +72,8 @@ class FootPlacementSchema(Schema):
     k_alpha: float = number('-', ge=-2, le=2, doc='repetitive beta law gain (signed)')
     k_alpha_p: float = number('-', ge=-2, le=2, default=0.0,
                               doc='proportional term of the beta law; 0: the integral law of 001')
+    k_alpha_taper: float = number('1/rad', ge=0, le=20, default=0.0,
+                                  doc='beta gains / (1 + taper |alpha_des|); 0: constant gains')
     beta0: float = number('rad', default=0.0, doc='initial angle of attack, |beta0| <= beta_max')
     beta_max: float = number('rad', gt=0, le=1, default=0.5, doc='|beta| clamp')
     takeoff_angle_des: float = number('rad', ge=-1.2, le=1.2, default=0.0,
@@ -88,6 +90,8 @@ class FootPlacementSchema(Schema):
                                 doc='apex regulation gain on theta_hat')
     k_theta_hat_p: float = number('rad s/m', ge=0, le=5, default=0.0,
                                   doc='proportional term of the theta_hat law; 0: integral only')
+    theta_hat_p_fade: tuple = vector(2, 'rad', ge=0, le=1.5, order='<', default=(1.2, 1.5),
+                                     doc='k_theta_hat_p full up to |alpha_des| = a0, 0 from a1')
     theta_hat_max: float = number('rad', gt=0, le=1.5, default=1.0,
                                   doc='clamp of the regulated theta_hat')
     takeoff_velocity: str = choice('trunk', 'com', default='trunk',
