@@ -34,7 +34,7 @@ def _hop(angle_deg, n_hops):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize('angle_deg', [20.0, 25.0])
+@pytest.mark.parametrize('angle_deg', [0.0, 5.0, 10.0, 15.0, 20.0, 25.0])
 def test_takeoff_angle_converges_from_a_vertical_start(angle_deg):
     sim = _hop(angle_deg, 40)
     hops = sim.hops
@@ -47,8 +47,10 @@ def test_takeoff_angle_converges_from_a_vertical_start(angle_deg):
         assert h.identity_residual < 0.01, h.identity_residual
         assert math.isfinite(h.t_push_off)                  # eq. (20) threshold reached
         assert h.t_touchdown < h.t_push_off < h.t_takeoff
-    # forward motion is real: the mean speed of the trunk over the last hops matches vx_TO
+    # forward motion is real: the mean speed of the trunk over the last hops matches the
+    # centre of mass's vx_TO to 0.02 m/s + 5 % (the horizontal speed changes through the
+    # stance, so the mean over a hop is not the flight's; measured 0.008-0.021 m/s)
     dx = hops[-1].x_takeoff - hops[30].x_takeoff
     dt = hops[-1].t_takeoff - hops[30].t_takeoff
     vx = np.mean([h.takeoff_velocity[0] for h in hops[30:]])
-    assert abs(dx / dt - vx) < 0.05 * max(abs(vx), 0.1)
+    assert abs(dx / dt - vx) < 0.02 + 0.05 * abs(vx)

@@ -24,6 +24,13 @@ mode direction and takes energy out (the stance law's rest-position shift ``thet
 theta0`` injects energy of its own when the touchdown mode is far from ``y_des``).  The plan
 carries the amplitude to the stance controller (``TouchdownPlan.theta_hat``; None: the
 controller's constant).
+
+Proportional terms and gain schedule (extensions of 001's integral law, off by default):
+both laws are proportional-integral laws, :func:`repetitive_update` (the applied value is the
+integral state plus ``k_p e`` of the same hop); the beta gains are divided by ``1 +
+k_alpha_taper |alpha_des|`` (:func:`scheduled_gain`: the sensitivity ``d alpha_TO / d beta``
+grows with the target) and the proportional theta_hat gain fades out over
+``theta_hat_p_fade`` (:func:`faded_gain`).  Derivation: docs/notes/control.md.
 """
 from __future__ import annotations
 
