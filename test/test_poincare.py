@@ -132,19 +132,27 @@ def test_forward_fixed_point_converged_and_exponentially_stable(nominal):
 
 @pytest.mark.long
 @pytest.mark.slow
-@pytest.mark.xfail(reason='largest eigenvalue 0.89-0.98 over the step factors 0.3-3 '
-                          '(docs/notes/control.md, Poincaré)', strict=False)
+@pytest.mark.xfail(reason='at 24 deg the touchdown impact is within one difference step of a '
+                          'stick -> slip event (a grazing slip of 1.5 ms after contact), so the '
+                          'map is only piecewise smooth there: largest |eig| 0.89-0.96 over the '
+                          'step factors, 0.78 by regression (docs/notes/control.md, Poincaré)',
+                   strict=False)
 def test_eigenvalues_agree_across_steps_and_methods(nominal):
     assert nominal.spread < 0.02, nominal.spread
 
 
 @pytest.mark.long
 @pytest.mark.slow
-@pytest.mark.xfail(reason='with the model +-10 % off (001 Fig. 9) the hopper falls from the '
-                          'nominal fixed point (docs/notes/control.md, Poincaré)',
-                   raises=(RuntimeError, AssertionError), strict=False)
-def test_fixed_point_with_model_error(nominal):
-    for sign in (1, -1):
-        r = analyse(_robot(), _config(24.0), perturb=0.1, sign=sign, start=nominal,
-                    settle_hops=10, decay_hops=4)
-        assert r.residual < 0.05 and r.stable and abs(math.degrees(r.takeoff_angle) - 24.0) < 1
+@pytest.mark.parametrize('sign', [1, pytest.param(-1, marks=pytest.mark.xfail(
+    reason='stiffness -10 %, trunk inertia +10 %: the fixed point exists (residual 8e-3 steps) '
+           'but the slow leg mode is unstable, |eig| 1.07-1.09 (docs/notes/control.md)',
+    raises=(RuntimeError, AssertionError), strict=False))])
+def test_fixed_point_with_model_error(nominal, sign):
+    """001 Fig. 9: the controller's model with stiffness and trunk inertia 10 % off (signs
+    alternating between them), started from the nominal fixed point: a nearby fixed point
+    (the takeoff angle within 1 deg), exponentially stable.
+    """
+    r = analyse(_robot(), _config(24.0), perturb=0.1, sign=sign, start=nominal,
+                settle_hops=10, decay_hops=4)
+    assert r.residual < 0.05 and abs(math.degrees(r.takeoff_angle) - 24.0) < 1
+    assert r.stable, r.eigenvalues
