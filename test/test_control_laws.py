@@ -12,7 +12,8 @@ from modal_jump.core.control import (ContactEstimator, FootPlacementPlanner, Leg
                                      StateMachineConfig, control_config_from_dict,
                                      ground_force_estimate, load_control_config, takeoff_angle,
                                      touchdown_angle)
-from modal_jump.core.control.foot_placement import repetitive_update, scheduled_gain
+from modal_jump.core.control.foot_placement import (faded_gain, repetitive_update,
+                                                  scheduled_gain)
 from modal_jump.core.config import load_yaml
 from modal_jump.core.package_data import config_path
 from modal_jump.core.matching import nullspace_row
@@ -175,16 +176,19 @@ def test_repetitive_update_is_a_pi_law():
     assert ui == 1.0 and u == 1.0
     assert scheduled_gain(0.5, 0.0, 0.4) == 0.5
     assert abs(scheduled_gain(0.5, 3.0, -0.2) - 0.5 / 1.6) < 1e-15
+    assert faded_gain(0.2, (0.1, 0.3), -0.05) == 0.2 and faded_gain(0.2, (0.1, 0.3), 0.4) == 0.0
+    assert abs(faded_gain(0.2, (0.1, 0.3), 0.25) - 0.05) < 1e-15
 
 
 def test_foot_placement_proportional_terms(model, config):
     """With proportional terms the planner keeps the integral states and applies
-    ``beta = beta_I - g k_alpha_p e_alpha``, ``theta_hat = theta_hat_I + g k_theta_hat_p e_vz``
-    with the scheduled factor ``g = 1 / (1 + taper |alpha_des|)``.
+    ``beta = beta_I - g k_alpha_p e_alpha``, ``theta_hat = theta_hat_I + f k_theta_hat_p e_vz``
+    with the scheduled factor ``g = 1 / (1 + taper |alpha_des|)`` and the fade ``f``
+    (``|alpha_des| = 0.1`` halfway through ``(0.05, 0.15)``: 0.5).
     """
     fp = dataclasses.replace(config.foot_placement, k_alpha=0.3, k_alpha_p=0.2,
                              k_alpha_taper=2.0, takeoff_angle_des=0.1, vz_takeoff_des=1.4,
-                             k_theta_hat=0.1, k_theta_hat_p=0.2)
+                             k_theta_hat=0.1, k_theta_hat_p=0.2, theta_hat_p_fade=(0.05, 0.15))
     planner = FootPlacementPlanner(model, fp)
     planner.beta, planner.theta_hat = 0.05, 0.08
     v = np.array([0.2, 1.3])
@@ -193,7 +197,7 @@ def test_foot_placement_proportional_terms(model, config):
     assert abs(planner.beta_integral - (0.05 - g * 0.3 * e_a)) < 1e-15
     assert abs(plan.beta - (planner.beta_integral - g * 0.2 * e_a)) < 1e-15
     assert abs(planner.theta_hat_integral - (0.08 + 0.1 * e_v)) < 1e-15
-    assert abs(plan.theta_hat - (planner.theta_hat_integral + g * 0.2 * e_v)) < 1e-15
+    assert abs(plan.theta_hat - (planner.theta_hat_integral + 0.5 * 0.2 * e_v)) < 1e-15
     # the next update starts from the integral states, not from the applied values
     planner.on_takeoff(2.0, v, hop_index=3)
     assert abs(planner.beta_integral - (0.05 - 2 * g * 0.3 * e_a)) < 1e-15
