@@ -269,20 +269,18 @@ class HybridReturnMap:
         pl, c = ctl.planner, ctl.planner.config
         # the applied values from the integral states and this takeoff's errors
         v = self._takeoff_velocity(ctl, s)
-        e_alpha = math.atan2(v[0], v[1]) - pl.desired_takeoff_angle(v)
-        pl.beta_integral = float(s[12])
-        k_p = scheduled_gain(c.k_alpha_p, c.k_alpha_taper, pl.desired_takeoff_angle(v))
-        _, pl.beta = repetitive_update(pl.beta_integral, e_alpha, 0.0, -k_p, c.beta_max)
+        alpha_des = pl.desired_takeoff_angle(v)
+        k_p = scheduled_gain(c.k_alpha_p, c.k_alpha_taper, alpha_des)
+        _, beta = repetitive_update(float(s[12]), math.atan2(v[0], v[1]) - alpha_des, 0.0,
+                                    -k_p, c.beta_max)
+        th = None
         if pl.theta_hat is not None:
-            pl.theta_hat_integral = float(s[13])
+            th = float(s[13])
             if c.vz_takeoff_des is not None:
-                k_p = faded_gain(c.k_theta_hat_p, c.theta_hat_p_fade,
-                                 pl.desired_takeoff_angle(v))
-                _, pl.theta_hat = repetitive_update(pl.theta_hat_integral,
-                                                    c.vz_takeoff_des - float(v[1]), 0.0,
-                                                    k_p, c.theta_hat_max)
-            else:
-                pl.theta_hat = pl.theta_hat_integral
+                k_p = faded_gain(c.k_theta_hat_p, c.theta_hat_p_fade, alpha_des)
+                _, th = repetitive_update(float(s[13]), c.vz_takeoff_des - float(v[1]), 0.0,
+                                          k_p, c.theta_hat_max)
+        pl.set_law_state(beta, th, float(s[12]), float(s[13]) if th is not None else None)
         modes, sgn = self._modes_of(phys, y)
         if modes[0] == STICK:
             foot, _ = phys.foot(y)
@@ -299,11 +297,10 @@ class HybridReturnMap:
         # the controller in the middle of a flight (its minimum flight time passed), driving
         # the leg to the q_TD planned at the takeoff before, with this hop's amplitude
         pl = ctl.planner
-        pl.beta = pl.beta_integral = float(s[11])
         th = None
         if pl.theta_hat is not None:
-            pl.theta_hat = pl.theta_hat_integral = float(s[12])
             th = float(s[13])
+        pl.set_law_state(float(s[11]), float(s[12]) if th is not None else None)
         ctl.reset(Phase.FLIGHT, hop_index=1, t_phase_start=-1.0)
         plan = TouchdownPlan(hop_index=1, q_td=np.array(s[14:16], dtype=float),
                              alpha_td=math.nan, alpha_to=math.nan, beta=pl.beta, y=math.nan,

@@ -244,6 +244,7 @@ class FootPlacementPlanner:
         #: ``theta_hat`` (so a value set from outside starts the law there)
         self.beta_integral: float | None = None
         self.theta_hat_integral: float | None = None
+        self._applied: dict = {}     # applied values of the last update
 
     @property
     def regulates_apex(self) -> bool:
@@ -338,11 +339,13 @@ class FootPlacementPlanner:
             g = scheduled_gain(1.0, c.k_alpha_taper, alpha_des)
             self.beta_integral, self.beta = repetitive_update(
                 self._integral('beta'), e_alpha, -g * c.k_alpha, -g * c.k_alpha_p, c.beta_max)
+            self._applied['beta'] = self.beta
             if self.regulates_apex:
                 self.theta_hat_integral, self.theta_hat = repetitive_update(
                     self._integral('theta_hat'), c.vz_takeoff_des - float(v[1]),
                     c.k_theta_hat, faded_gain(c.k_theta_hat_p, c.theta_hat_p_fade, alpha_des),
                     c.theta_hat_max)
+                self._applied['theta_hat'] = self.theta_hat
         dz = 0.0
         res = None
         try:
@@ -373,11 +376,28 @@ class FootPlacementPlanner:
         self.last_plan = plan
         return plan
 
+    def set_law_state(self, beta: float, theta_hat: float | None, beta_integral: float | None = None,
+                      theta_hat_integral: float | None = None) -> None:
+        """Set the applied values and the integral states of the two laws (default: the
+        integral equal to the applied value), e.g. to start a hop from a Poincaré state.
+        """
+        self.beta = float(beta)
+        self.beta_integral = self.beta if beta_integral is None else float(beta_integral)
+        if theta_hat is not None:
+            self.theta_hat = float(theta_hat)
+            self.theta_hat_integral = (self.theta_hat if theta_hat_integral is None
+                                       else float(theta_hat_integral))
+        self._applied.update(beta=self.beta, theta_hat=self.theta_hat)
+
     def _integral(self, name):
-        # the integral state of a law; None (never updated, or the applied value was set from
-        # outside, e.g. LegController's start value) means: the applied value
+        # the integral state of a law; the applied value instead when the law was never
+        # updated or the applied value was set from outside since (LegController's start
+        # value, the quadruped's common beta in common_plan.py): the law restarts there
         v = getattr(self, f'{name}_integral')
-        return getattr(self, name) if v is None else v
+        applied = getattr(self, name)
+        if v is None or applied != self._applied.get(name):
+            return applied
+        return v
 
     def _fallback(self, t, hop_index, q, alpha_to, alpha_td):
         # residual = inf marks "no solution"; q_td stays the previous (finite) target
