@@ -143,6 +143,20 @@ def test_eigenvalues_agree_across_steps_and_methods(nominal):
 
 @pytest.mark.long
 @pytest.mark.slow
+def test_eigenvalues_agree_on_the_apex_section_at_10_deg():
+    """Away from a grazing contact event the apex map is smooth: the four largest eigenvalue
+    magnitudes (0.82-0.89) agree within 0.02 over the step factors 0.3-3 and the regression
+    fit (measured 0.012; the ones below 0.2 are resolved only to ~0.06 by the fit).
+    """
+    r = analyse(_robot(), _config(10.0), settle_hops=40, decay_hops=0)
+    assert r.residual < 0.05 and abs(math.degrees(r.takeoff_angle) - 10.0) < 0.1
+    mags = np.array([np.abs(v)[:4] for v in r.eigenvalues.values()])
+    assert np.max(mags.max(axis=0) - mags.min(axis=0)) < 0.02, mags
+    assert r.stable and 0.8 < r.max_magnitude < 0.95, r.max_magnitude
+
+
+@pytest.mark.long
+@pytest.mark.slow
 @pytest.mark.parametrize('sign', [1, pytest.param(-1, marks=pytest.mark.xfail(
     reason='stiffness -10 %, trunk inertia +10 %: the fixed point exists (residual 8e-3 steps) '
            'but the slow leg mode is unstable, |eig| 1.07-1.09 (docs/notes/control.md)',
