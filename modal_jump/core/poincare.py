@@ -5,9 +5,11 @@ Two sections, both located as roots of guard functions by the hybrid simulation
 
 * ``'apex'`` (default): the apex of the flight, where the vertical velocity of the centre of
   mass of trunk and leg falls through zero (a ballistic flight crosses it transversally,
-  50-150 ms away from every contact and controller event).  The map ``P`` (apex -> next
-  apex) passes the touchdown, contact, push-off, release and takeoff events each at a
-  transversal crossing in a fixed order, so it is smooth at the fixed point.
+  ~0.14 s from the takeoff before and the touchdown after it on the forward cycle).  The map
+  ``P`` (apex -> next apex) passes the touchdown, contact, push-off, release and takeoff
+  events each at a transversal crossing in a fixed order, so it is smooth at the fixed point
+  unless an event inside the hop grazes (a slip that a small perturbation switches on or
+  off; docs/notes/control.md, Poincaré).
 * ``'takeoff'``: the controller's takeoff event (001: "the takeoff condition as Poincaré
   section").  On the forward cycle the foot's release and the controller's takeoff are
   1-2 ms apart; the state on this section (the foot still loaded or not, its contact mode)
