@@ -277,7 +277,9 @@ def run_poincare(args) -> int:
                                    settle_hops=args.settle_hops if start is None else 10,
                                    section=args.section, pattern=args.model_error,
                                    progress=prog))
-        except RuntimeError as exc:          # the hopper fell: no fixed point to analyse
+        except (RuntimeError, ValueError) as exc:
+            # the hopper fell, or drove its leg straight (the contact estimate's singular
+            # leg): no fixed point to analyse
             if start is None:
                 raise
             failed.append({'label': label, 'error': str(exc)})
