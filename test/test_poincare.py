@@ -7,7 +7,7 @@ import pytest
 
 from modal_jump.core.control import load_control_config
 from modal_jump.core.package_data import config_path
-from modal_jump.core.poincare import (STATE_NAMES, STEP_SCALE, HybridReturnMap, analyse,
+from modal_jump.core.poincare import (SECTIONS, STATE_NAMES, STEP_SCALE, HybridReturnMap, analyse,
                                       chi_of, jacobian_central, jacobian_regression,
                                       newton_fixed_point, perturbed_model_leg)
 from modal_jump.core.robots import load_robot
@@ -49,16 +49,23 @@ def test_newton_finds_the_fixed_point_of_an_affine_map():
 
 
 def test_perturbed_model_leg_alternates_signs():
+    """001 Fig. 9: stiffness and trunk inertia off by 10 %, signs alternating between them."""
     leg = _robot().two_segment_leg()
     p = perturbed_model_leg(leg, 0.1, +1)
-    assert np.isclose(p.k1, 1.1 * leg.k1) and np.isclose(p.k2, 0.9 * leg.k2)
-    assert np.isclose(p.m_t, 1.1 * leg.m_t) and p.l == leg.l
+    assert np.isclose(p.k1, 1.1 * leg.k1) and np.isclose(p.k2, 1.1 * leg.k2)
+    assert np.isclose(p.m_t, 0.9 * leg.m_t) and p.l == leg.l
     m = perturbed_model_leg(leg, 0.1, -1)
-    assert np.isclose(m.k1, 0.9 * leg.k1) and np.isclose(m.m_t, 0.9 * leg.m_t)
+    assert np.isclose(m.k1, 0.9 * leg.k1) and np.isclose(m.k2, 0.9 * leg.k2)
+    assert np.isclose(m.m_t, 1.1 * leg.m_t)
     n = perturbed_model_leg(leg, -0.1, +1)           # a negative fraction: the other signs
     assert np.isclose(n.k1, m.k1) and np.isclose(n.k2, m.k2) and np.isclose(n.m_t, m.m_t)
+    j = perturbed_model_leg(leg, 0.1, +1, pattern='joints')   # signs alternating over the joints
+    assert np.isclose(j.k1, 1.1 * leg.k1) and np.isclose(j.k2, 0.9 * leg.k2)
+    assert np.isclose(j.m_t, 1.1 * leg.m_t)
     with pytest.raises(ValueError):
         perturbed_model_leg(leg, 1.5)
+    with pytest.raises(ValueError):
+        perturbed_model_leg(leg, 0.1, pattern='mass')
 
 
 def test_chi_has_the_components_of_001_fig8():
@@ -68,21 +75,41 @@ def test_chi_has_the_components_of_001_fig8():
 
 
 def test_return_map_rejects_bad_states():
-    P = HybridReturnMap(_robot(), _config(10.0))
+    for section in SECTIONS:
+        P = HybridReturnMap(_robot(), _config(10.0), section=section)
+        with pytest.raises(ValueError):
+            P(np.full(len(P.names), np.nan))
+        with pytest.raises(ValueError):
+            P(np.zeros(3))
     with pytest.raises(ValueError):
-        P(np.full(len(STATE_NAMES), np.nan))
-    with pytest.raises(ValueError):
-        P(np.zeros(3))
+        HybridReturnMap(_robot(), _config(10.0), section='touchdown')
 
 
 @pytest.mark.slow
-def test_return_map_is_deterministic():
-    P = HybridReturnMap(_robot(), _config(10.0))
+@pytest.mark.parametrize('section', SECTIONS)
+def test_return_map_is_deterministic(section):
+    P = HybridReturnMap(_robot(), _config(10.0), section=section)
     s, _ = P.settle(5)
-    assert s.shape == (len(STATE_NAMES),) and np.all(np.isfinite(s))
+    assert s.shape == (len(P.names),) and np.all(np.isfinite(s))
     a, b = P(s), P(s)
     np.testing.assert_array_equal(a, b)
-    assert np.all(np.isfinite(a)) and a.shape == (len(STATE_NAMES),)
+    assert np.all(np.isfinite(a)) and a.shape == (len(P.names),)
+
+
+@pytest.mark.slow
+def test_apex_section_is_the_centre_of_mass_apex():
+    """The apex state has the centre of mass at rest vertically (located root, to the
+    solver's event tolerance) and the controller's plan; its takeoff state is a takeoff.
+    """
+    P = HybridReturnMap(_robot(), _config(10.0), section='apex')
+    s, sim = P.settle(5)
+    ctl = P.controller()
+    y = s
+    v = ctl.takeoff_velocity(y[1:3], y[5:7], y[3:5])
+    assert abs(v[1]) < 1e-6, v
+    np.testing.assert_allclose(s[14:16], sim.controller.target.q_td, rtol=0, atol=1e-12)
+    to = P.to_takeoff(s)
+    assert to.shape == (len(STATE_NAMES),) and to[4] > 0.5     # leaving the ground upwards
 
 
 @pytest.fixture(scope='module')
@@ -105,19 +132,41 @@ def test_forward_fixed_point_converged_and_exponentially_stable(nominal):
 
 @pytest.mark.long
 @pytest.mark.slow
-@pytest.mark.xfail(reason='largest eigenvalue 0.89-0.98 over the step factors 0.3-3 '
-                          '(docs/notes/control.md, Poincaré)', strict=False)
+@pytest.mark.xfail(reason='at 24 deg the touchdown impact is within one difference step of a '
+                          'stick -> slip event (a grazing slip of 1.5 ms after contact), so the '
+                          'map is only piecewise smooth there: largest |eig| 0.89-0.96 over the '
+                          'step factors, 0.78 by regression (docs/notes/control.md, Poincaré)',
+                   strict=False)
 def test_eigenvalues_agree_across_steps_and_methods(nominal):
     assert nominal.spread < 0.02, nominal.spread
 
 
 @pytest.mark.long
 @pytest.mark.slow
-@pytest.mark.xfail(reason='with the model +-10 % off (001 Fig. 9) the hopper falls from the '
-                          'nominal fixed point (docs/notes/control.md, Poincaré)',
-                   raises=(RuntimeError, AssertionError), strict=False)
-def test_fixed_point_with_model_error(nominal):
-    for sign in (1, -1):
-        r = analyse(_robot(), _config(24.0), perturb=0.1, sign=sign, start=nominal,
-                    settle_hops=10, decay_hops=4)
-        assert r.residual < 0.05 and r.stable and abs(math.degrees(r.takeoff_angle) - 24.0) < 1
+def test_eigenvalues_agree_on_the_apex_section_at_10_deg():
+    """Away from a grazing contact event the apex map is smooth: the four largest eigenvalue
+    magnitudes (0.82-0.89) agree within 0.02 over the step factors 0.3-3 and the regression
+    fit (measured 0.012; the ones below 0.2 are resolved only to ~0.06 by the fit).
+    """
+    r = analyse(_robot(), _config(10.0), settle_hops=40, decay_hops=0)
+    assert r.residual < 0.05 and abs(math.degrees(r.takeoff_angle) - 10.0) < 0.1
+    mags = np.array([np.abs(v)[:4] for v in r.eigenvalues.values()])
+    assert np.max(mags.max(axis=0) - mags.min(axis=0)) < 0.02, mags
+    assert r.stable and 0.8 < r.max_magnitude < 0.95, r.max_magnitude
+
+
+@pytest.mark.long
+@pytest.mark.slow
+@pytest.mark.parametrize('sign', [1, pytest.param(-1, marks=pytest.mark.xfail(
+    reason='stiffness -10 %, trunk inertia +10 %: the fixed point exists (residual 8e-3 steps) '
+           'but the slow leg mode is unstable, |eig| 1.07-1.09 (docs/notes/control.md)',
+    raises=(RuntimeError, AssertionError), strict=False))])
+def test_fixed_point_with_model_error(nominal, sign):
+    """001 Fig. 9: the controller's model with stiffness and trunk inertia 10 % off (signs
+    alternating between them), started from the nominal fixed point: a nearby fixed point
+    (the takeoff angle within 1 deg), exponentially stable.
+    """
+    r = analyse(_robot(), _config(24.0), perturb=0.1, sign=sign, start=nominal,
+                settle_hops=10, decay_hops=4)
+    assert r.residual < 0.05 and abs(math.degrees(r.takeoff_angle) - 24.0) < 1
+    assert r.stable, r.eigenvalues

@@ -24,6 +24,13 @@ mode direction and takes energy out (the stance law's rest-position shift ``thet
 theta0`` injects energy of its own when the touchdown mode is far from ``y_des``).  The plan
 carries the amplitude to the stance controller (``TouchdownPlan.theta_hat``; None: the
 controller's constant).
+
+Proportional terms and gain schedule (extensions of 001's integral law, off by default):
+both laws are proportional-integral laws, :func:`repetitive_update` (the applied value is the
+integral state plus ``k_p e`` of the same hop); the beta gains are divided by ``1 +
+k_alpha_taper |alpha_des|`` (:func:`scheduled_gain`: the sensitivity ``d alpha_TO / d beta``
+grows with the target) and the proportional theta_hat gain fades out over
+``theta_hat_p_fade`` (:func:`faded_gain`).  Derivation: docs/notes/control.md.
 """
 from __future__ import annotations
 
@@ -36,7 +43,8 @@ from ..matching import MatchingError, match_mode
 from ..modal import mode_from_angle
 
 __all__ = ['FootPlacementConfig', 'TouchdownPlan', 'ModeInfo', 'FootPlacementPlanner',
-           'takeoff_angle', 'touchdown_angle']
+           'takeoff_angle', 'touchdown_angle', 'repetitive_update', 'scheduled_gain',
+           'faded_gain']
 
 
 def takeoff_angle(velocity) -> float:
@@ -69,18 +77,72 @@ def touchdown_angle(velocity, dz: float = 0.0, g: float = 9.81) -> float:
     return math.atan2(-vx, -vz_td)
 
 
+def repetitive_update(integral: float, error: float, k_i: float, k_p: float,
+                      limit: float) -> tuple[float, float]:
+    """One step of a proportional-integral repetitive law (001 §V-B with a proportional term).
+
+    Parameters
+    ----------
+    integral : float
+        Integral state ``u_I(l)`` (units of the input, e.g. [rad]).
+    error : float
+        This hop's error ``e(l)`` (e.g. ``alpha_v,TO - alpha_des`` [rad]).
+    k_i, k_p : float
+        Integral and proportional gains (signed: the input moves by ``+k e``).
+    limit : float
+        ``|u| <= limit`` for both the integral state and the applied input.
+
+    Returns
+    -------
+    (float, float)
+        ``u_I(l+1) = clip(u_I(l) + k_i e(l))`` and the applied input
+        ``u(l+1) = clip(u_I(l+1) + k_p e(l))``.  With ``k_p = 0`` this is 001's integral law
+        ``u(l+1) = u(l) + k_i e(l)``.
+    """
+    u_i = float(np.clip(integral + k_i * error, -limit, limit))
+    return u_i, float(np.clip(u_i + k_p * error, -limit, limit))
+
+
+def scheduled_gain(k: float, taper: float, alpha_des: float) -> float:
+    """Gain of the beta law at the target ``alpha_des`` [rad]: ``k / (1 + taper |alpha_des|)``.
+
+    The loop gain of the beta law is ``k_alpha * d alpha_TO / d beta``; on the forward cycle
+    the sensitivity grows about linearly with the target, ``d alpha_TO / d beta ~ s0 (1 +
+    taper |alpha_des|)`` (docs/notes/control.md), so this schedule holds the loop gain
+    constant over the targets.  ``taper = 0``: the constant gain of 001.
+    """
+    return k / (1.0 + taper * abs(alpha_des))
+
+
+def faded_gain(k: float, fade, alpha_des: float) -> float:
+    """Gain ``k`` for ``|alpha_des| <= a0``, linearly down to 0 at ``a1`` (``fade = (a0, a1)``
+    [rad]), 0 beyond: the proportional theta_hat term damps the slow leg mode of the low
+    targets and feeds the period-2 mode of the high ones (docs/notes/control.md).
+    """
+    a0, a1 = float(fade[0]), float(fade[1])
+    return k * float(np.clip((a1 - abs(alpha_des)) / (a1 - a0), 0.0, 1.0))
+
+
 @dataclasses.dataclass(frozen=True)
 class FootPlacementConfig:
     """Parameters of the foot placement (001 §V-B)."""
 
     q_nominal: tuple = (0.5, -0.5)   # [rad] configuration kept in the matching nullspace
     k_alpha: float = 0.3             # [-] gain of the repetitive beta law (signed, see notes)
+    k_alpha_p: float = 0.0           # [-] proportional term of the beta law (0: 001's law)
+    #: [1/rad] gain schedule over the target: both beta gains are divided by
+    #: ``1 + k_alpha_taper |alpha_des|`` (0: constant gains; :func:`scheduled_gain`)
+    k_alpha_taper: float = 0.0
     beta0: float = 0.0               # [rad] initial angle of attack
     beta_max: float = 0.5            # [rad] |beta| clamp
     takeoff_angle_des: float = 0.0   # [rad] alpha_v,TO^des
     forward_speed_des: float | None = None  # [m/s] if set, alpha_des = atan2(V, vz_TO)
     vz_takeoff_des: float | None = None   # [m/s] apex regulation set point (None: off)
     k_theta_hat: float = 0.0         # [rad s/m] gain of the theta_hat law (apex regulation)
+    k_theta_hat_p: float = 0.0       # [rad s/m] proportional term of the theta_hat law
+    #: [rad] (a0, a1): the proportional theta_hat term is full for |alpha_des| <= a0 and fades
+    #: linearly to 0 at a1 (:func:`faded_gain`; the default keeps it over the whole range)
+    theta_hat_p_fade: tuple = (1.2, 1.5)
     theta_hat_max: float = 1.0       # [rad] clamp of the regulated theta_hat
     #: velocity whose angle is alpha_v,TO: 'trunk' (001: the base) or 'com' (centre of mass
     #: of trunk and leg, whose flight is ballistic; see LegController.takeoff_velocity)
@@ -94,7 +156,8 @@ class FootPlacementConfig:
         q = np.asarray(self.q_nominal, dtype=float)
         if q.shape != (2,) or not np.all(np.isfinite(q)):
             raise ValueError('foot_placement.q_nominal: must be 2 finite angles [rad]')
-        for name in ('k_alpha', 'beta0', 'beta_max', 'takeoff_angle_des', 'gravity', 'gamma', 'tol'):
+        for name in ('k_alpha', 'k_alpha_p', 'beta0', 'beta_max', 'takeoff_angle_des', 'gravity',
+                     'gamma', 'tol'):
             if not math.isfinite(getattr(self, name)):
                 raise ValueError(f'foot_placement.{name}: must be finite')
         if self.beta_max <= 0 or abs(self.beta0) > self.beta_max:
@@ -106,8 +169,13 @@ class FootPlacementConfig:
         if self.vz_takeoff_des is not None and not (math.isfinite(self.vz_takeoff_des)
                                                     and self.vz_takeoff_des > 0):
             raise ValueError('foot_placement.vz_takeoff_des: must be > 0 or null')
-        if not (math.isfinite(self.k_theta_hat) and self.k_theta_hat >= 0):
-            raise ValueError('foot_placement.k_theta_hat: must be >= 0')
+        fade = tuple(float(a) for a in self.theta_hat_p_fade)
+        if len(fade) != 2 or not (0.0 <= fade[0] < fade[1] and math.isfinite(fade[1])):
+            raise ValueError('foot_placement.theta_hat_p_fade: need 0 <= a0 < a1 [rad]')
+        for name in ('k_theta_hat', 'k_theta_hat_p', 'k_alpha_taper'):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f'foot_placement.{name}: must be >= 0')
         if not (math.isfinite(self.theta_hat_max) and self.theta_hat_max > 0):
             raise ValueError('foot_placement.theta_hat_max: must be > 0')
         if self.takeoff_velocity not in ('trunk', 'com'):
@@ -172,6 +240,11 @@ class FootPlacementPlanner:
         #: [rad] push-off amplitude of the apex regulation (module notes); None until set
         #: (``LegController`` starts it at ``stance.theta_hat``)
         self.theta_hat: float | None = None
+        #: [rad] integral states of the two laws (module notes); None: equal to ``beta`` /
+        #: ``theta_hat`` (so a value set from outside starts the law there)
+        self.beta_integral: float | None = None
+        self.theta_hat_integral: float | None = None
+        self._applied: dict = {}     # applied values of the last update
 
     @property
     def regulates_apex(self) -> bool:
@@ -262,12 +335,17 @@ class FootPlacementPlanner:
         alpha_to = takeoff_angle(v)
         if update_beta:
             alpha_des = self.desired_takeoff_angle(v)
-            self.beta = float(np.clip(self.beta - c.k_alpha * (alpha_to - alpha_des),
-                                      -c.beta_max, c.beta_max))
+            e_alpha = alpha_to - alpha_des
+            g = scheduled_gain(1.0, c.k_alpha_taper, alpha_des)
+            self.beta_integral, self.beta = repetitive_update(
+                self._integral('beta'), e_alpha, -g * c.k_alpha, -g * c.k_alpha_p, c.beta_max)
+            self._applied['beta'] = self.beta
             if self.regulates_apex:
-                self.theta_hat = float(np.clip(
-                    self.theta_hat + c.k_theta_hat * (c.vz_takeoff_des - float(v[1])),
-                    -c.theta_hat_max, c.theta_hat_max))
+                self.theta_hat_integral, self.theta_hat = repetitive_update(
+                    self._integral('theta_hat'), c.vz_takeoff_des - float(v[1]),
+                    c.k_theta_hat, faded_gain(c.k_theta_hat_p, c.theta_hat_p_fade, alpha_des),
+                    c.theta_hat_max)
+                self._applied['theta_hat'] = self.theta_hat
         dz = 0.0
         res = None
         try:
@@ -297,6 +375,29 @@ class FootPlacementPlanner:
                              t=float(t), theta_hat=self.theta_hat if self.regulates_apex else None)
         self.last_plan = plan
         return plan
+
+    def set_law_state(self, beta: float, theta_hat: float | None, beta_integral: float | None = None,
+                      theta_hat_integral: float | None = None) -> None:
+        """Set the applied values and the integral states of the two laws (default: the
+        integral equal to the applied value), e.g. to start a hop from a Poincaré state.
+        """
+        self.beta = float(beta)
+        self.beta_integral = self.beta if beta_integral is None else float(beta_integral)
+        if theta_hat is not None:
+            self.theta_hat = float(theta_hat)
+            self.theta_hat_integral = (self.theta_hat if theta_hat_integral is None
+                                       else float(theta_hat_integral))
+        self._applied.update(beta=self.beta, theta_hat=self.theta_hat)
+
+    def _integral(self, name):
+        # the integral state of a law; the applied value instead when the law was never
+        # updated or the applied value was set from outside since (LegController's start
+        # value, the quadruped's common beta in common_plan.py): the law restarts there
+        v = getattr(self, f'{name}_integral')
+        applied = getattr(self, name)
+        if v is None or applied != self._applied.get(name):
+            return applied
+        return v
 
     def _fallback(self, t, hop_index, q, alpha_to, alpha_td):
         # residual = inf marks "no solution"; q_td stays the previous (finite) target
