@@ -349,8 +349,13 @@ def render(results: dict, errors: dict) -> str:
                      f'{_fmt(c.get("residual_in_steps"), ".2g")} | '
                      f'{_fmt(c.get("max_magnitude"), ".3f")} | {_fmt(c.get("eigenvalue_spread"), ".3f")} | '
                      f'{"yes" if c.get("exponentially_stable") else "no"} |')
-        L += ['', 'The paper (Fig. 8, 9) finds the cycle stable with ±10 % model error; here the '
-              'nominal cycle is stable and the perturbed ones are not (docs/notes/control.md).', '',
+        cases = [c for c in po.get('cases', []) if 'label' in c]
+        stable = [c['label'] for c in cases if c.get('exponentially_stable')]
+        unstable = [c['label'] for c in cases if not c.get('exponentially_stable')]
+        L += ['', 'The paper (Fig. 8, 9) finds the cycle stable with ±10 % model error; here '
+              + (f'stable: {", ".join(stable)}' if stable else 'no case is stable')
+              + (f'; not stable: {", ".join(unstable)}' if unstable else '')
+              + ' (docs/notes/control.md, "Poincaré of the forward cycle").', '',
               '<details><summary>fixed points, eigenvalues per step and method</summary>', '',
               '```json', json.dumps(po, indent=1, default=str)[:8000], '```', '</details>', '']
     cmp_ = results.get('comparison')
