@@ -68,7 +68,11 @@ CASES = (
 
 #: per controller: the gain changes of the tuning (docs/notes/comparison.md, "Tuning")
 TASK_SETPOINTS = {
-    'modal': {'foot_placement': {}},
+    # 001's integral laws with constant gains (the control file's gain schedule and
+    # proportional theta_hat term serve the range of takeoff angles of the forward cycle; at
+    # the one speed of the task, sampled at 1 kHz, a calibration run with them fell from the
+    # drop at 0.087 m/s, docs/notes/comparison.md "Tuning")
+    'modal': {'foot_placement': {'k_alpha': 0.2, 'k_alpha_taper': 0.0, 'k_theta_hat_p': 0.0}},
     'raibert': {'gains': {'leg_damping': 10.0}},
 }
 
