@@ -106,17 +106,20 @@ def test_two_namespaced_systems_hop_side_by_side_without_cross_talk(tmp_path):
                 extra={'sim_bridge_node': ('-p', f'drop_height:={robot["drop"]}')},
                 extra_subscriptions=system.MONITOR_SUBSCRIPTIONS)
         graph = {}
+        table = [in_namespace(t, ns) for ns in ROBOTS for t in DEFAULT_TOPICS
+                 if t != '/diagnostics']
         while min(obs.sim_time.values()) < SIM_TIME:
             assert time.monotonic() - t0 < WALL_LIMIT, (obs.sim_time, 'wall-clock limit')
             dead = [(ns, name) for ns, ps in procs.items() for name, p, _ in ps
                     if p.poll() is not None]
             assert not dead, f'process ended early: {dead}'
             obs.ex.spin_once(timeout_sec=0.1)
-            if not graph and min(obs.sim_time.values()) > 0.5:
+            if min(obs.sim_time.values()) > 0.5 and not all(graph.get(t) for t in table):
                 # every topic of the table in each namespace: its publishers are that
-                # system's nodes; the root names have none
-                graph = {in_namespace(t, ns): obs.publishers(in_namespace(t, ns))
-                         for ns in ROBOTS for t in DEFAULT_TOPICS if t != '/diagnostics'}
+                # system's nodes; the root names have none.  Read again until the observer
+                # has discovered a publisher of every topic (discovery lags on a loaded
+                # machine); the last reading is checked.
+                graph = {t: obs.publishers(t) for t in table}
                 graph.update({t: obs.publishers(t) for t in obs.root})
         sim_wall = time.monotonic() - t0
         for _ in range(10):                  # the last events and diagnostics in flight

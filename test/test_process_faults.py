@@ -104,8 +104,11 @@ def test_stopped_stance_node_free_running_bridge_watchdog_trips(tmp_path):
     from modal_jump.nodes import system
     sysm = _System(tmp_path, DOMAIN_FREE_RUNNING, extra=dict(system.FREE_RUNNING_ARGS))
     try:
-        sysm.wait(lambda: sysm.monitor.sim_time > 0.5 and 'sim_bridge_node' in sysm.monitor.diag,
-                  'the loop running', START_TIMEOUT)
+        # free-running, the bridge steps from its start; its watchdog may trip before the
+        # stance node answers (it waits for the first touchdown target): wait for answers
+        sysm.wait(lambda: 'sim_bridge_node' in sysm.monitor.diag
+                  and sysm.value('sim_bridge_node', 'commands_accepted') >= 100,
+                  'the loop running (commands applied)', START_TIMEOUT)
         trips = sysm.value('sim_bridge_node', 'watchdog_trips')
         stance = sysm.proc('stance_control_node')
         stance.send_signal(signal.SIGSTOP)
