@@ -108,3 +108,31 @@ def ros_graph(request):
         n.destroy_node()
     ex.shutdown()
     rclpy.try_shutdown(context=ctx)
+
+
+@pytest.fixture
+def ros_context(request):
+    """An rclpy Context of the test's own on one of the module's ``ROS_CONTEXT_DOMAINS =
+    (first, count)`` (chosen by the test's id); ``ctx.make(cls, **overrides)`` builds a node
+    class on it with those parameter overrides, destroyed at the end.
+    """
+    import zlib
+
+    import rclpy
+    from rclpy.parameter import Parameter
+    first, count = request.module.ROS_CONTEXT_DOMAINS
+    c = rclpy.Context()
+    rclpy.init(context=c, domain_id=first + zlib.crc32(request.node.nodeid.encode()) % count)
+    c.test_nodes = []
+
+    def make(cls, **overrides):
+        node = cls(context=c, parameter_overrides=[Parameter(k, value=v)
+                                                   for k, v in overrides.items()])
+        c.test_nodes.append(node)
+        return node
+
+    c.make = make
+    yield c
+    for n in c.test_nodes:
+        n.destroy_node()
+    rclpy.try_shutdown(context=c)

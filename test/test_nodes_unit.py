@@ -7,7 +7,6 @@ import math
 import os
 import subprocess
 import sys
-import zlib
 
 import numpy as np
 import pytest
@@ -19,25 +18,17 @@ pytestmark = pytest.mark.ros
 JOINTS = ['fore_thigh', 'fore_pulley', 'hind_thigh', 'hind_pulley']
 
 
+#: domain ids of the ``ros_context`` fixture (conftest): (first, count)
+ROS_CONTEXT_DOMAINS = (140, 20)
+
+
 @pytest.fixture
-def ctx(request):
-    import rclpy
-    c = rclpy.Context()
-    rclpy.init(context=c, domain_id=140 + zlib.crc32(request.node.nodeid.encode()) % 20)
-    nodes = []
-    c.test_nodes = nodes
-    yield c
-    for n in nodes:
-        n.destroy_node()
-    rclpy.try_shutdown(context=c)
+def ctx(ros_context):
+    return ros_context
 
 
 def _make(ctx, cls, **overrides):
-    from rclpy.parameter import Parameter
-    node = cls(context=ctx, parameter_overrides=[Parameter(k, value=v)
-                                                 for k, v in overrides.items()])
-    ctx.test_nodes.append(node)
-    return node
+    return ctx.make(cls, **overrides)
 
 
 def _js(names, pos, vel=None, eff=None, sec=0, nsec=0):

@@ -8,7 +8,6 @@ import math
 import os
 import subprocess
 import sys
-import zlib
 
 import pytest
 
@@ -26,24 +25,17 @@ RUNTIME = {
 }
 
 
+#: domain ids of the ``ros_context`` fixture (conftest): (first, count)
+ROS_CONTEXT_DOMAINS = (215, 3)
+
+
 @pytest.fixture
-def ctx(request):
-    import rclpy
-    c = rclpy.Context()
-    rclpy.init(context=c, domain_id=215 + zlib.crc32(request.node.nodeid.encode()) % 3)
-    c.test_nodes = []
-    yield c
-    for n in c.test_nodes:
-        n.destroy_node()
-    rclpy.try_shutdown(context=c)
+def ctx(ros_context):
+    return ros_context
 
 
 def _make(ctx, cls, **overrides):
-    from rclpy.parameter import Parameter
-    node = cls(context=ctx, parameter_overrides=[Parameter(k, value=v)
-                                                 for k, v in overrides.items()])
-    ctx.test_nodes.append(node)
-    return node
+    return ctx.make(cls, **overrides)
 
 
 def _set(node, **values):
