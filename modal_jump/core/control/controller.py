@@ -6,7 +6,9 @@
 * state machine (``state_machine.py``, 001 Fig. 3);
 * the motor command of the phase:
 
-  - flight: the latest touchdown target ``q_TD`` (001 §V-B, ``theta_des = q_TD``);
+  - flight: the latest touchdown target ``q_TD`` (001 §V-B, ``theta_des = q_TD``), with the
+    damping injection ``stance.flight_damping`` (not in 001) on the link velocity led by
+    ``stance.flight_damping_lead`` control periods (``stance_law.flight_damping_velocity``);
   - stance: eq. (22) turned into motor positions by Remark 3, ``theta0 = q(TD)``;
   - push-off: eq. (23), held until takeoff;
 
@@ -28,7 +30,7 @@ from .contact import ContactEstimator
 from .foot_placement import FootPlacementConfig, FootPlacementPlanner, TouchdownPlan
 from .limits import MotorLimits
 from .phases import EVENT_TAKEOFF, EVENT_TOUCHDOWN, EVENT_PUSH_OFF, Phase, PhaseEvent
-from .stance_law import StanceLaw, StanceLawConfig
+from .stance_law import StanceLaw, StanceLawConfig, flight_damping_velocity
 from .state_machine import PhaseStateMachine, StateMachineConfig
 
 __all__ = ['LegMeasurement', 'MotorCommand', 'ControlConfig', 'LegController']
@@ -389,11 +391,11 @@ class LegController:
             q_td = np.asarray(self.target.q_td, dtype=float) + m.trunk_pitch
             if self._flight_offset is not None:
                 q_td = q_td + self._flight_offset
-            d = self.config.stance.flight_damping
-            if d > 0.0:
-                # damping injection through the springs (not in 001): the light leg rings on
-                # its springs after the takeoff jump of theta_des; tau = -d dq at q ~ theta
-                return q_td - self.law.spring.theta_for_torque(d * m.dq, m.q) + m.q
+            if self.config.stance.flight_damping > 0.0:
+                # sampled: the velocity led by flight_damping_lead periods (its notes)
+                v = flight_damping_velocity(m.dq, None if m_prev is None else m_prev.dq,
+                                            self.config.stance.flight_damping_lead)
+                return self._flight_damping_command(q_td, m.q, v)
             return q_td
         if phase == Phase.PUSH_OFF:
             if extra is None and not self.record_nominal:
@@ -411,6 +413,17 @@ class LegController:
         theta = self.law.motor_positions(m.q, tau_des)     # Remark 3
         self._stance_cmd = theta
         return theta
+
+    def _flight_damping_command(self, q_td, q, v):
+        """Flight command with the damping injection (not in 001) [rad]:
+        ``theta_des = q_TD - tau^{-1}(d v, q) + q``, the spring law of Remark 3 solved for
+        ``tau = -d v`` about ``q_TD`` (``d = stance.flight_damping``): the light leg rings on
+        its springs after the takeoff jump of ``theta_des``.  ``v``: the link velocity, led in
+        the sampled law (:func:`~.stance_law.flight_damping_velocity`), ``dq`` in the
+        continuous one.
+        """
+        d = self.config.stance.flight_damping
+        return q_td - self.law.spring.theta_for_torque(d * np.asarray(v, dtype=float), q) + q
 
     # -- continuous time (event-accurate simulation, ``core/hybrid.py``) -----------------------
     def start(self, t: float) -> None:
@@ -449,8 +462,8 @@ class LegController:
                     return self.limits.safe_posture.copy(), None
                 self.set_touchdown_target(self.planner.initial_plan(m.t))
             q_td = np.asarray(self.target.q_td, dtype=float) + m.trunk_pitch
-            d = self.config.stance.flight_damping
-            theta = q_td if d <= 0.0 else q_td - self.law.spring.theta_for_torque(d * m.dq, m.q) + m.q
+            theta = (q_td if self.config.stance.flight_damping <= 0.0
+                     else self._flight_damping_command(q_td, m.q, m.dq))
         elif phase == Phase.PUSH_OFF:
             theta = self._theta_po
         else:

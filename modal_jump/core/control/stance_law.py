@@ -28,7 +28,8 @@ import numpy as np
 from ..matching import nullspace_row
 from ..modal import mode_from_angle
 
-__all__ = ['StanceLawConfig', 'LegSpring', 'StanceLaw', 'StanceTerms']
+__all__ = ['StanceLawConfig', 'LegSpring', 'StanceLaw', 'StanceTerms',
+           'flight_damping_velocity']
 
 
 @dataclasses.dataclass(frozen=True)
@@ -39,19 +40,57 @@ class StanceLawConfig:
     y_des: float = 0.0       # [rad] equilibrium of the mode angle (eq. 21)
     theta_hat: float = 0.3   # [rad] push-off switching amplitude (eq. 23)
     flight_damping: float = 0.0  # [N m s/rad] flight-phase damping injection (not in 001)
+    #: [control periods] lead of the sampled flight law's velocity (flight_damping_velocity)
+    flight_damping_lead: float = 2.0
 
     def __post_init__(self):
-        for name in ('k_y', 'y_des', 'theta_hat', 'flight_damping'):
+        for name in ('k_y', 'y_des', 'theta_hat', 'flight_damping', 'flight_damping_lead'):
             if not math.isfinite(getattr(self, name)):
                 raise ValueError(f'stance.{name}: must be finite')
         if self.k_y < 0:
             raise ValueError(f'stance.k_y: must be >= 0 (got {self.k_y})')
         if self.flight_damping < 0:
             raise ValueError(f'stance.flight_damping: must be >= 0 (got {self.flight_damping})')
+        if not 0.0 <= self.flight_damping_lead <= 4.0:
+            raise ValueError('stance.flight_damping_lead: must be in [0, 4] '
+                             f'(got {self.flight_damping_lead})')
         if not self.theta_hat >= 0:
             raise ValueError(f'stance.theta_hat: must be >= 0 (got {self.theta_hat})')
         if abs(self.y_des) >= 0.5 * math.pi:
             raise ValueError(f'stance.y_des: must satisfy |y_des| < pi/2 (got {self.y_des})')
+
+
+def flight_damping_velocity(dq, dq_prev, lead: float) -> np.ndarray:
+    """Link velocity [rad/s] the sampled flight damping injection feeds back:
+    ``v = dq_k + lead (dq_k - dq_{k-1})``, extrapolated ``lead`` control periods ahead.
+
+    Parameters
+    ----------
+    dq, dq_prev : (2,) array_like
+        Measured link rates of this and the previous control step [rad/s] (``dq_prev`` None:
+        no previous sample, ``v = dq``).
+    lead : float
+        [control periods] ``StanceLawConfig.flight_damping_lead``.
+
+    Notes
+    -----
+    Not in 001.  The injection ``tau = -d v`` reaches the links only through the motors
+    (``theta_des``, motor PD, spring: 322 rad/s, damping ratio 0.78), so at the leg's fast
+    flight mode (~28 Hz on the hopper) it lags by ~50 deg and acts mostly as a stiffness,
+    which moves that mode up to ~43 Hz where the lag is larger still (damping ratio 0.08 in
+    continuous time).  Sampling adds one more period: the measured rate is the mean over the
+    last step (h/2) and the command is held over the next (h/2), which leaves the 43 Hz mode
+    with a damping ratio of 0.005 at 1 kHz: the leg rings through every flight
+    (docs/notes/bridge.md, "Flight ringing").  One period of lead restores the continuous law;
+    the second takes back part of the motor's lag (damping ratio 0.13-0.18 at 1 kHz).  The
+    extrapolation vanishes with the control period, so the continuous-time law
+    (``LegController.phase_law``) is ``v = dq``; at the slow flight mode (8.6 Hz) two periods
+    are a phase lead of 6 deg.
+    """
+    dq = np.asarray(dq, dtype=float)
+    if dq_prev is None or lead == 0.0:
+        return dq
+    return dq + lead * (dq - np.asarray(dq_prev, dtype=float))
 
 
 class LegSpring:

@@ -1,0 +1,111 @@
+"""The flight law's damping injection in the sampled loop (docs/notes/bridge.md, "Flight ringing").
+
+The injection ``tau = -d v`` reaches the light links only through the motors (``theta_des``,
+motor PD 322 rad/s, spring).  The plant here is the hopper's flight dynamics linearised about
+the touchdown target: trunk free (its inertia reduced out of ``hopper_chain``), springs ``K``,
+motors ``B theta_dd = K_P (theta_des - theta) - K_D theta_d - K (theta - q)`` (the robot YAML),
+integrated exactly over each 1 ms control period with the command held (zero-order hold), and
+the link rate measured as pybullet reports it at one physics step per period, the mean over
+the last step ``(q_k - q_{k-1}) / h``.  The controller is the real ``LegController`` in flight.
+"""
+import dataclasses
+
+import numpy as np
+import pytest
+import scipy.linalg as sl
+
+from modal_jump.core.control import (FootPlacementPlanner, LegController, LegMeasurement,
+                                     Phase, StanceLawConfig, load_control_config)
+from modal_jump.core.control.stance_law import flight_damping_velocity
+from modal_jump.core.hopper import hopper_chain
+from modal_jump.core.robots import load_robot
+from modal_jump.core.stance import StanceModalModel
+
+H = 1e-3  # [s] control period
+
+
+def test_flight_damping_velocity_extrapolates_lead_periods():
+    """``v = dq_k + lead (dq_k - dq_{k-1})``; no previous sample or no lead: ``v = dq``."""
+    dq, prev = np.array([1.0, -2.0]), np.array([0.5, -1.0])
+    np.testing.assert_allclose(flight_damping_velocity(dq, prev, 2.0), [2.0, -4.0],
+                               rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(flight_damping_velocity(dq, None, 2.0), dq)
+    np.testing.assert_array_equal(flight_damping_velocity(dq, prev, 0.0), dq)
+    with pytest.raises(ValueError, match='flight_damping_lead'):
+        StanceLawConfig(flight_damping_lead=-1.0)
+
+
+def _controller(lead):
+    robot = load_robot('hopper')
+    cfg = load_control_config()                   # hopper_control.yaml: flight damping 0.03
+    cfg = dataclasses.replace(cfg, stance=dataclasses.replace(cfg.stance,
+                                                              flight_damping_lead=lead))
+    model = StanceModalModel(robot.two_segment_leg())
+    ctl = LegController(model, cfg, FootPlacementPlanner(model, cfg.foot_placement))
+    return robot, ctl
+
+
+def _ringing(lead, seconds=0.3):
+    """Link rates [rad/s] after a 5 rad/s kick of the knee in flight, one row per period."""
+    robot, ctl = _controller(lead)
+    act = robot.make_actuator()
+    B, kp, kd, K = (np.asarray(x, dtype=float) for x in (act.B, act.kp, act.kd, act.K))
+    q_td = ctl.planner.initial_plan().q_td
+    M = hopper_chain(robot.two_segment_leg()).dynamics_terms(
+        np.r_[0.0, 0.0, q_td], np.zeros(4))[0]
+    Mq = M[2:, 2:] - M[2:, :2] @ np.linalg.solve(M[:2, :2], M[:2, 2:])
+    Z, eye = np.zeros((2, 2)), np.eye(2)
+    Mi, Bi = np.linalg.inv(Mq), np.linalg.inv(B)
+    A = np.block([[Z, eye, Z, Z], [-Mi @ K, Z, Mi @ K, Z], [Z, Z, Z, eye],
+                  [Bi @ K, Z, -Bi @ (kp + K), -Bi @ kd]])
+    Bu = np.vstack([Z, Z, Z, Bi @ kp])
+    E = sl.expm(np.block([[A, Bu], [np.zeros((2, 10))]]) * H)
+    Ad, Bd = E[:8, :8], E[:8, 8:]
+    x = np.zeros(8)                                # deviations of (q, dq, theta, dtheta)
+    x[3] = 5.0
+    q_prev, rates = x[:2].copy(), []
+    for k in range(int(round(seconds / H))):
+        q, theta = q_td + x[:2], q_td + x[4:6]
+        dq = (x[:2] - q_prev) / H if k else x[2:4]
+        meas = LegMeasurement(t=k * H, q=q, dq=dq, theta=theta, tau=K @ (theta - q),
+                              trunk_z=0.5, trunk_velocity=np.zeros(2))
+        cmd = ctl.step(k * H, meas)
+        assert cmd.phase == Phase.FLIGHT and not cmd.safe
+        q_prev = x[:2].copy()
+        x = Ad @ x + Bd @ (cmd.theta_des - q_td)
+        rates.append(dq)
+    return np.array(rates)
+
+
+def test_sampled_flight_loop_rings_without_lead_and_decays_with_it():
+    """Without lead the 1 kHz loop leaves the ~42 Hz mode undamped (linear model: damping
+    ratio 0.005, ``exp(-0.005 * 265 * 0.15) = 0.82`` over 0.15 s); with the default two-period
+    lead its damping ratio is 0.13 (``exp(-0.13 * 275 * 0.15) = 5e-3``).  Measured on the
+    second difference of the rates (the link acceleration, ``omega^2``-weighted, so the 42 Hz
+    ringing outweighs the 8.8 Hz mode ~23x): largest value in 0.15-0.25 s over that in the
+    first 0.1 s, 0.91 without lead, 0.074 with one period, 0.0054 with two.
+    """
+    def ratio(r):
+        a = np.diff(r, 2, axis=0)
+        return np.abs(a[150:250]).max() / np.abs(a[:100]).max()
+    assert StanceLawConfig().flight_damping_lead == 2.0
+    raw, led = ratio(_ringing(0.0)), ratio(_ringing(2.0))
+    assert raw > 0.5
+    assert led < 0.01
+
+
+def test_continuous_flight_law_has_no_lead():
+    """``phase_law`` (the continuous-time law of ``core/hybrid.py``) is the unled injection
+    ``theta_des = q_TD - K^-1 d dq`` whatever the lead: the extrapolation vanishes with the
+    control period.
+    """
+    robot, ctl = _controller(2.0)
+    q_td = ctl.planner.initial_plan().q_td
+    q, dq = q_td + np.array([0.01, -0.02]), np.array([3.0, -4.0])
+    meas = LegMeasurement(t=0.0, q=q, dq=dq, theta=q_td, tau=np.zeros(2), trunk_z=0.5,
+                          trunk_velocity=np.zeros(2))
+    ctl.start(0.0)
+    theta, _ = ctl.phase_law(meas)
+    K = np.asarray(robot.make_actuator().K, dtype=float)
+    expected = q_td - np.linalg.solve(K, ctl.config.stance.flight_damping * dq)
+    np.testing.assert_allclose(theta, expected, rtol=0, atol=1e-12)
