@@ -7,7 +7,6 @@ bridge's :class:`EnergyLedger` sums ``tau_i^T dtheta_i`` and ``tau_i^T dq_i`` of
 each physics step applies; with the midpoint coupling the identity holds to the prediction error
 of the link midpoint, with the explicit coupling the step creates ``K (dtheta - dq)^2 / 2``.
 """
-import dataclasses
 import math
 
 import numpy as np
@@ -119,49 +118,82 @@ def test_ledger_is_the_work_on_the_links_in_flight():
     assert abs(res[16]) < 0.01 * gross
 
 
-def _hopper_cycles(substeps, seconds):
-    """Closed-loop hopper (001 controller of config/hopper_control.yaml, flight damping 0) in the
-    bridge: per hop cycle (takeoff to takeoff) the ledger's identity residual / W_m+ and eta.
+def _closed_loop_cycles(robot_name, substeps, seconds):
+    """Closed loop in the bridge with the packaged gains (hopper: 001 controller of
+    config/hopper_control.yaml, flight damping 0.03 with its lead; quadruped:
+    config/quadruped_control.yaml), from a drop.  Per cycle (common takeoff to common takeoff:
+    every leg in flight) its end time [s], the ledger's identity residual / W_m+, and the
+    cycle's W_j+ and W_m+ [J].
     """
-    from modal_jump.core.control import FootPlacementPlanner, LegController, load_control_config
+    from modal_jump.core.control import FootPlacementPlanner, LegController, Phase
+    from modal_jump.core.control import load_control_config
+    from modal_jump.core.hopper import make_quadruped_controller
     from modal_jump.core.leg_state import leg_measurements
     from modal_jump.core.stance import StanceModalModel
-    robot = load_robot('hopper')
-    cfg = load_control_config()
-    cfg = dataclasses.replace(cfg, stance=dataclasses.replace(cfg.stance, flight_damping=0.0))
-    model = StanceModalModel(robot.two_segment_leg())
-    planner = FootPlacementPlanner(model, cfg.foot_placement)
-    ctl = LegController(model, cfg, planner)
+    robot = load_robot(robot_name)
+    if robot_name == 'hopper':
+        cfg = load_control_config()
+        model = StanceModalModel(robot.two_segment_leg())
+        planner = FootPlacementPlanner(model, cfg.foot_placement)
+        ctl = LegController(model, cfg, planner)
+
+        def step(t, m):
+            return {'leg': ctl.step(t, m['leg'])}
+        q0, drop, hips = planner.initial_plan().q_td, 0.05, {'leg': 0.0}
+    else:
+        qc = make_quadruped_controller(robot)
+        step, q0, drop, hips = qc.step, qc.legs['fore'].target.q_td, 0.02, robot.hip_offsets
     marks = []
-    with BridgeSim('hopper', substeps=substeps) as sim:
+    with BridgeSim(robot_name, substeps=substeps) as sim:
         act = sim._actuator
-        s = sim.reset(sim.drop_state(0.05, q=planner.initial_plan().q_td))
+        s = sim.reset(sim.drop_state(drop, q=np.tile(q0, len(sim.legs))))
         while s.t < seconds - 1e-9:
-            meas = leg_measurements(s.t, ('leg',), s.q, s.dq, s.theta, s.tau, s.base_pose,
-                                    s.base_twist, {'leg': 0.0}, robot.leg.foot_radius)
-            cmd = ctl.step(s.t, meas['leg'])
-            if any(e.event == 'takeoff' for e in cmd.events):
+            meas = leg_measurements(s.t, sim.legs, s.q, s.dq, s.theta, s.tau, s.base_pose,
+                                    s.base_twist, hips, robot.leg.foot_radius)
+            cmds = step(s.t, meas)
+            if (all(cmds[leg].phase == Phase.FLIGHT for leg in sim.legs)
+                    and any(e.event == 'takeoff' for leg in sim.legs for e in cmds[leg].events)):
                 e = sim.energy.copy()
-                marks.append((e.motor_work, e.joint_work, e.motor_work_positive,
+                marks.append((s.t, e.motor_work, e.joint_work, e.motor_work_positive,
                               e.joint_work_positive, act.spring_potential(s.theta, s.q)))
-            s = sim.step(cmd.theta_des)
+            s = sim.step(np.concatenate([cmds[leg].theta_des for leg in sim.legs]))
             assert not s.body_contact
-    d = np.diff(np.array(marks), axis=0)
-    return (d[:, 0] - d[:, 1] - d[:, 4]) / d[:, 2], d[:, 3] / d[:, 2]
+    m = np.array(marks)
+    d = np.diff(m, axis=0)
+    return m[1:, 0], (d[:, 1] - d[:, 2] - d[:, 5]) / d[:, 3], d[:, 4], d[:, 3]
+
+
+@pytest.mark.parametrize('robot_name, seconds, worst', [('hopper', 3.0, 0.0006),
+                                                        ('quadruped', 6.0, 0.0013)])
+def test_hop_cycle_identity_at_one_substep(robot_name, seconds, worst):
+    """Per hop cycle (takeoff to takeoff) in closed loop at the default 1 ms physics step:
+    ``|W_m - W_j - dU| < 1 %`` of W_m+ (measured <= 0.06 % hopper, 0.13 % quadruped; the
+    explicit coupling: 51 % on the hopper, which falls).
+    """
+    t, res, _, _ = _closed_loop_cycles(robot_name, 1, seconds)
+    assert len(t) >= 5
+    assert np.all(np.abs(res[2:]) < 0.01)
+    assert np.max(np.abs(res[2:])) < 2 * worst          # the measured figure, with margin
 
 
 @pytest.mark.slow
-def test_hop_cycle_identity_and_eta_step_convergence():
-    """Closed-loop hopping in the bridge, steady cycles (from the 4th): the identity holds per
-    cycle to < 1 % of W_m+ at the default 1 ms physics step (measured <= 0.06 %); the median
-    eta of the cycles (ledger, 000 eq. 25 at the physics step) changes by < 1 % when the step
-    is halved from 1/8 to 1/16 ms (measured 7.053 -> 7.100, 0.67 %; at 1 / 1/2 / 1/4 ms
-    6.24 / 6.60 / 6.90: the pybullet link integration is first order, test above).
+def test_hopper_eta_converged_at_energy_substeps():
+    """Closed-loop hopper, steady cycles (the gait settles into a period-1 cycle within
+    ~10 s): eta (000 eq. 25 from the ledger, pooled over the cycles after 10 s) at
+    ``ENERGY_SUBSTEPS`` and twice as many physics steps agree within 1 % (measured 6.534 /
+    6.538) and the identity holds per cycle to < 1 % there; at the default 1 substep eta is
+    > 3 % low (measured 6.104: the pybullet link integration is first order).
     """
-    res1, _ = _hopper_cycles(1, 3.0)
-    assert np.all(np.abs(res1[3:]) < 0.01)
-    _, eta8 = _hopper_cycles(8, 6.0)               # 10 cycles: eta alternates by ~4 %
-    _, eta16 = _hopper_cycles(16, 6.0)
-    e8, e16 = np.median(eta8[3:]), np.median(eta16[3:])
-    assert 5.0 < e16 < 9.0
-    assert abs(e8 - e16) < 0.01 * e16
+    from sim_bridge.sim import ENERGY_SUBSTEPS
+    eta = {}
+    for n in (1, ENERGY_SUBSTEPS, 2 * ENERGY_SUBSTEPS):
+        t, res, wj, wm = _closed_loop_cycles('hopper', n, 14.0)
+        steady = t > 10.0
+        assert steady.sum() >= 6
+        assert np.all(np.abs(res[steady]) < 0.01)
+        e = wj[steady] / wm[steady]
+        assert np.ptp(e) < 0.01 * np.mean(e)                 # one cycle, repeated
+        eta[n] = wj[steady].sum() / wm[steady].sum()
+    assert 6.0 < eta[2 * ENERGY_SUBSTEPS] < 7.0
+    assert abs(eta[ENERGY_SUBSTEPS] - eta[2 * ENERGY_SUBSTEPS]) < 0.01 * eta[2 * ENERGY_SUBSTEPS]
+    assert eta[1] < 0.97 * eta[2 * ENERGY_SUBSTEPS]

@@ -50,6 +50,10 @@ def _controller():
     from modal_jump.core.robots import load_robot
     from modal_jump.core.stance import StanceModalModel
     config = load_control_config()
+    # the reference predates the lead of the sampled flight damping (stance_law.
+    # flight_damping_velocity, pinned in test_flight_damping.py): replayed without it
+    config = dataclasses.replace(config, stance=dataclasses.replace(config.stance,
+                                                                    flight_damping_lead=0.0))
     model = StanceModalModel(load_robot('hopper').two_segment_leg())
     return model, config, LegController
 
