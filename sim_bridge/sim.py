@@ -45,6 +45,7 @@ __all__ = [
     'EnergyLedger', 'COUPLINGS', 'BridgeSim', 'motor_names', 'foot_names', 'paper_to_urdf_position',
     'urdf_to_paper_position', 'paper_to_urdf_torque', 'validate_command',
     'measure_real_time_factor', 'load_robot_params', 'urdf_path', 'physics_from_params',
+    'ENERGY_SUBSTEPS',
 ]
 
 #: legs of each robot, in state-vector order
@@ -56,6 +57,14 @@ _MAX_JOINT_SPEED = 500.0      # [rad/s]
 _MAX_MOTOR_SPEED = 5000.0     # [rad/s]
 _MAX_BASE_SPEED = 50.0        # [m/s]
 _MAX_BASE_DISTANCE = 1000.0   # [m]
+
+#: physics steps per 1 ms control period for energy figures (000 eq. 25 from the ledger): the
+#: smallest count at which halving the physics step changes the closed-loop hopper's eta by
+#: < 1 % (8 -> 16: 0.06 %; 4 -> 8: 2.1 %; at 1 substep eta is 6.6 % low).  The default stays
+#: 1 substep (``PhysicsSettings.substeps``: the ROS loop's real-time budget); the quadruped's
+#: gait falls at >= 4 substeps, so its figures stay at 1 (docs/notes/bridge.md, "eta and the
+#: physics step")
+ENERGY_SUBSTEPS = 8
 
 
 class SimulationError(RuntimeError):

@@ -131,8 +131,10 @@ def bench_controller_step(n: int = 2000):
 
 # --------------------------------------------------------------------------- 2. bridge physics
 def bench_bridge_physics(n: int = 3000):
-    """``BridgeSim('quadruped').step`` with a fixed command; target RTF >= 20."""
-    from sim_bridge.sim import BridgeSim, measure_real_time_factor
+    """``BridgeSim('quadruped').step`` with a fixed command; target RTF >= 20.  Also the
+    hopper's RTF at ``ENERGY_SUBSTEPS`` (the setting of the energy figures; no target).
+    """
+    from sim_bridge.sim import ENERGY_SUBSTEPS, BridgeSim, measure_real_time_factor
     steps = max(n, 200)
     pc = time.perf_counter
     with BridgeSim('quadruped') as sim:
@@ -158,6 +160,11 @@ def bench_bridge_physics(n: int = 3000):
     drive = measure_real_time_factor('quadruped', seconds=steps * dt)
     figs['rtf_3hz_drive'] = drive['rtf']
     figs['rtf_3hz_drive_from_median'] = drive['rtf_median']
+    # the setting of the energy figures: the hopper at ENERGY_SUBSTEPS physics steps
+    energy = measure_real_time_factor('hopper', seconds=steps * dt, substeps=ENERGY_SUBSTEPS)
+    figs['energy_substeps'] = ENERGY_SUBSTEPS
+    figs['rtf_hopper_energy_substeps'] = energy['rtf']
+    figs['rtf_hopper_energy_substeps_from_median'] = energy['rtf_median']
     return figs
 
 

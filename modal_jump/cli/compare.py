@@ -29,7 +29,8 @@ the whole robot (the base coordinate, i.e. an impulse ``m dv`` on the robot) is 
 or no takeoff within 2 s) or ``--pushes`` pushes are survived.
 
 The same cases then run on the pybullet hopper (``sim_bridge.sim.BridgeSim``, the plain
-1 kHz loop, :class:`BridgeRun`, calibrated to the same task with ``BRIDGE_COMMANDS``), and the
+1 kHz loop, :class:`BridgeRun`, ``ENERGY_SUBSTEPS`` physics steps per control period,
+calibrated to the same task with ``BRIDGE_COMMANDS``), and the
 quadruped cases (``QUADRUPED_CASES``: the modal ``QuadrupedController`` with its packaged
 gains on modal and on non-modal legs, ``RaibertQuadrupedController`` calibrated to the modal
 pronk's speed and apex, ``QUADRUPED_TASK``) on the pybullet quadruped: eq. (25), positive
@@ -419,12 +420,14 @@ class BridgeRun:
         Joint angles of each leg at the drop [rad].
     drop : float
         [m] drop height.
+    substeps : int or None
+        Physics steps per control period (None: the bridge's default, 1).
     """
 
-    def __init__(self, robot, params, step, q0, drop=0.05):
+    def __init__(self, robot, params, step, q0, drop=0.05, substeps=None):
         from sim_bridge.sim import BridgeSim
         with _c_stdout_to_stderr():
-            self.sim = BridgeSim(robot, params=params)
+            self.sim = BridgeSim(robot, params=params, substeps=substeps)
         self.legs = self.sim.legs
         self.params = params
         self.hip_offsets = dict(getattr(params, 'hip_offsets', None) or {}) or {
@@ -561,15 +564,18 @@ def _bridge_row(case, label, make, command, task, seconds, measure, pushes, push
 def bridge_row(case, seconds=8.0, measure=5, pushes=8, push_step=0.2,
                calibration_steps=CALIBRATION_STEPS):
     """``case`` on the pybullet hopper (``BridgeSim('hopper')`` with the case's robot
-    parameters), calibrated to ``TASK``, figures over the last ``measure`` hops of ``seconds``
-    [s] from a 5 cm drop (apex: the trunk base height), then the push ladder.
+    parameters, ``ENERGY_SUBSTEPS`` physics steps per control period: eta converged in the
+    physics step), calibrated to ``TASK``, figures over the last ``measure`` hops of
+    ``seconds`` [s] from a 5 cm drop (apex: the trunk base height), then the push ladder.
     """
+    from sim_bridge.sim import ENERGY_SUBSTEPS
     _, label, robot_file, kind = case
     robot = _robot(robot_file)
 
     def make(command):
         ctl, q0 = _controller(kind, robot, *command)
-        return BridgeRun('hopper', robot, lambda t, m: {'leg': ctl.step(t, m['leg'])}, q0)
+        return BridgeRun('hopper', robot, lambda t, m: {'leg': ctl.step(t, m['leg'])}, q0,
+                         substeps=ENERGY_SUBSTEPS)
     return _bridge_row(case[0], label, make, BRIDGE_COMMANDS[case[0]], TASK, seconds, measure,
                        pushes, push_step, calibration_steps, robot.total_mass)
 
@@ -598,7 +604,8 @@ def _quadruped_maker(kind, robot):
 
 def quadruped_row(case, seconds=20.0, measure=20, pushes=8, push_step=0.2,
                   calibration_steps=CALIBRATION_STEPS):
-    """``case`` (an entry of ``QUADRUPED_CASES``) on the pybullet quadruped from a 2 cm drop:
+    """``case`` (an entry of ``QUADRUPED_CASES``) on the pybullet quadruped from a 2 cm drop
+    (one physics step per control period: the gait falls at 4-16, docs/notes/bridge.md):
     the modal quadruped with its packaged gains (it defines ``QUADRUPED_TASK``), Raibert's
     calibrated to it; figures over the last ``measure`` hops of ``seconds`` [s], then pushes.
     """
@@ -613,6 +620,7 @@ def compare(cases=None, quick=False, warmup=None, measure=None, pushes=None, pus
     """The tables: ``{'task': ..., 'settings': ..., 'rows': [...], 'bridge_rows': [...],
     'quadruped_rows': [...]}``.
     """
+    from sim_bridge.sim import ENERGY_SUBSTEPS
     warmup = warmup if warmup is not None else (4 if quick else 16)
     measure = measure if measure is not None else (2 if quick else 5)
     pushes = pushes if pushes is not None else (2 if quick else 8)
@@ -628,6 +636,7 @@ def compare(cases=None, quick=False, warmup=None, measure=None, pushes=None, pus
     return {'task': dict(TASK), 'quadruped_task': dict(QUADRUPED_TASK), 'settings': {
         'warmup_hops': warmup, 'measured_hops': measure, 'push_limit': pushes,
         'push_step': push_step, 'method': METHOD, 'rtol': RTOL, 'control_dt': 1e-3,
+        'bridge_substeps': ENERGY_SUBSTEPS, 'quadruped_substeps': 1,
         'setpoints': TASK_SETPOINTS, 'commands': COMMANDS, 'bridge_commands': BRIDGE_COMMANDS,
         'quadruped_commands': QUADRUPED_COMMANDS, 'calibration_steps': steps,
         'calibration_tolerance': CALIBRATION_TOLERANCE, 'match_tolerance': MATCH_TOLERANCE,
@@ -678,7 +687,8 @@ def _human(table, command) -> str:
             lines.append(f'{r["label"]:<56} fell during the warm-up')
             continue
         lines.append(line(r))
-    for title, key in (('pybullet hopper (BridgeSim, plain 1 kHz loop, energy ledger):',
+    for title, key in (('pybullet hopper (BridgeSim, plain 1 kHz loop, 1/8 ms physics step, '
+                        'energy ledger):',
                         'bridge_rows'),
                        ('pybullet quadruped (BridgeSim, plain 1 kHz loop, energy ledger):',
                         'quadruped_rows')):

@@ -138,6 +138,10 @@ def _nonlinear_mode_test(out: Path) -> dict:
 def _fig6_quadruped_eta(out: Path, duration: float = 20.0) -> dict:
     """000 Fig. 6: η over time on the planar quadruped with modal legs (pybullet bridge, the
     modal controller in a plain 1 kHz loop, works from the bridge's per-step energy ledger).
+
+    One physics step per control period: the quadruped's gait falls at 4-16
+    (docs/notes/bridge.md, "eta and the physics step"), so this eta is not converged in the
+    step.
     """
     import matplotlib
     matplotlib.use('Agg')
@@ -367,7 +371,8 @@ def render(results: dict, errors: dict) -> str:
 #: the comparison's tables: (key of ``modal-jump compare --json``, heading)
 COMPARISON_TABLES = (
     ('rows', 'Analysis hopper (event-accurate, sampled 1 kHz control)'),
-    ('bridge_rows', 'pybullet hopper (the bridge\'s physics, plain 1 kHz loop)'),
+    ('bridge_rows', 'pybullet hopper (the bridge\'s physics, plain 1 kHz loop, 1/8 ms physics '
+                    'step)'),
     ('quadruped_rows', 'pybullet quadruped (the bridge\'s physics, plain 1 kHz loop)'),
 )
 
