@@ -221,6 +221,13 @@ def _fault(i, meas):
     return out
 
 
+def _unled(cfg):
+    """``cfg`` without the lead of the sampled flight damping (stance_law.
+    flight_damping_velocity, pinned in test_flight_damping.py): the reference predates it."""
+    return dataclasses.replace(cfg, stance=dataclasses.replace(cfg.stance,
+                                                               flight_damping_lead=0.0))
+
+
 def _build(variant):
     """(step(t, meas) -> cmds, QuadrupedController, node-target function or None)."""
     from modal_jump.core.control import (LegController, QuadrupedConfig,
@@ -230,6 +237,7 @@ def _build(variant):
     from modal_jump.nodes.robot_setup import RobotControl, load_setup
     if variant in ('node', 'feedforward_faults'):
         setup = load_setup('quadruped')
+        setup = dataclasses.replace(setup, control=_unled(setup.control))
         if variant == 'feedforward_faults':
             q = dataclasses.replace(setup.control.quadruped, common_velocity=False,
                                     sync_touchdown=False)
@@ -240,7 +248,7 @@ def _build(variant):
         targets = _NodeTargets(setup, control, with_initial=variant == 'node')
         return control.step, control._multi, targets
     robot = load_robot('quadruped')
-    cfg = load_quadruped_control_config()
+    cfg = _unled(load_quadruped_control_config())
     if variant == 'first_version':
         cfg = dataclasses.replace(cfg, quadruped=QuadrupedConfig(
             hip_offset=0.15, sync_push_off=True, momentum_gain=30.0, k_pitch=3.0))
