@@ -45,12 +45,12 @@ def _controller(lead):
     return robot, ctl
 
 
-def _ringing(lead, seconds=0.3):
-    """Link rates [rad/s] after a 5 rad/s kick of the knee in flight, one row per period."""
-    robot, ctl = _controller(lead)
+def _flight_plant(robot, q_td):
+    """``(Ad, Bd)``: the linearised flight plant over one control period with the command
+    held, state deviations ``(q, dq, theta, dtheta)`` from ``q = theta = theta_des = q_TD``.
+    """
     act = robot.make_actuator()
     B, kp, kd, K = (np.asarray(x, dtype=float) for x in (act.B, act.kp, act.kd, act.K))
-    q_td = ctl.planner.initial_plan().q_td
     M = hopper_chain(robot.two_segment_leg()).dynamics_terms(
         np.r_[0.0, 0.0, q_td], np.zeros(4))[0]
     Mq = M[2:, 2:] - M[2:, :2] @ np.linalg.solve(M[:2, :2], M[:2, 2:])
@@ -60,8 +60,16 @@ def _ringing(lead, seconds=0.3):
                   [Bi @ K, Z, -Bi @ (kp + K), -Bi @ kd]])
     Bu = np.vstack([Z, Z, Z, Bi @ kp])
     E = sl.expm(np.block([[A, Bu], [np.zeros((2, 10))]]) * H)
-    Ad, Bd = E[:8, :8], E[:8, 8:]
-    x = np.zeros(8)                                # deviations of (q, dq, theta, dtheta)
+    return E[:8, :8], E[:8, 8:]
+
+
+def _ringing(lead, seconds=0.3):
+    """Link rates [rad/s] after a 5 rad/s kick of the knee in flight, one row per period."""
+    robot, ctl = _controller(lead)
+    K = np.asarray(robot.make_actuator().K, dtype=float)
+    q_td = ctl.planner.initial_plan().q_td
+    Ad, Bd = _flight_plant(robot, q_td)
+    x = np.zeros(8)
     x[3] = 5.0
     q_prev, rates = x[:2].copy(), []
     for k in range(int(round(seconds / H))):
@@ -77,13 +85,50 @@ def _ringing(lead, seconds=0.3):
     return np.array(rates)
 
 
+def _damping_ratios(lead):
+    """``(frequency [Hz], damping ratio)`` of the oscillatory poles below 200 Hz of the sampled
+    loop, the law written out independently of the controller: ``theta_des - q_TD =
+    -K^-1 d (y_k + lead (y_k - y_{k-1}))``, ``y_k = (q_k - q_{k-1}) / h``; loop state
+    ``(x_k, q_{k-1}, y_{k-1})``.
+    """
+    robot, ctl = _controller(lead)
+    K = np.asarray(robot.make_actuator().K, dtype=float)
+    Ad, Bd = _flight_plant(robot, ctl.planner.initial_plan().q_td)
+    F = -np.linalg.solve(K, ctl.config.stance.flight_damping * np.eye(2))
+    Cq = np.hstack([np.eye(2), np.zeros((2, 10))])
+    Sq, Sy = np.zeros((2, 12)), np.zeros((2, 12))
+    Sq[:, 8:10], Sy[:, 10:12] = np.eye(2), np.eye(2)
+    y = (Cq - Sq) / H
+    u = F @ (y + lead * (y - Sy))
+    X = np.hstack([np.eye(8), np.zeros((8, 4))])
+    ev = np.linalg.eigvals(np.vstack([Ad @ X + Bd @ u, Cq, y]))
+    s = np.log(ev[np.abs(ev) > 1e-12].astype(complex)) / H     # the delay states' zero poles
+    s = s[(s.imag > 1.0) & (s.imag < 2 * np.pi * 200)]
+    return sorted((float(z.imag / (2 * np.pi)), float(-z.real / abs(z))) for z in s)
+
+
+def test_sampled_flight_loop_poles():
+    """The mechanism: the least damped pole of the 1 kHz loop is the 42-47 Hz one, damping
+    ratio 0.003 without lead (0.077 with the law in continuous time, docs/notes/bridge.md), 0.06-0.07
+    with one period of lead, 0.12 with two; the leg's slow flight mode (8.6-8.8 Hz) keeps its
+    damping ratio 0.20 (the injection's purpose) in all three.
+    """
+    for lead, lo, hi in ((0.0, 0.0, 0.01), (1.0, 0.055, 0.075), (2.0, 0.11, 0.135)):
+        poles = _damping_ratios(lead)
+        f, z = min(poles, key=lambda p: p[1])
+        assert 40.0 < f < 50.0 and lo < z < hi, (lead, poles)
+        slow = [p for p in poles if p[0] < 12.0 and p[1] < 0.5]   # not the lead's own pole
+        assert len(slow) == 1 and 0.19 < slow[0][1] < 0.215, (lead, poles)
+
+
 def test_sampled_flight_loop_rings_without_lead_and_decays_with_it():
-    """Without lead the 1 kHz loop leaves the ~42 Hz mode undamped (linear model: damping
-    ratio 0.005, ``exp(-0.005 * 265 * 0.15) = 0.82`` over 0.15 s); with the default two-period
-    lead its damping ratio is 0.13 (``exp(-0.13 * 275 * 0.15) = 5e-3``).  Measured on the
-    second difference of the rates (the link acceleration, ``omega^2``-weighted, so the 42 Hz
-    ringing outweighs the 8.8 Hz mode ~23x): largest value in 0.15-0.25 s over that in the
-    first 0.1 s, 0.91 without lead, 0.074 with one period, 0.0054 with two.
+    """Without lead the 1 kHz loop leaves the 42 Hz mode undamped (poles of this loop, test
+    above: damping ratio 0.003, ``exp(-0.003 * 267 * 0.15) = 0.89`` over 0.15 s); with the
+    default two-period lead it is 0.122 at 47 Hz (``exp(-0.122 * 297 * 0.15) = 4e-3``).  On the
+    second difference of the rates (the link acceleration, ``omega^2``-weighted, so the ringing
+    outweighs the 8.8 Hz mode, damping ratio 0.20 either way, ~25x): largest value in
+    0.15-0.25 s over that in the first 0.1 s, measured 0.91 without lead, 0.074 with one
+    period, 0.0054 with two.
     """
     def ratio(r):
         a = np.diff(r, 2, axis=0)
