@@ -85,9 +85,11 @@ TASK_SETPOINTS = {
 COMMANDS = {'modal': (0.113, 0.395), 'modal_nonmodal_leg': (0.113, 0.395),
             'raibert': (0.12, 0.38), 'raibert_nonmodal_leg': (0.058, 0.38)}
 
-#: the same on the pybullet hopper (``sim_bridge.sim.BridgeSim``)
+#: the same on the pybullet hopper (``sim_bridge.sim.BridgeSim`` at ``ENERGY_SUBSTEPS``; the
+#: Raibert hopper's speed there is not monotone in its command within +-5 %, so these first
+#: guesses are runs that already match the task)
 BRIDGE_COMMANDS = {'modal': (0.113, 0.395), 'modal_nonmodal_leg': (0.113, 0.395),
-                   'raibert': (0.156, 0.38), 'raibert_nonmodal_leg': (0.10, 0.38)}
+                   'raibert': (0.16, 0.38), 'raibert_nonmodal_leg': (0.11, 0.38)}
 
 #: calibration: at most this many secant corrections of the commands (each one more run of
 #: warm-up and measurement), stopping when both errors are within ``CALIBRATION_TOLERANCE``
