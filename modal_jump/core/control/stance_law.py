@@ -77,12 +77,12 @@ def flight_damping_velocity(dq, dq_prev, lead: float) -> np.ndarray:
     Not in 001.  The injection ``tau = -d v`` reaches the links only through the motors
     (``theta_des``, motor PD, spring: 322 rad/s, damping ratio 0.78), so at the leg's fast
     flight mode (~28 Hz on the hopper) it lags by ~50 deg and acts mostly as a stiffness,
-    which moves that mode up to ~43 Hz where the lag is larger still (damping ratio 0.08 in
+    which moves that mode up to ~43 Hz where the lag is larger still (damping ratio 0.077 in
     continuous time).  Sampling adds one more period: the measured rate is the mean over the
-    last step (h/2) and the command is held over the next (h/2), which leaves the 43 Hz mode
+    last step (h/2) and the command is held over the next (h/2), which leaves the 42 Hz mode
     with a damping ratio of 0.005 at 1 kHz: the leg rings through every flight
-    (docs/notes/bridge.md, "Flight ringing").  One period of lead restores the continuous law;
-    the second takes back part of the motor's lag (damping ratio 0.13-0.18 at 1 kHz).  The
+    (docs/notes/bridge.md, "Flight ringing").  One period of lead about restores the continuous
+    law (0.067); the second takes back part of the motor's lag (0.12-0.18 at 1 kHz).  The
     extrapolation vanishes with the control period, so the continuous-time law
     (``LegController.phase_law``) is ``v = dq``; at the slow flight mode (8.6 Hz) two periods
     are a phase lead of 6 deg.
