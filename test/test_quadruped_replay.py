@@ -223,7 +223,8 @@ def _fault(i, meas):
 
 def _unled(cfg):
     """``cfg`` without the lead of the sampled flight damping (stance_law.
-    flight_damping_velocity, pinned in test_flight_damping.py): the reference predates it."""
+    flight_damping_velocity, pinned in test_flight_damping.py): the reference predates it.
+    """
     return dataclasses.replace(cfg, stance=dataclasses.replace(cfg.stance,
                                                                flight_damping_lead=0.0))
 
