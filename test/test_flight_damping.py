@@ -24,22 +24,28 @@ from modal_jump.core.stance import StanceModalModel
 H = 1e-3  # [s] control period
 
 
-def test_flight_damping_velocity_extrapolates_lead_periods():
-    """``v = dq_k + lead (dq_k - dq_{k-1})``; no previous sample or no lead: ``v = dq``."""
+def test_flight_damping_velocity_extrapolates_lead_seconds():
+    """``v = dq_k + lead (dq_k - dq_{k-1}) / dt``: the slope is per time (a dropped sample
+    leaves the lead as it is); no previous sample, no lead or a stale one: ``v = dq``.
+    """
     dq, prev = np.array([1.0, -2.0]), np.array([0.5, -1.0])
-    np.testing.assert_allclose(flight_damping_velocity(dq, prev, 2.0), [2.0, -4.0],
+    np.testing.assert_allclose(flight_damping_velocity(dq, prev, 2 * H, H), [2.0, -4.0],
                                rtol=0, atol=1e-15)
-    np.testing.assert_array_equal(flight_damping_velocity(dq, None, 2.0), dq)
-    np.testing.assert_array_equal(flight_damping_velocity(dq, prev, 0.0), dq)
+    np.testing.assert_allclose(flight_damping_velocity(dq, prev, 2 * H, 2 * H), [1.5, -3.0],
+                               rtol=0, atol=1e-15)
+    for args in ((None, 2 * H, H), (prev, 0.0, H), (prev, 2 * H, 0.0), (prev, 2 * H, 0.5),
+                 (prev, 2 * H, None)):
+        np.testing.assert_array_equal(flight_damping_velocity(dq, *args), dq)
     with pytest.raises(ValueError, match='flight_damping_lead'):
         StanceLawConfig(flight_damping_lead=-1.0)
 
 
 def _controller(lead):
+    """The hopper's controller with a lead of ``lead`` control periods ``H``."""
     robot = load_robot('hopper')
     cfg = load_control_config()                   # hopper_control.yaml: flight damping 0.03
     cfg = dataclasses.replace(cfg, stance=dataclasses.replace(cfg.stance,
-                                                              flight_damping_lead=lead))
+                                                              flight_damping_lead=lead * H))
     model = StanceModalModel(robot.two_segment_leg())
     ctl = LegController(model, cfg, FootPlacementPlanner(model, cfg.foot_placement))
     return robot, ctl
@@ -133,7 +139,7 @@ def test_sampled_flight_loop_rings_without_lead_and_decays_with_it():
     def ratio(r):
         a = np.diff(r, 2, axis=0)
         return np.abs(a[150:250]).max() / np.abs(a[:100]).max()
-    assert StanceLawConfig().flight_damping_lead == 2.0
+    assert StanceLawConfig().flight_damping_lead == 2 * H
     raw, led = ratio(_ringing(0.0)), ratio(_ringing(2.0))
     assert raw > 0.5
     assert led < 0.01

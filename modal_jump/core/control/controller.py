@@ -8,7 +8,7 @@
 
   - flight: the latest touchdown target ``q_TD`` (001 §V-B, ``theta_des = q_TD``), with the
     damping injection ``stance.flight_damping`` (not in 001) on the link velocity led by
-    ``stance.flight_damping_lead`` control periods (``stance_law.flight_damping_velocity``);
+    ``stance.flight_damping_lead`` seconds (``stance_law.flight_damping_velocity``);
   - stance: eq. (22) turned into motor positions by Remark 3, ``theta0 = q(TD)``;
   - push-off: eq. (23), held until takeoff;
 
@@ -392,9 +392,10 @@ class LegController:
             if self._flight_offset is not None:
                 q_td = q_td + self._flight_offset
             if self.config.stance.flight_damping > 0.0:
-                # sampled: the velocity led by flight_damping_lead periods (its notes)
+                # sampled: the velocity led by flight_damping_lead seconds (its notes)
                 v = flight_damping_velocity(m.dq, None if m_prev is None else m_prev.dq,
-                                            self.config.stance.flight_damping_lead)
+                                            self.config.stance.flight_damping_lead,
+                                            None if m_prev is None else m.t - m_prev.t)
                 return self._flight_damping_command(q_td, m.q, v)
             return q_td
         if phase == Phase.PUSH_OFF:

@@ -36,7 +36,7 @@ class StanceSchema(Schema):
     theta_hat: float = number('rad', ge=0, le=1, doc='push-off switching amplitude, eq. (23)')
     flight_damping: float = number('N m s/rad', ge=0, default=0.0,
                                    doc='flight-phase damping injection')
-    flight_damping_lead: float = number('control periods', ge=0, le=4, default=2.0,
+    flight_damping_lead: float = number('s', ge=0, le=0.005, default=0.002,
                                         doc='lead of the sampled flight law\'s velocity '
                                             '(stance_law.flight_damping_velocity)')
 

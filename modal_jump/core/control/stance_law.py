@@ -40,8 +40,8 @@ class StanceLawConfig:
     y_des: float = 0.0       # [rad] equilibrium of the mode angle (eq. 21)
     theta_hat: float = 0.3   # [rad] push-off switching amplitude (eq. 23)
     flight_damping: float = 0.0  # [N m s/rad] flight-phase damping injection (not in 001)
-    #: [control periods] lead of the sampled flight law's velocity (flight_damping_velocity)
-    flight_damping_lead: float = 2.0
+    #: [s] lead of the sampled flight law's velocity (flight_damping_velocity)
+    flight_damping_lead: float = 0.002
 
     def __post_init__(self):
         for name in ('k_y', 'y_des', 'theta_hat', 'flight_damping', 'flight_damping_lead'):
@@ -51,8 +51,8 @@ class StanceLawConfig:
             raise ValueError(f'stance.k_y: must be >= 0 (got {self.k_y})')
         if self.flight_damping < 0:
             raise ValueError(f'stance.flight_damping: must be >= 0 (got {self.flight_damping})')
-        if not 0.0 <= self.flight_damping_lead <= 4.0:
-            raise ValueError('stance.flight_damping_lead: must be in [0, 4] '
+        if not 0.0 <= self.flight_damping_lead <= 0.005:
+            raise ValueError('stance.flight_damping_lead: must be in [0, 0.005] s '
                              f'(got {self.flight_damping_lead})')
         if not self.theta_hat >= 0:
             raise ValueError(f'stance.theta_hat: must be >= 0 (got {self.theta_hat})')
@@ -60,9 +60,9 @@ class StanceLawConfig:
             raise ValueError(f'stance.y_des: must satisfy |y_des| < pi/2 (got {self.y_des})')
 
 
-def flight_damping_velocity(dq, dq_prev, lead: float) -> np.ndarray:
+def flight_damping_velocity(dq, dq_prev, lead: float, dt: float | None = None) -> np.ndarray:
     """Link velocity [rad/s] the sampled flight damping injection feeds back:
-    ``v = dq_k + lead (dq_k - dq_{k-1})``, extrapolated ``lead`` control periods ahead.
+    ``v = dq_k + lead (dq_k - dq_{k-1}) / dt``, extrapolated ``lead`` seconds ahead.
 
     Parameters
     ----------
@@ -70,7 +70,10 @@ def flight_damping_velocity(dq, dq_prev, lead: float) -> np.ndarray:
         Measured link rates of this and the previous control step [rad/s] (``dq_prev`` None:
         no previous sample, ``v = dq``).
     lead : float
-        [control periods] ``StanceLawConfig.flight_damping_lead``.
+        [s] ``StanceLawConfig.flight_damping_lead`` (0.002: two periods of a 1 kHz loop).
+    dt : float
+        [s] time between the two samples; the slope is per time, so a dropped sample does not
+        change the lead.  Outside ``(0, MAX_LEAD_DT]`` (or None) there is no lead: ``v = dq``.
 
     Notes
     -----
@@ -83,14 +86,18 @@ def flight_damping_velocity(dq, dq_prev, lead: float) -> np.ndarray:
     with a damping ratio of 0.005 at 1 kHz: the leg rings through every flight
     (docs/notes/bridge.md, "Flight ringing").  One period of lead about restores the continuous
     law (0.067); the second takes back part of the motor's lag (0.12-0.18 at 1 kHz).  The
-    extrapolation vanishes with the control period, so the continuous-time law
-    (``LegController.phase_law``) is ``v = dq``; at the slow flight mode (8.6 Hz) two periods
-    are a phase lead of 6 deg.
+    lead compensates the sampling delay, so the continuous-time law
+    (``LegController.phase_law``) is ``v = dq``; at the slow flight mode (8.6 Hz) 2 ms are a
+    phase lead of 6 deg.
     """
     dq = np.asarray(dq, dtype=float)
-    if dq_prev is None or lead == 0.0:
+    if dq_prev is None or lead == 0.0 or dt is None or not 0.0 < dt <= MAX_LEAD_DT:
         return dq
-    return dq + lead * (dq - np.asarray(dq_prev, dtype=float))
+    return dq + (lead / dt) * (dq - np.asarray(dq_prev, dtype=float))
+
+
+#: [s] longest sample interval the flight law's lead extrapolates over (older: no lead)
+MAX_LEAD_DT = 0.02
 
 
 class LegSpring:
