@@ -258,6 +258,64 @@ def test_state_machine_debounce():
     assert _feed(sm, [(0.0, 0, 0)], t0=0.01) == ['touchdown']
 
 
+def test_state_machine_touchdown_rise_speed():
+    """``touchdown_rise_speed`` 0: a foot inside the touchdown margin that still rises (it
+    skims the ground after a takeoff) stays in flight; the same foot touches down in the first
+    sample it does not rise; a foot at rest on the ground (drop from 0 cm) touches down.
+    Without the option the first sample inside the margin touches down.
+    """
+    cfg = StateMachineConfig(min_flight_time=0.0, min_stance_time=0.0, touchdown_rise_speed=0.0)
+    # takeoff by force with the foot still at the ground, then the foot skims: 0.5 -> 1.5 mm
+    skim = [(0.0002, 0.0, 0.0), (0.0005, 0.0, 0.0), (0.0010, 0.0, 0.0), (0.0015, 0.0, 0.0)]
+    sm = PhaseStateMachine(cfg, phase=Phase.STANCE)
+    assert _feed(sm, [(0.0, 5.0, 0.0)] + skim) == ['takeoff']     # rising at 0.3-0.5 m/s
+    assert _feed(sm, [(0.0014, 0.0, 0.0)], t0=0.005) == ['touchdown']   # falls again
+    sm = PhaseStateMachine(dataclasses.replace(cfg, touchdown_rise_speed=math.inf),
+                           phase=Phase.STANCE)
+    assert _feed(sm, [(0.0, 5.0, 0.0)] + skim)[:2] == ['takeoff', 'touchdown']
+    sm = PhaseStateMachine(dataclasses.replace(cfg, min_stance_time=0.02))
+    sm.update(0.0, 0.003, 0.0)                                      # above the margin
+    assert _feed(sm, [(0.0001, 0.0, 0.0)] * 3, t0=0.001) == ['touchdown']   # lands, rests
+    with pytest.raises(ValueError, match='touchdown_rise_speed'):
+        StateMachineConfig(touchdown_rise_speed=-0.1)
+
+
+def test_flight_swing_eases_from_the_takeoff_command(model, leg, config):
+    """``stance.swing_time`` T: after a takeoff the flight command runs from the takeoff
+    command to q_TD along ``10 s^3 - 15 s^4 + 6 s^5``, s = (t - t_TO) / T (closed form at
+    s = 0, 1/4, 1/2, 1, and beyond), with zero slope at both ends (central differences);
+    ``swing_time`` 0 steps to q_TD (001).
+    """
+    T = 0.04
+    cfg = dataclasses.replace(config, stance=dataclasses.replace(
+        config.stance, swing_time=T, flight_damping=0.0),
+        limits=dataclasses.replace(config.limits, max_rate=np.array([1e3, 1e3])))
+    q_td = np.array([0.55, -0.30])
+    theta_to = np.array([0.40, -0.60])
+    target = type('Plan', (), {'q_td': q_td, 'theta_hat': None})()
+
+    def command(c, t):
+        ctl = LegController(model, c)
+        ctl.set_touchdown_target(target)
+        ctl.reset(Phase.STANCE, t_phase_start=0.0)
+        ctl._theta_cmd, ctl._t_cmd = theta_to.copy(), 0.1   # the push-off command before it
+        ctl.fire(0.1, _meas(leg, 0.1, theta_to), 'takeoff')
+        return ctl.step(0.1 + t, _meas(leg, 0.1 + t, q_td)).theta_des
+
+    for s_, want in ((0.0, 0.0), (0.25, 0.25 ** 3 * (10 - 15 * 0.25 + 6 * 0.25 ** 2)),
+                     (0.5, 0.5), (1.0, 1.0), (1.5, 1.0)):
+        np.testing.assert_allclose(command(cfg, s_ * T), theta_to + want * (q_td - theta_to),
+                                   rtol=0, atol=1e-14)
+    h = 1e-5
+    for s_ in (h, 1.0 - h):                        # slope ~ 30 s^2 (1 - s)^2 -> 0 at the ends
+        d = (command(cfg, (s_ + h) * T) - command(cfg, (s_ - h) * T)) / (2 * h)
+        assert np.max(np.abs(d)) < 1e-6
+    step = dataclasses.replace(cfg, stance=dataclasses.replace(cfg.stance, swing_time=0.0))
+    np.testing.assert_allclose(command(step, 0.001), q_td, rtol=0, atol=1e-15)
+    with pytest.raises(ValueError, match='swing_time'):
+        StanceLawConfig(swing_time=-0.01)
+
+
 def test_motor_limits():
     lim = MotorLimits(lower=np.array([-1.0, -2.0]), upper=np.array([1.0, 0.5]),
                       max_rate=np.array([10.0, 20.0]), safe_posture=np.array([0.2, -0.2]))

@@ -55,6 +55,13 @@ def _finite2(a) -> bool:
     return math.isfinite(a0) and math.isfinite(a1)
 
 
+def _quintic(x: float) -> float:
+    """``10 x^3 - 15 x^4 + 6 x^5``: 0 -> 1 on [0, 1] with zero slope and curvature at both
+    ends.
+    """
+    return x * x * x * (10.0 + x * (-15.0 + 6.0 * x))
+
+
 @dataclasses.dataclass(frozen=True)
 class LegMeasurement:
     """One leg's time-stamped measurement (SI units, paper joint coordinates).
@@ -168,6 +175,7 @@ class LegController:
         self._m_prev = None        # previous valid measurement (event interpolation)
         self.n_safe = 0
         self._flight_offset = None
+        self._swing_from = None    # (t [s], motor command [rad]) at the last takeoff
         # joint torque [N m] the phase law asked for in the last step *before* any
         # extra_torque (eq. 22 in stance, the eq. 23 springs in push-off; None in flight):
         # the multi-leg coordination corrects this nominal wrench (multi_leg.py)
@@ -336,6 +344,8 @@ class LegController:
             self._theta0 = None
             self._theta_po = None
             self._stance_cmd = None
+            if self._theta_cmd is not None:
+                self._swing_from = (float(t), np.array(self._theta_cmd, dtype=float))
             if self.planner is not None:
                 v = self._at_event(ev, m, m_prev, 'trunk_velocity')
                 if self.planner.config.takeoff_velocity == 'com':
@@ -371,6 +381,28 @@ class LegController:
             mtot += m
         return mv / mtot
 
+    def _swing(self, t: float, q_td):
+        """Flight command on its way to ``q_td`` [rad] (``stance.swing_time`` T > 0; not in
+        001, which steps to ``q_TD`` at takeoff): ``theta_TO + s(tau) (q_td - theta_TO)`` with
+        ``tau = (t - t_TO) / T`` clipped to [0, 1], the quintic ``s = 10 tau^3 - 15 tau^4 +
+        6 tau^5`` (zero slope and curvature at both ends) and ``theta_TO`` the command issued
+        before the takeoff.  A step to ``q_TD`` swings the leg forward within a few
+        milliseconds; a foot that still carries a few newtons when the takeoff is declared
+        (the light-leg estimate reads zero early, ``contact.py``) is then dragged and pushed
+        back to the ground.  The eased command leaves the push-off posture without a jump, so
+        the foot rises with the trunk before the leg swings, and arrives at ``q_TD`` at rest.
+        ``q_td`` moves during the easing (pitch term, a new target), and the command follows.
+        """
+        T = self.config.stance.swing_time
+        sw = self._swing_from
+        if not T > 0.0 or sw is None:
+            return q_td
+        tau = (t - sw[0]) / T
+        if not tau < 1.0:
+            return q_td
+        s = _quintic(max(tau, 0.0))
+        return sw[1] + s * (q_td - sw[1])
+
     def _command(self, t, m, events, terms, m_prev=None, extra=None):
         for ev in events:
             self._on_event(ev, t, m, m_prev)
@@ -389,6 +421,7 @@ class LegController:
             q_td = np.asarray(self.target.q_td, dtype=float) + m.trunk_pitch
             if self._flight_offset is not None:
                 q_td = q_td + self._flight_offset
+            q_td = self._swing(t, q_td)
             d = self.config.stance.flight_damping
             if d > 0.0:
                 # damping injection through the springs (not in 001): the light leg rings on
@@ -448,7 +481,7 @@ class LegController:
                 if self.planner is None:
                     return self.limits.safe_posture.copy(), None
                 self.set_touchdown_target(self.planner.initial_plan(m.t))
-            q_td = np.asarray(self.target.q_td, dtype=float) + m.trunk_pitch
+            q_td = self._swing(m.t, np.asarray(self.target.q_td, dtype=float) + m.trunk_pitch)
             d = self.config.stance.flight_damping
             theta = q_td if d <= 0.0 else q_td - self.law.spring.theta_for_torque(d * m.dq, m.q) + m.q
         elif phase == Phase.PUSH_OFF:

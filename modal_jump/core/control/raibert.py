@@ -223,8 +223,9 @@ class RaibertFile(Schema):
 
     def to_config(self) -> RaibertConfig:
         sm = self.state_machine.to_dict()
-        if sm['touchdown_force'] is None:
-            sm['touchdown_force'] = math.inf
+        for key in ('touchdown_force', 'touchdown_rise_speed'):
+            if sm[key] is None:
+                sm[key] = math.inf
         limits = MotorLimits(**{k: np.array(v) for k, v in self.limits.to_dict().items()})
         return RaibertConfig(gains=self.raibert, state_machine=StateMachineConfig(**sm),
                              limits=limits)

@@ -36,6 +36,9 @@ class StanceSchema(Schema):
     theta_hat: float = number('rad', ge=0, le=1, doc='push-off switching amplitude, eq. (23)')
     flight_damping: float = number('N m s/rad', ge=0, default=0.0,
                                    doc='flight-phase damping injection')
+    swing_time: float = number('s', ge=0, le=1, default=0.0,
+                               doc='flight command eased from the takeoff command to q_TD; '
+                                   '0: a step to q_TD')
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -51,6 +54,9 @@ class StateMachineSchema(Schema):
     min_stance_time: float = number('s', ge=0)
     min_flight_time: float = number('s', ge=0)
     debounce: int = integer('samples', ge=1, default=1)
+    touchdown_rise_speed: float | None = number(
+        'm/s', ge=0, nullable=True, default=None,
+        doc='touchdown by height only while the foot rises slower than this; null: off')
 
     def _cross_check(self, where):
         pre = f'{where}.' if where else ''
@@ -179,8 +185,9 @@ class ControlFile(Schema):
         from .stance_law import StanceLawConfig
         from .state_machine import StateMachineConfig
         sm = self.state_machine.to_dict()
-        if sm['touchdown_force'] is None:
-            sm['touchdown_force'] = math.inf
+        for key in ('touchdown_force', 'touchdown_rise_speed'):
+            if sm[key] is None:
+                sm[key] = math.inf
         fp = self.foot_placement.to_dict()
         fp['q_nominal'] = tuple(fp['q_nominal'])
         limits = MotorLimits(**{k: np.array(v) for k, v in self.limits.to_dict().items()})

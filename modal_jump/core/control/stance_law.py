@@ -39,15 +39,18 @@ class StanceLawConfig:
     y_des: float = 0.0       # [rad] equilibrium of the mode angle (eq. 21)
     theta_hat: float = 0.3   # [rad] push-off switching amplitude (eq. 23)
     flight_damping: float = 0.0  # [N m s/rad] flight-phase damping injection (not in 001)
+    swing_time: float = 0.0  # [s] flight easing from the takeoff command to q_TD (0: step; not in 001)
 
     def __post_init__(self):
-        for name in ('k_y', 'y_des', 'theta_hat', 'flight_damping'):
+        for name in ('k_y', 'y_des', 'theta_hat', 'flight_damping', 'swing_time'):
             if not math.isfinite(getattr(self, name)):
                 raise ValueError(f'stance.{name}: must be finite')
         if self.k_y < 0:
             raise ValueError(f'stance.k_y: must be >= 0 (got {self.k_y})')
         if self.flight_damping < 0:
             raise ValueError(f'stance.flight_damping: must be >= 0 (got {self.flight_damping})')
+        if not 0.0 <= self.swing_time <= 1.0:
+            raise ValueError(f'stance.swing_time: must be in [0, 1] s (got {self.swing_time})')
         if not self.theta_hat >= 0:
             raise ValueError(f'stance.theta_hat: must be >= 0 (got {self.theta_hat})')
         if abs(self.y_des) >= 0.5 * math.pi:

@@ -4,7 +4,10 @@ A plain object fed time-stamped measurements; it never reads a clock.
 
 * touchdown (flight -> stance): the foot height reaches ``touchdown_height`` (the paper's
   r_n^c = 0, with a margin for estimation error), or, if ``touchdown_force`` is finite, the
-  estimated normal force exceeds it;
+  estimated normal force exceeds it.  With a finite ``touchdown_rise_speed`` the height
+  condition holds only while the foot does not rise faster than that (rate of the height
+  between two samples): a foot that skims the ground after a takeoff and climbs through the
+  margin is still in flight (not in 001; a sampled-time notion like the debounce);
 * push-off (stance -> push-off): the modal elastic force tau_n of 001 eq. (20) reaches
   ``eps_tau_n``;
 * takeoff (stance / push-off -> flight): the estimated normal force falls to
@@ -45,6 +48,7 @@ class StateMachineConfig:
     min_stance_time: float = 0.02     # [s]
     min_flight_time: float = 0.02     # [s]
     debounce: int = 1                 # consecutive samples a condition must hold
+    touchdown_rise_speed: float = math.inf  # [m/s] height touchdown only for a slower-rising foot
 
     def __post_init__(self):
         for name in ('touchdown_height', 'takeoff_height', 'takeoff_force', 'eps_tau_n',
@@ -58,6 +62,9 @@ class StateMachineConfig:
             raise ValueError('state_machine.takeoff_height: must be > touchdown_height (hysteresis)')
         if self.min_stance_time < 0 or self.min_flight_time < 0:
             raise ValueError('state_machine.min_stance_time/min_flight_time: must be >= 0')
+        if not (self.touchdown_rise_speed >= 0.0):
+            raise ValueError(f'state_machine.touchdown_rise_speed: must be >= 0 '
+                             f'(got {self.touchdown_rise_speed})')
         if int(self.debounce) != self.debounce or self.debounce < 1:
             raise ValueError(f'state_machine.debounce: must be an integer >= 1 (got {self.debounce})')
 
@@ -77,6 +84,7 @@ class PhaseStateMachine:
         self._t_last = None
         self._count = 0
         self._prev = None           # (foot_height, normal_force, modal_force) of the last sample
+        self._t_prev = None         # [s] its stamp
 
     def gate_time(self) -> float | None:
         """[s] earliest time of the next contact transition (touchdown after
@@ -163,9 +171,13 @@ class PhaseStateMachine:
             self._t_enter = t
         c = self.config
         prev, self._prev = self._prev, (foot_height, normal_force, modal_force)
+        t_prev, self._t_prev = self._t_prev, t
         dwell = t - self._t_enter
         if self.phase == Phase.FLIGHT:
             by_height = foot_height <= c.touchdown_height
+            if (by_height and prev is not None and math.isfinite(c.touchdown_rise_speed)
+                    and t > t_prev):
+                by_height = (foot_height - prev[0]) <= c.touchdown_rise_speed * (t - t_prev)
             cond = dwell >= c.min_flight_time and (by_height or normal_force >= c.touchdown_force)
             new, name = Phase.STANCE, EVENT_TOUCHDOWN
             trig = (0, c.touchdown_height) if by_height else (1, c.touchdown_force)
