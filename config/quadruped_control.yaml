@@ -4,14 +4,16 @@
 # one raises ConfigError naming the field.  Sections stance .. limits are per leg (as in
 # hopper_control.yaml); quadruped: is the coordination of 001 §V-E (multi_leg.py).
 # How these numbers were found, what they do and what does not work yet: docs/notes/quadruped.md
-# (bridge, 0-8 cm drops: 60 s of pronking forward at +0.20 m/s, no fall, |pitch| < 7 deg,
-# trunk takeoff angle within ~1.5 deg RMS of its 0.4 rad target after the ramp).
+# (bridge, 0-8 cm drops: 60 s of pronking forward at +0.23 m/s, no fall, |pitch| < 6 deg,
+# trunk takeoff angle within ~2 deg RMS of its 0.45 rad target after the ramp).
 stance:
   k_y: 5.0            # [N m/rad] mode-angle potential, 001 eq. (21)
-  y_des: 0.22         # [rad] in the world frame (quadruped.stance_pitch_compensation); leans the
+  y_des: 0.25         # [rad] in the world frame (quadruped.stance_pitch_compensation); leans the
                       # stance forward (forward gait, with takeoff_angle_des; reached over quadruped.ramp_hops)
   theta_hat: 0.08     # [rad] push-off amplitude, 001 eq. (23); 0.15 falls in the bridge after 4 hops (notes)
   flight_damping: 0.01  # [N m s/rad] flight damping injection; 0.03 excites the 170 rad/s leg mode
+  swing_time: 0.05    # [s] flight command eased from the takeoff command to q_TD (not in 001): a step
+                      # drags a foot that still carries load when the takeoff is declared (notes)
 state_machine:
   touchdown_height: 0.002
   takeoff_height: 0.01
@@ -21,12 +23,14 @@ state_machine:
   min_stance_time: 0.02
   min_flight_time: 0.02
   debounce: 1
+  touchdown_rise_speed: 0.0  # [m/s] a foot rising through the touchdown margin (skimming the ground
+                             # after a takeoff) is still in flight (not in 001)
 foot_placement:
   q_nominal: [0.4, -0.4]    # [rad] matched touchdown q_TD = (0.539, -0.281) for a vertical mode
   k_alpha: -0.35            # [-] beta law; negative (d alpha_TO / d beta = -1.1 here, as for the hopper)
   beta0: 0.0
-  beta_max: 0.8             # [rad] the forward gait runs at beta ~0.52 (0.5 clamped it)
-  takeoff_angle_des: 0.4    # [rad] trunk-centre takeoff angle (+0.20 m/s; the COM leaves lower)
+  beta_max: 0.8             # [rad] the forward gait runs at beta ~0.6 (0.5 clamped it)
+  takeoff_angle_des: 0.45   # [rad] trunk-centre takeoff angle (+0.23 m/s; the COM leaves lower)
   forward_speed_des: null
   gravity: 9.81
   gamma: 1.0

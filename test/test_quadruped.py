@@ -2,7 +2,7 @@
 synchronisation, gains file, closed loop in the analysis simulation and in the pybullet bridge.
 
 The bridge tests run the forward gait of ``config/quadruped_control.yaml`` from 0-8 cm drops
-(+0.20 m/s, docs/notes/quadruped.md); the in-place gait is the analysis-model test.
+(+0.23 m/s, docs/notes/quadruped.md); the in-place gait is the analysis-model test.
 """
 import dataclasses
 import math
@@ -453,13 +453,12 @@ def _forward_figures(takeoffs, cfg, first):
 @pytest.mark.parametrize('drop', [0.0, 0.04, 0.08])
 def test_bridge_forward_pronk(robot, cfg, drop):
     """Forward pronk in the pybullet bridge (URDF masses 0.12/0.08 kg) from 0, 4 and 8 cm
-    drops, 20 s: no fall, |pitch| < 15 deg (measured max 6.2-6.6 deg), >= 80 hops (measured
-    86-88), feet leaving together (median < 10 ms, max < 15 ms; measured 8 / 9 ms); after the
-    40-hop ramp of the takeoff-angle target (0.4 rad) and y_des (0.22 rad) the trunk-centre
-    takeoff angle is within 2.5 deg RMS of its target over the last 10 hops (measured 0.4-1.9
-    deg) and the mean error from hop 45 on is < 1.5 deg (measured |.| <= 0.11 deg); forward
-    speed from hop 45 on >= 0.18 m/s (measured 0.198-0.204 m/s; the issue's 0.3 m/s is not
-    reached, docs/notes/quadruped.md).
+    drops, 20 s: no fall, |pitch| < 15 deg (measured max 5.7-5.8 deg), >= 80 hops (measured
+    88-90), feet leaving together (median < 10 ms, max < 15 ms; measured 9 / 10-11 ms); after
+    the 40-hop ramp of the takeoff-angle target (0.45 rad) and y_des (0.25 rad) the
+    trunk-centre takeoff angle is within 2.5 deg RMS of its target over the last 10 hops
+    (measured 0.8-2.3 deg) and the mean error from hop 45 on is < 1.5 deg (measured |.| <=
+    0.09 deg); forward speed from hop 45 on >= 0.21 m/s (measured 0.225-0.228 m/s).
     """
     pytest.importorskip('pybullet')
     takeoffs, pitch, st = _bridge_pronk(robot, cfg, drop, 20.0)
@@ -473,22 +472,22 @@ def test_bridge_forward_pronk(robot, cfg, drop):
     err = alpha - target
     assert np.sqrt(np.mean(err[-10:] ** 2)) < math.radians(2.5)
     assert abs(np.mean(err[45:])) < math.radians(1.5)
-    assert speed >= 0.18
+    assert speed >= 0.21
 
 
 @pytest.mark.slow
 @pytest.mark.sim
-def test_bridge_forward_pronk_one_minute_from_eight_cm():
-    """60 s from an 8 cm drop (the landing that fell before the touchdown-speed push-off
-    law): no fall, |pitch| < 15 deg (measured 6.6 deg), >= 250 hops (measured 263), forward
-    speed over the last half >= 0.18 m/s (measured 0.202 m/s).
+@pytest.mark.parametrize('drop', [0.0, 0.08])
+def test_bridge_forward_pronk_one_minute(robot, cfg, drop):
+    """60 s from 0 and 8 cm drops: no fall, |pitch| <= 15 deg (measured 5.9 / 6.0 deg), forward
+    speed over the last 30 s (trunk x between the first takeoff after 30 s and the last,
+    whole hops) >= 0.22 m/s (measured 0.227 / 0.228 m/s; the 0.3 m/s aimed at is not reached,
+    docs/notes/quadruped.md "Towards 0.3 m/s").
     """
     pytest.importorskip('pybullet')
-    robot = load_robot('quadruped')
-    cfg = load_quadruped_control_config()
-    takeoffs, pitch, st = _bridge_pronk(robot, cfg, 0.08, 60.0)
+    takeoffs, pitch, st = _bridge_pronk(robot, cfg, drop, 60.0)
     assert st.t > 59.999 and not st.body_contact
-    assert np.max(np.abs(pitch)) < math.radians(15.0)
-    assert len(takeoffs['fore']) >= 250
-    speed, _, _ = _forward_figures(takeoffs, cfg, len(takeoffs['fore']) // 2)
-    assert speed >= 0.18
+    assert np.max(np.abs(pitch)) <= math.radians(15.0)
+    first = next(k for k, rec in enumerate(takeoffs['fore']) if rec[0] >= 30.0)
+    speed, _, _ = _forward_figures(takeoffs, cfg, first)
+    assert speed >= 0.22

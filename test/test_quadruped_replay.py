@@ -17,8 +17,8 @@ changing what they compute.  ``test/data/quadruped_replay.npz`` holds
 * ``<variant>_*``: every output of the replay (below), computed by
   ``python test/test_quadruped_replay.py --write`` (written with the plain-numpy code before
   the float kernels, and rewritten when the gains file's forward gait changed: PI beta law,
-  touchdown-speed push-off, takeoff guard; the float kernels matched the numpy code to
-  1.3e-15 on the earlier reference).
+  touchdown-speed push-off, takeoff guard, eased flight command and rising-foot touchdown
+  guard; the float kernels matched the numpy code to 1.3e-15 on the earlier reference).
 
 Outputs per step and leg: ``theta_des``, phase, safe flag, events (name and every field),
 diagnostics (which keys, their values, the reason string), ``last_tau_n(_prev)``,

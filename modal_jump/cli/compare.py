@@ -97,8 +97,8 @@ CALIBRATION_TOLERANCE = 0.03
 MATCH_TOLERANCE = 0.05
 
 #: the quadruped's task: forward speed [m/s] and apex of the trunk centre [m] of the modal
-#: quadruped's packaged forward pronk (docs/notes/quadruped.md: +0.20 m/s)
-QUADRUPED_TASK = {'apex': 0.21, 'speed': 0.2}
+#: quadruped's packaged forward pronk (docs/notes/quadruped.md: +0.23 m/s)
+QUADRUPED_TASK = {'apex': 0.21, 'speed': 0.23}
 
 #: (case, label, robot file, controller) on the pybullet quadruped
 QUADRUPED_CASES = (

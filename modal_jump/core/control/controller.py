@@ -6,7 +6,9 @@
 * state machine (``state_machine.py``, 001 Fig. 3);
 * the motor command of the phase:
 
-  - flight: the latest touchdown target ``q_TD`` (001 §V-B, ``theta_des = q_TD``);
+  - flight: the latest touchdown target ``q_TD`` (001 §V-B, ``theta_des = q_TD``), with
+    ``stance.swing_time`` > 0 reached from the takeoff command along a quintic easing
+    (:meth:`LegController._swing`, not in 001);
   - stance: eq. (22) turned into motor positions by Remark 3, ``theta0 = q(TD)``;
   - push-off: eq. (23), held until takeoff;
 
