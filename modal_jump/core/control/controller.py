@@ -6,8 +6,10 @@
 * state machine (``state_machine.py``, 001 Fig. 3);
 * the motor command of the phase:
 
-  - flight: the latest touchdown target ``q_TD`` (001 §V-B, ``theta_des = q_TD``), with the
-    damping injection ``stance.flight_damping`` (not in 001) on the link velocity led by
+  - flight: the latest touchdown target ``q_TD`` (001 §V-B, ``theta_des = q_TD``), with
+    ``stance.swing_time`` > 0 reached from the takeoff command along a quintic easing
+    (:meth:`LegController._swing`, not in 001), and the damping injection
+    ``stance.flight_damping`` (not in 001) on the link velocity led by
     ``stance.flight_damping_lead`` seconds (``stance_law.flight_damping_velocity``);
   - stance: eq. (22) turned into motor positions by Remark 3, ``theta0 = q(TD)``;
   - push-off: eq. (23), held until takeoff;
@@ -55,6 +57,13 @@ def _finite2(a) -> bool:
     """``np.all(np.isfinite(a))`` for a float (2,) array, in floats (~5x cheaper)."""
     a0, a1 = a.tolist()
     return math.isfinite(a0) and math.isfinite(a1)
+
+
+def _quintic(x: float) -> float:
+    """``10 x^3 - 15 x^4 + 6 x^5``: 0 -> 1 on [0, 1] with zero slope and curvature at both
+    ends.
+    """
+    return x * x * x * (10.0 + x * (-15.0 + 6.0 * x))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -170,6 +179,7 @@ class LegController:
         self._m_prev = None        # previous valid measurement (event interpolation)
         self.n_safe = 0
         self._flight_offset = None
+        self._swing_from = None    # (t [s], motor command [rad]) at the last takeoff
         # joint torque [N m] the phase law asked for in the last step *before* any
         # extra_torque (eq. 22 in stance, the eq. 23 springs in push-off; None in flight):
         # the multi-leg coordination corrects this nominal wrench (multi_leg.py)
@@ -338,6 +348,8 @@ class LegController:
             self._theta0 = None
             self._theta_po = None
             self._stance_cmd = None
+            if self._theta_cmd is not None:
+                self._swing_from = (float(t), np.array(self._theta_cmd, dtype=float))
             if self.planner is not None:
                 v = self._at_event(ev, m, m_prev, 'trunk_velocity')
                 if self.planner.config.takeoff_velocity == 'com':
@@ -373,6 +385,28 @@ class LegController:
             mtot += m
         return mv / mtot
 
+    def _swing(self, t: float, q_td):
+        """Flight command on its way to ``q_td`` [rad] (``stance.swing_time`` T > 0; not in
+        001, which steps to ``q_TD`` at takeoff): ``theta_TO + s(tau) (q_td - theta_TO)`` with
+        ``tau = (t - t_TO) / T`` clipped to [0, 1], the quintic ``s = 10 tau^3 - 15 tau^4 +
+        6 tau^5`` (zero slope and curvature at both ends) and ``theta_TO`` the command issued
+        before the takeoff.  A step to ``q_TD`` swings the leg forward within a few
+        milliseconds; a foot that still carries a few newtons when the takeoff is declared
+        (the light-leg estimate reads zero early, ``contact.py``) is then dragged and pushed
+        back to the ground.  The eased command leaves the push-off posture without a jump, so
+        the foot rises with the trunk before the leg swings, and arrives at ``q_TD`` at rest.
+        ``q_td`` moves during the easing (pitch term, a new target), and the command follows.
+        """
+        T = self.config.stance.swing_time
+        sw = self._swing_from
+        if not T > 0.0 or sw is None:
+            return q_td
+        tau = (t - sw[0]) / T
+        if not tau < 1.0:
+            return q_td
+        s = _quintic(max(tau, 0.0))
+        return sw[1] + s * (q_td - sw[1])
+
     def _command(self, t, m, events, terms, m_prev=None, extra=None):
         for ev in events:
             self._on_event(ev, t, m, m_prev)
@@ -391,6 +425,7 @@ class LegController:
             q_td = np.asarray(self.target.q_td, dtype=float) + m.trunk_pitch
             if self._flight_offset is not None:
                 q_td = q_td + self._flight_offset
+            q_td = self._swing(t, q_td)
             if self.config.stance.flight_damping > 0.0:
                 # sampled: the velocity led by flight_damping_lead seconds (its notes)
                 v = flight_damping_velocity(m.dq, None if m_prev is None else m_prev.dq,
@@ -462,7 +497,7 @@ class LegController:
                 if self.planner is None:
                     return self.limits.safe_posture.copy(), None
                 self.set_touchdown_target(self.planner.initial_plan(m.t))
-            q_td = np.asarray(self.target.q_td, dtype=float) + m.trunk_pitch
+            q_td = self._swing(m.t, np.asarray(self.target.q_td, dtype=float) + m.trunk_pitch)
             theta = (q_td if self.config.stance.flight_damping <= 0.0
                      else self._flight_damping_command(q_td, m.q, m.dq))
         elif phase == Phase.PUSH_OFF:

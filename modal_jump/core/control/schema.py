@@ -39,6 +39,9 @@ class StanceSchema(Schema):
     flight_damping_lead: float = number('s', ge=0, le=0.005, default=0.002,
                                         doc='lead of the sampled flight law\'s velocity '
                                             '(stance_law.flight_damping_velocity)')
+    swing_time: float = number('s', ge=0, le=1, default=0.0,
+                               doc='flight command eased from the takeoff command to q_TD; '
+                                   '0: a step to q_TD')
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -54,6 +57,9 @@ class StateMachineSchema(Schema):
     min_stance_time: float = number('s', ge=0)
     min_flight_time: float = number('s', ge=0)
     debounce: int = integer('samples', ge=1, default=1)
+    touchdown_rise_speed: float | None = number(
+        'm/s', ge=0, nullable=True, default=None,
+        doc='touchdown by height only while the foot rises slower than this; null: off')
 
     def _cross_check(self, where):
         pre = f'{where}.' if where else ''
@@ -182,8 +188,9 @@ class ControlFile(Schema):
         from .stance_law import StanceLawConfig
         from .state_machine import StateMachineConfig
         sm = self.state_machine.to_dict()
-        if sm['touchdown_force'] is None:
-            sm['touchdown_force'] = math.inf
+        for key in ('touchdown_force', 'touchdown_rise_speed'):
+            if sm[key] is None:
+                sm[key] = math.inf
         fp = self.foot_placement.to_dict()
         fp['q_nominal'] = tuple(fp['q_nominal'])
         limits = MotorLimits(**{k: np.array(v) for k, v in self.limits.to_dict().items()})

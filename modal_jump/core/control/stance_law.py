@@ -42,9 +42,11 @@ class StanceLawConfig:
     flight_damping: float = 0.0  # [N m s/rad] flight-phase damping injection (not in 001)
     #: [s] lead of the sampled flight law's velocity (flight_damping_velocity)
     flight_damping_lead: float = 0.002
+    swing_time: float = 0.0  # [s] flight easing from the takeoff command to q_TD (0: step; not in 001)
 
     def __post_init__(self):
-        for name in ('k_y', 'y_des', 'theta_hat', 'flight_damping', 'flight_damping_lead'):
+        for name in ('k_y', 'y_des', 'theta_hat', 'flight_damping', 'flight_damping_lead',
+                     'swing_time'):
             if not math.isfinite(getattr(self, name)):
                 raise ValueError(f'stance.{name}: must be finite')
         if self.k_y < 0:
@@ -54,6 +56,8 @@ class StanceLawConfig:
         if not 0.0 <= self.flight_damping_lead <= 0.005:
             raise ValueError('stance.flight_damping_lead: must be in [0, 0.005] s '
                              f'(got {self.flight_damping_lead})')
+        if not 0.0 <= self.swing_time <= 1.0:
+            raise ValueError(f'stance.swing_time: must be in [0, 1] s (got {self.swing_time})')
         if not self.theta_hat >= 0:
             raise ValueError(f'stance.theta_hat: must be >= 0 (got {self.theta_hat})')
         if abs(self.y_des) >= 0.5 * math.pi:
