@@ -14,6 +14,8 @@ stance:
   flight_damping: 0.01  # [N m s/rad] flight damping injection; 0.03 excites the 170 rad/s leg mode
   swing_time: 0.05    # [s] flight command eased from the takeoff command to q_TD (not in 001): a step
                       # drags a foot that still carries load when the takeoff is declared (notes)
+  flight_damping_lead: 0.0  # [s] the sampled flight law's lead (stance_law.flight_damping_velocity):
+                            # this gait is tuned without it (with 0.002 s it falls at 13-16 s)
 state_machine:
   touchdown_height: 0.002
   takeoff_height: 0.01
