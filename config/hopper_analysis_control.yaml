@@ -13,7 +13,8 @@ state_machine:
   takeoff_height: 0.01      # [m] foot clearly off the ground (hysteresis)
   touchdown_force: null     # [N] force-based touchdown off (flight force estimate is unreliable)
   takeoff_force: 0.5        # [N] estimated normal force that counts as zero
-  eps_tau_n: 3.0            # [N m] push-off threshold on tau_n, 001 eq. (20) (~0.8 of its peak)
+  eps_tau_n: 3.5            # [N m] push-off threshold on tau_n, 001 eq. (20)
+  push_off_at_peak: true    # ... or at the peak of tau_n in a lower hop (from a drop)
   min_stance_time: 0.02     # [s]
   min_flight_time: 0.02     # [s]
   debounce: 1

@@ -132,7 +132,9 @@ def hop_rows(hops) -> list:
             'stance_duration': _finite(h.stance_duration),
             'stance_law_fraction': _finite(h.stance_law_fraction),
             'compression_fraction': _finite(h.compression_fraction),
-            'push_off_by_threshold': bool(math.isfinite(h.t_push_off)),
+            'compression_depth_fraction': _finite(h.compression_depth_fraction),
+            'push_off_by_threshold': h.push_off_trigger == 'threshold',
+            'push_off_trigger': h.push_off_trigger or 'none',
             'mode_angle_rms_deg': _deg(h.y_rms),
             'tau_n_max': _finite(h.tau_n_max),
             'eta': _finite(h.eta),
@@ -176,6 +178,10 @@ def hop_summary(hops, alpha_des, requested: int) -> dict:
                                                           for h in hops[last]])) if n else math.nan),
             'compression_fraction': _finite(float(np.mean([h.compression_fraction
                                                            for h in hops[last]])) if n else math.nan),
+            'compression_depth_fraction': _finite(float(np.mean(
+                [h.compression_depth_fraction for h in hops[last]])) if n else math.nan),
+            'push_off_by_threshold_fraction': _finite(float(np.mean(
+                [h.push_off_trigger == 'threshold' for h in hops[last]])) if n else math.nan),
             'mode_angle_rms_deg': _deg(float(np.mean([h.y_rms for h in hops[last]])) if n else math.nan)}
 
 

@@ -473,9 +473,13 @@ class HybridHop:
     t_touchdown: float = math.nan
     t_contact: float = math.nan
     t_push_off: float = math.nan
+    push_off_trigger: str = ''           # 'threshold' (tau_n = eps_tau_n, eq. 20), 'peak', ''
     t_release: float = math.nan
     t_takeoff: float = math.nan
     t_lowest: float = math.nan           # [s] lowest hip in stance (maximum compression)
+    z_touchdown: float = math.nan        # [m] hip height at the touchdown event
+    z_push_off: float = math.nan         # [m] hip height at the push-off event
+    z_lowest: float = math.nan           # [m] lowest hip height in stance
     apex_height: float = math.nan
     takeoff_angle: float = math.nan
     takeoff_velocity: tuple = (math.nan, math.nan)   # the controlled one (trunk or com)
@@ -514,6 +518,15 @@ class HybridHop:
         """Fraction of the compression (touchdown -> lowest hip) under eq. (22)."""
         end = self.t_push_off if math.isfinite(self.t_push_off) else self.t_takeoff
         return (min(end, self.t_lowest) - self.t_touchdown) / (self.t_lowest - self.t_touchdown)
+
+    @property
+    def compression_depth_fraction(self) -> float:
+        """Fraction of the compression depth (hip height at touchdown -> lowest) reached
+        under eq. (22); 1 if the push-off comes at or after the lowest hip.
+        """
+        if not math.isfinite(self.t_push_off) or self.t_push_off >= self.t_lowest:
+            return 1.0
+        return (self.z_touchdown - self.z_push_off) / (self.z_touchdown - self.z_lowest)
 
     @property
     def identity_residual(self) -> float:
@@ -597,6 +610,7 @@ class HopBook:
             k = int(np.argmin(Yg[1]))
             if Yg[1, k] < self.z_low:
                 self.z_low, self.cur.t_lowest = float(Yg[1, k]), float(grid[k])
+                self.cur.z_lowest = self.z_low
         if ctl.phase == Phase.STANCE and ctl._theta0 is not None:
             for k in range(grid.size):
                 m = phys.measurement(grid[k], Yg[:, k])
@@ -619,6 +633,7 @@ class HopBook:
         hop.n_events += 1
         if ev.event == EVENT_TOUCHDOWN:
             hop.t_touchdown = t
+            hop.z_touchdown = float(y[1])
             hop.apex_height = self.apex
             v = y[4:6]
             hop.alpha_td = math.atan2(-v[0], -v[1])
@@ -631,6 +646,10 @@ class HopBook:
             return False
         if ev.event == EVENT_PUSH_OFF:
             hop.t_push_off = t
+            hop.z_push_off = float(y[1])
+            eps = ctl.machine.config.eps_tau_n
+            hop.push_off_trigger = ('threshold' if ev.modal_force >= eps - 1e-6 * max(1.0, eps)
+                                    else 'peak')
             return False
         hop.t_takeoff = t
         v = y[4:6]
@@ -835,6 +854,13 @@ class HybridHopperSim:
                 t_seg = min(t_seg, t_tick)
             elif not gate_open:
                 t_seg = min(t_seg, gate)          # the guard opens there: restart
+            due = None if sampled else ctl.due_event(phys.measurement(st.t, st.y))
+            if due is not None:
+                ev = ctl.fire(st.t, phys.measurement(st.t, st.y), due)
+                self.events.append((st.t, ev.event, 'controller'))
+                self.event_states.append(st.y.copy())
+                book.on_controller_event(ev, st.t, st.y)
+                continue
             sol, fired = self._segment(st, t_seg, gate_open)
             t1, y1 = float(sol.t[-1]), sol.y[:, -1].copy()
             grid = _grid(st.t, t1, p.sample_dt)

@@ -487,15 +487,31 @@ class LegController:
         m = meas
         try:
             est = self.contact.estimate(m.q, m.tau, m.trunk_z, m.trunk_pitch)
-            tau_n = 0.0
+            tau_n, rate = 0.0, None
             if self.phase == Phase.STANCE and self._theta0 is not None:
                 if terms is None:
                     terms = self.law_terms(m)
                 tau_n = terms.tau_n
+                if self.machine.config.push_off_at_peak:
+                    rate = self.law.modal_force_rate(terms, m.q, m.dq, self._theta0)
         except (ValueError, ArithmeticError):
             # singular leg: no estimate, so no transition fires here (as step() holds)
-            return tuple((ev, -1.0, gated) for ev, _, gated in self.machine.guards(0.0, 0.0, 0.0))
-        return self.machine.guards(est.foot_height, est.normal_force, tau_n)
+            return tuple((ev, -1.0, gated) for ev, _, gated in
+                         self.machine.guards(0.0, 0.0, 0.0, 0.0))
+        return self.machine.guards(est.foot_height, est.normal_force, tau_n, rate)
+
+    def due_event(self, meas: LegMeasurement) -> str | None:
+        """A transition already due at ``meas`` that no zero crossing will locate: the peak
+        push-off (``state_machine.push_off_at_peak``) when ``tau_n`` has passed its peak before
+        a restart of the integration.  None otherwise.
+        """
+        if not (self.machine.config.push_off_at_peak and self.phase == Phase.STANCE
+                and self._theta0 is not None):
+            return None
+        for ev, g, _ in self.guards(meas):
+            if ev == EVENT_PUSH_OFF and g > 0.0:
+                return ev
+        return None
 
     def fire(self, t: float, meas: LegMeasurement, event: str):
         """Perform the located transition ``event`` at ``t`` [s] with the state ``meas`` at

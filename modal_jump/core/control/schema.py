@@ -51,6 +51,9 @@ class StateMachineSchema(Schema):
     min_stance_time: float = number('s', ge=0)
     min_flight_time: float = number('s', ge=0)
     debounce: int = integer('samples', ge=1, default=1)
+    push_off_at_peak: bool = flag(default=False,
+                                  doc='also push off at the peak of tau_n if it stays below '
+                                      'eps_tau_n (but above eps_tau_n / 2)')
 
     def _cross_check(self, where):
         pre = f'{where}.' if where else ''

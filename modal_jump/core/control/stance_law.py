@@ -83,6 +83,15 @@ class LegSpring:
         """Spring torque on the links [N m], ``tau = -dU_e/dq`` (001 eq. 2)."""
         return -np.asarray(self.leg.elastic_force(q, theta), dtype=float)
 
+    def torque_rate(self, theta, q, dq) -> np.ndarray:
+        """[N m/s] rate of the spring torque at fixed motor positions ``theta`` when the
+        links move at ``dq``: ``-K(q, theta) dq`` (``U_e`` depends on ``q - theta``).
+        """
+        dq = np.asarray(dq, dtype=float)
+        if self._linear:
+            return -np.asarray(self.leg.stiffness_matrix, dtype=float) @ dq
+        return -np.asarray(self.leg.stiffness(np.asarray(q, dtype=float), theta), dtype=float) @ dq
+
     def theta_for_torque(self, tau, q) -> np.ndarray:
         """Motor positions [rad] that produce the spring torque ``tau`` at ``q`` (Remark 3)."""
         q = np.asarray(q, dtype=float)
@@ -189,6 +198,15 @@ class StanceLaw:
     def modal_force(self, q, theta0) -> float:
         """``tau_n = Z tau_j(theta0, q)`` [N m] of 001 eq. (20) (oriented ``Z``)."""
         return self.evaluate(q, theta0).tau_n
+
+    def modal_force_rate(self, terms: StanceTerms, q, dq, theta0) -> float:
+        """[N m/s] ``Z d tau_j(theta0, q)/dt`` at the links' velocity ``dq``, with the
+        ``Z`` of ``terms`` held: zero where ``tau_n`` of eq. (20) peaks (the mode's
+        direction changes slowly along the compression, docs/notes/control.md).
+        """
+        r0, r1 = np.asarray(self.spring.torque_rate(theta0, q, dq), dtype=float).tolist()
+        z0, z1 = terms.Z.tolist()
+        return z0 * r0 + z1 * r1
 
     def motor_positions(self, q, tau_des) -> np.ndarray:
         """``theta_des = tau^{-1}(tau_des) + q`` [rad] (001 Remark 3)."""

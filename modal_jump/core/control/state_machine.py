@@ -6,7 +6,9 @@ A plain object fed time-stamped measurements; it never reads a clock.
   r_n^c = 0, with a margin for estimation error), or, if ``touchdown_force`` is finite, the
   estimated normal force exceeds it;
 * push-off (stance -> push-off): the modal elastic force tau_n of 001 eq. (20) reaches
-  ``eps_tau_n``;
+  ``eps_tau_n``; with ``push_off_at_peak`` also at the peak of tau_n if it stays below
+  ``eps_tau_n`` but exceeds half of it (the end of the compression along the mode; an
+  extension of 001 for hops lower than the one the threshold was set for);
 * takeoff (stance / push-off -> flight): the estimated normal force falls to
   ``takeoff_force`` (the paper's f_n^c = 0, with a margin), or the foot is higher than
   ``takeoff_height``.
@@ -45,6 +47,7 @@ class StateMachineConfig:
     min_stance_time: float = 0.02     # [s]
     min_flight_time: float = 0.02     # [s]
     debounce: int = 1                 # consecutive samples a condition must hold
+    push_off_at_peak: bool = False    # also push off at the peak of tau_n (>= eps_tau_n / 2)
 
     def __post_init__(self):
         for name in ('touchdown_height', 'takeoff_height', 'takeoff_force', 'eps_tau_n',
@@ -88,12 +91,15 @@ class PhaseStateMachine:
         return self._t_enter + (c.min_flight_time if self.phase == Phase.FLIGHT
                                 else c.min_stance_time)
 
-    def guards(self, foot_height: float, normal_force: float, modal_force: float = 0.0) -> tuple:
+    def guards(self, foot_height: float, normal_force: float, modal_force: float = 0.0,
+               modal_rate: float | None = None) -> tuple:
         """Guard functions of the current phase: ``((event, g, gated), ...)``.
 
         The transition ``event`` fires where ``g`` crosses zero from below (001 Fig. 3:
         touchdown ``r_n^c = 0``, takeoff ``f_n^c = 0``, push-off ``tau_n = eps_tau_n``, with
         this machine's margins).  ``gated`` guards apply only after :meth:`gate_time`.
+        With ``push_off_at_peak`` and ``modal_rate`` [N m/s] (d tau_n / dt) given, the peak
+        guard ``min(-modal_rate, tau_n - eps_tau_n / 2)`` is added.
         """
         c = self.config
         if self.phase == Phase.FLIGHT:
@@ -105,6 +111,9 @@ class PhaseStateMachine:
                (EVENT_TAKEOFF, foot_height - c.takeoff_height, True))
         if self.phase == Phase.STANCE:
             out += ((EVENT_PUSH_OFF, modal_force - c.eps_tau_n, False),)
+            if c.push_off_at_peak and modal_rate is not None:
+                out += ((EVENT_PUSH_OFF, min(-modal_rate, modal_force - 0.5 * c.eps_tau_n),
+                         False),)
         return out
 
     def fire(self, t: float, event: str, modal_force: float = 0.0,
@@ -178,6 +187,9 @@ class PhaseStateMachine:
             elif self.phase == Phase.STANCE:
                 cond, new, name = modal_force >= c.eps_tau_n, Phase.PUSH_OFF, EVENT_PUSH_OFF
                 trig = (2, c.eps_tau_n)
+                if (not cond and c.push_off_at_peak and prev is not None
+                        and 0.5 * c.eps_tau_n <= modal_force < prev[2]):
+                    cond, trig = True, None      # the peak of tau_n was the previous sample
             else:
                 cond = False
         if not cond:
@@ -188,7 +200,7 @@ class PhaseStateMachine:
             return ()
         self._count = 0
         frac = 1.0
-        if prev is not None and c.debounce == 1:
+        if prev is not None and c.debounce == 1 and trig is not None:
             a = prev[trig[0]] - trig[1]
             b = self._prev[trig[0]] - trig[1]
             if a != b and a * b <= 0.0 and math.isfinite(a):
