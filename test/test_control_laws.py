@@ -237,6 +237,34 @@ def test_state_machine_cycle_and_event_fraction():
     assert ev.event == 'touchdown' and abs(ev.fraction - (0.004 / 0.006)) < 1e-15
 
 
+def test_state_machine_push_off_at_the_peak_of_a_low_hop():
+    """``push_off_at_peak``: a stance whose tau_n peaks below ``eps_tau_n`` (but above half
+    of it) pushes off at the sample after the peak, in sampled time and as a guard root; a
+    peak below ``eps_tau_n / 2`` and the default configuration take off from stance.
+    """
+    cfg = dict(eps_tau_n=1.0, min_stance_time=0.005, min_flight_time=0.0)
+    peak = [math.sin(math.pi * k / 20) for k in range(21)]          # tau_n peaks at 0.8 .. 1
+    low = [(0.0, 10.0, 0.8 * v) for v in peak]
+    sm = PhaseStateMachine(StateMachineConfig(push_off_at_peak=True, **cfg), phase=Phase.STANCE)
+    events = []
+    for k, (h, f, tn) in enumerate(low):
+        events += [(k, e.event, e.modal_force) for e in sm.update(1e-3 * k, h, f, tn)]
+    assert [e[:2] for e in events] == [(11, 'push_off')]             # sample 10 is the peak
+    assert events[0][2] == pytest.approx(0.8 * peak[11], rel=1e-15)
+    for flag, scale in ((True, 0.45), (False, 0.8)):
+        sm = PhaseStateMachine(StateMachineConfig(push_off_at_peak=flag, **cfg),
+                               phase=Phase.STANCE)
+        assert _feed(sm, [(0.0, 10.0, scale * v) for v in peak]) == []
+    # guards: the peak guard min(-rate, tau_n - eps/2) crosses zero from below at the peak of
+    # tau_n = 0.8 sin(x) (rate 0.8 cos(x) per unit x), x = pi/2
+    sm = PhaseStateMachine(StateMachineConfig(push_off_at_peak=True, **cfg), phase=Phase.STANCE)
+    before, after = (sm.guards(0.0, 10.0, 0.8 * math.sin(x), 0.8 * math.cos(x))[3]
+                     for x in (1.4, 1.6))
+    assert before[0] == after[0] == 'push_off' and before[1] < 0.0 < after[1]
+    assert len(PhaseStateMachine(StateMachineConfig(**cfg), phase=Phase.STANCE).guards(
+        0.0, 10.0, 0.5, 1.0)) == 3
+
+
 def test_state_machine_hysteresis_against_noise():
     rng = np.random.default_rng(3)
     sm = PhaseStateMachine(StateMachineConfig(min_stance_time=0.0, min_flight_time=0.0),
