@@ -133,6 +133,8 @@ def hop_rows(hops) -> list:
             'stance_law_fraction': _finite(h.stance_law_fraction),
             'compression_fraction': _finite(h.compression_fraction),
             'compression_depth_fraction': _finite(h.compression_depth_fraction),
+            'compression_depth': _finite(h.z_touchdown - h.z_lowest),
+            'push_off_depth': _finite(h.z_touchdown - h.z_push_off),
             'push_off_by_threshold': h.push_off_trigger == 'threshold',
             'push_off_trigger': h.push_off_trigger or 'none',
             'mode_angle_rms_deg': _deg(h.y_rms),
