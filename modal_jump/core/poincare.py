@@ -49,7 +49,11 @@ fixed point, :meth:`HybridReturnMap.to_takeoff`).
 
 Jacobian: central differences with per-component steps (the map's ``step_scale`` times a
 factor), or a least-squares fit over random antithetic pairs; eigenvalues are compared
-across step factors spread over a factor of 10 and between the two methods.  The fixed point
+across step factors spread over a factor of 10 (0.1, 0.3, 1) and between the two methods
+(the fit at 0.3).  Both cancel the even orders of the map's expansion; the third order and
+the solver's noise bound the steps from above and below: on the 24 deg forward cycle the
+third derivative in the apex height and speed moves those central columns by ``~0.12 f^2``
+steps per step (largest entry 14), so a factor of 3 is too large there.  The fixed point
 comes from hopping from a drop, then Newton steps ``s <- s - (J - I)^-1 (P(s) - s)``.
 Exponential stability: all eigenvalue magnitudes below one.
 """
@@ -485,7 +489,8 @@ def _sorted_eig(J):
 
 
 def analyse(robot, config, *, perturb: float = 0.0, sign: int = 1, settle_hops: int = 40,
-            factors=(0.3, 1.0, 3.0), regression_samples: int | None = None,
+            factors=(0.1, 0.3, 1.0), regression_factor: float = 0.3,
+            regression_samples: int | None = None,
             newton_steps: int = 3, decay_hops: int = 12, label: str | None = None,
             params: HybridParams | None = None, start: PoincareResult | None = None,
             section: str = 'apex', pattern: str = 'stiffness-inertia',
@@ -543,9 +548,11 @@ def analyse(robot, config, *, perturb: float = 0.0, sign: int = 1, settle_hops: 
         J[:, ~active] = 0.0
         key = f'central x{f:g}'
         jacs[key], eigs[key] = J, _sorted_eig(J)
-    J = jacobian_regression(P, s, steps_base, n_samples=regression_samples, progress=tick)
+    J = jacobian_regression(P, s, regression_factor * steps_base, n_samples=regression_samples,
+                            progress=tick)
     J[:, ~active] = 0.0
-    jacs['regression x1'], eigs['regression x1'] = J, _sorted_eig(J)
+    key = f'regression x{regression_factor:g}'
+    jacs[key], eigs[key] = J, _sorted_eig(J)
     mags = np.array([np.abs(v) for v in eigs.values()])
     spread = float(np.max(mags.max(axis=0) - mags.min(axis=0)))
     # decay of iterated deviations (no differences)
