@@ -60,6 +60,9 @@ class StateMachineSchema(Schema):
     touchdown_rise_speed: float | None = number(
         'm/s', ge=0, nullable=True, default=None,
         doc='touchdown by height only while the foot rises slower than this; null: off')
+    push_off_at_peak: bool = flag(default=False,
+                                  doc='also push off at the peak of tau_n if it stays below '
+                                      'eps_tau_n (but above eps_tau_n / 2)')
 
     def _cross_check(self, where):
         pre = f'{where}.' if where else ''
