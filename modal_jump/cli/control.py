@@ -72,6 +72,10 @@ def register(subparsers) -> None:
                    default='stiffness-inertia',
                    help='signs of the model error: stiffness +F with trunk inertia -F (default), '
                         'or k1 +F, k2 -F, trunk inertia +F')
+    p.add_argument('--step-factors', default='0.1,0.3,1', metavar='F1,F2,F3',
+                   help='central-difference steps as factors of the section\'s step scale '
+                        '(default 0.1,0.3,1: over a factor of 10); the regression fit uses '
+                        'the middle one')
     _files(p)
     p.add_argument('--json', action='store_true', help='one JSON object on stdout')
     p.add_argument('--plot', metavar='FILE.png', type=output_file,
@@ -269,6 +273,13 @@ def run_poincare(args) -> int:
         raise ConfigError(f'--perturb: must be in (-0.5, 0.5) (got {args.perturb})')
     if args.settle_hops < 5:
         raise ConfigError(f'--settle-hops: must be >= 5 (got {args.settle_hops})')
+    try:
+        factors = tuple(float(f) for f in args.step_factors.split(','))
+    except ValueError:
+        factors = ()
+    if not (len(factors) >= 2 and all(math.isfinite(f) and 1e-3 <= f <= 10.0 for f in factors)):
+        raise ConfigError(f'--step-factors: need at least two factors in [0.001, 10] '
+                          f'(got {args.step_factors!r})')
     robot, cfg = _load(args)
     cfg = _with_target(cfg, args.takeoff_angle)
     quiet = bool(args.json)
@@ -286,6 +297,8 @@ def run_poincare(args) -> int:
             results.append(analyse(robot, cfg, perturb=frac, sign=sign, start=start,
                                    settle_hops=args.settle_hops if start is None else 10,
                                    section=args.section, pattern=args.model_error,
+                                   factors=factors,
+                                   regression_factor=sorted(factors)[len(factors) // 2],
                                    progress=prog))
         except (RuntimeError, ValueError) as exc:
             # the hopper fell, or drove its leg straight (the contact estimate's singular
@@ -312,7 +325,8 @@ def run_poincare(args) -> int:
         for k, ev in r.eigenvalues.items():
             lines.append(f'          {k:>14}: max |eig| {np.max(np.abs(ev)):.4f}; '
                          + ', '.join(f'{abs(x):.3f}' for x in ev[:5]))
-        lines.append(f'          eigenvalue spread over steps and methods {r.spread:.4f}; '
+        lines.append(f'          eigenvalue spread over steps and methods {r.spread:.4f} '
+                     f'(magnitudes above 0.5: {r.leading_spread():.4f}); '
                      f'iterated deviation ' + ' '.join(f'{d:.2g}' for d in r.decay[:8]))
     lines.append(('exponentially stable in all cases' if stable else 'NOT stable in every case')
                  + f' ({wall:.0f} s)')

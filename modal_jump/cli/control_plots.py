@@ -137,7 +137,7 @@ def plot_poincare(path, results) -> None:
             ax.axhline(0.0, color='k', lw=0.6)
             ax.set_xlabel('hop k')
             ax.legend(fontsize=8)
-        mags = np.abs(r.eigenvalues['central x1'])
+        mags = r.magnitudes
         row[0].set_title(f'{r.label}: joint angles (max |eig| {mags[0]:.3f}, '
                          f'alpha_TO {math.degrees(r.takeoff_angle):.1f} deg)', fontsize=9)
         row[1].set_title(f'{r.label}: joint rates', fontsize=9)

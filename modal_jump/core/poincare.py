@@ -442,10 +442,19 @@ class PoincareResult:
     section: str = 'takeoff'
     names: tuple = STATE_NAMES      # components of fixed_point
     takeoff_state: np.ndarray | None = None   # STATE_NAMES: the takeoff of the fixed point
+    primary: str = 'central x1'     # the estimate reported as the eigenvalues
 
     @property
     def magnitudes(self) -> np.ndarray:
-        return np.abs(self.eigenvalues['central x1'])
+        return np.abs(self.eigenvalues[self.primary])
+
+    def leading_spread(self, floor: float = 0.5) -> float:
+        """Largest difference over the methods of the sorted magnitudes above ``floor`` (of
+        the primary estimate): the eigenvalues that decide stability.
+        """
+        k = int(np.sum(self.magnitudes > floor))
+        mags = np.array([np.abs(v)[:k] for v in self.eigenvalues.values()])
+        return float(np.max(mags.max(axis=0) - mags.min(axis=0))) if k else 0.0
 
     @property
     def max_magnitude(self) -> float:
@@ -477,6 +486,8 @@ class PoincareResult:
             'max_magnitude_by_method': {k: float(np.max(np.abs(v)))
                                         for k, v in self.eigenvalues.items()},
             'eigenvalue_spread': self.spread,
+            'leading_eigenvalue_spread': self.leading_spread(),
+            'primary_estimate': self.primary,
             'exponentially_stable': self.stable,
             'iterated_deviation': [float(v) for v in self.decay],
             'map_evaluations': self.evaluations,
@@ -569,6 +580,7 @@ def analyse(robot, config, *, perturb: float = 0.0, sign: int = 1, settle_hops: 
     devs = np.array(devs)
     decay = [float(np.max(np.abs(d[:7]) / scale[:7])) for d in devs]
     s_to = P.to_takeoff(s)
+    primary = f'central x{min(factors, key=lambda f: abs(math.log(f / 0.3))):g}'
     if label is None:
         label = 'nominal' if not perturb else f'{perturb * (1 if sign >= 0 else -1):+.0%}'
     return PoincareResult(label=label, fixed_point=s, residual=res, residual_abs=r_abs,
@@ -576,4 +588,4 @@ def analyse(robot, config, *, perturb: float = 0.0, sign: int = 1, settle_hops: 
                           deviations=devs, takeoff_angle=P.takeoff_angle(s_to),
                           evaluations=P.n_evaluations, modes=P.modes,
                           slip_sign=P.slip_sign, section=section, names=P.names,
-                          takeoff_state=s_to)
+                          takeoff_state=s_to, primary=primary)
