@@ -160,8 +160,9 @@ def test_eigenvalues_agree_on_the_apex_section_at_10_deg():
 @pytest.mark.long
 @pytest.mark.slow
 @pytest.mark.parametrize('sign', [1, pytest.param(-1, marks=pytest.mark.xfail(
-    reason='stiffness -10 %, trunk inertia +10 %: the fixed point exists (residual 8e-3 steps) '
-           'but the slow leg mode is unstable, |eig| 1.07-1.09 (docs/notes/control.md)',
+    reason='stiffness -10 %, trunk inertia +10 %: the modal force of eq. (20) read through the '
+           "model's springs puts the push-off 11 % later, and the hopper falls within the "
+           'settling hops (docs/notes/control.md, Poincaré)',
     raises=(RuntimeError, AssertionError), strict=False))])
 def test_fixed_point_with_model_error(nominal, sign):
     """001 Fig. 9: the controller's model with stiffness and trunk inertia 10 % off (signs
