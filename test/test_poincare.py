@@ -133,22 +133,21 @@ def test_forward_fixed_point_converged_and_exponentially_stable(nominal):
 @pytest.mark.long
 @pytest.mark.slow
 def test_eigenvalues_agree_across_steps_and_methods(nominal):
-    """The magnitudes above 0.5 (those that decide stability) agree within 0.02 over the
-    central steps x0.1, x0.3, x1 (a factor of 10) and the regression fit at x0.3 (measured:
-    largest 0.856-0.860, all four within 0.027 at x1 and 0.004 at x0.1-x0.3 with the fit).
+    """The eigenvalue magnitudes agree within 0.02 over the central steps x0.03, x0.1, x0.3 (a
+    factor of 10) and the regression fit at x0.1 (measured: all within 0.018, the four above
+    0.5 within 0.012, the largest 0.848-0.860).
     """
     assert len(nominal.eigenvalues) == 4
-    assert nominal.leading_spread() < 0.03, nominal.leading_spread()
-    mags = np.array([np.abs(v)[0] for v in nominal.eigenvalues.values()])
-    assert mags.max() - mags.min() < 0.02, mags
+    assert nominal.spread < 0.02, nominal.spread
+    assert nominal.leading_spread() < 0.02, nominal.leading_spread()
 
 
 @pytest.mark.long
 @pytest.mark.slow
 def test_eigenvalues_agree_on_the_apex_section_at_10_deg():
     """Away from a grazing contact event the apex map is smooth: the four largest eigenvalue
-    magnitudes (0.82-0.89) agree within 0.02 over the step factors 0.3-3 and the regression
-    fit (measured 0.012; the ones below 0.2 are resolved only to ~0.06 by the fit).
+    magnitudes (0.79-0.85) agree within 0.02 over the step factors and the regression fit
+    (measured at factors 0.1-1: every magnitude within 0.010, the four largest within 0.003).
     """
     r = analyse(_robot(), _config(10.0), settle_hops=40, decay_hops=0)
     assert r.residual < 0.05 and abs(math.degrees(r.takeoff_angle) - 10.0) < 0.1

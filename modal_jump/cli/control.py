@@ -72,10 +72,10 @@ def register(subparsers) -> None:
                    default='stiffness-inertia',
                    help='signs of the model error: stiffness +F with trunk inertia -F (default), '
                         'or k1 +F, k2 -F, trunk inertia +F')
-    p.add_argument('--step-factors', default='0.1,0.3,1', metavar='F1,F2,F3',
+    p.add_argument('--step-factors', default='0.03,0.1,0.3', metavar='F1,F2,F3',
                    help='central-difference steps as factors of the section\'s step scale '
-                        '(default 0.1,0.3,1: over a factor of 10); the regression fit uses '
-                        'the middle one')
+                        '(default 0.03,0.1,0.3: over a factor of 10); the regression fit and '
+                        'the reported eigenvalues use the middle one')
     _files(p)
     p.add_argument('--json', action='store_true', help='one JSON object on stdout')
     p.add_argument('--plot', metavar='FILE.png', type=output_file,

@@ -49,11 +49,12 @@ fixed point, :meth:`HybridReturnMap.to_takeoff`).
 
 Jacobian: central differences with per-component steps (the map's ``step_scale`` times a
 factor), or a least-squares fit over random antithetic pairs; eigenvalues are compared
-across step factors spread over a factor of 10 (0.1, 0.3, 1) and between the two methods
-(the fit at 0.3).  Both cancel the even orders of the map's expansion; the third order and
-the solver's noise bound the steps from above and below: on the 24 deg forward cycle the
+across step factors spread over a factor of 10 (0.03, 0.1, 0.3) and between the two methods
+(the fit at the middle factor, whose central estimate is the one reported).  Both cancel the
+even orders of the map's expansion; the third order and the solver's noise bound the steps
+from above and below: on the 24 deg forward cycle the
 third derivative in the apex height and speed moves those central columns by ``~0.12 f^2``
-steps per step (largest entry 14), so a factor of 3 is too large there.  The fixed point
+steps per step (largest entry 14), so factors of 1 and 3 are too large there.  The fixed point
 comes from hopping from a drop, then Newton steps ``s <- s - (J - I)^-1 (P(s) - s)``.
 Exponential stability: all eigenvalue magnitudes below one.
 """
@@ -500,7 +501,7 @@ def _sorted_eig(J):
 
 
 def analyse(robot, config, *, perturb: float = 0.0, sign: int = 1, settle_hops: int = 40,
-            factors=(0.1, 0.3, 1.0), regression_factor: float = 0.3,
+            factors=(0.03, 0.1, 0.3), regression_factor: float = 0.1,
             regression_samples: int | None = None,
             newton_steps: int = 3, decay_hops: int = 12, label: str | None = None,
             params: HybridParams | None = None, start: PoincareResult | None = None,
@@ -580,7 +581,7 @@ def analyse(robot, config, *, perturb: float = 0.0, sign: int = 1, settle_hops: 
     devs = np.array(devs)
     decay = [float(np.max(np.abs(d[:7]) / scale[:7])) for d in devs]
     s_to = P.to_takeoff(s)
-    primary = f'central x{min(factors, key=lambda f: abs(math.log(f / 0.3))):g}'
+    primary = f'central x{sorted(factors)[len(factors) // 2]:g}'
     if label is None:
         label = 'nominal' if not perturb else f'{perturb * (1 if sign >= 0 else -1):+.0%}'
     return PoincareResult(label=label, fixed_point=s, residual=res, residual_abs=r_abs,
