@@ -297,9 +297,7 @@ def run_poincare(args) -> int:
             results.append(analyse(robot, cfg, perturb=frac, sign=sign, start=start,
                                    settle_hops=args.settle_hops if start is None else 10,
                                    section=args.section, pattern=args.model_error,
-                                   factors=factors,
-                                   regression_factor=sorted(factors)[len(factors) // 2],
-                                   progress=prog))
+                                   factors=factors, progress=prog))
         except (RuntimeError, ValueError) as exc:
             # the hopper fell, or drove its leg straight (the contact estimate's singular
             # leg): no fixed point to analyse

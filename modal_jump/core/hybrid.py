@@ -855,18 +855,17 @@ class HybridHopperSim:
             elif not gate_open:
                 t_seg = min(t_seg, gate)          # the guard opens there: restart
             due = None if sampled else ctl.due_event(phys.measurement(st.t, st.y))
-            if due is not None:
-                ev = ctl.fire(st.t, phys.measurement(st.t, st.y), due)
-                self.events.append((st.t, ev.event, 'controller'))
-                self.event_states.append(st.y.copy())
-                book.on_controller_event(ev, st.t, st.y)
-                continue
-            sol, fired = self._segment(st, t_seg, gate_open)
-            t1, y1 = float(sol.t[-1]), sol.y[:, -1].copy()
-            grid = _grid(st.t, t1, p.sample_dt)
-            Yg = sol.sol(grid) if grid.size and sol.sol is not None else np.zeros((phys.n, 0))
-            book.on_segment(grid, Yg, [ya[1] for ya in sol.y_events[-1]], y1)
-            st = HybridState(t1, y1, st.modes, st.slip_sign)
+            if due is None:
+                sol, fired = self._segment(st, t_seg, gate_open)
+                t1, y1 = float(sol.t[-1]), sol.y[:, -1].copy()
+                grid = _grid(st.t, t1, p.sample_dt)
+                Yg = (sol.sol(grid) if grid.size and sol.sol is not None
+                      else np.zeros((phys.n, 0)))
+                book.on_segment(grid, Yg, [ya[1] for ya in sol.y_events[-1]], y1)
+                st = HybridState(t1, y1, st.modes, st.slip_sign)
+            else:
+                # past its root already at this restart: it fires here, nothing is integrated
+                fired, t1, y1 = ('controller', due), st.t, st.y.copy()
             controller_events = []
             if fired == ('section', 'apex'):
                 break

@@ -501,7 +501,7 @@ def _sorted_eig(J):
 
 
 def analyse(robot, config, *, perturb: float = 0.0, sign: int = 1, settle_hops: int = 40,
-            factors=(0.03, 0.1, 0.3), regression_factor: float = 0.1,
+            factors=(0.03, 0.1, 0.3), regression_factor: float | None = None,
             regression_samples: int | None = None,
             newton_steps: int = 3, decay_hops: int = 12, label: str | None = None,
             params: HybridParams | None = None, start: PoincareResult | None = None,
@@ -512,7 +512,9 @@ def analyse(robot, config, *, perturb: float = 0.0, sign: int = 1, settle_hops: 
     The fixed point: ``settle_hops`` hops from a drop, then Newton steps with the central
     Jacobian of step factor 1.  At the final point: central-difference Jacobians for each
     step ``factor * step_scale`` (``factors`` spread over a factor of 10) and the regression
-    fit at factor 1; their eigenvalue magnitudes (sorted) are compared (``spread``).  Then
+    fit at ``regression_factor`` (None: the middle factor, whose central estimate is the
+    reported one, ``PoincareResult.primary``); their eigenvalue magnitudes (sorted) are
+    compared (``spread``).  Then
     ``P`` is iterated ``decay_hops`` times from ``s* + delta`` (``delta = 3 step_scale`` in
     every joint and trunk component) without any differences (001 Fig. 8/9); ``deviations``
     starts with ``delta``.
@@ -560,6 +562,9 @@ def analyse(robot, config, *, perturb: float = 0.0, sign: int = 1, settle_hops: 
         J[:, ~active] = 0.0
         key = f'central x{f:g}'
         jacs[key], eigs[key] = J, _sorted_eig(J)
+    middle = sorted(factors)[len(factors) // 2]
+    if regression_factor is None:
+        regression_factor = middle
     J = jacobian_regression(P, s, regression_factor * steps_base, n_samples=regression_samples,
                             progress=tick)
     J[:, ~active] = 0.0
@@ -581,7 +586,7 @@ def analyse(robot, config, *, perturb: float = 0.0, sign: int = 1, settle_hops: 
     devs = np.array(devs)
     decay = [float(np.max(np.abs(d[:7]) / scale[:7])) for d in devs]
     s_to = P.to_takeoff(s)
-    primary = f'central x{sorted(factors)[len(factors) // 2]:g}'
+    primary = f'central x{middle:g}'
     if label is None:
         label = 'nominal' if not perturb else f'{perturb * (1 if sign >= 0 else -1):+.0%}'
     return PoincareResult(label=label, fixed_point=s, residual=res, residual_abs=r_abs,

@@ -64,6 +64,10 @@ class StanceLawConfig:
             raise ValueError(f'stance.y_des: must satisfy |y_des| < pi/2 (got {self.y_des})')
 
 
+#: [s] longest sample interval the flight law's lead extrapolates over (older: no lead)
+MAX_LEAD_DT = 0.02
+
+
 def flight_damping_velocity(dq, dq_prev, lead: float, dt: float | None = None) -> np.ndarray:
     """Link velocity [rad/s] the sampled flight damping injection feeds back:
     ``v = dq_k + lead (dq_k - dq_{k-1}) / dt``, extrapolated ``lead`` seconds ahead.
@@ -99,9 +103,6 @@ def flight_damping_velocity(dq, dq_prev, lead: float, dt: float | None = None) -
         return dq
     return dq + (lead / dt) * (dq - np.asarray(dq_prev, dtype=float))
 
-
-#: [s] longest sample interval the flight law's lead extrapolates over (older: no lead)
-MAX_LEAD_DT = 0.02
 
 
 class LegSpring:
