@@ -14,7 +14,8 @@ state_machine:
   touchdown_force: null     # [N] force-based touchdown off (flight force estimate is unreliable)
   takeoff_force: 0.5        # [N] estimated normal force that counts as zero
   eps_tau_n: 3.5            # [N m] push-off threshold on tau_n, 001 eq. (20)
-  push_off_at_peak: true    # ... or at the peak of tau_n in a lower hop (from a drop)
+  push_off_phase: 0.96      # [rad] ... or at the modal phase 55 deg, if that comes first
+                            # (a late threshold: a low hop, a model that reads tau_n low)
   min_stance_time: 0.02     # [s]
   min_flight_time: 0.02     # [s]
   debounce: 1

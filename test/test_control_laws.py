@@ -237,32 +237,50 @@ def test_state_machine_cycle_and_event_fraction():
     assert ev.event == 'touchdown' and abs(ev.fraction - (0.004 / 0.006)) < 1e-15
 
 
-def test_state_machine_push_off_at_the_peak_of_a_low_hop():
-    """``push_off_at_peak``: a stance whose tau_n peaks below ``eps_tau_n`` (but above half
-    of it) pushes off at the sample after the peak, in sampled time and as a guard root; a
-    peak below ``eps_tau_n / 2`` and the default configuration take off from stance.
+def test_state_machine_push_off_at_the_modal_phase():
+    """``push_off_phase`` phi*: a stance whose tau_n = A sin(omega t) stays below ``eps_tau_n``
+    pushes off where the modal phase atan2(omega tau_n, d tau_n/dt) reaches phi* (pi/2: the
+    sample after the peak), in sampled time (difference rate) and as a guard root, at the
+    same sample for any amplitude A above ``eps_tau_n / 2`` (a stiffness scale error of the
+    model does not move it); below that, and with the rule off, the stance takes off.
     """
     cfg = dict(eps_tau_n=1.0, min_stance_time=0.005, min_flight_time=0.0)
-    peak = [math.sin(math.pi * k / 20) for k in range(21)]          # tau_n peaks at 0.8 .. 1
-    low = [(0.0, 10.0, 0.8 * v) for v in peak]
-    sm = PhaseStateMachine(StateMachineConfig(push_off_at_peak=True, **cfg), phase=Phase.STANCE)
-    events = []
-    for k, (h, f, tn) in enumerate(low):
-        events += [(k, e.event, e.modal_force) for e in sm.update(1e-3 * k, h, f, tn)]
-    assert [e[:2] for e in events] == [(11, 'push_off')]             # sample 10 is the peak
-    assert events[0][2] == pytest.approx(0.8 * peak[11], rel=1e-15)
-    for flag, scale in ((True, 0.45), (False, 0.8)):
-        sm = PhaseStateMachine(StateMachineConfig(push_off_at_peak=flag, **cfg),
+    omega, dt = math.pi / 20e-3, 1e-3                    # half period 20 samples
+    x = [omega * dt * k for k in range(21)]
+
+    def first_push_off(phi, amp):
+        sm = PhaseStateMachine(StateMachineConfig(push_off_phase=phi, **cfg),
                                phase=Phase.STANCE)
-        assert _feed(sm, [(0.0, 10.0, scale * v) for v in peak]) == []
-    # guards: the peak guard min(-rate, tau_n - eps/2) crosses zero from below at the peak of
-    # tau_n = 0.8 sin(x) (rate 0.8 cos(x) per unit x), x = pi/2
-    sm = PhaseStateMachine(StateMachineConfig(push_off_at_peak=True, **cfg), phase=Phase.STANCE)
-    before, after = (sm.guards(0.0, 10.0, 0.8 * math.sin(x), 0.8 * math.cos(x))[3]
-                     for x in (1.4, 1.6))
+        for k, xk in enumerate(x):
+            for e in sm.update(dt * k, 0.0, 10.0, amp * math.sin(xk), omega):
+                return k, e
+        return None
+
+    k, ev = first_push_off(math.pi / 2, 0.8)
+    assert k == 11 and ev.event == 'push_off'            # sample 10 is the peak
+    assert ev.modal_force == pytest.approx(0.8 * math.sin(x[11]), rel=1e-15)
+    # difference rate over [k-1, k]: the phase of the mid-sample, A sin(x) / (A w cos(x_mid))
+    # with x_mid = x - w dt / 2; the first k with atan2(w sin x_k, w cos(x_k - w dt / 2))
+    # >= 55 deg is k = 7 (x_7 = 63 deg, phase 59.6 deg; x_6 = 54 deg reads 51.2 deg)
+    phi = math.radians(55.0)
+    want = next(i for i in range(1, 21) if math.atan2(
+        math.sin(x[i]), math.cos(x[i] - omega * dt / 2)) >= phi)
+    assert want == 7
+    for amp in (0.6, 0.8, 0.95):
+        assert first_push_off(phi, amp)[0] == want
+    assert first_push_off(phi, 0.45) is None             # tau_n stays below eps / 2
+    sm = PhaseStateMachine(StateMachineConfig(**cfg), phase=Phase.STANCE)
+    assert [e for k, xk in enumerate(x) for e in sm.update(dt * k, 0.0, 10.0,
+                                                            0.8 * math.sin(xk), omega)] == []
+    # guards: omega tau_n cos phi* - rate sin phi* crosses zero from below at x = phi*
+    sm = PhaseStateMachine(StateMachineConfig(push_off_phase=phi, **cfg), phase=Phase.STANCE)
+    before, after = (sm.guards(0.0, 10.0, 0.8 * math.sin(xx), 0.8 * omega * math.cos(xx),
+                               omega)[3] for xx in (phi - 1e-6, phi + 1e-6))
     assert before[0] == after[0] == 'push_off' and before[1] < 0.0 < after[1]
     assert len(PhaseStateMachine(StateMachineConfig(**cfg), phase=Phase.STANCE).guards(
-        0.0, 10.0, 0.5, 1.0)) == 3
+        0.0, 10.0, 0.5, 1.0, omega)) == 3
+    with pytest.raises(ValueError):
+        StateMachineConfig(push_off_phase=math.pi, **cfg)
 
 
 def test_state_machine_hysteresis_against_noise():

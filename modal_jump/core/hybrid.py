@@ -473,7 +473,7 @@ class HybridHop:
     t_touchdown: float = math.nan
     t_contact: float = math.nan
     t_push_off: float = math.nan
-    push_off_trigger: str = ''           # 'threshold' (tau_n = eps_tau_n, eq. 20), 'peak', ''
+    push_off_trigger: str = ''           # 'threshold' (tau_n = eps_tau_n, eq. 20), 'phase', ''
     t_release: float = math.nan
     t_takeoff: float = math.nan
     t_lowest: float = math.nan           # [s] lowest hip in stance (maximum compression)
@@ -649,7 +649,7 @@ class HopBook:
             hop.z_push_off = float(y[1])
             eps = ctl.machine.config.eps_tau_n
             hop.push_off_trigger = ('threshold' if ev.modal_force >= eps - 1e-6 * max(1.0, eps)
-                                    else 'peak')
+                                    else 'phase')
             return False
         hop.t_takeoff = t
         v = y[4:6]

@@ -259,7 +259,8 @@ class LegController:
             tau_n = terms.tau_n if terms is not None else 0.0
             # kept for sub-sample event location in the analysis simulator
             self.last_tau_n_prev, self.last_tau_n = self.last_tau_n, tau_n
-            events = self.machine.update(t, est.foot_height, est.normal_force, tau_n)
+            omega = math.sqrt(terms.lam) if terms is not None and terms.lam > 0.0 else None
+            events = self.machine.update(t, est.foot_height, est.normal_force, tau_n, omega)
         except (ValueError, ArithmeticError) as exc:
             return self._safe(t, str(exc))
         m_prev, self._m_prev = self._m_prev, m
@@ -536,25 +537,26 @@ class LegController:
         m = meas
         try:
             est = self.contact.estimate(m.q, m.tau, m.trunk_z, m.trunk_pitch)
-            tau_n, rate = 0.0, None
+            tau_n, rate, omega = 0.0, None, None
             if self.phase == Phase.STANCE and self._theta0 is not None:
                 if terms is None:
                     terms = self.law_terms(m)
                 tau_n = terms.tau_n
-                if self.machine.config.push_off_at_peak:
+                if self.machine.config.push_off_phase is not None and terms.lam > 0.0:
                     rate = self.law.modal_force_rate(terms, m.q, m.dq, self._theta0)
+                    omega = math.sqrt(terms.lam)
         except (ValueError, ArithmeticError):
             # singular leg: no estimate, so no transition fires here (as step() holds)
             return tuple((ev, -1.0, gated) for ev, _, gated in
                          self.machine.guards(0.0, 0.0, 0.0, 0.0))
-        return self.machine.guards(est.foot_height, est.normal_force, tau_n, rate)
+        return self.machine.guards(est.foot_height, est.normal_force, tau_n, rate, omega)
 
     def due_event(self, meas: LegMeasurement) -> str | None:
-        """A transition already due at ``meas`` that no zero crossing will locate: the peak
-        push-off (``state_machine.push_off_at_peak``) when ``tau_n`` has passed its peak before
-        a restart of the integration.  None otherwise.
+        """A transition already due at ``meas`` that no zero crossing will locate: the phase
+        push-off (``state_machine.push_off_phase``) when the modal phase has passed its
+        threshold before a restart of the integration.  None otherwise.
         """
-        if not (self.machine.config.push_off_at_peak and self.phase == Phase.STANCE
+        if not (self.machine.config.push_off_phase is not None and self.phase == Phase.STANCE
                 and self._theta0 is not None):
             return None
         for ev, g, _ in self.guards(meas):

@@ -60,9 +60,11 @@ class StateMachineSchema(Schema):
     touchdown_rise_speed: float | None = number(
         'm/s', ge=0, nullable=True, default=None,
         doc='touchdown by height only while the foot rises slower than this; null: off')
-    push_off_at_peak: bool = flag(default=False,
-                                  doc='also push off at the peak of tau_n if it stays below '
-                                      'eps_tau_n (but above eps_tau_n / 2)')
+    push_off_phase: float | None = number(
+        'rad', gt=0, lt=math.pi, nullable=True, default=None,
+        doc='also push off once the phase atan2(omega tau_n, d tau_n/dt) of the modal '
+            'oscillation reaches this (pi/2: the peak of tau_n), with tau_n above '
+            'eps_tau_n / 2; null: off')
 
     def _cross_check(self, where):
         pre = f'{where}.' if where else ''

@@ -9,9 +9,13 @@ A plain object fed time-stamped measurements; it never reads a clock.
   between two samples): a foot that skims the ground after a takeoff and climbs through the
   margin is still in flight (not in 001; a sampled-time notion like the debounce);
 * push-off (stance -> push-off): the modal elastic force tau_n of 001 eq. (20) reaches
-  ``eps_tau_n``; with ``push_off_at_peak`` also at the peak of tau_n if it stays below
-  ``eps_tau_n`` but exceeds half of it (the end of the compression along the mode; an
-  extension of 001 for hops lower than the one the threshold was set for);
+  ``eps_tau_n``; with ``push_off_phase`` phi* also once the phase of the modal oscillation,
+  ``phi = atan2(omega tau_n, d tau_n/dt)`` (``omega^2`` the eigenvalue lam of the mode,
+  ``tau_n = k_n n`` so that ``phi`` is the phase of ``n = A sin(omega t)``), reaches phi*
+  while ``tau_n`` exceeds half of ``eps_tau_n`` (phi* = pi/2: the peak of tau_n).  An
+  extension of 001 for hops in which ``tau_n`` reaches the threshold late or never: a
+  lower hop, or a controller whose model springs read ``tau_n`` low.  The ratio
+  ``tau_n / (d tau_n/dt)`` does not depend on a scale error of the model's stiffness;
 * takeoff (stance / push-off -> flight): the estimated normal force falls to
   ``takeoff_force`` (the paper's f_n^c = 0, with a margin), or the foot is higher than
   ``takeoff_height``.
@@ -51,7 +55,7 @@ class StateMachineConfig:
     min_flight_time: float = 0.02     # [s]
     debounce: int = 1                 # consecutive samples a condition must hold
     touchdown_rise_speed: float = math.inf  # [m/s] height touchdown only for a slower-rising foot
-    push_off_at_peak: bool = False    # also push off at the peak of tau_n (>= eps_tau_n / 2)
+    push_off_phase: float | None = None  # [rad] also push off at this modal phase (None: off)
 
     def __post_init__(self):
         for name in ('touchdown_height', 'takeoff_height', 'takeoff_force', 'eps_tau_n',
@@ -68,6 +72,9 @@ class StateMachineConfig:
         if not (self.touchdown_rise_speed >= 0.0):
             raise ValueError(f'state_machine.touchdown_rise_speed: must be >= 0 '
                              f'(got {self.touchdown_rise_speed})')
+        if self.push_off_phase is not None and not (0.0 < self.push_off_phase < math.pi):
+            raise ValueError(f'state_machine.push_off_phase: must be in (0, pi) or None '
+                             f'(got {self.push_off_phase})')
         if int(self.debounce) != self.debounce or self.debounce < 1:
             raise ValueError(f'state_machine.debounce: must be an integer >= 1 (got {self.debounce})')
 
@@ -99,15 +106,27 @@ class PhaseStateMachine:
         return self._t_enter + (c.min_flight_time if self.phase == Phase.FLIGHT
                                 else c.min_stance_time)
 
+    def phase_guard(self, modal_force: float, modal_rate: float,
+                    modal_frequency: float) -> float:
+        """``min(omega tau_n cos phi* - (d tau_n/dt) sin phi*, tau_n - eps_tau_n / 2)``:
+        positive once the modal phase ``atan2(omega tau_n, d tau_n/dt)`` has reached
+        ``push_off_phase`` phi* with ``tau_n`` above half the threshold (module notes).
+        ``modal_rate`` [N m/s], ``modal_frequency`` omega [rad/s].
+        """
+        c = self.config
+        phi = c.push_off_phase
+        return min(modal_frequency * modal_force * math.cos(phi) - modal_rate * math.sin(phi),
+                   modal_force - 0.5 * c.eps_tau_n)
+
     def guards(self, foot_height: float, normal_force: float, modal_force: float = 0.0,
-               modal_rate: float | None = None) -> tuple:
+               modal_rate: float | None = None, modal_frequency: float | None = None) -> tuple:
         """Guard functions of the current phase: ``((event, g, gated), ...)``.
 
         The transition ``event`` fires where ``g`` crosses zero from below (001 Fig. 3:
         touchdown ``r_n^c = 0``, takeoff ``f_n^c = 0``, push-off ``tau_n = eps_tau_n``, with
         this machine's margins).  ``gated`` guards apply only after :meth:`gate_time`.
-        With ``push_off_at_peak`` and ``modal_rate`` [N m/s] (d tau_n / dt) given, the peak
-        guard ``min(-modal_rate, tau_n - eps_tau_n / 2)`` is added.
+        With ``push_off_phase`` set and ``modal_rate`` [N m/s] (d tau_n / dt) and
+        ``modal_frequency`` [rad/s] given, :meth:`phase_guard` is added.
         """
         c = self.config
         if self.phase == Phase.FLIGHT:
@@ -119,9 +138,10 @@ class PhaseStateMachine:
                (EVENT_TAKEOFF, foot_height - c.takeoff_height, True))
         if self.phase == Phase.STANCE:
             out += ((EVENT_PUSH_OFF, modal_force - c.eps_tau_n, False),)
-            if c.push_off_at_peak and modal_rate is not None:
-                out += ((EVENT_PUSH_OFF, min(-modal_rate, modal_force - 0.5 * c.eps_tau_n),
-                         False),)
+            if (c.push_off_phase is not None and modal_rate is not None
+                    and modal_frequency is not None):
+                out += ((EVENT_PUSH_OFF,
+                         self.phase_guard(modal_force, modal_rate, modal_frequency), False),)
         return out
 
     def fire(self, t: float, event: str, modal_force: float = 0.0,
@@ -150,7 +170,7 @@ class PhaseStateMachine:
                           normal_force=float(normal_force), fraction=1.0)
 
     def update(self, t: float, foot_height: float, normal_force: float,
-               modal_force: float = 0.0) -> tuple:
+               modal_force: float = 0.0, modal_frequency: float | None = None) -> tuple:
         """Advance with one measurement; returns the transitions (0 or 1 :class:`PhaseEvent`).
 
         Parameters
@@ -163,6 +183,9 @@ class PhaseStateMachine:
             [N] estimated ground normal force.
         modal_force : float
             [N m] tau_n (001 eq. 20); only used in stance.
+        modal_frequency : float or None
+            [rad/s] omega of the mode in stance, for ``push_off_phase`` (the rate of tau_n
+            is the difference over the last two samples); None: that rule is off.
 
         Raises
         ------
@@ -199,9 +222,11 @@ class PhaseStateMachine:
             elif self.phase == Phase.STANCE:
                 cond, new, name = modal_force >= c.eps_tau_n, Phase.PUSH_OFF, EVENT_PUSH_OFF
                 trig = (2, c.eps_tau_n)
-                if (not cond and c.push_off_at_peak and prev is not None
-                        and 0.5 * c.eps_tau_n <= modal_force < prev[2]):
-                    cond, trig = True, None      # the peak of tau_n was the previous sample
+                if (not cond and c.push_off_phase is not None and modal_frequency is not None
+                        and prev is not None and t > t_prev and math.isfinite(modal_frequency)
+                        and self.phase_guard(modal_force, (modal_force - prev[2]) / (t - t_prev),
+                                             modal_frequency) > 0.0):
+                    cond, trig = True, None      # the phase was reached since the last sample
             else:
                 cond = False
         if not cond:
