@@ -35,6 +35,23 @@ def test_hop_human_and_takeoff_angle(capsys):
     assert code == 0 and 'alpha_TO' in out and 'hops: 2/2' in out
 
 
+def test_hop_with_model_error(capsys):
+    """``--model-error F``: the controller's model (stiffness x (1 + F), trunk mass
+    x (1 - F)) differs from the plant, so the first hop's takeoff angle differs from the
+    nominal controller's; the summary records F.
+    """
+    angles = {}
+    for f in ('0', '-0.1'):
+        code, out, err = _run(capsys, ['hop', '--hops', '1', '--model-error', f, '--json'])
+        assert code == 0, err
+        data = json.loads(out)
+        assert data['summary']['model_error'] == float(f) and data['summary']['failure'] is None
+        angles[f] = data['per_hop'][0]['takeoff_angle_deg']
+    assert abs(angles['0'] - angles['-0.1']) > 0.1
+    code, _, err = _run(capsys, ['hop', '--model-error', '0.5'])
+    assert code == 2 and '--model-error' in err
+
+
 def test_hop_bad_arguments(capsys):
     code, _, err = _run(capsys, ['hop', '--hops', '0'])
     assert code == 2 and '--hops' in err

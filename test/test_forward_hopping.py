@@ -3,7 +3,7 @@
 Acceptance: from a vertical drop the located takeoff angle reaches the target within 0.5 deg
 after 30 hops, no fall, apex steady to 1 % hop to hop, the energy identity on each steady
 cycle below 1 % of the positive motor work, and eq. (22) doing its job: push-off at the
-eq. (20) threshold in every steady hop (not at the peak of a low hop), reached after at
+eq. (20) threshold in every steady hop (not by the modal-phase rule), reached after at
 least half of the compression depth under the stance law.
 """
 import dataclasses

@@ -131,6 +131,25 @@ def test_drop_at_rest_is_free_and_lands(robot, config):
     assert np.all(np.isfinite(st1.y))
 
 
+def test_an_event_the_controller_cannot_take_ends_the_run(robot, config):
+    """A located controller event whose contact estimate fails (the straight leg's
+    ``ValueError``) ends ``run`` at that event with the reason in ``failure``, not with an
+    exception; an ordinary run leaves ``failure`` None.
+    """
+    sim, st = _sim(robot, config)
+    ctl = sim.controller
+
+    def straight(t, meas, event):
+        raise ValueError('ground_force_estimate: singular leg Jacobian (straight leg)')
+    ctl.fire = straight
+    st1 = sim.run(st, t_end=0.3)
+    assert sim.failure.startswith(f'{EVENT_TOUCHDOWN} at t = ') and 'straight leg' in sim.failure
+    assert st1.t < 0.3 and sim.hops == [] and ctl.phase.name == 'FLIGHT'
+    sim2, st2 = _sim(robot, config)
+    sim2.run(st2, t_end=0.3)
+    assert sim2.failure is None
+
+
 @pytest.mark.slow
 def test_sampled_controller_mode_hops(robot, config):
     """The ROS-like mode (LegController.step every 1 ms, zero-order hold) hops too and its

@@ -158,15 +158,12 @@ def test_eigenvalues_agree_on_the_apex_section_at_10_deg():
 
 @pytest.mark.long
 @pytest.mark.slow
-@pytest.mark.parametrize('sign', [1, pytest.param(-1, marks=pytest.mark.xfail(
-    reason='stiffness -10 %, trunk inertia +10 %: the modal force of eq. (20) read through the '
-           "model's springs puts the push-off 11 % later, and the hopper falls within the "
-           'settling hops (docs/notes/control.md, Poincaré)',
-    raises=(RuntimeError, AssertionError), strict=False))])
+@pytest.mark.parametrize('sign', [1, -1])
 def test_fixed_point_with_model_error(nominal, sign):
     """001 Fig. 9: the controller's model with stiffness and trunk inertia 10 % off (signs
     alternating between them), started from the nominal fixed point: a nearby fixed point
-    (the takeoff angle within 1 deg), exponentially stable.
+    (the takeoff angle within 1 deg), exponentially stable.  With the stiffness 10 % low the
+    modal force of eq. (20) reads low and the push-off comes by the modal-phase rule.
     """
     r = analyse(_robot(), _config(24.0), perturb=0.1, sign=sign, start=nominal,
                 settle_hops=10, decay_hops=4)

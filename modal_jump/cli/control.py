@@ -51,6 +51,9 @@ def register(subparsers) -> None:
                    help='phase law in the vector field with located transitions (default), or '
                         'LegController.step every 1 ms with a zero-order hold (as the ROS system)')
     p.add_argument('--rtol', type=float, default=1e-6, help='solver relative tolerance')
+    p.add_argument('--model-error', type=float, default=0.0, metavar='F',
+                   help="controller model error: the model's joint stiffness x (1 + F), trunk "
+                        'mass x (1 - F) (001 Fig. 9; default 0, the plant\'s model)')
     _files(p)
     p.add_argument('--json', action='store_true', help='one JSON object on stdout')
     p.add_argument('--plot', metavar='FILE.png', type=output_file,
@@ -202,9 +205,14 @@ def run_hop(args) -> int:
         raise ConfigError(f'--drop-height: must be in [0, 0.5] m (got {args.drop_height})')
     if not (math.isfinite(args.rtol) and 1e-10 <= args.rtol <= 1e-3):
         raise ConfigError(f'--rtol: must be in [1e-10, 1e-3] (got {args.rtol})')
+    if not (math.isfinite(args.model_error) and abs(args.model_error) < 0.5):
+        raise ConfigError(f'--model-error: must be in (-0.5, 0.5) (got {args.model_error})')
     robot, cfg = _load(args)
     cfg = _with_target(cfg, args.takeoff_angle, args.forward_speed)
     leg = robot.two_segment_leg()
+    if args.model_error:
+        from modal_jump.core.poincare import perturbed_model_leg
+        leg = perturbed_model_leg(leg, args.model_error)
     model = StanceModalModel(leg)
     planner = FootPlacementPlanner(model, cfg.foot_placement)
     ctl = LegController(model, cfg, planner)
@@ -221,6 +229,8 @@ def run_hop(args) -> int:
     summary = hop_summary(hops, alpha_des, args.hops)
     summary['wall_time_s'] = wall
     summary['controller'] = args.controller
+    summary['model_error'] = args.model_error
+    summary['failure'] = sim.failure
     payload = {'command': 'hop', 'summary': summary, 'per_hop': rows}
     lines = [f'{"hop":>4} {"alpha_TO [deg]":>14} {"apex [m]":>9} {"vx [m/s]":>9} '
              f'{"beta [deg]":>10} {"theta^":>7} {"law":>5} {"eta":>6} {"identity":>9}']
@@ -240,6 +250,8 @@ def run_hop(args) -> int:
                  f'{100 * f(summary["steady_apex_variation"]):.2f} %), forward speed '
                  f'{f(summary["steady_forward_speed"]):.3f} m/s, '
                  f'{"converged" if summary["converged"] else "NOT converged"}, {wall:.1f} s')
+    if sim.failure:
+        lines.append(f'failed: {sim.failure}')
     if args.plot:
         from modal_jump.cli.control_plots import plot_hop
         plot_hop(args.plot, sim, rows, math.degrees(alpha_des))

@@ -726,6 +726,8 @@ class HybridHopperSim:
         self._theta_hold = None
         self._sparsity = physics.jac_sparsity()
         self._apex_section = False
+        #: why the last :meth:`run` ended early (a controller event it could not take), or None
+        self.failure: str | None = None
 
     @property
     def hops(self) -> list:
@@ -827,6 +829,9 @@ class HybridHopperSim:
 
         ``record_trace``: keep the state samples (``params.sample_dt``) of the last hops for
         figures (True: all hops, an integer: that many).
+
+        A located controller event that the controller cannot take (its contact estimate of
+        a straight leg) ends the run there, with the reason in :attr:`failure`.
         """
         if n_takeoffs is None and t_end is None:
             raise ValueError('run: give n_takeoffs or t_end')
@@ -836,6 +841,7 @@ class HybridHopperSim:
         if book.keep:
             book.traces = collections.deque(maxlen=book.keep)
         self._atol = phys.atol(p.atol)
+        self.failure = None
         st = state.copy()
         ctl.start(st.t)
         book.start(st.t, st.y)
@@ -876,7 +882,12 @@ class HybridHopperSim:
                 y2, modes, sgn = phys.apply(fired[1], t1, y1, st.modes, st.slip_sign)
                 st = HybridState(t1, y2, modes, sgn)
             elif fired is not None:
-                controller_events.append(ctl.fire(t1, phys.measurement(t1, y1), fired[1]))
+                try:
+                    controller_events.append(ctl.fire(t1, phys.measurement(t1, y1), fired[1]))
+                except ValueError as exc:
+                    # no contact estimate (a straight leg): the hopper has failed
+                    self.failure = f'{fired[1]} at t = {t1:.4f} s: {exc}'
+                    break
             elif sampled and abs(t1 - t_tick) <= 1e-12:
                 cmd = ctl.step(t1, phys.measurement(t1, y1))
                 self._theta_hold = cmd.theta_des.copy()

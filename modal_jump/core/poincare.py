@@ -229,7 +229,8 @@ class HybridReturnMap:
         st = sim.run(st, n_takeoffs=n_hops, t_end=n_hops * self.max_time,
                      stop_at_apex=self.apex)
         if len(sim.hops) < n_hops:
-            raise RuntimeError(f'settle: the hopper made only {len(sim.hops)} hops')
+            why = f' ({sim.failure})' if sim.failure else ''
+            raise RuntimeError(f'settle: the hopper made only {len(sim.hops)} hops{why}')
         self.modes, self.slip_sign = st.modes, st.slip_sign
         return self.vector(st, ctl), sim
 
@@ -266,6 +267,8 @@ class HybridReturnMap:
         else:
             st = self._takeoff_start(ctl, phys, y, s)
         out = sim.run(st, n_takeoffs=1, t_end=self.max_time, stop_at_apex=stop_at_apex)
+        if sim.failure is not None:
+            raise RuntimeError(f'return map: the hopper failed ({sim.failure})')
         if len(sim.hops) < 1:
             raise RuntimeError('return map: no takeoff within max_time (the hopper fell)')
         if stop_at_apex and ctl.phase != Phase.FLIGHT:
