@@ -29,7 +29,8 @@ state_machine:
                              # after a takeoff) is still in flight (not in 001)
 foot_placement:
   q_nominal: [0.4, -0.4]    # [rad] matched touchdown q_TD = (0.539, -0.281) for a vertical mode
-  k_alpha: -0.35            # [-] beta law; negative (d alpha_TO / d beta = -1.1 here, as for the hopper)
+  k_alpha: -0.35            # [-] beta law; negative: d alpha_TO / d beta = -1.8 .. -3.2 on this gait
+                            # (early push-off; notes, "Late push-off")
   beta0: 0.0
   beta_max: 0.8             # [rad] the forward gait runs at beta ~0.6 (0.5 clamped it)
   takeoff_angle_des: 0.45   # [rad] trunk-centre takeoff angle (+0.23 m/s; the COM leaves lower)

@@ -506,21 +506,22 @@ def _sorted_eig(J):
 def analyse(robot, config, *, perturb: float = 0.0, sign: int = 1, settle_hops: int = 40,
             factors=(0.03, 0.1, 0.3), regression_factor: float | None = None,
             regression_samples: int | None = None,
-            newton_steps: int = 3, decay_hops: int = 12, label: str | None = None,
+            newton_steps: int = 6, newton_tol: float = 0.01, decay_hops: int = 12,
+            label: str | None = None,
             params: HybridParams | None = None, start: PoincareResult | None = None,
             section: str = 'apex', pattern: str = 'stiffness-inertia',
             progress: Callable | None = None) -> PoincareResult:
     """Fixed point, Jacobians and eigenvalues of the return map (001 §VI, Fig. 8-9).
 
-    The fixed point: ``settle_hops`` hops from a drop, then Newton steps with the central
-    Jacobian of step factor 1.  At the final point: central-difference Jacobians for each
-    step ``factor * step_scale`` (``factors`` spread over a factor of 10) and the regression
-    fit at ``regression_factor`` (None: the middle factor, whose central estimate is the
-    reported one, ``PoincareResult.primary``); their eigenvalue magnitudes (sorted) are
-    compared (``spread``).  Then
-    ``P`` is iterated ``decay_hops`` times from ``s* + delta`` (``delta = 3 step_scale`` in
-    every joint and trunk component) without any differences (001 Fig. 8/9); ``deviations``
-    starts with ``delta``.
+    The fixed point: ``settle_hops`` hops from a drop, then up to ``newton_steps`` Newton
+    steps with the central Jacobian of step factor 1, re-estimated (at most twice) while the
+    residual is above ``newton_tol`` difference steps.  At the final point: central-difference
+    Jacobians for each step ``factor * step_scale`` (``factors`` spread over a factor of 10)
+    and the regression fit at ``regression_factor`` (None: the middle factor, whose central
+    estimate is the reported one, ``PoincareResult.primary``); their eigenvalue magnitudes
+    (sorted) are compared (``spread``).  Then ``P`` is iterated ``decay_hops`` times from
+    ``s* + delta`` (``delta = 3 step_scale`` in every joint and trunk component) without any
+    differences (001 Fig. 8/9); ``deviations`` starts with ``delta``.
 
     ``section``: ``'apex'`` or ``'takeoff'`` (module notes).  ``perturb``/``sign``/``pattern``:
     controller model error (:func:`perturbed_model_leg`).  ``start``: a result (on the same
@@ -554,10 +555,17 @@ def analyse(robot, config, *, perturb: float = 0.0, sign: int = 1, settle_hops: 
             cnt[0] += 1
             progress(cnt[0], None)
 
-    J1 = jacobian_central(P, s0, steps_base, progress=tick)
-    J1[:, ~active] = 0.0
-    s, res, _ = newton_fixed_point(P, s0, J1, steps=newton_steps, scale=scale,
-                                   active=active)
+    # chord Newton (the Jacobian of step factor 1 kept fixed); from a start far from the
+    # fixed point it converges only linearly, so the Jacobian is re-estimated at the point
+    # reached while the residual is above newton_tol (at most twice)
+    s, res = s0, math.inf
+    for _ in range(3):
+        J1 = jacobian_central(P, s, steps_base, progress=tick)
+        J1[:, ~active] = 0.0
+        s, res, _ = newton_fixed_point(P, s, J1, steps=newton_steps, scale=scale,
+                                       active=active)
+        if res <= newton_tol:
+            break
     r_abs = np.abs(P(s) - s)
     eigs, jacs = {}, {}
     for f in factors:
