@@ -21,7 +21,8 @@ raibert:
   pitch_des: 0.0            # [rad]
   flight_damping: 0.03      # [N m s/rad] as stance.flight_damping of hopper_analysis_control.yaml
   min_compression_time: 0.005  # [s] no thrust on the touchdown transient
-state_machine:              # as hopper_analysis_control.yaml, except eps_tau_n and min_stance_time
+state_machine:              # as hopper_analysis_control.yaml, except eps_tau_n, min_stance_time and
+                            # push_off_phase (off: the thrust starts on the extension rate)
   touchdown_height: 0.002   # [m]
   takeoff_height: 0.01      # [m]
   touchdown_force: null     # [N] off

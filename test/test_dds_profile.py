@@ -183,6 +183,7 @@ def test_node_listens_on_loopback_only_and_logs_into_the_run_folder(tmp_path):
 
 _TALKER = '''
 import sys, rclpy
+from rclpy.executors import ExternalShutdownException
 from std_msgs.msg import String
 rclpy.init()
 node = rclpy.create_node('dds_profile_talker')
@@ -190,8 +191,8 @@ pub = node.create_publisher(String, 'dds_profile_probe', 10)
 node.create_timer(0.1, lambda: pub.publish(String(data='over loopback')))
 try:
     rclpy.spin(node)
-except KeyboardInterrupt:
-    pass
+except (KeyboardInterrupt, ExternalShutdownException):
+    pass                     # SIGINT: rclpy's handler may shut the context down first
 finally:
     node.destroy_node()
     rclpy.try_shutdown()
