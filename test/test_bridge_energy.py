@@ -118,12 +118,23 @@ def test_ledger_is_the_work_on_the_links_in_flight():
     assert abs(res[16]) < 0.01 * gross
 
 
-def _closed_loop_cycles(robot_name, substeps, seconds):
+def _in_place(cfg):
+    """The quadruped gains without the forward set points (y_des, takeoff-angle target and ramp
+    at 0): the in-place pronk (docs/notes/quadruped.md, "In-place gait").
+    """
+    import dataclasses
+    return dataclasses.replace(
+        cfg, stance=dataclasses.replace(cfg.stance, y_des=0.0),
+        foot_placement=dataclasses.replace(cfg.foot_placement, takeoff_angle_des=0.0),
+        quadruped=dataclasses.replace(cfg.quadruped, ramp_hops=0.0))
+
+
+def _closed_loop_cycles(robot_name, substeps, seconds, in_place=False):
     """Closed loop in the bridge with the packaged gains (hopper: 001 controller of
     config/hopper_control.yaml, flight damping 0.03 with its lead; quadruped:
-    config/quadruped_control.yaml), from a drop.  Per cycle (common takeoff to common takeoff:
-    every leg in flight) its end time [s], the ledger's identity residual / W_m+, and the
-    cycle's W_j+ and W_m+ [J].
+    config/quadruped_control.yaml, or its in-place pronk with ``in_place``), from a drop.  Per
+    cycle (common takeoff to common takeoff: every leg in flight) its end time [s], the
+    ledger's identity residual / W_m+, and the cycle's W_j+ and W_m+ [J].
     """
     from modal_jump.core.control import FootPlacementPlanner, LegController, Phase
     from modal_jump.core.control import load_control_config
@@ -141,7 +152,9 @@ def _closed_loop_cycles(robot_name, substeps, seconds):
             return {'leg': ctl.step(t, m['leg'])}
         q0, drop, hips = planner.initial_plan().q_td, 0.05, {'leg': 0.0}
     else:
-        qc = make_quadruped_controller(robot)
+        from modal_jump.core.control import load_quadruped_control_config
+        cfg = load_quadruped_control_config()
+        qc = make_quadruped_controller(robot, _in_place(cfg) if in_place else cfg)
         step, q0, drop, hips = qc.step, qc.legs['fore'].target.q_td, 0.02, robot.hip_offsets
     marks = []
     with BridgeSim(robot_name, substeps=substeps) as sim:
@@ -197,3 +210,27 @@ def test_hopper_eta_converged_at_energy_substeps():
     assert 6.0 < eta[2 * ENERGY_SUBSTEPS] < 7.0
     assert abs(eta[ENERGY_SUBSTEPS] - eta[2 * ENERGY_SUBSTEPS]) < 0.01 * eta[2 * ENERGY_SUBSTEPS]
     assert eta[1] < 0.97 * eta[2 * ENERGY_SUBSTEPS]
+
+
+@pytest.mark.slow
+def test_quadruped_eta_converged_at_energy_substeps():
+    """Closed-loop quadruped, in-place pronk (the forward gait of the gains file falls at >= 4
+    substeps, docs/notes/bridge.md "eta and the physics step"), 2 cm drop, cycles in 10-40 s:
+    eta (000 eq. 25 from the ledger, pooled) at ``ENERGY_SUBSTEPS`` and twice as many physics
+    steps agree within 1 % (measured 3.611 / 3.612; the pooled figure's batch-means standard
+    error over this window 0.5-0.7 %, over 10-120 s 3.612 / 3.621 with 0.3-0.4 %) and the
+    identity holds per cycle to < 1 % (measured < 0.001 %).  The cycles are not periodic
+    (per-cycle eta 2.7-4.7), so the pooled value, not each cycle, is compared.  At 1 substep
+    eta is > 5 % low (measured 3.300).
+    """
+    from sim_bridge.sim import ENERGY_SUBSTEPS
+    eta = {}
+    for n in (1, ENERGY_SUBSTEPS, 2 * ENERGY_SUBSTEPS):
+        t, res, wj, wm = _closed_loop_cycles('quadruped', n, 40.0, in_place=True)
+        steady = t > 10.0
+        assert steady.sum() >= 120                           # ~4.5 hops/s
+        assert np.all(np.abs(res[steady]) < 0.01)
+        eta[n] = wj[steady].sum() / wm[steady].sum()
+    assert 3.3 < eta[2 * ENERGY_SUBSTEPS] < 3.9
+    assert abs(eta[ENERGY_SUBSTEPS] - eta[2 * ENERGY_SUBSTEPS]) < 0.01 * eta[2 * ENERGY_SUBSTEPS]
+    assert eta[1] < 0.95 * eta[2 * ENERGY_SUBSTEPS]
