@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from modal_jump.core.control import FootPlacementPlanner, LegController, load_control_config
+from modal_jump.core.control.contact import ground_force_estimate
 from modal_jump.core.control.phases import EVENT_PUSH_OFF, EVENT_TAKEOFF, EVENT_TOUCHDOWN
 from modal_jump.core.hopper import ground_from_robot
 from modal_jump.core.hybrid import (FREE, HopperPhysics, HybridParams, hybrid_drop_state,
@@ -133,14 +134,15 @@ def test_drop_at_rest_is_free_and_lands(robot, config):
 
 def test_an_event_the_controller_cannot_take_ends_the_run(robot, config):
     """A located controller event whose contact estimate fails (the straight leg's
-    ``ValueError``) ends ``run`` at that event with the reason in ``failure``, not with an
-    exception; an ordinary run leaves ``failure`` None.
+    ``SingularLegError``) ends ``run`` at that event with the reason in ``failure``, not with
+    an exception; an ordinary run leaves ``failure`` None; any other error of the controller
+    (a bug, not a fall) still propagates.
     """
     sim, st = _sim(robot, config)
     ctl = sim.controller
 
     def straight(t, meas, event):
-        raise ValueError('ground_force_estimate: singular leg Jacobian (straight leg)')
+        ground_force_estimate(np.array([[0.0, 0.0], [0.3, 0.3]]), np.array([1.0, 1.0]))
     ctl.fire = straight
     st1 = sim.run(st, t_end=0.3)
     assert sim.failure.startswith(f'{EVENT_TOUCHDOWN} at t = ') and 'straight leg' in sim.failure
@@ -148,6 +150,15 @@ def test_an_event_the_controller_cannot_take_ends_the_run(robot, config):
     sim2, st2 = _sim(robot, config)
     sim2.run(st2, t_end=0.3)
     assert sim2.failure is None
+
+    sim3, st3 = _sim(robot, config)
+
+    def buggy(t, meas, event):
+        raise ValueError('a bug in the controller')
+    sim3.controller.fire = buggy
+    with pytest.raises(ValueError, match='a bug'):
+        sim3.run(st3, t_end=0.3)
+    assert sim3.failure is None
 
 
 @pytest.mark.slow

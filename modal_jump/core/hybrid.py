@@ -52,6 +52,7 @@ from .control.controller import LegMeasurement
 from .control.phases import EVENT_PUSH_OFF, EVENT_TOUCHDOWN, Phase
 from .efficiency import efficiency
 from .hopper import GroundParams, _deflection_angles, ground_from_robot, hopper_chain
+from .legs import SingularLegError
 
 __all__ = ['FREE', 'STICK', 'SLIP', 'ENERGY_NAMES', 'HopperPhysics', 'HybridState',
            'HybridParams', 'HybridHop', 'HopBook', 'HybridHopperSim', 'make_hybrid_hopper',
@@ -884,7 +885,7 @@ class HybridHopperSim:
             elif fired is not None:
                 try:
                     controller_events.append(ctl.fire(t1, phys.measurement(t1, y1), fired[1]))
-                except ValueError as exc:
+                except SingularLegError as exc:
                     # no contact estimate (a straight leg): the hopper has failed
                     self.failure = f'{fired[1]} at t = {t1:.4f} s: {exc}'
                     break

@@ -31,6 +31,13 @@ import numpy as np
 
 from .modal import _congruence
 
+
+class SingularLegError(ValueError):
+    """The leg is at a singular configuration (a straight or folded knee): its hip Jacobian
+    cannot be inverted, so no contact force or stance quantity exists there.  A falling hopper
+    ends in one; a ``ValueError``, so callers that catch bad input catch it too.
+    """
+
 __all__ = ['TwoSegmentLeg', 'PantographLeg', 'paper_pantograph', 'segment_direction',
            'segment_normal']
 
@@ -381,7 +388,7 @@ class _TwoAngleLeg:
         M = self.mass_matrix(q)
         det = M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0]
         if not abs(det) > 1e-14 * max(1.0, M[0, 0] * M[1, 1]):
-            raise ValueError(f'q: singular inertia matrix at q = {q} '
+            raise SingularLegError(f'q: singular inertia matrix at q = {q} '
                              '(stretched knee with massless legs?)')
         # 2x2 inverse by hand: faster than np.linalg.solve at this size
         return np.array([M[1, 1] * rhs[0] - M[0, 1] * rhs[1],

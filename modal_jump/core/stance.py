@@ -24,6 +24,7 @@ import math
 
 import numpy as np
 
+from .legs import SingularLegError
 from .matching import ModeJacobian
 from .modal import _congruence, _eig2, _eigen_derivatives2_f
 
@@ -262,7 +263,7 @@ class StanceModalModel:
         J = np.asarray(self.leg.hip_jacobian(q), dtype=float)
         det = J[0, 0] * J[1, 1] - J[0, 1] * J[1, 0]
         if not abs(det) > SINGULAR_TOL * 0.5 * float(np.sum(J * J)):
-            raise ValueError(f'singular leg configuration at q = {q.tolist()} '
+            raise SingularLegError(f'singular leg configuration at q = {q.tolist()} '
                              f'(hip Jacobian det = {det:.3g}; straight or folded knee)')
         return np.array([[J[1, 1], -J[0, 1]], [-J[1, 0], J[0, 0]]]) / det
 
@@ -353,7 +354,7 @@ class StanceModalModel:
         M, dM, ((j00, j01), (j10, j11)), dJ = self._terms(q0, q1)
         det = j00 * j11 - j01 * j10
         if not abs(det) > SINGULAR_TOL * 0.5 * (j00 * j00 + j01 * j01 + j10 * j10 + j11 * j11):
-            raise ValueError(f'singular leg configuration at q = {[q0, q1]} '
+            raise SingularLegError(f'singular leg configuration at q = {[q0, q1]} '
                              f'(hip Jacobian det = {det:.3g}; straight or folded knee)')
         a00, a01, a10, a11 = j11 / det, -j01 / det, -j10 / det, j00 / det     # A = J^-1
         (m11, m12), (_, m22) = _congruence(a00, a01, a10, a11, M[0][0],

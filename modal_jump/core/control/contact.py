@@ -19,6 +19,8 @@ import math
 
 import numpy as np
 
+from ..legs import SingularLegError
+
 __all__ = ['ContactEstimate', 'ContactEstimator', 'pitch_rotation', 'ground_force_estimate']
 
 
@@ -42,8 +44,10 @@ def ground_force_estimate(J_hip, tau) -> np.ndarray:
 
     Raises
     ------
+    SingularLegError
+        Singular ``J_hip`` (straight leg); a ``ValueError``.
     ValueError
-        Singular ``J_hip`` (straight leg) or non-finite input.
+        Non-finite or mis-sized input.
     """
     J = np.asarray(J_hip, dtype=float)
     tau = np.asarray(tau, dtype=float)
@@ -63,7 +67,7 @@ def _ground_force_f(j00, j01, j10, j11, t0, t1):
     scale = max(abs(j00), abs(j01), abs(j10), abs(j11))
     scale = scale * scale
     if not abs(det) > 1e-9 * max(scale, 1e-300):
-        raise ValueError('ground_force_estimate: singular leg Jacobian (straight leg)')
+        raise SingularLegError('ground_force_estimate: singular leg Jacobian (straight leg)')
     # J^{-T} tau in closed form (2x2)
     return (j11 * t0 - j10 * t1) / det, (-j01 * t0 + j00 * t1) / det
 
