@@ -30,11 +30,11 @@ setup(
     entry_points={
         'console_scripts': [
             'modal-jump = modal_jump.cli:main',
-            'mode_matching_node = modal_jump.nodes.mode_matching_node:main',
-            'stance_control_node = modal_jump.nodes.stance_control_node:main',
-            'efficiency_node = modal_jump.nodes.efficiency_node:main',
-            'recorder_node = modal_jump.nodes.recorder_node:main',
-            'sim_bridge_node = sim_bridge.bridge_node:main',
+            'mode_matching_node = modal_jump.nodes.entry:mode_matching_node',
+            'stance_control_node = modal_jump.nodes.entry:stance_control_node',
+            'efficiency_node = modal_jump.nodes.entry:efficiency_node',
+            'recorder_node = modal_jump.nodes.entry:recorder_node',
+            'sim_bridge_node = modal_jump.nodes.entry:sim_bridge_node',
         ],
     },
 )

@@ -142,3 +142,18 @@ def test_recorder_skips_unrecordable_topics_and_records_the_rest(tmp_path):
     s = bag_summary(str(bag))
     assert s.complete and s.counts.get('/ok', 0) >= 5
     assert set(s.counts) == {'/ok'}
+
+
+def test_default_output_dirs_of_recorders_started_in_one_second_differ(tmp_path):
+    """Each call claims its own run directory (``-2``, ``-3`` for a second in use), so a
+    second recorder started within the same second does not find a bag there already.
+    """
+    from modal_jump.nodes.recorder_node import default_output_dir
+    root = tmp_path / 'runs'
+    paths = [default_output_dir(str(root)) for _ in range(3)]
+    assert len(set(paths)) == 3
+    for p in paths:
+        assert os.path.basename(p) == 'bag' and not os.path.exists(p)
+        assert os.path.isdir(os.path.dirname(p)) and os.path.dirname(os.path.dirname(p)) == str(root)
+    names = sorted(os.listdir(root))
+    assert len(names) == 3 and all(n.startswith(names[0][:8]) for n in names)

@@ -129,8 +129,27 @@ def qos_profile_dict(profile: QoSProfile) -> dict:
 
 
 def default_output_dir(root: str = 'runs') -> str:
-    """``<root>/<YYYYmmdd-HHMMSS>/bag``."""
+    """``<root>/<YYYYmmdd-HHMMSS>/bag``, in a run directory this call creates.
+
+    Two recorders started in the same second (two namespaces, a quick restart) would otherwise
+    share the path, and the second would refuse to start; the run directory is claimed with an
+    atomic ``mkdir``, and a taken one gets the suffix ``-2``, ``-3``, ...  A directory that
+    cannot be created is left to the bag writer, whose error names ``output``.
+    """
     stamp = datetime.datetime.now().strftime('%Y%m%d-%H%M%S')
+    try:
+        os.makedirs(root, exist_ok=True)
+    except OSError:
+        return os.path.join(root, stamp, 'bag')
+    for n in range(1, 1000):
+        run = os.path.join(root, stamp if n == 1 else f'{stamp}-{n}')
+        try:
+            os.mkdir(run)
+        except FileExistsError:
+            continue
+        except OSError:
+            break
+        return os.path.join(run, 'bag')
     return os.path.join(root, stamp, 'bag')
 
 
