@@ -3,7 +3,7 @@
 # Loaded by modal_jump.core.control.load_control_config(path); every value is validated.
 # How these numbers were found and what they do: docs/notes/control.md ("Forward cycle").
 stance:
-  k_y: 5.0            # [N m/rad] stiffness of the mode-angle potential, 001 eq. (21)
+  k_y: 7.5            # [N m/rad] stiffness of the mode-angle potential, 001 eq. (21)
   y_des: 0.0          # [rad] its equilibrium (symmetric TD/TO directions, 001 §V-C)
   theta_hat: 0.08     # [rad] push-off switching amplitude, 001 eq. (23): the first hop's
                       # (then the apex regulation, foot_placement.vz_takeoff_des)
@@ -13,8 +13,9 @@ state_machine:
   takeoff_height: 0.01      # [m] foot clearly off the ground (hysteresis)
   touchdown_force: null     # [N] force-based touchdown off (flight force estimate is unreliable)
   takeoff_force: 0.5        # [N] estimated normal force that counts as zero
-  eps_tau_n: 3.5            # [N m] push-off threshold on tau_n, 001 eq. (20)
-  push_off_phase: 0.96      # [rad] ... or at the modal phase 55 deg, if that comes first
+  eps_tau_n: 5.7            # [N m] push-off threshold on tau_n, 001 eq. (20), at alpha_des = 0
+  eps_tau_n_taper: 1.0      # [1/rad^2] ... / (1 + taper alpha_des^2): 5.46 at 12 deg, 4.79 at 25
+  push_off_phase: 1.05      # [rad] ... or at the modal phase 60 deg, if that comes first
                             # (a late threshold: a low hop, a model that reads tau_n low)
   min_stance_time: 0.02     # [s]
   min_flight_time: 0.02     # [s]

@@ -1,10 +1,11 @@
 # The analysis hopper of 001 §VI for the event-accurate simulation and the forward limit cycle
-# (modal-jump hop / poincare): robot_hopper.yaml with springs three times stiffer and equal.
+# (modal-jump hop / poincare): robot_hopper.yaml with equal springs of 18 N m/rad (there 4 / 5).
 # Why (docs/notes/control.md, "Plant of the forward cycle"): with k = 4 / 5 N m/rad the 1.1 kg
 # hopper compresses its 0.3 m leg by a third in stance, where the selected stance eigenvector
 # flips between the two modes and the mode angle y(q) drifts by -2.3 rad/m along the
 # compression (k2 / k1 = 1.25), so the stance law (001 eq. 22) cannot act over the compression.
-# Here the stance compression stays below 4 cm and y(q) is nearly constant along it.
+# With k1 = k2, y(q) is nearly constant along the compression; at 18 N m/rad (rather than 12)
+# the hip compresses by 47-50 mm, short enough for eq. (22) to act over most of it.
 # Loaded by modal_jump.core.robots.load_robot('hopper', config_path('robot_hopper_analysis.yaml')).
 # Schema: modal_jump.core.robots.HopperParams (type, unit and allowed range of every field:
 # HopperParams.describe()); unknown keys are refused.
@@ -18,8 +19,8 @@ trunk:
 leg:
   segment_length: 0.15    # l [m], thigh = shank
   segment_mass: 0.05      # m_l [kg] each, light as 000 §IV-A asks (m_l << m_t)
-  k1: 12.0                # hip spring [N m/rad]
-  k2: 12.0                # pulley spring [N m/rad]; k1 = k2: the stance mode is close to the leg axis
+  k1: 18.0                # hip spring [N m/rad]
+  k2: 18.0                # pulley spring [N m/rad]; k1 = k2: the stance mode is close to the leg axis
   foot_radius: 0.01       # [m] sphere at the shank tip (point foot)
   hip_limits: [-1.6, 1.6]     # URDF leg_hip = q1 [rad]
   knee_limits: [-2.9, -0.05]  # URDF leg_knee = q2 - q1 [rad]; knee bends forward, never straight

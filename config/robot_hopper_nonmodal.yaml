@@ -1,7 +1,7 @@
 # A non-modal variant of the analysis hopper (config/robot_hopper_analysis.yaml) for
 # `modal-jump compare` (docs/notes/comparison.md): the same robot with k2 / k1 = 2 instead of
 # the matched k2 = k1 of 000 Problem 1, so the stance eigenvectors are no longer the leg axis
-# and turn with the configuration.  k1 + k2 = 24 N m/rad as in the modal leg.
+# and turn with the configuration.  k1 + k2 = 36 N m/rad as in the modal leg.
 # Loaded by modal_jump.core.robots.load_robot('hopper', config_path('robot_hopper_nonmodal.yaml')).
 # Schema: modal_jump.core.robots.HopperParams; unknown keys are refused.
 robot: hopper
@@ -14,8 +14,8 @@ trunk:
 leg:
   segment_length: 0.15    # l [m], thigh = shank
   segment_mass: 0.05      # m_l [kg] each, light as 000 §IV-A asks (m_l << m_t)
-  k1: 8.0                 # hip spring [N m/rad]
-  k2: 16.0                # pulley spring [N m/rad]; k2 / k1 = 2: the stance eigenvectors turn over the workspace
+  k1: 12.0                # hip spring [N m/rad]
+  k2: 24.0                # pulley spring [N m/rad]; k2 / k1 = 2: the stance eigenvectors turn over the workspace
   foot_radius: 0.01       # [m] sphere at the shank tip (point foot)
   hip_limits: [-1.6, 1.6]     # URDF leg_hip = q1 [rad]
   knee_limits: [-2.9, -0.05]  # URDF leg_knee = q2 - q1 [rad]; knee bends forward, never straight

@@ -68,6 +68,8 @@ def test_poincare_bad_arguments(capsys):
     assert code == 2 and '--perturb' in err
     code, _, err = _run(capsys, ['poincare', '--settle-hops', '1'])
     assert code == 2 and '--settle-hops' in err
+    code, _, err = _run(capsys, ['poincare', '--decay-hops', '0'])
+    assert code == 2 and '--decay-hops' in err
     for bad in (['--section', 'touchdown'], ['--model-error', 'mass']):
         with pytest.raises(SystemExit):
             cli.main(['poincare', *bad])

@@ -283,6 +283,37 @@ def test_state_machine_push_off_at_the_modal_phase():
         StateMachineConfig(push_off_phase=math.pi, **cfg)
 
 
+def test_push_off_threshold_scheduled_on_the_target(model, config):
+    """``eps_tau_n_taper``: eq. (20)'s threshold is ``eps_tau_n / (1 + taper alpha_des^2)``
+    at each plan's target (the configured target for a plan without one, as from the ROS
+    split); taper 0 keeps 001's constant threshold; a negative taper is refused.
+    """
+    from modal_jump.core.control.state_machine import scheduled_threshold
+    assert scheduled_threshold(5.7, 0.0, 0.4) == 5.7
+    a25 = math.radians(25.0)
+    assert scheduled_threshold(5.7, 1.4, a25) == pytest.approx(5.7 / (1 + 1.4 * a25 ** 2), rel=1e-15)
+    assert scheduled_threshold(5.7, 1.4, -a25) == scheduled_threshold(5.7, 1.4, a25)
+    sm = dataclasses.replace(config.state_machine, eps_tau_n=5.7, eps_tau_n_taper=1.4)
+    fp = dataclasses.replace(config.foot_placement, takeoff_angle_des=math.radians(10.0))
+    cfg = dataclasses.replace(config, state_machine=sm, foot_placement=fp)
+    planner = FootPlacementPlanner(model, cfg.foot_placement)
+    ctl = LegController(model, cfg, planner)
+    plan = planner.initial_plan()
+    assert plan.alpha_des == pytest.approx(math.radians(10.0))
+    ctl.set_touchdown_target(plan)
+    assert ctl.machine.config.eps_tau_n == pytest.approx(5.7 / (1 + 1.4 * math.radians(10.0) ** 2))
+    ctl.set_touchdown_target(dataclasses.replace(plan, alpha_des=a25))
+    assert ctl.machine.config.eps_tau_n == pytest.approx(4.5, abs=0.01)
+    ctl.set_touchdown_target(dataclasses.replace(plan, alpha_des=None))    # configured target
+    assert ctl.machine.config.eps_tau_n == pytest.approx(5.7 / (1 + 1.4 * math.radians(10.0) ** 2))
+    assert ctl.config.state_machine.eps_tau_n == 5.7                    # the base is kept
+    plain = LegController(model, config, FootPlacementPlanner(model, config.foot_placement))
+    plain.set_touchdown_target(dataclasses.replace(plan, alpha_des=a25))
+    assert plain.machine.config.eps_tau_n == config.state_machine.eps_tau_n
+    with pytest.raises(ValueError, match='eps_tau_n_taper'):
+        dataclasses.replace(sm, eps_tau_n_taper=-1.0)
+
+
 def test_state_machine_hysteresis_against_noise():
     rng = np.random.default_rng(3)
     sm = PhaseStateMachine(StateMachineConfig(min_stance_time=0.0, min_flight_time=0.0),

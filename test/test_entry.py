@@ -15,7 +15,7 @@ import pytest
 SELF_INTERRUPTING = textwrap.dedent('''
     import os, signal, time
     os.kill(os.getpid(), signal.SIGINT)
-    time.sleep(10.0)          # the handler runs here, at the next bytecode
+    time.sleep(5.0)           # the handler runs here, at the next bytecode
 
     def main():
         print('main ran')
@@ -38,8 +38,12 @@ def test_interrupt_during_the_import_exits_0_quietly(tmp_path):
 
 
 def test_without_the_entry_the_same_import_ends_in_a_traceback(tmp_path):
-    """The control: the stand-in does hit the window the entry covers."""
-    p = _python(tmp_path, 'import interrupted_node')
+    """The control: the stand-in does hit the window the entry covers.  Python's own
+    SIGINT handler is installed first: a process started in the background of a
+    non-interactive shell (as CI may run the tests) inherits SIGINT ignored.
+    """
+    p = _python(tmp_path, 'import signal; signal.signal(signal.SIGINT, signal.default_int_handler); '
+                          'import interrupted_node')
     assert p.returncode != 0 and 'KeyboardInterrupt' in p.stderr
 
 

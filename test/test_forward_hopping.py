@@ -3,8 +3,8 @@
 Acceptance: from a vertical drop the located takeoff angle reaches the target within 0.5 deg
 after 30 hops, no fall, apex steady to 1 % hop to hop, the energy identity on each steady
 cycle below 1 % of the positive motor work, and eq. (22) doing its job: push-off at the
-eq. (20) threshold in every steady hop (not by the modal-phase rule), reached after at
-least half of the compression depth under the stance law.
+eq. (20) threshold in every steady hop (not by the modal-phase rule), reached after most of
+the compression (its time and its depth) under the stance law.
 """
 import dataclasses
 import math
@@ -48,8 +48,9 @@ def test_takeoff_angle_converges_from_a_vertical_start(angle_deg):
         assert h.identity_residual < 0.01, h.identity_residual
         assert h.push_off_trigger == 'threshold'            # eq. (20) threshold reached
         assert h.t_touchdown < h.t_push_off < h.t_takeoff
-        # measured 0.50 (0 deg) .. 0.65 (25 deg) of the depth, 0.34 .. 0.47 of the time
-        assert h.compression_depth_fraction > 0.5 - 0.01, h.compression_depth_fraction
+        # measured 0.711 (5 deg) .. 0.743 (20 deg) of the depth, 0.505 .. 0.548 of the time
+        assert h.compression_fraction > 0.5, h.compression_fraction
+        assert h.compression_depth_fraction > 0.7, h.compression_depth_fraction
     # forward motion is real: the mean speed of the trunk over the last hops matches the
     # centre of mass's vx_TO to 0.02 m/s + 5 % (the horizontal speed changes through the
     # stance, so the mean over a hop is not the flight's; measured 0.008-0.021 m/s)

@@ -82,7 +82,8 @@ def test_energy_identities_per_cycle(three_hops):
 
 def test_events_are_roots_of_their_guards(three_hops):
     """Each transition lies on its threshold (not at the first sample past it): touchdown at
-    the foot height ``touchdown_height``, push-off at ``tau_n = eps_tau_n``, takeoff at the
+    the foot height ``touchdown_height``, push-off at ``tau_n = eps_tau_n`` or, in the low
+    first hops from the drop, at the root of the modal-phase guard, takeoff at the
     estimated normal force ``takeoff_force``; physical contact onset at zero penetration and
     release at zero normal force.
     """
@@ -92,6 +93,7 @@ def test_events_are_roots_of_their_guards(three_hops):
     kinds = [k for _, k, src in sim.events if src == 'controller']
     assert kinds[:3] == [EVENT_TOUCHDOWN, EVENT_PUSH_OFF, EVENT_TAKEOFF]
     theta0 = None
+    triggers = []
     for (t, kind, src), y in zip(sim.events, sim.event_states):
         m = phys.measurement(t, y)
         est = ctl.contact.estimate(m.q, m.tau, m.trunk_z)
@@ -99,8 +101,16 @@ def test_events_are_roots_of_their_guards(three_hops):
             assert abs(est.foot_height - sm.touchdown_height) < 1e-8
             theta0 = m.q.copy()
         elif kind == EVENT_PUSH_OFF:
-            tau_n = ctl.law.evaluate(m.q, theta0).tau_n
-            assert abs(abs(tau_n) - sm.eps_tau_n) < 1e-6 * sm.eps_tau_n
+            terms = ctl.law.evaluate(m.q, theta0)
+            eps = ctl.machine.config.eps_tau_n              # the threshold of this target
+            if abs(abs(terms.tau_n) - eps) < 1e-6 * eps:
+                triggers.append('threshold')
+            else:
+                omega = math.sqrt(terms.lam)
+                rate = ctl.law.modal_force_rate(terms, m.q, m.dq, theta0)
+                g = ctl.machine.phase_guard(terms.tau_n, rate, omega)
+                assert abs(g) < 1e-6 * omega * abs(terms.tau_n), g
+                triggers.append('phase')
         elif kind == EVENT_TAKEOFF:
             assert abs(est.normal_force - sm.takeoff_force) < 1e-6
         elif kind == 'contact':
@@ -109,6 +119,8 @@ def test_events_are_roots_of_their_guards(three_hops):
             g = phys.ground
             pen, vfz = -phys.foot(y)[0][1], phys.foot(y)[1][1]
             assert abs(g.k_n * pen - g.c_n * vfz) < 1e-6
+    # measured: the first two hops from the 5 cm drop by the phase rule, the third at the threshold
+    assert set(triggers) == {'phase', 'threshold'} and triggers[-1] == 'threshold', triggers
 
 
 def test_eta_converges_in_tolerance_and_sampling(robot, config, three_hops):

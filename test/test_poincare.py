@@ -114,7 +114,7 @@ def test_apex_section_is_the_centre_of_mass_apex():
 
 @pytest.fixture(scope='module')
 def nominal():
-    return analyse(_robot(), _config(24.0), settle_hops=40, decay_hops=10)
+    return analyse(_robot(), _config(24.0), settle_hops=40, decay_hops=30)
 
 
 @pytest.mark.long
@@ -127,7 +127,11 @@ def test_forward_fixed_point_converged_and_exponentially_stable(nominal):
     assert r.residual < 0.05, r.residual
     assert abs(math.degrees(r.takeoff_angle) - 24.0) < 0.1
     assert r.stable, r.eigenvalues
-    assert min(r.decay[1:]) < r.decay[0]
+    # the iterated deviation (no differences) decays: the slowest pair (0.93 per hop, period
+    # 10 hops) first amplifies the 3-step start; measured max 12.2 steps over hops 1-10 and
+    # 2.5 over hops 21-30 (0.93^20 = 0.23)
+    early, late = max(r.decay[1:11]), max(r.decay[21:31])
+    assert late < 0.4 * early and late < r.decay[0], r.decay
 
 
 @pytest.mark.long
@@ -146,8 +150,9 @@ def test_eigenvalues_agree_across_steps_and_methods(nominal):
 @pytest.mark.slow
 def test_eigenvalues_agree_on_the_apex_section_at_10_deg():
     """Away from a grazing contact event the apex map is smooth: the four largest eigenvalue
-    magnitudes (0.79-0.85) agree within 0.02 over the step factors and the regression fit
-    (measured at factors 0.1-1: every magnitude within 0.010, the four largest within 0.003).
+    magnitudes (0.85, a pair at 0.53, 0.45) agree within 0.02 over the step factors and the
+    regression fit (measured at central factors 0.1-1 and the fit at 0.3: the four largest
+    within 0.006).
     """
     r = analyse(_robot(), _config(10.0), settle_hops=40, decay_hops=0)
     assert r.residual < 0.05 and abs(math.degrees(r.takeoff_angle) - 10.0) < 0.1

@@ -5,7 +5,7 @@ Robot: the event-accurate analysis hopper (``core/hybrid.py``), every controller
 mode (``step`` every 1 ms, zero-order hold, as the ROS system runs it), so the three see the
 same measurements and drive the same motors through the same springs.  Cases:
 
-1. ``modal``: the modal leg (``config/robot_hopper_analysis.yaml``: ``k2 = k1`` = 12 N m/rad,
+1. ``modal``: the modal leg (``config/robot_hopper_analysis.yaml``: ``k2 = k1`` = 18 N m/rad,
    light segments, 000 Problem 1) with ``LegController`` (``hopper_analysis_control.yaml``);
 2. ``modal_nonmodal_leg``: the same controller and gains on ``robot_hopper_nonmodal.yaml``
    (``k2 / k1 = 2``: the stance eigenvectors turn over the workspace);
@@ -81,15 +81,17 @@ TASK_SETPOINTS = {
 #: (:func:`calibrate`) on the analysis hopper.  Speed command: modal
 #: ``foot_placement.forward_speed_des``, Raibert ``forward_speed_des``; apex command: the apex
 #: the modal apex regulation aims at (``vz_takeoff_des`` from :func:`_vz_for_apex`), Raibert
-#: ``apex_des``.
-COMMANDS = {'modal': (0.113, 0.395), 'modal_nonmodal_leg': (0.113, 0.395),
-            'raibert': (0.12, 0.38), 'raibert_nonmodal_leg': (0.058, 0.38)}
+#: ``apex_des``.  The Raibert hopper's speed is not monotone in its command (at apex 0.38:
+#: 0.13 / 0.135 / 0.14 / 0.145 / 0.15 m/s give 0.093 / 0.104 / 0.104 / 0.099 / 0.111 m/s), so
+#: its first guess is a run that already matches the task.
+COMMANDS = {'modal': (0.073, 0.389), 'modal_nonmodal_leg': (0.073, 0.389),
+            'raibert': (0.145, 0.38), 'raibert_nonmodal_leg': (0.0135, 0.3796)}
 
 #: the same on the pybullet hopper (``sim_bridge.sim.BridgeSim`` at ``ENERGY_SUBSTEPS``; the
 #: Raibert hopper's speed there is not monotone in its command within +-5 %, so these first
 #: guesses are runs that already match the task)
-BRIDGE_COMMANDS = {'modal': (0.113, 0.395), 'modal_nonmodal_leg': (0.113, 0.395),
-                   'raibert': (0.16, 0.38), 'raibert_nonmodal_leg': (0.11, 0.38)}
+BRIDGE_COMMANDS = {'modal': (0.075, 0.376), 'modal_nonmodal_leg': (0.075, 0.376),
+                   'raibert': (0.16, 0.38), 'raibert_nonmodal_leg': (0.0622, 0.3701)}
 
 #: calibration: at most this many secant corrections of the commands (each one more run of
 #: warm-up and measurement), stopping when both errors are within ``CALIBRATION_TOLERANCE``

@@ -68,6 +68,9 @@ def register(subparsers) -> None:
                    help='controller model error: also the cases +F and -F (default 0.1; '
                         '0: nominal only; a negative F swaps the alternation)')
     p.add_argument('--settle-hops', type=int, default=40, help='hops before the fixed point')
+    p.add_argument('--decay-hops', type=int, default=30,
+                   help='hops iterated from the fixed point + 3 steps, no differences (001 Fig. '
+                        '8, 9; default 30: three periods of the slowest pair)')
     p.add_argument('--section', choices=('apex', 'takeoff'), default='apex',
                    help='Poincaré section: the apex of the flight (centre of mass, default; the '
                         'map is smooth there) or the controller takeoff event (001)')
@@ -285,6 +288,8 @@ def run_poincare(args) -> int:
         raise ConfigError(f'--perturb: must be in (-0.5, 0.5) (got {args.perturb})')
     if args.settle_hops < 5:
         raise ConfigError(f'--settle-hops: must be >= 5 (got {args.settle_hops})')
+    if not 1 <= args.decay_hops <= 200:
+        raise ConfigError(f'--decay-hops: must be in [1, 200] (got {args.decay_hops})')
     try:
         factors = tuple(float(f) for f in args.step_factors.split(','))
     except ValueError:
@@ -309,7 +314,8 @@ def run_poincare(args) -> int:
             results.append(analyse(robot, cfg, perturb=frac, sign=sign, start=start,
                                    settle_hops=args.settle_hops if start is None else 10,
                                    section=args.section, pattern=args.model_error,
-                                   factors=factors, progress=prog))
+                                   factors=factors, decay_hops=args.decay_hops,
+                                   progress=prog))
         except (RuntimeError, ValueError) as exc:
             # the hopper fell, or drove its leg straight (the contact estimate's singular
             # leg): no fixed point to analyse

@@ -376,9 +376,14 @@ def jacobian_regression(P: Callable, s, steps, n_samples: int | None = None,
                         progress: Callable | None = None) -> np.ndarray:
     """Jacobian by least squares over symmetric random perturbations (antithetic pairs).
 
-    ``dP = J ds`` is fitted to ``n_samples`` pairs ``P(s +- d_k)``, ``d_k = steps * u_k`` with
-    ``u_k`` Rademacher signs.  Every pair is a central difference along a random direction,
-    so the fit keeps second-order accuracy (exact for affine and quadratic maps).
+    ``dP = J ds`` is fitted to ``n_samples`` pairs ``P(s +- d_k)``,
+    ``d_k = steps * u_k / sqrt(n)`` with ``u_k`` Rademacher signs.  Every pair is a central
+    difference along a random direction, so the fit keeps second-order accuracy (exact for
+    affine and quadratic maps); the ``1 / sqrt(n)`` gives each pair the length (in steps) of
+    one coordinate step of :func:`jacobian_central`, so the two estimates at one factor see
+    the same third-order terms of the map (without it the fit's perturbations are ``sqrt(n)``
+    = 4 steps long on the 16-component apex section, and on the 10 deg forward cycle the fit at
+    factor 0.3 moved the third magnitude by 0.022 against every central estimate).
     """
     s = np.asarray(s, dtype=float)
     h = np.asarray(steps, dtype=float)
@@ -387,7 +392,7 @@ def jacobian_regression(P: Callable, s, steps, n_samples: int | None = None,
     if m < n:
         raise ValueError(f'jacobian_regression: need n_samples >= {n}')
     rng = np.random.default_rng(0) if rng is None else rng
-    U = rng.choice([-1.0, 1.0], size=(m, n))
+    U = rng.choice([-1.0, 1.0], size=(m, n)) / math.sqrt(n)
     D = U * h
     Y = np.empty((m, n))
     for k in range(m):

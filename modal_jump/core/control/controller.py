@@ -33,7 +33,7 @@ from .foot_placement import FootPlacementConfig, FootPlacementPlanner, Touchdown
 from .limits import MotorLimits
 from .phases import EVENT_TAKEOFF, EVENT_TOUCHDOWN, EVENT_PUSH_OFF, Phase, PhaseEvent
 from .stance_law import StanceLaw, StanceLawConfig, flight_damping_velocity
-from .state_machine import PhaseStateMachine, StateMachineConfig
+from .state_machine import PhaseStateMachine, StateMachineConfig, scheduled_threshold
 
 __all__ = ['LegMeasurement', 'MotorCommand', 'ControlConfig', 'LegController']
 
@@ -205,6 +205,15 @@ class LegController:
         """
         _vec2('plan.q_td', plan.q_td)
         self.target = plan
+        sm = self.config.state_machine
+        if sm.eps_tau_n_taper:
+            # eq. (20)'s threshold at this plan's target (state_machine.scheduled_threshold);
+            # a plan without one (ROS split) uses the configured target
+            a = plan.alpha_des
+            if a is None or not math.isfinite(a):
+                a = self.config.foot_placement.takeoff_angle_des
+            self.machine.config = dataclasses.replace(
+                sm, eps_tau_n=scheduled_threshold(sm.eps_tau_n, sm.eps_tau_n_taper, a))
 
     def current_mode(self, q, y_des: float | None = None):
         """Mode at ``q`` (cheap; see :meth:`FootPlacementPlanner.current_mode`)."""

@@ -190,7 +190,9 @@ class TouchdownPlan:
     ``q_td`` [rad] touchdown configuration (commanded to the motors during flight),
     ``alpha_td`` [rad] predicted touchdown velocity angle, ``alpha_to`` [rad] measured takeoff
     velocity angle, ``beta`` [rad] angle of attack used, ``y`` [rad] target mode angle
-    ``alpha_td + beta``, ``iterations``, ``residual`` [rad] ``|y - y(q_td)|``, ``converged``.
+    ``alpha_td + beta``, ``iterations``, ``residual`` [rad] ``|y - y(q_td)|``, ``converged``;
+    core only (not in the message): ``theta_hat`` [rad] the push-off amplitude of the apex
+    regulation and ``alpha_des`` [rad] the target takeoff angle the plan was made for.
     """
 
     hop_index: int
@@ -204,6 +206,7 @@ class TouchdownPlan:
     converged: bool
     t: float = 0.0
     theta_hat: float | None = None   # [rad] push-off amplitude (apex regulation), None: constant
+    alpha_des: float | None = None   # [rad] target takeoff angle of the plan (threshold schedule)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -361,7 +364,8 @@ class FootPlacementPlanner:
                              alpha_td=alpha_td, alpha_to=alpha_to, beta=self.beta, y=y,
                              iterations=int(res.iterations), residual=float(res.residual),
                              converged=bool(res.converged), t=float(t),
-                             theta_hat=self.theta_hat if self.regulates_apex else None)
+                             theta_hat=self.theta_hat if self.regulates_apex else None,
+                             alpha_des=self.desired_takeoff_angle(v))
         self.last_plan = plan
         return plan
 
@@ -372,7 +376,8 @@ class FootPlacementPlanner:
         plan = TouchdownPlan(hop_index=0, q_td=np.array(res.q, dtype=float), alpha_td=alpha_td,
                              alpha_to=0.0, beta=self.beta, y=y, iterations=int(res.iterations),
                              residual=float(res.residual), converged=bool(res.converged),
-                             t=float(t), theta_hat=self.theta_hat if self.regulates_apex else None)
+                             t=float(t), theta_hat=self.theta_hat if self.regulates_apex else None,
+                             alpha_des=self.desired_takeoff_angle())
         self.last_plan = plan
         return plan
 
@@ -407,4 +412,5 @@ class FootPlacementPlanner:
                              alpha_to=float(alpha_to) if math.isfinite(alpha_to) else 0.0,
                              beta=self.beta, y=alpha_td + self.beta,
                              iterations=0, residual=math.inf, converged=False, t=float(t),
-                             theta_hat=self.theta_hat if self.regulates_apex else None)
+                             theta_hat=self.theta_hat if self.regulates_apex else None,
+                             alpha_des=self.desired_takeoff_angle())

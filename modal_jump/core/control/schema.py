@@ -65,6 +65,10 @@ class StateMachineSchema(Schema):
         doc='also push off once the phase atan2(omega tau_n, d tau_n/dt) of the modal '
             'oscillation reaches this (pi/2: the peak of tau_n), with tau_n above '
             'eps_tau_n / 2; null: off')
+    eps_tau_n_taper: float = number(
+        '1/rad^2', ge=0, le=100, default=0.0,
+        doc='threshold scheduled on the target takeoff angle, '
+            'eps_tau_n / (1 + taper alpha_des^2); 0: constant')
 
     def _cross_check(self, where):
         pre = f'{where}.' if where else ''

@@ -15,7 +15,11 @@ A plain object fed time-stamped measurements; it never reads a clock.
   while ``tau_n`` exceeds half of ``eps_tau_n`` (phi* = pi/2: the peak of tau_n).  An
   extension of 001 for hops in which ``tau_n`` reaches the threshold late or never: a
   lower hop, or a controller whose model springs read ``tau_n`` low.  The ratio
-  ``tau_n / (d tau_n/dt)`` does not depend on a scale error of the model's stiffness;
+  ``tau_n / (d tau_n/dt)`` does not depend on a scale error of the model's stiffness.
+  With ``eps_tau_n_taper`` the threshold is scheduled on the target takeoff angle,
+  ``eps_tau_n / (1 + taper alpha_des^2)`` (:func:`scheduled_threshold`; the controller sets it
+  from each touchdown plan): the modal amplitude of a touchdown shrinks as the hopper leans
+  forward, so one threshold would act at a different point of the compression at each target;
 * takeoff (stance / push-off -> flight): the estimated normal force falls to
   ``takeoff_force`` (the paper's f_n^c = 0, with a margin), or the foot is higher than
   ``takeoff_height``.
@@ -56,6 +60,7 @@ class StateMachineConfig:
     debounce: int = 1                 # consecutive samples a condition must hold
     touchdown_rise_speed: float = math.inf  # [m/s] height touchdown only for a slower-rising foot
     push_off_phase: float | None = None  # [rad] also push off at this modal phase (None: off)
+    eps_tau_n_taper: float = 0.0     # [1/rad^2] eps_tau_n / (1 + taper alpha_des^2) (0: constant)
 
     def __post_init__(self):
         for name in ('touchdown_height', 'takeoff_height', 'takeoff_force', 'eps_tau_n',
@@ -75,8 +80,23 @@ class StateMachineConfig:
         if self.push_off_phase is not None and not (0.0 < self.push_off_phase < math.pi):
             raise ValueError(f'state_machine.push_off_phase: must be in (0, pi) or None '
                              f'(got {self.push_off_phase})')
+        if not (math.isfinite(self.eps_tau_n_taper) and self.eps_tau_n_taper >= 0.0):
+            raise ValueError(f'state_machine.eps_tau_n_taper: must be finite and >= 0 '
+                             f'(got {self.eps_tau_n_taper})')
         if int(self.debounce) != self.debounce or self.debounce < 1:
             raise ValueError(f'state_machine.debounce: must be an integer >= 1 (got {self.debounce})')
+
+
+def scheduled_threshold(eps_tau_n: float, taper: float, alpha_des: float) -> float:
+    """Push-off threshold of eq. (20) at the target takeoff angle ``alpha_des`` [rad]:
+    ``eps_tau_n / (1 + taper alpha_des^2)``; ``taper = 0``: 001's constant threshold.
+
+    Why (docs/notes/control.md, "Forward cycle"): at touchdown the velocity meets the mode
+    at an angle that grows with the lean, so the peak of ``tau_n`` is lower at an inclined
+    target (on the analysis hopper ``tau_n`` at 71 % of the compression depth is 5.6 N m at
+    0 deg and 4.6 N m at 25 deg); even in ``alpha_des``, as that angle is.
+    """
+    return eps_tau_n / (1.0 + taper * alpha_des * alpha_des)
 
 
 class PhaseStateMachine:
