@@ -15,7 +15,7 @@ import pytest
 SELF_INTERRUPTING = textwrap.dedent('''
     import os, signal, time
     os.kill(os.getpid(), signal.SIGINT)
-    time.sleep(5.0)           # the handler runs here, at the next bytecode
+    time.sleep(0.1)           # the handler runs here, at the next bytecode (main must not run)
 
     def main():
         print('main ran')
