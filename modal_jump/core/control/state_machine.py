@@ -93,9 +93,9 @@ def scheduled_threshold(eps_tau_n: float, taper: float, alpha_des: float) -> flo
 
     Why (docs/notes/control.md, "Forward cycle"): at touchdown the velocity meets the mode
     at the angle of attack beta, up to 12 deg at 0-10 deg and 38 deg at 25 deg on the
-    analysis hopper, so the peak of ``tau_n`` is lower at a steep target (on the analysis hopper ``tau_n`` at 71 % of the compression depth is 5.6 N m at
-    0 deg and 4.6 N m at 25 deg); even in ``alpha_des``: a backward target is the mirror
-    image of a forward one.
+    analysis hopper, so the peak of ``tau_n`` is lower at a steep target (there ``tau_n`` at
+    71 % of the compression depth is 5.6 N m at 0 deg and 4.6 N m at 25 deg); even in
+    ``alpha_des``: a backward target is the mirror image of a forward one.
     """
     return eps_tau_n / (1.0 + taper * alpha_des * alpha_des)
 
