@@ -168,6 +168,22 @@ def test_report_reads_a_namespaced_system(tmp_path):
         make_report(str(tmp_path / 'both'), str(tmp_path / 'out_both'))
     assert make_report(str(tmp_path / 'both'), str(tmp_path / 'o1'), '/robot1')['hops'] == 6
     assert make_report(str(tmp_path / 'both'), str(tmp_path / 'o2'), '/robot2')['hops'] == 4
+    env = dict(os.environ, PYTHONPATH=ROOT)
+
+    def cli(*extra):
+        return subprocess.run([sys.executable, '-m', 'modal_jump.cli', 'report',
+                               str(tmp_path / 'both'), '--out', str(tmp_path / 'o3'), '--json',
+                               *extra], cwd=str(tmp_path), env=env, capture_output=True,
+                              text=True, timeout=120)
+    r = cli('--namespace', 'robot2')
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)['hops'] == 4
+    r = cli()
+    assert r.returncode == 2 and 'name it with --namespace' in r.stderr
+    r = cli('--namespace', '/robot9')
+    assert r.returncode == 2 and "its namespaces: ['/robot1', '/robot2']" in r.stderr
+    r = cli('--namespace', '9robot')
+    assert r.returncode == 2 and 'not a valid ROS namespace' in r.stderr
 
 
 def test_report_names_missing_topic_and_reads_truncated_bag(tmp_path):

@@ -19,7 +19,9 @@ figure                 content                                          topics
 =====================  ===============================================  ==========================
 
 A bag of a system in a namespace (``/robot1/odom``, ...) is read the same way: the names above
-are those of the root namespace, the report reads them in the one namespace the bag holds.
+are those of the root namespace, the report reads them in the one namespace the bag holds.  A
+bag of several systems (``/robot1/...``, ``/robot2/...``) is refused unless ``--namespace``
+names the one to read.
 
 Two layouts of the robot state are read: the one message per step on ``/joint_states``
 (links, motors as ``<joint>_motor``, trunk as the base joints ``base_x``, ``base_z``,
@@ -42,6 +44,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+#: the topics the report reads (root-namespace names)
+_TOPICS = ('/odom', '/phase_events', '/touchdown_target', '/efficiency', '/joint_states',
+           '/motor_states')
 PHASE_NAMES = {0: 'flight', 1: 'stance', 2: 'push-off'}
 PHASE_COLOURS = {0: '#9ecae1', 1: '#31a354', 2: '#e6550d'}
 
@@ -54,6 +59,9 @@ def register(subparsers) -> None:
                     'power and pitch from a bag (MCAP) into DIR, with an index.html.')
     p.add_argument('bag', metavar='BAG', help='bag directory or .mcap file')
     p.add_argument('--out', required=True, metavar='DIR', help='output directory (created)')
+    p.add_argument('--namespace', metavar='NS', default=None,
+                   help="the system to read when the bag holds several ('/robot1' or "
+                        "'robot1'; '/' the root namespace); default: the one the bag holds")
     p.add_argument('--json', action='store_true', help='print one JSON object')
     p.set_defaults(func=run)
 
@@ -157,9 +165,7 @@ def read_run(bag: str, namespace: str | None = None) -> RunSeries:
     motors: dict[float, dict] = {}     # stamp -> name -> dtheta
     if namespace is None:
         namespace = bag_namespace(topic_names(bag))
-    topics = {in_namespace(t, namespace): t for t in (
-        '/odom', '/phase_events', '/touchdown_target', '/efficiency', '/joint_states',
-        '/motor_states')}
+    topics = {in_namespace(t, namespace): t for t in _TOPICS}
     for m in read_messages(bag, topics, stats=stats):
         topic = topics[m.topic]
         s.counts[topic] = s.counts.get(topic, 0) + 1
@@ -379,10 +385,40 @@ def _write_html(path: str, r: dict) -> None:
         fh.write(page)
 
 
+def choose_namespace(topics, namespace: str | None) -> str:
+    """The namespace ``report`` reads from a bag with ``topics``: ``namespace`` normalised
+    (:func:`modal_jump.nodes.system.normalize_namespace`), or the bag's one namespace when it is
+    None.
+
+    Raises
+    ------
+    ValueError
+        ``namespace`` is not a ROS namespace, or holds none of the report's topics (the message
+        names the bag's namespaces); None with a bag of several systems.
+    """
+    from modal_jump.nodes.recording import bag_namespace, in_namespace
+    from modal_jump.nodes.system import normalize_namespace
+    topics = set(topics)
+    if namespace is None:
+        try:
+            return bag_namespace(topics)
+        except ValueError as exc:
+            raise ValueError(f'{exc}: name it with --namespace') from None
+    ns = normalize_namespace(namespace)
+    if not any(in_namespace(t, ns) in topics for t in _TOPICS):
+        held = sorted({t[:-len(tail)] or '/' for t in topics for tail in _TOPICS
+                       if t.endswith(tail)})
+        raise ValueError(f'namespace {ns or "/"!r}: the bag has none of {list(_TOPICS)} in it '
+                         f'(its namespaces: {held})')
+    return ns
+
+
 def run(args: argparse.Namespace) -> int:
     from modal_jump.cli import emit
+    from modal_jump.nodes.recording import topic_names
     try:
-        r = make_report(args.bag, args.out)
+        ns = choose_namespace(topic_names(args.bag), args.namespace)
+        r = make_report(args.bag, args.out, ns)
     except (OSError, ValueError) as exc:
         print(f'modal-jump report: {exc}', file=sys.stderr)
         return 2
