@@ -396,7 +396,7 @@ def choose_namespace(topics, namespace: str | None) -> str:
         ``namespace`` is not a ROS namespace, or holds none of the report's topics (the message
         names the bag's namespaces); None with a bag of several systems.
     """
-    from modal_jump.nodes.recording import bag_namespace, in_namespace
+    from modal_jump.nodes.recording import bag_namespace, bag_namespaces, in_namespace
     from modal_jump.nodes.system import normalize_namespace
     topics = set(topics)
     if namespace is None:
@@ -406,8 +406,7 @@ def choose_namespace(topics, namespace: str | None) -> str:
             raise ValueError(f'{exc}: name it with --namespace') from None
     ns = normalize_namespace(namespace)
     if not any(in_namespace(t, ns) in topics for t in _TOPICS):
-        held = sorted({t[:-len(tail)] or '/' for t in topics for tail in _TOPICS
-                       if t.endswith(tail)})
+        held = [n or '/' for n in bag_namespaces(topics)]
         raise ValueError(f'namespace {ns or "/"!r}: the bag has none of {list(_TOPICS)} in it '
                          f'(its namespaces: {held})')
     return ns

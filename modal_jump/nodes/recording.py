@@ -84,26 +84,31 @@ def in_namespace(topic: str, namespace: str) -> str:
     return namespace.rstrip('/') + '/' + name
 
 
+def bag_namespaces(topics: Iterable[str]) -> list:
+    """The namespaces of the systems whose topics (a bag's topic names) appear in ``topics``,
+    sorted: ``''`` for un-namespaced ones (``/joint_states``), ``'/robot1'`` for
+    ``/robot1/joint_states``, ...; a topic counts when it ends in one of the recorder's
+    topics (``/diagnostics`` aside, shared by every system).
+    """
+    tails = ['/' + t.lstrip('/') for t in DEFAULT_TOPICS if t != '/diagnostics']
+    return sorted({t[:-len(tail)] for t in set(topics) for tail in tails if t.endswith(tail)})
+
+
 def bag_namespace(topics: Iterable[str]) -> str:
     """The namespace of the system whose ``topics`` (a bag's topic names) a recorder wrote:
     ``''`` when the table's topics appear un-namespaced (``/joint_states``, or none of them at
     all), ``'/robot1'`` when they appear as ``/robot1/joint_states``, ...
+    (:func:`bag_namespaces`).
 
     Raises
     ------
     ValueError
         Topics of several namespaces (named): the caller must say which one.
     """
-    topics = set(topics)
-    tails = ['/' + t.lstrip('/') for t in DEFAULT_TOPICS if t != '/diagnostics']
-    found = set()
-    for t in topics:
-        for tail in tails:
-            if t.endswith(tail):
-                found.add(t[:-len(tail)])
+    found = bag_namespaces(topics)
     if len(found) > 1:
-        raise ValueError(f'topics of several namespaces: {sorted(found)} (choose one)')
-    return found.pop() if found else ''
+        raise ValueError(f'topics of several namespaces: {found} (choose one)')
+    return found[0] if found else ''
 
 _PRIMITIVES = frozenset((
     'bool', 'byte', 'char', 'float32', 'float64', 'int8', 'uint8', 'int16', 'uint16',
