@@ -5,7 +5,7 @@
 # hopper_control.yaml); quadruped: is the coordination of 001 §V-E (multi_leg.py).
 # How these numbers were found, what they do and what does not work yet: docs/notes/quadruped.md
 # (bridge, 0-8 cm drops: 60 s of pronking forward at +0.23 m/s, no fall, |pitch| < 6 deg,
-# trunk takeoff angle within ~2 deg RMS of its 0.45 rad target after the ramp).
+# trunk takeoff angle within 1.0-1.2 deg RMS of its 0.45 rad target in the last 30 s).
 stance:
   k_y: 5.0            # [N m/rad] mode-angle potential, 001 eq. (21)
   y_des: 0.25         # [rad] in the world frame (quadruped.stance_pitch_compensation); leans the
@@ -68,6 +68,11 @@ quadruped:
                               # plans without a step of the beta law (its angle is meaningless)
   k_alpha_p: -0.3             # [-] proportional term of the beta law (PI): damps the ~9-hop
                               # oscillation of the takeoff angle that the integral law alone leaves
+  steady_hops: 50             # [hops] from the 50th common plan on (10 after the ramp) the beta
+  k_alpha_steady: -0.12       # [-]    law runs with these gains: a first-order return map
+  k_alpha_p_steady: -0.65     # [-]    identified in the steady gait (pole 1.35, gain -1.57)
+                              # makes the ramp's PI oscillate (|lambda| 1.19, period 9.4 hops);
+                              # these damp it (|lambda| 0.72): takeoff-angle RMS error 1 deg (notes)
   k_touchdown_speed: 0.2      # [rad s/m] push-off amplitude theta_hat + k (v_ref - |vz_TD|), same
   touchdown_speed_ref: 0.6    # [m/s]     stance: a drop's fast landing pushes less (8 cm drops)
   push_off_limit: 0.2         # [rad]

@@ -269,6 +269,41 @@ def test_common_plan_one_beta_one_target(robot, cfg):
     assert qc._beta == pytest.approx(beta, abs=1e-12)
 
 
+def test_common_plan_steady_gains(robot, cfg):
+    """``quadruped.steady_hops``: the plan after ``steady_hops`` common plans (not one
+    earlier) steps the law with ``k_alpha_steady`` and plans its flight with
+    ``k_alpha_p_steady``; the gains file's ``k_alpha`` / ``k_alpha_p`` before.  Checked
+    against the closed form of the PI step, and the rule is the one the mode-matching node
+    calls (``steady_gains``).
+    """
+    from types import SimpleNamespace
+    from modal_jump.core.control.common_plan import steady_gains
+    q = cfg.quadruped
+    assert q.steady_hops > q.ramp_hops > 0 and q.k_alpha_steady != cfg.foot_placement.k_alpha
+    assert steady_gains(q, int(q.steady_hops) - 1) is None
+    assert steady_gains(q, int(q.steady_hops)) == (q.k_alpha_steady, q.k_alpha_p_steady)
+    assert steady_gains(dataclasses.replace(q, steady_hops=0.0), 10 ** 6) is None
+    with pytest.raises(ValueError, match='k_alpha_steady'):
+        dataclasses.replace(q, k_alpha_steady=float('nan'))
+    qc = make_quadruped_controller(robot, cfg)
+    v = np.array([0.27, 0.56])
+    qv = np.asarray(qc.legs['fore'].target.q_td, float)
+    meas = {n: dataclasses.replace(_meas(qv), trunk_velocity=v, trunk_z=0.16) for n in SIDES}
+    out = {n: SimpleNamespace(events=[SimpleNamespace(event='takeoff')]) for n in SIDES}
+    alpha_des = cfg.foot_placement.takeoff_angle_des       # past the ramp
+    err = math.atan2(v[0], v[1]) - alpha_des
+    for made, (k_i, k_p) in ((int(q.steady_hops) - 1, (cfg.foot_placement.k_alpha, q.k_alpha_p)),
+                             (int(q.steady_hops), (q.k_alpha_steady, q.k_alpha_p_steady))):
+        qc._common_hops, qc._beta = made, 0.5
+        qc.set_ramp_fraction(1.0)
+        qc._common_plan(1.0, meas, out)
+        beta = 0.5 - k_i * err                              # the law's integral
+        assert qc._beta == pytest.approx(beta, abs=1e-12)
+        for n in SIDES:
+            assert qc.legs[n].planner.config.k_alpha == k_i
+            assert qc.legs[n].target.beta == pytest.approx(beta - k_p * err, abs=1e-12)
+
+
 def test_common_plan_keeps_beta_on_a_sinking_takeoff(robot, cfg):
     """``min_takeoff_vz``: a common takeoff with the trunk not rising faster than that (a foot
     bouncing off in a landing, atan2(vx, vz < 0) ~ 180 deg) is planned with the current beta,
@@ -453,12 +488,13 @@ def _forward_figures(takeoffs, cfg, first):
 @pytest.mark.parametrize('drop', [0.0, 0.04, 0.08])
 def test_bridge_forward_pronk(robot, cfg, drop):
     """Forward pronk in the pybullet bridge (URDF masses 0.12/0.08 kg) from 0, 4 and 8 cm
-    drops, 20 s: no fall, |pitch| < 15 deg (measured max 5.7-5.8 deg), >= 80 hops (measured
-    88-90), feet leaving together (median < 10 ms, max < 15 ms; measured 9 / 10-11 ms); after
+    drops, 20 s: no fall, |pitch| < 15 deg (measured max 5.7 deg), >= 80 hops (measured
+    88-90), feet leaving together (median < 10 ms, max < 15 ms; measured 9 / 10 ms); after
     the 40-hop ramp of the takeoff-angle target (0.45 rad) and y_des (0.25 rad) the
     trunk-centre takeoff angle is within 2.5 deg RMS of its target over the last 10 hops
-    (measured 0.8-2.3 deg) and the mean error from hop 45 on is < 1.5 deg (measured |.| <=
-    0.09 deg); forward speed from hop 45 on >= 0.21 m/s (measured 0.225-0.228 m/s).
+    (measured 0.6-1.5 deg, the steady gains act from hop 50) and the mean error from hop 45
+    on is < 1.5 deg (measured |.| <= 0.31 deg); forward speed from hop 45 on >= 0.21 m/s
+    (measured 0.226-0.228 m/s).
     """
     pytest.importorskip('pybullet')
     takeoffs, pitch, st = _bridge_pronk(robot, cfg, drop, 20.0)
@@ -479,15 +515,20 @@ def test_bridge_forward_pronk(robot, cfg, drop):
 @pytest.mark.sim
 @pytest.mark.parametrize('drop', [0.0, 0.08])
 def test_bridge_forward_pronk_one_minute(robot, cfg, drop):
-    """60 s from 0 and 8 cm drops: no fall, |pitch| <= 15 deg (measured 5.9 / 6.0 deg), forward
+    """60 s from 0 and 8 cm drops: no fall, |pitch| <= 15 deg (measured 5.7 deg), forward
     speed over the last 30 s (trunk x between the first takeoff after 30 s and the last,
-    whole hops) >= 0.22 m/s (measured 0.227 / 0.228 m/s; the 0.3 m/s aimed at is not reached,
-    docs/notes/quadruped.md "Towards 0.3 m/s").
+    whole hops) >= 0.22 m/s (measured 0.229 m/s; the 0.3 m/s aimed at is not reached,
+    docs/notes/quadruped.md "Towards 0.3 m/s"), and the beta law's steady gains hold the
+    trunk-centre takeoff angle within 2 deg RMS of its target over those hops (measured 1.16 /
+    0.99 deg; 2.9 / 3.2 deg with the ramp's gains throughout, whose ~9-hop oscillation they
+    damp).
     """
     pytest.importorskip('pybullet')
     takeoffs, pitch, st = _bridge_pronk(robot, cfg, drop, 60.0)
     assert st.t > 59.999 and not st.body_contact
     assert np.max(np.abs(pitch)) <= math.radians(15.0)
     first = next(k for k, rec in enumerate(takeoffs['fore']) if rec[0] >= 30.0)
-    speed, _, _ = _forward_figures(takeoffs, cfg, first)
+    speed, alpha, target = _forward_figures(takeoffs, cfg, first)
     assert speed >= 0.22
+    err = alpha[first:] - target[first:]
+    assert np.sqrt(np.mean(err ** 2)) < math.radians(2.0)

@@ -42,7 +42,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from modal_jump.core.control import FootPlacementPlanner
-from modal_jump.core.control.common_plan import common_plan
+from modal_jump.core.control.common_plan import common_plan, steady_gains
 from modal_jump.core.control.multi_leg import trunk_centre_velocity
 from modal_jump.core.leg_state import hip_state
 from modal_jump.core.matching import MatchingError
@@ -380,10 +380,14 @@ class ModeMatchingNode(Node):
                 a = ramp_fraction(self._common_plans, self._ramp_hops) * self._ramp_end
                 for p in self.planners.values():
                     p.set_desired_takeoff_angle(a)
+            law = dict(self._plan_law)
+            gains = steady_gains(self.setup.control.quadruped, self._common_plans)
+            if gains is not None:
+                law.update(k_alpha=gains[0], k_alpha_p=gains[1])
             self._common_plans += 1
             common = common_plan(self.planners, stamp * 1e-9, trunk_centre_velocity(meas),
                                  z - self.setup.foot_radius, hop, beta=self._common_beta,
-                                 **self._plan_law)
+                                 **law)
             self._common_beta = common.beta
             plans = common.plans
             for leg, plan in plans.items():

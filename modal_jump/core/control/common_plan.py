@@ -6,6 +6,11 @@ trunk-centre velocity and the mean hip height at that instant — and one angle 
 each leg's own takeoff see velocities a few ms apart; the legs' repetitive laws integrate that
 difference and their betas drift apart (10 deg in 20 s, docs/notes/quadruped.md).
 
+The law's gains can change once (:func:`steady_gains`): the ramp of a forward gait runs with
+the gains file's ``foot_placement.k_alpha`` / ``quadruped.k_alpha_p``; after
+``quadruped.steady_hops`` common plans the steady gains ``k_alpha_steady`` /
+``k_alpha_p_steady`` take over (docs/notes/quadruped.md, "Forward gait", item 6).
+
 Shared by :class:`modal_jump.core.control.QuadrupedController` (planners inside the controller)
 and the ROS mode-matching node (planners in their own process), so both run the same law.
 """
@@ -19,7 +24,7 @@ import numpy as np
 
 from .foot_placement import takeoff_angle
 
-__all__ = ['CommonPlan', 'common_plan']
+__all__ = ['CommonPlan', 'common_plan', 'steady_gains']
 
 
 @dataclass(frozen=True)
@@ -28,9 +33,23 @@ class CommonPlan:
     beta: float          # [rad] common beta after this hop's step of the law
 
 
+def steady_gains(quadruped, plans_made: int) -> tuple[float, float] | None:
+    """``(k_alpha, k_alpha_p)`` of the common beta law for the plan after ``plans_made``
+    common plans: the steady gains (``quadruped.k_alpha_steady``, ``k_alpha_p_steady``) once
+    ``plans_made >= quadruped.steady_hops > 0``; None before (the gains file's
+    ``foot_placement.k_alpha`` and ``quadruped.k_alpha_p`` apply).  ``quadruped``: a
+    :class:`~modal_jump.core.control.QuadrupedConfig`.  The one rule of the controller and the
+    mode-matching node.
+    """
+    hops = float(getattr(quadruped, 'steady_hops', 0.0) or 0.0)
+    if hops > 0.0 and int(plans_made) >= hops:
+        return float(quadruped.k_alpha_steady), float(quadruped.k_alpha_p_steady)
+    return None
+
+
 def common_plan(planners: Mapping, t: float, velocity, takeoff_height: float | None,
                 hop_index, beta: float | None = None, *, min_takeoff_vz: float = -math.inf,
-                k_alpha_p: float = 0.0) -> CommonPlan:
+                k_alpha_p: float = 0.0, k_alpha: float | None = None) -> CommonPlan:
     """Plan every leg from one flight state with one ``beta`` (module notes; 001 §V-B).
 
     Parameters
@@ -55,6 +74,10 @@ def common_plan(planners: Mapping, t: float, velocity, takeoff_height: float | N
         [-] proportional term (PI form of the 001 §V-B law, same sign as ``k_alpha``): this
         flight is planned with ``beta - k_alpha_p (alpha_TO - alpha_des)`` (clamped to
         ``beta_max``) while the returned beta stays the law's integral.  0: the paper's law.
+    k_alpha : float, optional
+        [-] integral gain of the law from this plan on: set on every planner
+        (:meth:`FootPlacementPlanner.set_beta_gain`) before it plans.  None: the planners' own
+        ``foot_placement.k_alpha``.
 
     Returns
     -------
@@ -65,7 +88,7 @@ def common_plan(planners: Mapping, t: float, velocity, takeoff_height: float | N
     Raises
     ------
     ValueError
-        No planners, non-finite ``beta`` or ``t``, mis-sized velocity.
+        No planners, non-finite ``beta``, ``t`` or ``k_alpha``, mis-sized velocity.
     """
     if not planners:
         raise ValueError('planners: need at least one leg')
@@ -81,6 +104,8 @@ def common_plan(planners: Mapping, t: float, velocity, takeoff_height: float | N
     update = bool(v[1] > min_takeoff_vz)
     plans = {}
     for leg, p in planners.items():
+        if k_alpha is not None:
+            p.set_beta_gain(k_alpha)
         p.beta = float(beta)
         hop = hop_index[leg] if isinstance(hop_index, Mapping) else hop_index
         plans[leg] = p.on_takeoff(t, v, int(hop), takeoff_height=takeoff_height,

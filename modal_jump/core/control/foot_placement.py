@@ -261,6 +261,14 @@ class FootPlacementPlanner:
             raise ValueError(f'takeoff_angle_des: must be finite with |.| < pi/2 (got {alpha})')
         self._alpha_des, self._speed_des = alpha, None
 
+    def set_beta_gain(self, k_alpha: float) -> None:
+        """Integral gain ``k_alpha`` [-] of the repetitive beta law from the next takeoff on
+        (the config is replaced by a copy; a non-finite gain raises ``ValueError``).
+        """
+        k_alpha = float(k_alpha)
+        if k_alpha != self.config.k_alpha:
+            self.config = dataclasses.replace(self.config, k_alpha=k_alpha)
+
     def set_desired_forward_speed(self, speed: float) -> None:
         """Forward speed set point [m/s]: alpha_des = atan2(V, vz_TO) at each takeoff."""
         speed = float(speed)

@@ -38,6 +38,12 @@ leaves the coupling analysis to future work.  What we do (docs/notes/quadruped.m
   stance towards ``y_des``), and stepping both at once from a drop falls in the first hop
   (docs/notes/quadruped.md, "Forward speed").  It advances in the common plan (planners in
   the controller); otherwise it stays at 0 (:meth:`QuadrupedController.set_ramp_fraction`).
+* **Steady gains of the beta law** (``steady_hops``, with ``common_plan``): after
+  ``steady_hops`` common plans the law runs with ``k_alpha_steady`` / ``k_alpha_p_steady``
+  (:func:`steady_gains`).  The ramp's gains leave a ~9-hop oscillation of the takeoff angle
+  in the steady forward gait; a first-order model of the return map identified from it has
+  an unstable open-loop pole (1.35), and a larger proportional with a smaller integral gain
+  damps it (docs/notes/quadruped.md, "Forward gait", item 6).
 * **Synchrony of push-off** (``sync_push_off``, off: made the pitch worse).
 * All corrections are joint torques ``J_hip^T dF`` (world forces rotated into the trunk frame)
   passed to the leg controllers as ``extra_torque``; in flight nothing is added.
@@ -53,7 +59,7 @@ import math
 
 import numpy as np
 
-from .common_plan import common_plan
+from .common_plan import common_plan, steady_gains
 from .contact import _ground_force_f
 from .controller import LegMeasurement
 from .phases import Phase
@@ -85,8 +91,8 @@ def _hip_jacobian_f(ctl, q):
 _NONNEG = ('hip_offset', 'k_pitch', 'd_pitch', 'tension_gain', 'max_extra_force',
            'single_leg_gain', 'momentum_gain', 'trunk_mass', 'trunk_inertia',
            'max_length_offset', 'ramp_hops', 'k_touchdown_speed',
-           'touchdown_speed_ref', 'push_off_limit')
-_SIGNED = ('k_alpha_p', 'min_takeoff_vz')     # any finite value (min_takeoff_vz: or null)
+           'touchdown_speed_ref', 'push_off_limit', 'steady_hops')
+_SIGNED = ('k_alpha_p', 'k_alpha_steady', 'k_alpha_p_steady')     # any finite value
 _FLAGS = ('sync_push_off', 'moment_feedforward', 'common_velocity', 'stance_pitch_compensation',
           'sync_touchdown', 'common_plan')
 
@@ -121,6 +127,9 @@ class QuadrupedConfig:
     touchdown_speed_ref: float = 0.6  # [m/s] downward trunk speed at touchdown of the steady hop
     push_off_limit: float = 0.2     # [rad] clamp |theta_hat| of that law
     k_alpha_p: float = 0.0          # [-] proportional term of the common beta law (sign of k_alpha)
+    steady_hops: float = 0.0        # [hops] common plans after which the steady gains act (0: off)
+    k_alpha_steady: float = 0.0     # [-] integral gain of the common beta law from then on
+    k_alpha_p_steady: float = 0.0   # [-] its proportional term from then on
 
     def __post_init__(self):
         for name in _NONNEG:
@@ -134,9 +143,10 @@ class QuadrupedConfig:
         for name in _FLAGS:
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f'quadruped.{name}: must be true or false')
-        if isinstance(self.k_alpha_p, bool) or not (isinstance(self.k_alpha_p, (int, float))
-                                                    and math.isfinite(self.k_alpha_p)):
-            raise ValueError(f'quadruped.k_alpha_p: must be finite (got {self.k_alpha_p!r})')
+        for name in _SIGNED:
+            v = getattr(self, name)
+            if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v)):
+                raise ValueError(f'quadruped.{name}: must be finite (got {v!r})')
         v = self.min_takeoff_vz
         if v is not None and (isinstance(v, bool) or not (isinstance(v, (int, float))
                                                           and math.isfinite(v))):
@@ -627,11 +637,13 @@ class QuadrupedController:
         if self._beta is None:
             self._beta = float(np.mean([p.beta for p in planners]))
         c = self.config
+        gains = steady_gains(c, self._common_hops)
         res = common_plan({n: self.legs[n].planner for n in self.SIDES}, t, v, z,
                           {n: self.legs[n].hop_index for n in self.SIDES}, beta=self._beta,
                           min_takeoff_vz=(-math.inf if c.min_takeoff_vz is None
                                           else c.min_takeoff_vz),
-                          k_alpha_p=c.k_alpha_p)
+                          k_alpha_p=c.k_alpha_p if gains is None else gains[1],
+                          k_alpha=None if gains is None else gains[0])
         self._beta = res.beta
         plans = res.plans
         for n in self.SIDES:

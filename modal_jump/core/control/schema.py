@@ -169,6 +169,12 @@ class QuadrupedSchema(Schema):
     min_takeoff_vz: float | None = number('m/s', nullable=True,
                                           doc='slower upward takeoffs keep beta; null: off')
     k_alpha_p: float = number('-', default=0.0, doc='proportional term of the common beta law')
+    steady_hops: float = number('hops', ge=0, default=0.0,
+                                doc='common plans after which the steady beta-law gains act; 0: off')
+    k_alpha_steady: float = number('-', default=0.0,
+                                   doc='integral gain of the common beta law after steady_hops')
+    k_alpha_p_steady: float = number('-', default=0.0,
+                                     doc='proportional term of the common beta law after steady_hops')
     k_touchdown_speed: float = number('rad s/m', ge=0, default=0.0,
                                       doc='push-off amplitude from the touchdown speed; 0: off')
     touchdown_speed_ref: float = number('m/s', ge=0, default=0.6)
