@@ -119,14 +119,15 @@ def test_ledger_is_the_work_on_the_links_in_flight():
 
 
 def _in_place(cfg):
-    """The quadruped gains without the forward set points (y_des, takeoff-angle target and ramp
-    at 0): the in-place pronk (docs/notes/quadruped.md, "In-place gait").
+    """The quadruped gains without the forward gait's parts (y_des, takeoff-angle target, ramp
+    and steady beta-law gains at 0): the in-place pronk (docs/notes/quadruped.md, "In-place
+    gait").
     """
     import dataclasses
     return dataclasses.replace(
         cfg, stance=dataclasses.replace(cfg.stance, y_des=0.0),
         foot_placement=dataclasses.replace(cfg.foot_placement, takeoff_angle_des=0.0),
-        quadruped=dataclasses.replace(cfg.quadruped, ramp_hops=0.0))
+        quadruped=dataclasses.replace(cfg.quadruped, ramp_hops=0.0, steady_hops=0.0))
 
 
 def _closed_loop_cycles(robot_name, substeps, seconds, in_place=False):
