@@ -41,9 +41,8 @@ def steady_gains(quadruped, plans_made: int) -> tuple[float, float] | None:
     :class:`~modal_jump.core.control.QuadrupedConfig`.  The one rule of the controller and the
     mode-matching node.
     """
-    hops = float(getattr(quadruped, 'steady_hops', 0.0) or 0.0)
-    if hops > 0.0 and int(plans_made) >= hops:
-        return float(quadruped.k_alpha_steady), float(quadruped.k_alpha_p_steady)
+    if 0.0 < quadruped.steady_hops <= plans_made:
+        return quadruped.k_alpha_steady, quadruped.k_alpha_p_steady
     return None
 
 
