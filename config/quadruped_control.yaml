@@ -4,15 +4,19 @@
 # one raises ConfigError naming the field.  Sections stance .. limits are per leg (as in
 # hopper_control.yaml); quadruped: is the coordination of 001 §V-E (multi_leg.py).
 # How these numbers were found, what they do and what does not work yet: docs/notes/quadruped.md
-# (bridge, 0-8 cm drops: 60 s of pronking forward at +0.23 m/s, no fall, |pitch| < 6 deg,
-# trunk takeoff angle within 1.0-1.2 deg RMS of its 0.45 rad target in the last 30 s).
+# (bridge, 0-8 cm drops: 60 s of pronking forward at +0.26 m/s, no fall, |pitch| < 7 deg,
+# trunk takeoff angle within 0.6-0.7 deg RMS of its 0.445 rad target in the last 30 s).
+# The forward-gait values (y_des, theta_hat, swing_time, takeoff_angle_des, the pitch and
+# momentum gains, the ramp, the steady and touchdown-speed gains, the hop-to-hop feedback) come
+# from one CMA-ES search in the bridge that scored survival and speed under a random
+# hop-to-hop disturbance (notes, "Forward gait", item 7).
 stance:
   k_y: 5.0            # [N m/rad] mode-angle potential, 001 eq. (21)
-  y_des: 0.25         # [rad] in the world frame (quadruped.stance_pitch_compensation); leans the
+  y_des: 0.238        # [rad] in the world frame (quadruped.stance_pitch_compensation); leans the
                       # stance forward (forward gait, with takeoff_angle_des; reached over quadruped.ramp_hops)
-  theta_hat: 0.08     # [rad] push-off amplitude, 001 eq. (23); 0.15 falls in the bridge after 4 hops (notes)
+  theta_hat: 0.136    # [rad] push-off amplitude, 001 eq. (23), before the touchdown-speed law
   flight_damping: 0.01  # [N m s/rad] flight damping injection; 0.03 excites the 170 rad/s leg mode
-  swing_time: 0.05    # [s] flight command eased from the takeoff command to q_TD (not in 001): a step
+  swing_time: 0.047   # [s] flight command eased from the takeoff command to q_TD (not in 001): a step
                       # drags a foot that still carries load when the takeoff is declared (notes)
   flight_damping_lead: 0.0  # [s] the sampled flight law's lead (stance_law.flight_damping_velocity):
                             # this gait is tuned without it (with 0.002 s it falls at 13-16 s)
@@ -33,7 +37,7 @@ foot_placement:
                             # (early push-off; notes, "Late push-off")
   beta0: 0.0
   beta_max: 0.8             # [rad] the forward gait runs at beta ~0.6 (0.5 clamped it)
-  takeoff_angle_des: 0.45   # [rad] trunk-centre takeoff angle (+0.23 m/s; the COM leaves lower)
+  takeoff_angle_des: 0.445  # [rad] trunk-centre takeoff angle (+0.26 m/s; the COM leaves lower)
   forward_speed_des: null
   gravity: 9.81
   gamma: 1.0
@@ -49,10 +53,11 @@ quadruped:
   trunk_mass: 1.2             # [kg] controller model, centroidal terms
   trunk_inertia: 0.0125       # [kg m^2]
   moment_feedforward: true    # 001 §V-E wrench distribution about the whole-body COM
-  momentum_gain: 60.0         # [1/s] k_L on the whole-body angular momentum
-  k_pitch: 2.0                # [N m/rad] weak pitch stiffness (stronger made it worse, notes)
+  momentum_gain: 94.0         # [1/s] k_L on the whole-body angular momentum
+  k_pitch: 4.1                # [N m/rad] pitch stiffness (alone, without the rest of this set,
+                              # 4 made the gait worse; notes)
   d_pitch: 0.0                # [N m s/rad] unused with momentum_gain > 0
-  pitch_ref: 0.0              # [rad]
+  pitch_ref: 0.008            # [rad]
   tension_gain: 1.0           # [-]
   max_extra_force: 20.0       # [N]
   single_leg_gain: 1.0        # [-]
@@ -62,17 +67,23 @@ quadruped:
   max_length_offset: 0.03     # [m]
   sync_push_off: false
   common_plan: true           # one beta / one q_TD for both legs, planned when the last foot leaves
-  ramp_hops: 40               # [hops] y_des and takeoff_angle_des grow from 0 over the first 40 hops
+  ramp_hops: 78               # [hops] y_des and takeoff_angle_des grow from 0 over the first 78 hops
                               # (both at once from a drop falls in the first hop; notes)
   min_takeoff_vz: 0.2         # [m/s] a takeoff slower upward (a foot bouncing off in a landing)
                               # plans without a step of the beta law (its angle is meaningless)
   k_alpha_p: -0.3             # [-] proportional term of the beta law (PI): damps the ~9-hop
                               # oscillation of the takeoff angle that the integral law alone leaves
-  steady_hops: 50             # [hops] from the 50th common plan on (10 after the ramp) the beta
-  k_alpha_steady: -0.12       # [-]    law runs with these gains: a first-order return map
-  k_alpha_p_steady: -0.65     # [-]    identified in the steady gait (pole 1.35, gain -1.57)
-                              # makes the ramp's PI oscillate (|lambda| 1.19, period 9.4 hops);
-                              # these damp it (|lambda| 0.72): takeoff-angle RMS error 1 deg (notes)
-  k_touchdown_speed: 0.2      # [rad s/m] push-off amplitude theta_hat + k (v_ref - |vz_TD|), same
-  touchdown_speed_ref: 0.6    # [m/s]     stance: a drop's fast landing pushes less (8 cm drops)
+  steady_hops: 88             # [hops] from the 88th common plan on (10 after the ramp) the beta
+  k_alpha_steady: -0.39       # [-]    law runs with these gains: with the ramp's, the takeoff
+  k_alpha_p_steady: -0.4      # [-]    angle oscillates with a ~9-hop period (notes, item 6)
+  feedback_hops: 78           # [hops] hop-to-hop feedback from the end of the ramp on: deviations
+  washout_rate: 0.052         # [-]    of the common-takeoff state from its running mean (this
+  k_vx_beta: 0.21             # [rad s/m]    weight per hop) add a common beta (vx), a
+  k_pitch_beta: 0.02          # [rad/rad]    differential beta (pitch, rate; fore +, hind -)
+  k_rate_beta: 0.07           # [rad s/rad]  and a push-off term (vz); with it the gait survives
+  k_vz_push: 0.198            # [rad s/m]    a random 0.012 rad per-hop disturbance in 5 of 6
+  beta_feedback_limit: 0.1    # [rad]        runs, without it in 1 of 6 (notes, item 7)
+  push_feedback_limit: 0.05   # [rad]
+  k_touchdown_speed: 0.21     # [rad s/m] push-off amplitude theta_hat + k (v_ref - |vz_TD|), same
+  touchdown_speed_ref: 0.58   # [m/s]     stance: a drop's fast landing pushes less (8 cm drops)
   push_off_limit: 0.2         # [rad]

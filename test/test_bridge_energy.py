@@ -119,15 +119,20 @@ def test_ledger_is_the_work_on_the_links_in_flight():
 
 
 def _in_place(cfg):
-    """The quadruped gains without the forward gait's parts (y_des, takeoff-angle target, ramp
-    and steady beta-law gains at 0): the in-place pronk (docs/notes/quadruped.md, "In-place
-    gait").
+    """The quadruped gains without the forward gait's parts (y_des, takeoff-angle target, ramp,
+    steady beta-law gains and hop-to-hop feedback off), with the in-place pronk's own push-off,
+    easing, pitch and touchdown-speed values (the forward set's differ): the in-place pronk
+    (docs/notes/quadruped.md, "In-place gait"; docs/notes/bridge.md, "eta and the physics
+    step").
     """
     import dataclasses
     return dataclasses.replace(
-        cfg, stance=dataclasses.replace(cfg.stance, y_des=0.0),
+        cfg, stance=dataclasses.replace(cfg.stance, y_des=0.0, theta_hat=0.08, swing_time=0.05),
         foot_placement=dataclasses.replace(cfg.foot_placement, takeoff_angle_des=0.0),
-        quadruped=dataclasses.replace(cfg.quadruped, ramp_hops=0.0, steady_hops=0.0))
+        quadruped=dataclasses.replace(cfg.quadruped, ramp_hops=0.0, steady_hops=0.0,
+                                      feedback_hops=0.0, k_pitch=2.0, momentum_gain=60.0,
+                                      pitch_ref=0.0, touchdown_speed_ref=0.6,
+                                      k_touchdown_speed=0.2))
 
 
 def _closed_loop_cycles(robot_name, substeps, seconds, in_place=False):

@@ -691,6 +691,48 @@ def test_mode_matching_common_plan_once_per_hop_from_the_last_takeoff(ctx):
     assert node.counts['inexact_plans'] == 0
 
 
+def test_mode_matching_adds_the_hop_feedback_beta(ctx):
+    """Quadruped, common plan past ``quadruped.feedback_hops``: the node adds the beta share
+    of ``HopFeedback`` — zero at the first such takeoff (it starts the running mean), then
+    ``u0 + u1`` on the fore leg's angle of attack with ``u0 = k_vx_beta dvx`` and ``u1 =
+    k_rate_beta d(rate)`` (no pitch) against the same node without it; the law's integral is
+    the same in both.
+    """
+    from modal_jump.core.control import Phase
+    from modal_jump.nodes.mode_matching_node import ModeMatchingNode
+    nodes = [_make(ctx, ModeMatchingNode), _make(ctx, ModeMatchingNode)]
+    q = nodes[0].setup.control.quadruped
+    assert q.feedback_hops > 0 and nodes[0].setup.legs[0] == 'fore'
+    nodes[1]._hop_feedback = None
+    got = []
+    for n in nodes:
+        n._common_plans = int(q.feedback_hops)
+        out = []
+        n.pub_target.publish = out.append
+        got.append(out)
+    F, S = Phase.FLIGHT, Phase.STANCE
+    states = [(0.27, 0.6, -0.7), (0.29, 0.58, -0.55)]
+    for hop, (vx, vz, rate) in enumerate(states, start=1):
+        k = 20 * hop
+        for n in nodes:
+            lay = n.setup.layout
+            m = len(n.setup.joint_names)
+            n.on_state(_rs(lay, k, np.full(m, 0.3) * np.tile([1, -1], m // 2),
+                           pose=(0.0, 0.25, 0.0), twist=(vx, vz, rate)))
+            for leg in n.setup.legs:
+                n.on_phase_event(_leg_event(leg, 'touchdown', S, hop - 1, k - 5))
+            n.on_phase_event(_leg_event('hind', 'takeoff', F, hop, k))
+            n.on_phase_event(_leg_event('fore', 'takeoff', F, hop, k))
+    (a1, a2), (b1, b2) = got
+    assert a1.angle_of_attack == b1.angle_of_attack            # first state: the mean
+    lim = q.beta_feedback_limit
+    u0 = min(max(q.k_vx_beta * (states[1][0] - states[0][0]), -lim), lim)
+    u1 = min(max(q.k_rate_beta * (states[1][2] - states[0][2]), -lim), lim)
+    assert abs(u0 + u1) > 1e-3
+    assert a2.angle_of_attack - b2.angle_of_attack == pytest.approx(u0 + u1, abs=1e-12)
+    assert nodes[0]._common_beta == pytest.approx(nodes[1]._common_beta, abs=1e-15)
+
+
 def test_common_plan_rejects_bad_input_by_name():
     from modal_jump.core.control import FootPlacementPlanner
     from modal_jump.core.control.common_plan import common_plan

@@ -304,6 +304,108 @@ def test_common_plan_steady_gains(robot, cfg):
             assert qc.legs[n].target.beta == pytest.approx(beta - k_p * err, abs=1e-12)
 
 
+def test_hop_feedback_washout_closed_form():
+    """``HopFeedback``: zero before ``feedback_hops`` plans and for the first state (it starts
+    the running mean); then ``u = clip(G (x - m), -limit, limit)`` and ``m <- (1 - r) m + r x``
+    with G's four gains where they belong (common beta on vx, differential beta on pitch and
+    rate, push-off on vz).  Checked by hand; a non-finite or mis-sized state gives zero and
+    keeps the mean; the ``'beta'`` and ``'push'`` parts add up to ``'all'``.
+    """
+    from modal_jump.core.control import QuadrupedConfig
+    from modal_jump.core.control.common_plan import HopFeedback, beta_offsets
+    q = QuadrupedConfig(feedback_hops=5, washout_rate=0.25, k_vx_beta=0.4, k_pitch_beta=-0.2,
+                        k_rate_beta=0.1, k_vz_push=0.3, beta_feedback_limit=0.05,
+                        push_feedback_limit=0.02)
+    fb = HopFeedback(q)
+    assert fb.enabled
+    x1 = np.array([0.25, 0.55, 0.02, -0.7])
+    assert not fb.step(4, x1).any() and fb.mean is None       # before feedback_hops
+    assert not fb.step(5, x1).any()                           # the first state: the mean
+    np.testing.assert_array_equal(fb.mean, x1)
+    x2 = np.array([0.27, 0.53, 0.03, -0.5])
+    u = fb.step(6, x2)
+    d = x2 - x1
+    np.testing.assert_allclose(u, [0.4 * d[0], -0.2 * d[2] + 0.1 * d[3], 0.3 * d[1]],
+                               rtol=0, atol=1e-15)
+    np.testing.assert_allclose(fb.mean, 0.75 * x1 + 0.25 * x2, rtol=0, atol=1e-15)
+    m = fb.mean.copy()
+    for bad in ([np.nan, 0.5, 0.0, 0.0], [0.2, 0.5, 0.0], 'x'):
+        assert not fb.step(7, bad).any()
+        np.testing.assert_array_equal(fb.mean, m)
+    u = fb.step(8, m + np.array([1.0, -1.0, 0.0, 1.0]))        # far off: clamped
+    np.testing.assert_allclose(u, [0.05, 0.05, -0.02], rtol=0, atol=1e-15)
+    parts = [HopFeedback(q, part) for part in ('all', 'beta', 'push')]
+    for k, x in enumerate((x1, x2, x1 + 0.01, x2 - 0.02)):
+        ua, ub, up = (f.step(5 + k, x) for f in parts)
+        np.testing.assert_array_equal(ua, ub + up)
+        assert ub[2] == 0.0 and not up[:2].any()
+    assert beta_offsets([0.01, 0.003, 0.0], ('fore', 'hind')) == pytest.approx(
+        {'fore': 0.013, 'hind': 0.007}, abs=1e-15)
+    assert not HopFeedback(dataclasses.replace(q, feedback_hops=0.0)).enabled
+    assert not HopFeedback(QuadrupedConfig(feedback_hops=5)).enabled     # all gains 0
+    for bad in (0.0, 1.5, math.nan):
+        with pytest.raises(ValueError, match='washout_rate'):
+            dataclasses.replace(q, washout_rate=bad)
+    with pytest.raises(ValueError, match='k_rate_beta'):
+        dataclasses.replace(q, k_rate_beta=math.inf)
+    with pytest.raises(ValueError, match='part'):
+        HopFeedback(q, 'pitch')
+
+
+def test_common_plan_hop_feedback(robot, cfg):
+    """The gains file's hop-to-hop feedback in the controller: from ``feedback_hops`` common
+    plans on, the second common takeoff's plans carry ``beta - k_alpha_p e + u0 +- u1``
+    (fore +, hind -) with ``u`` the closed form of ``HopFeedback`` on the change of the
+    takeoff state, the law's integral unchanged; the push-off share of the same takeoff is
+    added to the next touchdown's amplitude.
+    """
+    from types import SimpleNamespace
+    from modal_jump.core.control.common_plan import steady_gains
+    q = cfg.quadruped
+    assert q.feedback_hops > 0 and q.k_rate_beta != 0.0
+    qc = make_quadruped_controller(robot, cfg)
+    qc.set_ramp_fraction(1.0)
+    qv = np.asarray(qc.legs['fore'].target.q_td, float)
+    out = {n: SimpleNamespace(events=[SimpleNamespace(event='takeoff')]) for n in SIDES}
+    x1 = (np.array([0.27, 0.56]), 0.03, -0.7)
+    x2 = (np.array([0.29, 0.54]), 0.035, -0.55)
+    k0 = int(q.feedback_hops)
+    alpha_des = cfg.foot_placement.takeoff_angle_des
+    gains = steady_gains(q, k0 + 1)            # the law of the second plan
+    k_i, k_p = (cfg.foot_placement.k_alpha, q.k_alpha_p) if gains is None else gains
+    for k, (v, p, r) in enumerate((x1, x2)):
+        meas = {n: dataclasses.replace(_meas(qv, pitch=p, rate=r), trunk_velocity=v,
+                                       trunk_z=0.16) for n in SIDES}
+        qc._common_hops = qc._takeoffs = k0 + k
+        qc._beta = 0.55
+        qc._common_plan(1.0 + k, meas, out)
+        qc._feedback_push(meas, out, qc._hop_feedback('push'))
+    v, p, r = x2
+    err = math.atan2(v[0], v[1]) - alpha_des
+    beta = 0.55 - k_i * err
+    lim = q.beta_feedback_limit
+    u0 = min(max(q.k_vx_beta * (x2[0][0] - x1[0][0]), -lim), lim)
+    u1 = min(max(q.k_pitch_beta * (x2[1] - x1[1]) + q.k_rate_beta * (x2[2] - x1[2]), -lim), lim)
+    u2 = min(max(q.k_vz_push * (x2[0][1] - x1[0][1]), -q.push_feedback_limit),
+             q.push_feedback_limit)
+    assert abs(u1) > 1e-3
+    assert qc._beta == pytest.approx(beta, abs=1e-12)
+    for n, sign in (('fore', 1.0), ('hind', -1.0)):
+        assert qc.legs[n].planner.beta == pytest.approx(beta, abs=1e-12)
+        assert qc.legs[n].target.beta == pytest.approx(beta - k_p * err + u0 + sign * u1,
+                                                       abs=1e-12)
+    assert qc._push_offset == pytest.approx(u2, abs=1e-15)
+    td = {n: SimpleNamespace(events=[SimpleNamespace(event='touchdown')]) for n in SIDES}
+    qc.legs['fore'].machine.phase = Phase.STANCE
+    vz = -0.6
+    meas = {n: dataclasses.replace(_meas(qv), trunk_velocity=np.array([0.25, vz]))
+            for n in SIDES}
+    qc._touchdown_amplitude(meas, td)
+    th = cfg.stance.theta_hat + u2 + q.k_touchdown_speed * (q.touchdown_speed_ref - abs(vz))
+    for n in SIDES:
+        assert qc.legs[n]._push_off_amplitude() == pytest.approx(th, abs=1e-15)
+
+
 def test_common_plan_keeps_beta_on_a_sinking_takeoff(robot, cfg):
     """``min_takeoff_vz``: a common takeoff with the trunk not rising faster than that (a foot
     bouncing off in a landing, atan2(vx, vz < 0) ~ 180 deg) is planned with the current beta,
@@ -488,40 +590,39 @@ def _forward_figures(takeoffs, cfg, first):
 @pytest.mark.parametrize('drop', [0.0, 0.04, 0.08])
 def test_bridge_forward_pronk(robot, cfg, drop):
     """Forward pronk in the pybullet bridge (URDF masses 0.12/0.08 kg) from 0, 4 and 8 cm
-    drops, 20 s: no fall, |pitch| < 15 deg (measured max 5.7 deg), >= 80 hops (measured
-    88-90), feet leaving together (median < 10 ms, max < 15 ms; measured 9 / 10 ms); after
-    the 40-hop ramp of the takeoff-angle target (0.45 rad) and y_des (0.25 rad) the
-    trunk-centre takeoff angle is within 2.5 deg RMS of its target over the last 10 hops
-    (measured 0.6-1.5 deg, the steady gains act from hop 50) and the mean error from hop 45
-    on is < 1.5 deg (measured |.| <= 0.31 deg); forward speed from hop 45 on >= 0.21 m/s
-    (measured 0.226-0.228 m/s).
+    drops, 25 s: no fall, |pitch| < 15 deg (measured max 6.3-6.4 deg), >= 95 hops (measured
+    100-102), feet leaving together (median < 10 ms, max < 15 ms; measured 7-7.5 / 10 ms);
+    after the ramp of the takeoff-angle target (0.445 rad) and y_des (0.238 rad) over
+    ``ramp_hops`` (78) hops the trunk-centre takeoff angle is within 1.5 deg RMS of its target
+    over the last 10 hops (measured 0.50-0.68 deg) and the mean error from the end of the ramp
+    on is < 1 deg (measured 0.08-0.15 deg); forward speed from there on >= 0.245 m/s
+    (measured 0.257-0.262 m/s).
     """
     pytest.importorskip('pybullet')
-    takeoffs, pitch, st = _bridge_pronk(robot, cfg, drop, 20.0)
-    assert st.t > 19.999 and not st.body_contact          # no fall
+    takeoffs, pitch, st = _bridge_pronk(robot, cfg, drop, 25.0)
+    assert st.t > 24.999 and not st.body_contact          # no fall
     assert np.max(np.abs(pitch)) < math.radians(15.0)
     for n in SIDES:
-        assert len(takeoffs[n]) >= 80
+        assert len(takeoffs[n]) >= 95
     dto = [abs(a[0] - b[0]) for a, b in zip(takeoffs['fore'], takeoffs['hind'])]
     assert np.median(dto) < 0.010 and max(dto) < 0.015
-    speed, alpha, target = _forward_figures(takeoffs, cfg, 45)
+    R = int(cfg.quadruped.ramp_hops)
+    speed, alpha, target = _forward_figures(takeoffs, cfg, R)
     err = alpha - target
-    assert np.sqrt(np.mean(err[-10:] ** 2)) < math.radians(2.5)
-    assert abs(np.mean(err[45:])) < math.radians(1.5)
-    assert speed >= 0.21
+    assert np.sqrt(np.mean(err[-10:] ** 2)) < math.radians(1.5)
+    assert abs(np.mean(err[R:])) < math.radians(1.0)
+    assert speed >= 0.245
 
 
 @pytest.mark.slow
 @pytest.mark.sim
 @pytest.mark.parametrize('drop', [0.0, 0.08])
 def test_bridge_forward_pronk_one_minute(robot, cfg, drop):
-    """60 s from 0 and 8 cm drops: no fall, |pitch| <= 15 deg (measured 5.7 deg), forward
+    """60 s from 0 and 8 cm drops: no fall, |pitch| <= 15 deg (measured 6.5 deg), forward
     speed over the last 30 s (trunk x between the first takeoff after 30 s and the last,
-    whole hops) >= 0.22 m/s (measured 0.229 m/s; the 0.3 m/s aimed at is not reached,
-    docs/notes/quadruped.md "Towards 0.3 m/s"), and the beta law's steady gains hold the
-    trunk-centre takeoff angle within 2 deg RMS of its target over those hops (measured 1.16 /
-    0.99 deg; 2.9 / 3.2 deg with the ramp's gains throughout, whose ~9-hop oscillation they
-    damp).
+    whole hops) >= 0.25 m/s (measured 0.261 / 0.262 m/s; the 0.3 m/s aimed at is not reached,
+    docs/notes/quadruped.md "Towards 0.3 m/s"), and the trunk-centre takeoff angle within
+    1.5 deg RMS of its target over those hops (measured 0.60 / 0.66 deg).
     """
     pytest.importorskip('pybullet')
     takeoffs, pitch, st = _bridge_pronk(robot, cfg, drop, 60.0)
@@ -529,6 +630,6 @@ def test_bridge_forward_pronk_one_minute(robot, cfg, drop):
     assert np.max(np.abs(pitch)) <= math.radians(15.0)
     first = next(k for k, rec in enumerate(takeoffs['fore']) if rec[0] >= 30.0)
     speed, alpha, target = _forward_figures(takeoffs, cfg, first)
-    assert speed >= 0.22
+    assert speed >= 0.25
     err = alpha[first:] - target[first:]
-    assert np.sqrt(np.mean(err ** 2)) < math.radians(2.0)
+    assert np.sqrt(np.mean(err ** 2)) < math.radians(1.5)

@@ -102,8 +102,8 @@ CALIBRATION_TOLERANCE = 0.03
 MATCH_TOLERANCE = 0.05
 
 #: the quadruped's task: forward speed [m/s] and apex of the trunk centre [m] of the modal
-#: quadruped's packaged forward pronk (docs/notes/quadruped.md: +0.23 m/s)
-QUADRUPED_TASK = {'apex': 0.21, 'speed': 0.23}
+#: quadruped's packaged forward pronk (docs/notes/quadruped.md: +0.26 m/s)
+QUADRUPED_TASK = {'apex': 0.21, 'speed': 0.26}
 
 #: (case, label, robot file, controller) on the pybullet quadruped
 QUADRUPED_CASES = (
@@ -606,7 +606,7 @@ def _quadruped_maker(kind, robot):
     return make
 
 
-def quadruped_row(case, seconds=20.0, measure=20, pushes=8, push_step=0.2,
+def quadruped_row(case, seconds=30.0, measure=20, pushes=8, push_step=0.2,
                   calibration_steps=CALIBRATION_STEPS):
     """``case`` (an entry of ``QUADRUPED_CASES``) on the pybullet quadruped from a 2 cm drop
     (one physics step per control period: the gait falls at 4-16, docs/notes/bridge.md):
@@ -634,7 +634,7 @@ def compare(cases=None, quick=False, warmup=None, measure=None, pushes=None, pus
                      calibration_steps=steps) for c in chosen]
     bridge = [bridge_row(c, 3.0 if quick else 8.0, 2 if quick else 5, pushes, push_step, steps)
               for c in chosen]
-    quad = [quadruped_row(c, 6.0 if quick else 20.0, 3 if quick else 20, pushes, push_step,
+    quad = [quadruped_row(c, 6.0 if quick else 30.0, 3 if quick else 20, pushes, push_step,
                           steps)
             for c in QUADRUPED_CASES if cases is None or c[0] in cases]
     return {'task': dict(TASK), 'quadruped_task': dict(QUADRUPED_TASK), 'settings': {

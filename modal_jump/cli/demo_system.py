@@ -323,7 +323,7 @@ def format_summary(s: dict, wall: float) -> str:
     ])
 
 
-def run_demo(sim_time: float = 20.0, wall_timeout: float = 165.0, runs_dir: str = 'runs',
+def run_demo(sim_time: float = 30.0, wall_timeout: float = 240.0, runs_dir: str = 'runs',
              domain_id: int = DEMO_DOMAIN_ID, params_file: str | None = None,
              quiet: bool = False, composed: bool = DEMO_COMPOSED) -> dict:
     """Run the demo; returns the summary dict (also written to ``run_dir/summary.json``).
@@ -390,8 +390,8 @@ def _takeoff_angle_from_params(path: str) -> tuple:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog='python -m modal_jump.cli.demo_system', description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument('--sim-time', type=float, default=20.0, help='simulated seconds [s]')
-    p.add_argument('--wall-timeout', type=float, default=165.0, help='wall-clock bound [s]')
+    p.add_argument('--sim-time', type=float, default=30.0, help='simulated seconds [s]')
+    p.add_argument('--wall-timeout', type=float, default=240.0, help='wall-clock bound [s]')
     p.add_argument('--runs-dir', default='runs')
     p.add_argument('--domain-id', type=int,
                    default=int(os.environ.get('MODAL_JUMP_DEMO_DOMAIN_ID', DEMO_DOMAIN_ID)))

@@ -42,7 +42,8 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from modal_jump.core.control import FootPlacementPlanner
-from modal_jump.core.control.common_plan import common_plan, steady_gains
+from modal_jump.core.control.common_plan import (HopFeedback, beta_offsets, common_plan,
+                                                 hop_state, steady_gains)
 from modal_jump.core.control.multi_leg import trunk_centre_velocity
 from modal_jump.core.leg_state import hip_state
 from modal_jump.core.matching import MatchingError
@@ -153,6 +154,8 @@ class ModeMatchingNode(Node):
                                  and set(s.legs) == {'fore', 'hind'})
         self.plan_rule = TakeoffPlanRule.for_setup(s)
         self._common_beta = None      # common plan: shared beta before the next hop's plan
+        # the beta share of the hop-to-hop feedback (its push-off share: the stance node)
+        self._hop_feedback = None if quad is None else HopFeedback(quad, 'beta')
         # the common beta law's takeoff guard and proportional term (QuadrupedConfig)
         vz_min = getattr(quad, 'min_takeoff_vz', None)
         self._plan_law = {'min_takeoff_vz': -math.inf if vz_min is None else float(vz_min),
@@ -384,8 +387,13 @@ class ModeMatchingNode(Node):
             gains = steady_gains(self.setup.control.quadruped, self._common_plans)
             if gains is not None:
                 law.update(k_alpha=gains[0], k_alpha_p=gains[1])
+            velocity = trunk_centre_velocity(meas)
+            fb = self._hop_feedback
+            if fb is not None and fb.enabled:
+                u = fb.step(self._common_plans, hop_state(velocity, pose[2], twist[2]))
+                law['beta_offsets'] = beta_offsets(u, self.planners)
             self._common_plans += 1
-            common = common_plan(self.planners, stamp * 1e-9, trunk_centre_velocity(meas),
+            common = common_plan(self.planners, stamp * 1e-9, velocity,
                                  z - self.setup.foot_radius, hop, beta=self._common_beta,
                                  **law)
             self._common_beta = common.beta

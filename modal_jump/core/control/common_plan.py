@@ -11,6 +11,12 @@ the gains file's ``foot_placement.k_alpha`` / ``quadruped.k_alpha_p``; after
 ``quadruped.steady_hops`` common plans the steady gains ``k_alpha_steady`` /
 ``k_alpha_p_steady`` take over (docs/notes/quadruped.md, "Forward gait", item 6).
 
+The hop-to-hop feedback (:class:`HopFeedback`, ``quadruped.feedback_hops``) adds to each
+leg's planned beta a term in the deviation of the common-takeoff state (trunk-centre
+velocity, pitch, pitch rate) from its running mean: a common part and a differential part
+(fore ``+``, hind ``-``); its push-off part acts in the stance controller
+(docs/notes/quadruped.md, "Forward gait", item 7).
+
 Shared by :class:`modal_jump.core.control.QuadrupedController` (planners inside the controller)
 and the ROS mode-matching node (planners in their own process), so both run the same law.
 """
@@ -24,7 +30,8 @@ import numpy as np
 
 from .foot_placement import takeoff_angle
 
-__all__ = ['CommonPlan', 'common_plan', 'steady_gains']
+__all__ = ['CommonPlan', 'HopFeedback', 'beta_offsets', 'common_plan', 'hop_state',
+           'steady_gains']
 
 
 @dataclass(frozen=True)
@@ -46,9 +53,97 @@ def steady_gains(quadruped, plans_made: int) -> tuple[float, float] | None:
     return None
 
 
+class HopFeedback:
+    """Washout feedback on the hop-to-hop state of a pronk (``quadruped.feedback_hops``).
+
+    At every common takeoff ``k`` the state ``x_k = (vx, vz, pitch, pitch_rate)`` [m/s, m/s,
+    rad, rad/s] (trunk-centre velocity, trunk pitch and its rate) gives the inputs
+
+        u_k = clip(G (x_k - m_k), -limit, limit),   m_{k+1} = (1 - r) m_k + r x_k,
+
+    ``u = (common beta, differential beta, push-off amplitude)`` [rad], with ``m`` the
+    running mean of the states before ``k`` (``m`` starts at the first state, whose input is
+    zero) and ``r`` = ``quadruped.washout_rate``.  ``G`` (3 x 4) has the gains file's
+    ``k_vx_beta`` (common beta on vx), ``k_pitch_beta`` and ``k_rate_beta`` (differential beta
+    on pitch and pitch rate) and ``k_vz_push`` (push-off amplitude on vz); its other entries
+    are zero.  Acting on deviations from the gait's own mean, it damps the hop-to-hop
+    variations and leaves the mean to the beta law (docs/notes/quadruped.md, "Forward gait",
+    item 7).
+
+    ``part``: ``'beta'`` keeps the first two rows (the planner's share: the common plan),
+    ``'push'`` the third (the stance controller's share: the touchdown amplitude), ``'all'``
+    all three; the running mean is the same in each.
+    """
+
+    PARTS = {'beta': (0, 1), 'push': (2,), 'all': (0, 1, 2)}
+
+    def __init__(self, quadruped, part: str = 'all'):
+        if part not in self.PARTS:
+            raise ValueError(f'part: one of {sorted(self.PARTS)} (got {part!r})')
+        q = quadruped
+        G = np.zeros((3, 4))
+        G[0, 0] = q.k_vx_beta
+        G[1, 2], G[1, 3] = q.k_pitch_beta, q.k_rate_beta
+        G[2, 1] = q.k_vz_push
+        keep = np.zeros(3, dtype=bool)
+        keep[list(self.PARTS[part])] = True
+        G[~keep] = 0.0
+        self.gains = G
+        self.rate = float(q.washout_rate)
+        self.limit = np.array([q.beta_feedback_limit, q.beta_feedback_limit,
+                               q.push_feedback_limit], dtype=float)
+        self.start = float(q.feedback_hops)
+        self.mean: np.ndarray | None = None
+
+    @property
+    def enabled(self) -> bool:
+        """True if the gains file turns it on (``feedback_hops > 0``, a gain not zero)."""
+        return self.start > 0.0 and bool(np.any(self.gains != 0.0))
+
+    def reset(self) -> None:
+        """Forget the running mean (a new gait)."""
+        self.mean = None
+
+    def step(self, plans_made: int, x) -> np.ndarray:
+        """Inputs ``u`` (3,) [rad] for the common takeoff after ``plans_made`` common plans
+        with state ``x`` (4,); zero before ``feedback_hops`` plans, for the first state (it
+        starts the mean) and for a non-finite or mis-sized state (the mean keeps its value).
+        """
+        u = np.zeros(3)
+        if not self.enabled or plans_made < self.start:
+            return u
+        try:
+            x = np.asarray(x, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            return u
+        if x.shape != (4,) or not np.all(np.isfinite(x)):
+            return u
+        if self.mean is None:
+            self.mean = x.copy()
+            return u
+        u = np.clip(self.gains @ (x - self.mean), -self.limit, self.limit)
+        self.mean = (1.0 - self.rate) * self.mean + self.rate * x
+        return u
+
+
+def hop_state(velocity, pitch: float, pitch_rate: float) -> np.ndarray:
+    """The state of :class:`HopFeedback`: ``(vx, vz, pitch, pitch_rate)``."""
+    v = np.asarray(velocity, dtype=float).reshape(-1)
+    return np.array([v[0], v[1], float(pitch), float(pitch_rate)])
+
+
+def beta_offsets(u, legs) -> dict:
+    """Per-leg beta offsets [rad] of the inputs ``u`` of :meth:`HopFeedback.step`: common
+    ``u[0]`` plus ``u[1]`` for the fore leg, minus ``u[1]`` for the hind leg (0 for others).
+    """
+    sign = {'fore': 1.0, 'hind': -1.0}
+    return {leg: float(u[0] + sign.get(leg, 0.0) * u[1]) for leg in legs}
+
+
 def common_plan(planners: Mapping, t: float, velocity, takeoff_height: float | None,
                 hop_index, beta: float | None = None, *, min_takeoff_vz: float = -math.inf,
-                k_alpha_p: float = 0.0, k_alpha: float | None = None) -> CommonPlan:
+                k_alpha_p: float = 0.0, k_alpha: float | None = None,
+                beta_offsets: Mapping | None = None) -> CommonPlan:
     """Plan every leg from one flight state with one ``beta`` (module notes; 001 §V-B).
 
     Parameters
@@ -77,6 +172,10 @@ def common_plan(planners: Mapping, t: float, velocity, takeoff_height: float | N
         [-] integral gain of the law from this plan on: set on every planner
         (:meth:`FootPlacementPlanner.set_beta_gain`) before it plans.  None: the planners' own
         ``foot_placement.k_alpha``.
+    beta_offsets : mapping leg -> float, optional
+        [rad] added to each leg's planned beta (after the proportional term; the sum clamped
+        to ``beta_max``), as :class:`HopFeedback` gives them (:func:`beta_offsets`); the law's
+        integral is unchanged.  Non-finite offsets count as 0.
 
     Returns
     -------
@@ -111,13 +210,20 @@ def common_plan(planners: Mapping, t: float, velocity, takeoff_height: float | N
                                   update_beta=update)
     first = next(iter(planners.values()))
     beta_law = float(first.beta)
-    if k_alpha_p != 0.0 and update and np.all(np.isfinite(v)):
-        err = takeoff_angle(v) - first.desired_takeoff_angle(v)
+    offsets = {}
+    for leg, off in (beta_offsets or {}).items():
+        off = float(off)
+        if math.isfinite(off) and off != 0.0 and leg in planners:
+            offsets[leg] = off
+    proportional = k_alpha_p != 0.0 and update and np.all(np.isfinite(v))
+    if proportional or offsets:
+        b = beta_law
+        if proportional:
+            b -= k_alpha_p * (takeoff_angle(v) - first.desired_takeoff_angle(v))
         bmax = first.config.beta_max
-        b = min(max(beta_law - k_alpha_p * err, -bmax), bmax)
         for leg, p in planners.items():
             hop = hop_index[leg] if isinstance(hop_index, Mapping) else hop_index
-            p.beta = b
+            p.beta = min(max(b + offsets.get(leg, 0.0), -bmax), bmax)
             plans[leg] = p.on_takeoff(t, v, int(hop), takeoff_height=takeoff_height,
                                       update_beta=False)
             p.beta = beta_law

@@ -44,6 +44,12 @@ leaves the coupling analysis to future work.  What we do (docs/notes/quadruped.m
   in the steady forward gait; a first-order model of the return map identified from it has
   an unstable open-loop pole (1.35), and a larger proportional with a smaller integral gain
   damps it (docs/notes/quadruped.md, "Forward gait", item 6).
+* **Hop-to-hop feedback** (``feedback_hops``, :class:`HopFeedback`): from the
+  ``feedback_hops``-th common takeoff on, the deviation of the takeoff state (trunk-centre
+  velocity, pitch, pitch rate) from its running mean adds a common and a differential
+  (fore ``+``, hind ``-``) beta to the plans and a term to the next stance's push-off
+  amplitude.  The push-off part runs here with or without planners (ROS split: the
+  mode-matching node adds the beta part; docs/notes/quadruped.md, "Forward gait", item 7).
 * **Synchrony of push-off** (``sync_push_off``, off: made the pitch worse).
 * All corrections are joint torques ``J_hip^T dF`` (world forces rotated into the trunk frame)
   passed to the leg controllers as ``extra_torque``; in flight nothing is added.
@@ -59,7 +65,7 @@ import math
 
 import numpy as np
 
-from .common_plan import common_plan, steady_gains
+from .common_plan import HopFeedback, beta_offsets, common_plan, hop_state, steady_gains
 from .contact import _ground_force_f
 from .controller import LegMeasurement
 from .phases import Phase
@@ -91,8 +97,10 @@ def _hip_jacobian_f(ctl, q):
 _NONNEG = ('hip_offset', 'k_pitch', 'd_pitch', 'tension_gain', 'max_extra_force',
            'single_leg_gain', 'momentum_gain', 'trunk_mass', 'trunk_inertia',
            'max_length_offset', 'ramp_hops', 'k_touchdown_speed',
-           'touchdown_speed_ref', 'push_off_limit', 'steady_hops')
-_SIGNED = ('k_alpha_p', 'k_alpha_steady', 'k_alpha_p_steady')     # any finite value
+           'touchdown_speed_ref', 'push_off_limit', 'steady_hops', 'feedback_hops',
+           'beta_feedback_limit', 'push_feedback_limit')
+_SIGNED = ('k_alpha_p', 'k_alpha_steady', 'k_alpha_p_steady', 'k_vx_beta', 'k_pitch_beta',
+           'k_rate_beta', 'k_vz_push')     # any finite value
 _FLAGS = ('sync_push_off', 'moment_feedforward', 'common_velocity', 'stance_pitch_compensation',
           'sync_touchdown', 'common_plan')
 
@@ -130,6 +138,14 @@ class QuadrupedConfig:
     steady_hops: float = 0.0        # [hops] common plans after which the steady gains act (0: off)
     k_alpha_steady: float = 0.0     # [-] integral gain of the common beta law from then on
     k_alpha_p_steady: float = 0.0   # [-] its proportional term from then on
+    feedback_hops: float = 0.0      # [hops] common plans after which HopFeedback acts (0: off)
+    washout_rate: float = 0.1       # [-] per-hop weight of its running mean, in (0, 1]
+    k_vx_beta: float = 0.0          # [rad s/m] common beta on the vx deviation
+    k_pitch_beta: float = 0.0       # [rad/rad] differential beta on the pitch deviation
+    k_rate_beta: float = 0.0        # [rad s/rad] differential beta on the pitch-rate deviation
+    k_vz_push: float = 0.0          # [rad s/m] push-off amplitude on the takeoff-vz deviation
+    beta_feedback_limit: float = 0.1  # [rad] clamp of each beta part
+    push_feedback_limit: float = 0.05  # [rad] clamp of the push-off part
 
     def __post_init__(self):
         for name in _NONNEG:
@@ -147,6 +163,9 @@ class QuadrupedConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v)):
                 raise ValueError(f'quadruped.{name}: must be finite (got {v!r})')
+        r = self.washout_rate
+        if isinstance(r, bool) or not (isinstance(r, (int, float)) and 0.0 < r <= 1.0):
+            raise ValueError(f'quadruped.washout_rate: must be in (0, 1] (got {r!r})')
         v = self.min_takeoff_vz
         if v is not None and (isinstance(v, bool) or not (isinstance(v, (int, float))
                                                           and math.isfinite(v))):
@@ -361,6 +380,9 @@ class QuadrupedController:
         self._beta = None               # common beta before the last common plan
         self._common_hops = 0           # common takeoffs so far (ramp_hops)
         self._td_done = False           # touchdown amplitude set in this flight
+        self._feedback = {}             # part -> (config, HopFeedback) (_hop_feedback)
+        self._takeoffs = 0              # common takeoffs so far (push part of HopFeedback)
+        self._push_offset = 0.0         # [rad] its push-off term for the next touchdown
         # gains-file y_des and takeoff-angle target: the end points of the ramp
         self._ramp_ends = {n: (ctl.config.stance.y_des,
                                None if ctl.planner is None
@@ -577,9 +599,51 @@ class QuadrupedController:
                     out[other] = dataclasses.replace(cmd, events=out[other].events + cmd.events)
         if self.config.common_plan:
             self._common_plan(t, meas, out)
-        if self.config.k_touchdown_speed > 0.0:
+        push = self._hop_feedback('push')
+        if push.enabled:
+            self._feedback_push(meas, out, push)
+        if self.config.k_touchdown_speed > 0.0 or push.enabled:
             self._touchdown_amplitude(meas, out)
         return out
+
+    def _hop_feedback(self, part: str) -> HopFeedback:
+        """The :class:`HopFeedback` share ``part`` of the current config (rebuilt, its
+        running mean kept, when ``config`` is replaced).
+        """
+        hit = self._feedback.get(part)
+        if hit is not None and hit[0] is self.config:
+            return hit[1]
+        fb = HopFeedback(self.config, part)
+        if hit is not None:
+            fb.mean = hit[1].mean
+        self._feedback[part] = (self.config, fb)
+        return fb
+
+    @staticmethod
+    def _hop_state(meas: dict):
+        """:func:`hop_state` of this step (trunk centre, fore leg's pitch), None if bad."""
+        try:
+            m = meas['fore']
+            return hop_state(_trunk_centre_velocity_f(meas), float(m.trunk_pitch),
+                             float(m.pitch_rate))
+        except (ValueError, TypeError, AttributeError, KeyError, IndexError):
+            return None
+
+    @staticmethod
+    def _common_takeoff(legs: dict, out: dict) -> bool:
+        """A takeoff event in this step and every leg in flight: the common takeoff."""
+        return (any(e.event == 'takeoff' for n in legs for e in out[n].events)
+                and all(ctl.phase == Phase.FLIGHT for ctl in legs.values()))
+
+    def _feedback_push(self, meas: dict, out: dict, fb: HopFeedback) -> None:
+        """Push-off share of :class:`HopFeedback`: at the common takeoff, its term for the
+        next touchdown's amplitude (``_touchdown_amplitude``).
+        """
+        if not self._common_takeoff(self.legs, out):
+            return
+        x = self._hop_state(meas)
+        self._push_offset = 0.0 if x is None else float(fb.step(self._takeoffs, x)[2])
+        self._takeoffs += 1
 
     def _touchdown_amplitude(self, meas: dict, out: dict) -> None:
         """``k_touchdown_speed``: at the first touchdown of a flight set both legs' push-off
@@ -590,7 +654,9 @@ class QuadrupedController:
         that step.  The amplitude rides on the legs' touchdown targets (``theta_hat`` of the
         plan, read at push-off); a step with every leg in flight re-arms it.  Works with or
         without planners in the controller (ROS split: the targets come from the
-        mode-matching node, the amplitude is set here, in the stance controller).
+        mode-matching node, the amplitude is set here, in the stance controller).  The push-off
+        share of :class:`HopFeedback` (``_feedback_push``) is added to ``theta_hat`` before
+        the clamp (with ``k_touchdown_speed`` 0 the amplitude is ``theta_hat`` plus it).
         """
         if all(ctl.phase == Phase.FLIGHT for ctl in self.legs.values()):
             self._td_done = False                   # armed for this flight's touchdown
@@ -609,7 +675,7 @@ class QuadrupedController:
             plan = ctl.target
             if plan is None:
                 continue
-            base = ctl.config.stance.theta_hat
+            base = ctl.config.stance.theta_hat + self._push_offset
             th = base + c.k_touchdown_speed * (c.touchdown_speed_ref - abs(vz))
             th = min(max(th, -c.push_off_limit), c.push_off_limit)
             ctl.set_touchdown_target(dataclasses.replace(plan, theta_hat=th))
@@ -638,12 +704,19 @@ class QuadrupedController:
             self._beta = float(np.mean([p.beta for p in planners]))
         c = self.config
         gains = steady_gains(c, self._common_hops)
+        offsets = None
+        fb = self._hop_feedback('beta')
+        if fb.enabled:
+            x = self._hop_state(meas)
+            if x is not None:
+                offsets = beta_offsets(fb.step(self._common_hops, x), self.SIDES)
         res = common_plan({n: self.legs[n].planner for n in self.SIDES}, t, v, z,
                           {n: self.legs[n].hop_index for n in self.SIDES}, beta=self._beta,
                           min_takeoff_vz=(-math.inf if c.min_takeoff_vz is None
                                           else c.min_takeoff_vz),
                           k_alpha_p=c.k_alpha_p if gains is None else gains[1],
-                          k_alpha=None if gains is None else gains[0])
+                          k_alpha=None if gains is None else gains[0],
+                          beta_offsets=offsets)
         self._beta = res.beta
         plans = res.plans
         for n in self.SIDES:

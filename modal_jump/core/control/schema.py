@@ -175,6 +175,19 @@ class QuadrupedSchema(Schema):
                                    doc='integral gain of the common beta law after steady_hops')
     k_alpha_p_steady: float = number('-', default=0.0,
                                      doc='proportional term of the common beta law after steady_hops')
+    feedback_hops: float = number('hops', ge=0, default=0.0,
+                                  doc='common plans after which the hop-to-hop feedback acts; 0: off')
+    washout_rate: float = number('-', gt=0, le=1, default=0.1,
+                                 doc='per-hop weight of the running mean of the hop-to-hop state')
+    k_vx_beta: float = number('rad s/m', default=0.0, doc='common beta on the vx deviation')
+    k_pitch_beta: float = number('rad/rad', default=0.0,
+                                 doc='differential beta (fore +, hind -) on the pitch deviation')
+    k_rate_beta: float = number('rad s/rad', default=0.0,
+                                doc='differential beta on the pitch-rate deviation')
+    k_vz_push: float = number('rad s/m', default=0.0,
+                              doc='push-off amplitude on the takeoff-vz deviation')
+    beta_feedback_limit: float = number('rad', ge=0, default=0.1)
+    push_feedback_limit: float = number('rad', ge=0, default=0.05)
     k_touchdown_speed: float = number('rad s/m', ge=0, default=0.0,
                                       doc='push-off amplitude from the touchdown speed; 0: off')
     touchdown_speed_ref: float = number('m/s', ge=0, default=0.6)
