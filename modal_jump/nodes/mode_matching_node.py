@@ -9,7 +9,10 @@
   Quadruped with ``quadruped.common_plan``: one plan per hop for both legs, when the LAST foot
   has left (:class:`robot_setup.TakeoffPlanRule`, the stance node waits by the same rule),
   from the trunk-centre velocity and the mean hip height at that stamp with one shared beta
-  (core :func:`modal_jump.core.control.common_plan.common_plan`, as ``QuadrupedController``).
+  (core :func:`modal_jump.core.control.common_plan.common_plan`, as ``QuadrupedController``),
+  with the beta share of the hop-to-hop feedback (``quadruped.feedback_hops``,
+  :class:`~modal_jump.core.control.common_plan.HopFeedback` on the trunk state of that stamp;
+  its push-off share runs in the stance node's controller).
 
 Takeoff set point (runtime parameters): ``takeoff_set_point`` chooses ``takeoff_angle_des``
 or ``forward_speed_des``; a runtime change of the one not chosen is refused with the reason

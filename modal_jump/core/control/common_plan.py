@@ -93,12 +93,9 @@ class HopFeedback:
         self.limit = np.array([q.beta_feedback_limit, q.beta_feedback_limit,
                                q.push_feedback_limit], dtype=float)
         self.start = float(q.feedback_hops)
+        #: the gains file turns it on: ``feedback_hops > 0`` and a gain of this part not zero
+        self.enabled = self.start > 0.0 and bool(np.any(G != 0.0))
         self.mean: np.ndarray | None = None
-
-    @property
-    def enabled(self) -> bool:
-        """True if the gains file turns it on (``feedback_hops > 0``, a gain not zero)."""
-        return self.start > 0.0 and bool(np.any(self.gains != 0.0))
 
     def reset(self) -> None:
         """Forget the running mean (a new gait)."""
