@@ -379,7 +379,7 @@ def test_common_plan_hop_feedback(robot, cfg):
         qc._common_hops = qc._takeoffs = k0 + k
         qc._beta = 0.55
         qc._common_plan(1.0 + k, meas, out)
-        qc._feedback_push(meas, out, qc._hop_feedback('push'))
+        qc._push_feedback(meas, out)
     v, p, r = x2
     err = math.atan2(v[0], v[1]) - alpha_des
     beta = 0.55 - k_i * err

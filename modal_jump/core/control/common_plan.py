@@ -97,10 +97,6 @@ class HopFeedback:
         self.enabled = self.start > 0.0 and bool(np.any(G != 0.0))
         self.mean: np.ndarray | None = None
 
-    def reset(self) -> None:
-        """Forget the running mean (a new gait)."""
-        self.mean = None
-
     def step(self, plans_made: int, x) -> np.ndarray:
         """Inputs ``u`` (3,) [rad] for the common takeoff after ``plans_made`` common plans
         with state ``x`` (4,); zero before ``feedback_hops`` plans, for the first state (it

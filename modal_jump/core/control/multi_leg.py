@@ -380,7 +380,8 @@ class QuadrupedController:
         self._beta = None               # common beta before the last common plan
         self._common_hops = 0           # common takeoffs so far (ramp_hops)
         self._td_done = False           # touchdown amplitude set in this flight
-        self._feedback = {}             # part -> (config, HopFeedback) (_hop_feedback)
+        self._feedback_beta = HopFeedback(self.config, 'beta')   # in the common plan
+        self._feedback_push = HopFeedback(self.config, 'push')   # in the touchdown amplitude
         self._takeoffs = 0              # common takeoffs so far (push part of HopFeedback)
         self._push_offset = 0.0         # [rad] its push-off term for the next touchdown
         # gains-file y_des and takeoff-angle target: the end points of the ramp
@@ -599,25 +600,12 @@ class QuadrupedController:
                     out[other] = dataclasses.replace(cmd, events=out[other].events + cmd.events)
         if self.config.common_plan:
             self._common_plan(t, meas, out)
-        push = self._hop_feedback('push')
-        if push.enabled:
-            self._feedback_push(meas, out, push)
-        if self.config.k_touchdown_speed > 0.0 or push.enabled:
+        push = self._feedback_push.enabled
+        if push:
+            self._push_feedback(meas, out)
+        if self.config.k_touchdown_speed > 0.0 or push:
             self._touchdown_amplitude(meas, out)
         return out
-
-    def _hop_feedback(self, part: str) -> HopFeedback:
-        """The :class:`HopFeedback` share ``part`` of the current config (rebuilt, its
-        running mean kept, when ``config`` is replaced).
-        """
-        hit = self._feedback.get(part)
-        if hit is not None and hit[0] is self.config:
-            return hit[1]
-        fb = HopFeedback(self.config, part)
-        if hit is not None:
-            fb.mean = hit[1].mean
-        self._feedback[part] = (self.config, fb)
-        return fb
 
     @staticmethod
     def _hop_state(meas: dict):
@@ -629,20 +617,20 @@ class QuadrupedController:
         except (ValueError, TypeError, AttributeError, KeyError, IndexError):
             return None
 
-    @staticmethod
-    def _common_takeoff(legs: dict, out: dict) -> bool:
+    def _common_takeoff(self, out: dict) -> bool:
         """A takeoff event in this step and every leg in flight: the common takeoff."""
-        return (any(e.event == 'takeoff' for n in legs for e in out[n].events)
-                and all(ctl.phase == Phase.FLIGHT for ctl in legs.values()))
+        return (any(e.event == 'takeoff' for n in self.SIDES for e in out[n].events)
+                and all(self.legs[n].phase == Phase.FLIGHT for n in self.SIDES))
 
-    def _feedback_push(self, meas: dict, out: dict, fb: HopFeedback) -> None:
+    def _push_feedback(self, meas: dict, out: dict) -> None:
         """Push-off share of :class:`HopFeedback`: at the common takeoff, its term for the
         next touchdown's amplitude (``_touchdown_amplitude``).
         """
-        if not self._common_takeoff(self.legs, out):
+        if not self._common_takeoff(out):
             return
         x = self._hop_state(meas)
-        self._push_offset = 0.0 if x is None else float(fb.step(self._takeoffs, x)[2])
+        self._push_offset = (0.0 if x is None
+                             else float(self._feedback_push.step(self._takeoffs, x)[2]))
         self._takeoffs += 1
 
     def _touchdown_amplitude(self, meas: dict, out: dict) -> None:
@@ -655,7 +643,7 @@ class QuadrupedController:
         plan, read at push-off); a step with every leg in flight re-arms it.  Works with or
         without planners in the controller (ROS split: the targets come from the
         mode-matching node, the amplitude is set here, in the stance controller).  The push-off
-        share of :class:`HopFeedback` (``_feedback_push``) is added to ``theta_hat`` before
+        share of :class:`HopFeedback` (``_push_feedback``) is added to ``theta_hat`` before
         the clamp (with ``k_touchdown_speed`` 0 the amplitude is ``theta_hat`` plus it).
         """
         if all(ctl.phase == Phase.FLIGHT for ctl in self.legs.values()):
@@ -688,9 +676,7 @@ class QuadrupedController:
         repetitive laws integrated the difference and their betas drifted apart (by 10 deg in
         20 s, docs/notes/quadruped.md).
         """
-        if not any(e.event == 'takeoff' for n in self.SIDES for e in out[n].events):
-            return
-        if any(self.legs[n].phase != Phase.FLIGHT for n in self.SIDES):
+        if not self._common_takeoff(out):
             return
         planners = [self.legs[n].planner for n in self.SIDES]
         if any(p is None for p in planners):
@@ -705,7 +691,7 @@ class QuadrupedController:
         c = self.config
         gains = steady_gains(c, self._common_hops)
         offsets = None
-        fb = self._hop_feedback('beta')
+        fb = self._feedback_beta
         if fb.enabled:
             x = self._hop_state(meas)
             if x is not None:
