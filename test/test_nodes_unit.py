@@ -914,3 +914,19 @@ def test_robot_state_reader_splits_by_name_with_a_range_per_joint():
     assert r.read(_rs(lay, 4, [0.5, -0.5], twist=(5.5, 0.0, 0.0))) is None   # trunk speed
     assert r.read(_rs(lay, 4, [1.5, -0.5])) is None                          # joint range
     assert dict(r.rejections) == {'range': 2} and r.accepted == 1
+
+
+def test_demo_speed_over_whole_hops_and_after_the_ramp():
+    """The demo's speeds are the trunk x between two takeoffs over their time: a trunk at
+    0.1 m/s for 10 s, then 0.3 m/s, gives 0.1 over takeoffs in the first part, 0.3 after the
+    switch and the time-weighted mean across it; fewer than two takeoffs give nan.
+    """
+    from modal_jump.cli import demo_system as ds
+    t = np.arange(0.0, 20.0 + 1e-9, 0.001)
+    x = np.where(t < 10.0, 0.1 * t, 1.0 + 0.3 * (t - 10.0))
+    takeoffs = [0.5 * k for k in range(1, 40)]          # 0.5 .. 19.5 s
+    assert ds._mean_speed(t, x, takeoffs[:19]) == pytest.approx(0.1, abs=1e-9)   # .. 9.5 s
+    assert ds._mean_speed(t, x, takeoffs[20:]) == pytest.approx(0.3, abs=1e-9)   # 10.5 s ..
+    assert ds._mean_speed(t, x, takeoffs) == pytest.approx((0.1 * 9.5 + 0.3 * 9.5) / 19.0,
+                                                           abs=1e-9)
+    assert math.isnan(ds._mean_speed(t, x, takeoffs[:1]))

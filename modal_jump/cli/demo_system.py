@@ -225,6 +225,17 @@ def _stamp(msg) -> float:
     return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
 
 
+def _mean_speed(t, x, takeoffs) -> float:
+    """Trunk x travelled between the first and the last of ``takeoffs`` over their time (whole
+    hops; nan with fewer than two).
+    """
+    if len(takeoffs) < 2:
+        return math.nan
+    i0, i1 = np.searchsorted(t, [takeoffs[0], takeoffs[-1]])
+    i1 = min(i1, t.size - 1)
+    return float((x[i1] - x[i0]) / (t[i1] - t[i0])) if t[i1] > t[i0] else math.nan
+
+
 def summarize_bag(bag: str, takeoff_angle_des: float = 0.0, ramp_hops: float = 0.0) -> dict:
     """Hopping figures read back from a recorded bag (see module notes).  With
     ``ramp_hops > 0`` the takeoff-angle target of the k-th plan (k = 1, 2, ..) is
@@ -265,12 +276,9 @@ def summarize_bag(bag: str, takeoff_angle_des: float = 0.0, ramp_hops: float = 0
         sel = (t >= t0) & (t <= t1)
         if np.any(sel):
             apexes.append(float(np.max(z[sel])))
-    speed = math.nan
-    if len(takeoff_t) >= 2:
-        i0, i1 = np.searchsorted(t, [takeoff_t[0], takeoff_t[-1]])
-        i1 = min(i1, t.size - 1)
-        if t[i1] > t[i0]:
-            speed = float((x[i1] - x[i0]) / (t[i1] - t[i0]))
+    speed = _mean_speed(t, x, takeoff_t)
+    # after the ramp: from the takeoff of the first plan at the full target on
+    speed_steady = _mean_speed(t, x, takeoff_t[int(math.ceil(ramp_hops)):]) if ramp_hops > 0 else speed
     # Acceptance figure: consecutive hops before the trunk pitch first leaves +-20 deg.
     fall = np.nonzero(np.abs(pitch) > math.radians(20.0))[0]
     t_fall = float(t[fall[0]]) if fall.size else math.inf
@@ -291,6 +299,7 @@ def summarize_bag(bag: str, takeoff_angle_des: float = 0.0, ramp_hops: float = 0
         'hops_before_fall': hops_before_fall, 'fall_time': t_fall,
         'apex_height_median': float(np.median(apexes)) if apexes else math.nan,
         'forward_speed': speed,
+        'forward_speed_after_ramp': speed_steady,
         'takeoff_angle_error_first': alpha_err[0] if alpha_err else math.nan,
         'takeoff_angle_error_last5': (float(np.mean(np.abs(alpha_err[-5:])))
                                       if alpha_err else math.nan),
@@ -309,7 +318,8 @@ def format_summary(s: dict, wall: float) -> str:
         f'  simulated time        {s["sim_time"]:.2f} s   (wall {wall:.1f} s)',
         f'  hops                  {s["hops"]}   (per leg {s["hops_per_leg"]})',
         f'  apex height (median)  {s["apex_height_median"]:.3f} m   (trunk COM)',
-        f'  forward speed         {s["forward_speed"]:.3f} m/s',
+        f'  forward speed         {s["forward_speed"]:.3f} m/s over the run, '
+        f'{s["forward_speed_after_ramp"]:.3f} m/s after the ramp',
         f'  takeoff-angle error   first {math.degrees(s["takeoff_angle_error_first"]):.2f} deg, '
         f'last 5 mean |.| {math.degrees(s["takeoff_angle_error_last5"]):.2f} deg',
         f'  eta per cycle         median {s["eta_median"]:.3f}, max {s["eta_max"]:.3f} '
