@@ -149,7 +149,7 @@ def test_default_table_modal_against_raibert_on_the_modal_leg():
 def test_quadruped_modal_row_defines_the_task():
     """The modal quadruped's packaged pronk (30 s from a 2 cm drop, last 20 hops) is the
     quadruped task within 5 %; eq. (25) > 1 (the springs return energy each hop; measured
-    1.73), one push counted.
+    1.50), one push counted.
     """
     (case,) = [c for c in QUADRUPED_CASES if c[0] == 'quadruped_modal']
     row = quadruped_row(case, pushes=1)

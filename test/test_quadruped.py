@@ -370,7 +370,9 @@ def test_common_plan_hop_feedback(robot, cfg):
     x1 = (np.array([0.27, 0.56]), 0.03, -0.7)
     x2 = (np.array([0.29, 0.54]), 0.035, -0.55)
     k0 = int(q.feedback_hops)
-    alpha_des = cfg.foot_placement.takeoff_angle_des
+    # the second plan's target: the ramp's after the first plan (k0 + 1 common plans)
+    ramp = 1.0 if q.ramp_hops <= 0 else min(1.0, (k0 + 1) / q.ramp_hops)
+    alpha_des = ramp * cfg.foot_placement.takeoff_angle_des
     gains = steady_gains(q, k0 + 1)            # the law of the second plan
     k_i, k_p = (cfg.foot_placement.k_alpha, q.k_alpha_p) if gains is None else gains
     for k, (v, p, r) in enumerate((x1, x2)):
@@ -439,7 +441,7 @@ def test_touchdown_speed_sets_the_push_off_amplitude(robot, cfg):
     q = np.asarray(qc.legs['fore'].target.q_td, float)
     td = {n: SimpleNamespace(events=[SimpleNamespace(event='touchdown')]) for n in SIDES}
     for vz, expect in ((-1.0, th0 + c.k_touchdown_speed * (c.touchdown_speed_ref - 1.0)),
-                       (-0.3, th0 + c.k_touchdown_speed * (c.touchdown_speed_ref - 0.3)),
+                       (-0.4, th0 + c.k_touchdown_speed * (c.touchdown_speed_ref - 0.4)),
                        (-5.0, -c.push_off_limit)):
         for n in SIDES:
             qc.legs[n].machine.phase = Phase.FLIGHT
@@ -590,39 +592,38 @@ def _forward_figures(takeoffs, cfg, first):
 @pytest.mark.parametrize('drop', [0.0, 0.04, 0.08])
 def test_bridge_forward_pronk(robot, cfg, drop):
     """Forward pronk in the pybullet bridge (URDF masses 0.12/0.08 kg) from 0, 4 and 8 cm
-    drops, 25 s: no fall, |pitch| < 15 deg (measured max 6.3-6.4 deg), >= 95 hops (measured
-    100-102), feet leaving together (median < 10 ms, max < 15 ms; measured 7-7.5 / 10 ms);
-    after the ramp of the takeoff-angle target (0.445 rad) and y_des (0.238 rad) over
-    ``ramp_hops`` (78) hops the trunk-centre takeoff angle is within 1.5 deg RMS of its target
-    over the last 10 hops (measured 0.50-0.68 deg) and the mean error from the end of the ramp
-    on is < 1 deg (measured 0.08-0.15 deg); forward speed from there on >= 0.245 m/s
-    (measured 0.257-0.262 m/s).
+    drops, 35 s: no fall, |pitch| < 15 deg (measured max 7.5-7.6 deg), >= 135 hops (measured
+    141-142), feet leaving together (median < 10 ms, max < 15 ms; measured 9 / 12 ms); after
+    the ramp of the takeoff-angle target (0.471 rad) and y_des (0.255 rad) over ``ramp_hops``
+    (86) hops the trunk-centre takeoff angle is within 3.5 deg RMS of its target over the
+    last 10 hops (measured 2.6-2.8 deg: this gait is irregular at the 2-3 deg level, notes)
+    and the mean error from the end of the ramp on is < 1 deg (measured 0.02-0.05 deg);
+    forward speed from there on >= 0.29 m/s (measured 0.299 m/s).
     """
     pytest.importorskip('pybullet')
-    takeoffs, pitch, st = _bridge_pronk(robot, cfg, drop, 25.0)
-    assert st.t > 24.999 and not st.body_contact          # no fall
+    takeoffs, pitch, st = _bridge_pronk(robot, cfg, drop, 35.0)
+    assert st.t > 34.999 and not st.body_contact          # no fall
     assert np.max(np.abs(pitch)) < math.radians(15.0)
     for n in SIDES:
-        assert len(takeoffs[n]) >= 95
+        assert len(takeoffs[n]) >= 135
     dto = [abs(a[0] - b[0]) for a, b in zip(takeoffs['fore'], takeoffs['hind'])]
     assert np.median(dto) < 0.010 and max(dto) < 0.015
     R = int(cfg.quadruped.ramp_hops)
     speed, alpha, target = _forward_figures(takeoffs, cfg, R)
     err = alpha - target
-    assert np.sqrt(np.mean(err[-10:] ** 2)) < math.radians(1.5)
+    assert np.sqrt(np.mean(err[-10:] ** 2)) < math.radians(3.5)
     assert abs(np.mean(err[R:])) < math.radians(1.0)
-    assert speed >= 0.245
+    assert speed >= 0.29
 
 
 @pytest.mark.slow
 @pytest.mark.sim
 @pytest.mark.parametrize('drop', [0.0, 0.08])
 def test_bridge_forward_pronk_one_minute(robot, cfg, drop):
-    """60 s from 0 and 8 cm drops: no fall, |pitch| <= 15 deg (measured 6.5 deg), forward
+    """60 s from 0 and 8 cm drops: no fall, |pitch| <= 15 deg (measured 7.6 deg), forward
     speed over the last 30 s (trunk x between the first takeoff after 30 s and the last,
-    whole hops) >= 0.25 m/s (measured 0.261 / 0.262 m/s; the 0.3 m/s aimed at is not reached,
-    docs/notes/quadruped.md "Towards 0.3 m/s"), and the trunk-centre takeoff angle within
-    1.5 deg RMS of its target over those hops (measured 0.60 / 0.66 deg).
+    whole hops) >= 0.3 m/s (measured 0.3018 / 0.3023 m/s), and the trunk-centre takeoff angle
+    within 3.5 deg RMS of its target over those hops (measured 2.57 / 2.50 deg).
     """
     pytest.importorskip('pybullet')
     takeoffs, pitch, st = _bridge_pronk(robot, cfg, drop, 60.0)
@@ -630,6 +631,6 @@ def test_bridge_forward_pronk_one_minute(robot, cfg, drop):
     assert np.max(np.abs(pitch)) <= math.radians(15.0)
     first = next(k for k, rec in enumerate(takeoffs['fore']) if rec[0] >= 30.0)
     speed, alpha, target = _forward_figures(takeoffs, cfg, first)
-    assert speed >= 0.25
+    assert speed >= 0.3
     err = alpha[first:] - target[first:]
-    assert np.sqrt(np.mean(err ** 2)) < math.radians(1.5)
+    assert np.sqrt(np.mean(err ** 2)) < math.radians(3.5)

@@ -102,8 +102,8 @@ CALIBRATION_TOLERANCE = 0.03
 MATCH_TOLERANCE = 0.05
 
 #: the quadruped's task: forward speed [m/s] and apex of the trunk centre [m] of the modal
-#: quadruped's packaged forward pronk (docs/notes/quadruped.md: +0.26 m/s)
-QUADRUPED_TASK = {'apex': 0.21, 'speed': 0.26}
+#: quadruped's packaged forward pronk (docs/notes/quadruped.md: +0.30 m/s)
+QUADRUPED_TASK = {'apex': 0.215, 'speed': 0.30}
 
 #: (case, label, robot file, controller) on the pybullet quadruped
 QUADRUPED_CASES = (

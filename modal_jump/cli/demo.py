@@ -2,7 +2,7 @@
 
 1. The closed loop (001): the pybullet quadruped bridge in lockstep, the mode-matching,
    stance-control and efficiency nodes and the recorder as separate processes, hopping forward
-   for 30 s of simulated time (the forward gait's ramp takes the first ~19 s), recorded to
+   for 40 s of simulated time (the forward gait's ramp takes the first ~21 s), recorded to
    ``runs/<stamp>/bag`` and summarised from the bag (:mod:`modal_jump.cli.demo_system`).
 2. The invariance simulation of 000 §V-A (both cases) and its Fig. 4-like figure
    ``runs/<stamp>/invariance.png`` in the same run folder.
@@ -63,7 +63,7 @@ def main(argv=None) -> int:
     parser.add_argument('--runs', default='runs', help='root directory of the run folders')
     parser.add_argument('--duration', type=float, default=2.0,
                         help='simulated time of each invariance case [s]')
-    parser.add_argument('--sim-time', type=float, default=30.0,
+    parser.add_argument('--sim-time', type=float, default=40.0,
                         help='simulated time of the closed-loop run [s]')
     parser.add_argument('--wall-timeout', type=float, default=240.0,
                         help='wall-clock bound of the closed-loop run [s]')

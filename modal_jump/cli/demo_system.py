@@ -333,7 +333,7 @@ def format_summary(s: dict, wall: float) -> str:
     ])
 
 
-def run_demo(sim_time: float = 30.0, wall_timeout: float = 240.0, runs_dir: str = 'runs',
+def run_demo(sim_time: float = 40.0, wall_timeout: float = 240.0, runs_dir: str = 'runs',
              domain_id: int = DEMO_DOMAIN_ID, params_file: str | None = None,
              quiet: bool = False, composed: bool = DEMO_COMPOSED) -> dict:
     """Run the demo; returns the summary dict (also written to ``run_dir/summary.json``).
@@ -400,7 +400,7 @@ def _takeoff_angle_from_params(path: str) -> tuple:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog='python -m modal_jump.cli.demo_system', description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument('--sim-time', type=float, default=30.0, help='simulated seconds [s]')
+    p.add_argument('--sim-time', type=float, default=40.0, help='simulated seconds [s]')
     p.add_argument('--wall-timeout', type=float, default=240.0, help='wall-clock bound [s]')
     p.add_argument('--runs-dir', default='runs')
     p.add_argument('--domain-id', type=int,
