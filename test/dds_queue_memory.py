@@ -5,6 +5,7 @@ once a reader matched, then idles.  ``sub`` subscribes (depth 500, reliable) wit
 anything until the 100 are queued, takes them all, and prints one line
 ``rss_before_kb rss_queued_kb rss_after_kb taken``.
 """
+import ctypes
 import signal
 import sys
 import time
@@ -51,6 +52,9 @@ def main(role: str, domain: int) -> None:
     queued = _rss_kb()
     while len(taken) < N and time.monotonic() < end:
         ex.spin_once(timeout_sec=0.1)
+    # freed heap goes back to the system only when glibc trims it, which it does by its own
+    # heuristics (thread arenas, fragmentation): trim, so the last figure is what is still held
+    ctypes.CDLL('libc.so.6').malloc_trim(0)
     print(before, queued, _rss_kb(), len(taken), flush=True)
 
 
