@@ -278,7 +278,8 @@ def summarize_bag(bag: str, takeoff_angle_des: float = 0.0, ramp_hops: float = 0
             apexes.append(float(np.max(z[sel])))
     speed = _mean_speed(t, x, takeoff_t)
     # after the ramp: from the takeoff of the first plan at the full target on
-    speed_steady = _mean_speed(t, x, takeoff_t[int(math.ceil(ramp_hops)):]) if ramp_hops > 0 else speed
+    speed_steady = (_mean_speed(t, x, takeoff_t[int(math.ceil(ramp_hops)):])
+                    if ramp_hops > 0 else speed)
     # Acceptance figure: consecutive hops before the trunk pitch first leaves +-20 deg.
     fall = np.nonzero(np.abs(pitch) > math.radians(20.0))[0]
     t_fall = float(t[fall[0]]) if fall.size else math.inf
