@@ -9,7 +9,9 @@
 # scored survival and speed under a random hop-to-hop disturbance (notes, "Forward gait",
 # item 7), then a random search around it with the hop-to-hop feedback acting from inside the
 # ramp (item 8).  The gait is marginal: under a random per-hop disturbance of 0.003 rad it
-# survives 60 s in 3 of 6 runs (the 0.26 m/s set of item 7: 6 of 6).
+# survives 60 s in 3 of 6 runs (the 0.26 m/s set of item 7: 6 of 6).  These gains are for the
+# bridge's default 1 ms physics step (at 2-8 substeps the gait falls); for the converged
+# physics (8 substeps) use quadruped_control_fine_step.yaml (+0.22 m/s; notes, item 9).
 stance:
   k_y: 5.0            # [N m/rad] mode-angle potential, 001 eq. (21)
   y_des: 0.255        # [rad] in the world frame (quadruped.stance_pitch_compensation); leans the

@@ -62,9 +62,10 @@ _MAX_BASE_DISTANCE = 1000.0   # [m]
 #: smallest count at which halving the physics step changes the closed-loop hopper's eta by
 #: < 1 % (8 -> 16: 0.06 %; 4 -> 8: 2.1 %; at 1 substep eta is 6.6 % low).  The default stays
 #: 1 substep (``PhysicsSettings.substeps``: the ROS loop's real-time budget).  The quadruped's
-#: in-place pronk converges at the same count (8 -> 16: 0.2 %; 4 -> 8: 1.2 %); its forward gait
-#: falls at >= 4 substeps, so the forward figures stay at 1 (docs/notes/bridge.md, "eta and the
-#: physics step")
+#: in-place pronk converges at the same count (8 -> 16: 0.2 %; 4 -> 8: 1.2 %), and so does the
+#: forward gait of config/quadruped_control_fine_step.yaml (8 -> 16: 0.3 %); the 0.30 m/s gait
+#: of quadruped_control.yaml falls at >= 2 substeps, so its figures stay at 1
+#: (docs/notes/bridge.md, "eta and the physics step")
 ENERGY_SUBSTEPS = 8
 
 

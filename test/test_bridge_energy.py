@@ -135,12 +135,13 @@ def _in_place(cfg):
                                       k_touchdown_speed=0.2))
 
 
-def _closed_loop_cycles(robot_name, substeps, seconds, in_place=False):
+def _closed_loop_cycles(robot_name, substeps, seconds, in_place=False, control=None):
     """Closed loop in the bridge with the packaged gains (hopper: 001 controller of
     config/hopper_control.yaml, flight damping 0.03 with its lead; quadruped:
-    config/quadruped_control.yaml, or its in-place pronk with ``in_place``), from a drop.  Per
-    cycle (common takeoff to common takeoff: every leg in flight) its end time [s], the
-    ledger's identity residual / W_m+, and the cycle's W_j+ and W_m+ [J].
+    config/quadruped_control.yaml or the packaged file ``control``, or its in-place pronk with
+    ``in_place``), from a drop.  Per cycle (common takeoff to common takeoff: every leg in
+    flight) its end time [s], the ledger's identity residual / W_m+, the cycle's W_j+ and W_m+
+    [J], and the trunk's x at its end [m].
     """
     from modal_jump.core.control import FootPlacementPlanner, LegController, Phase
     from modal_jump.core.control import load_control_config
@@ -159,7 +160,8 @@ def _closed_loop_cycles(robot_name, substeps, seconds, in_place=False):
         q0, drop, hips = planner.initial_plan().q_td, 0.05, {'leg': 0.0}
     else:
         from modal_jump.core.control import load_quadruped_control_config
-        cfg = load_quadruped_control_config()
+        from modal_jump.core.package_data import config_path
+        cfg = load_quadruped_control_config(control and config_path(control))
         qc = make_quadruped_controller(robot, _in_place(cfg) if in_place else cfg)
         step, q0, drop, hips = qc.step, qc.legs['fore'].target.q_td, 0.02, robot.hip_offsets
     marks = []
@@ -174,12 +176,13 @@ def _closed_loop_cycles(robot_name, substeps, seconds, in_place=False):
                     and any(e.event == 'takeoff' for leg in sim.legs for e in cmds[leg].events)):
                 e = sim.energy.copy()
                 marks.append((s.t, e.motor_work, e.joint_work, e.motor_work_positive,
-                              e.joint_work_positive, act.spring_potential(s.theta, s.q)))
+                              e.joint_work_positive, act.spring_potential(s.theta, s.q),
+                              s.base_pose[0]))
             s = sim.step(np.concatenate([cmds[leg].theta_des for leg in sim.legs]))
             assert not s.body_contact
     m = np.array(marks)
     d = np.diff(m, axis=0)
-    return m[1:, 0], (d[:, 1] - d[:, 2] - d[:, 5]) / d[:, 3], d[:, 4], d[:, 3]
+    return m[1:, 0], (d[:, 1] - d[:, 2] - d[:, 5]) / d[:, 3], d[:, 4], d[:, 3], m[1:, 6]
 
 
 @pytest.mark.parametrize('robot_name, seconds, worst', [('hopper', 3.0, 0.0006),
@@ -189,7 +192,7 @@ def test_hop_cycle_identity_at_one_substep(robot_name, seconds, worst):
     ``|W_m - W_j - dU| < 1 %`` of W_m+ (measured <= 0.06 % hopper, 0.13 % quadruped; the
     explicit coupling: 51 % on the hopper, which falls).
     """
-    t, res, _, _ = _closed_loop_cycles(robot_name, 1, seconds)
+    t, res, _, _, _ = _closed_loop_cycles(robot_name, 1, seconds)
     assert len(t) >= 5
     assert np.all(np.abs(res[2:]) < 0.01)
     assert np.max(np.abs(res[2:])) < 2 * worst          # the measured figure, with margin
@@ -206,7 +209,7 @@ def test_hopper_eta_converged_at_energy_substeps():
     from sim_bridge.sim import ENERGY_SUBSTEPS
     eta = {}
     for n in (1, ENERGY_SUBSTEPS, 2 * ENERGY_SUBSTEPS):
-        t, res, wj, wm = _closed_loop_cycles('hopper', n, 14.0)
+        t, res, wj, wm, _ = _closed_loop_cycles('hopper', n, 14.0)
         steady = t > 10.0
         assert steady.sum() >= 6
         assert np.all(np.abs(res[steady]) < 0.01)
@@ -232,7 +235,7 @@ def test_quadruped_eta_converged_at_energy_substeps():
     from sim_bridge.sim import ENERGY_SUBSTEPS
     eta = {}
     for n in (1, ENERGY_SUBSTEPS, 2 * ENERGY_SUBSTEPS):
-        t, res, wj, wm = _closed_loop_cycles('quadruped', n, 40.0, in_place=True)
+        t, res, wj, wm, _ = _closed_loop_cycles('quadruped', n, 40.0, in_place=True)
         steady = t > 10.0
         assert steady.sum() >= 120                           # ~4.5 hops/s
         assert np.all(np.abs(res[steady]) < 0.01)
@@ -240,3 +243,30 @@ def test_quadruped_eta_converged_at_energy_substeps():
     assert 3.3 < eta[2 * ENERGY_SUBSTEPS] < 3.9
     assert abs(eta[ENERGY_SUBSTEPS] - eta[2 * ENERGY_SUBSTEPS]) < 0.01 * eta[2 * ENERGY_SUBSTEPS]
     assert eta[1] < 0.95 * eta[2 * ENERGY_SUBSTEPS]
+
+
+@pytest.mark.slow
+def test_quadruped_forward_eta_converged_at_energy_substeps():
+    """Closed-loop forward pronk of config/quadruped_control_fine_step.yaml (the forward gains
+    for the converged physics; docs/notes/quadruped.md, "Forward gait", item 9), 2 cm drop,
+    60 s, cycles after 27 s (the steady gains act from hop 103, ~25 s): at ``ENERGY_SUBSTEPS``
+    and twice as many physics steps it pronks forward at the same speed (over whole hops,
+    measured 0.2208 / 0.2210 m/s) and eta (000 eq. 25 from the ledger, pooled) agrees within
+    1 % (measured 1.908 / 1.914; per-cycle sd 5 %, so the pooled figure's standard error over
+    the ~139 cycles is ~0.4 %); the identity holds per cycle to < 1 % (measured < 0.001 %).
+    """
+    from sim_bridge.sim import ENERGY_SUBSTEPS
+    eta, speed = {}, {}
+    for n in (ENERGY_SUBSTEPS, 2 * ENERGY_SUBSTEPS):
+        t, res, wj, wm, x = _closed_loop_cycles('quadruped', n, 60.0,
+                                                control='quadruped_control_fine_step.yaml')
+        steady = t > 27.0
+        assert steady.sum() >= 120                           # ~4.1 hops/s
+        assert np.all(np.abs(res[steady]) < 0.01)
+        eta[n] = wj[steady].sum() / wm[steady].sum()
+        ts, xs = t[steady], x[steady]
+        speed[n] = (xs[-1] - xs[0]) / (ts[-1] - ts[0])
+        assert speed[n] > 0.21
+    assert 1.7 < eta[2 * ENERGY_SUBSTEPS] < 2.1
+    assert abs(eta[ENERGY_SUBSTEPS] - eta[2 * ENERGY_SUBSTEPS]) < 0.01 * eta[2 * ENERGY_SUBSTEPS]
+    assert abs(speed[ENERGY_SUBSTEPS] - speed[2 * ENERGY_SUBSTEPS]) < 0.01

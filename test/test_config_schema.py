@@ -23,6 +23,7 @@ from modal_jump.core.robots import HopperParams, QuadrupedParams
 #: every schema-validated file of config/ and its schema (robot files carry ``robot:``)
 FILES = {'two_segment.yaml': TwoSegmentFile, 'pantograph.yaml': PantographFile,
          'hopper_control.yaml': ControlFile, 'quadruped_control.yaml': QuadrupedControlFile,
+         'quadruped_control_fine_step.yaml': QuadrupedControlFile,
          'robot_hopper.yaml': HopperParams, 'robot_quadruped.yaml': QuadrupedParams}
 
 
@@ -70,6 +71,8 @@ def test_control_files_give_the_controllers_config():
     from modal_jump.core.control import load_control_config, load_quadruped_control_config
     for name, schema, loader in (('hopper_control.yaml', ControlFile, load_control_config),
                                  ('quadruped_control.yaml', QuadrupedControlFile,
+                                  load_quadruped_control_config),
+                                 ('quadruped_control_fine_step.yaml', QuadrupedControlFile,
                                   load_quadruped_control_config)):
         path = P.config_path(name)
         mine, theirs = schema.load(path).to_control_config(), loader(path)

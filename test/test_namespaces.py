@@ -70,6 +70,13 @@ class Observer:
         return sorted((i.node_namespace, i.node_name)
                       for i in self.node.get_publishers_info_by_topic(topic))
 
+    @staticmethod
+    def named(pubs):
+        """Publishers found and each with its node's name: the graph knows an endpoint
+        before the participant's node names arrive (``_NODE_NAME_UNKNOWN_`` until then).
+        """
+        return bool(pubs) and all(not name.startswith('_NODE_NAME_UNKNOWN') for _, name in pubs)
+
     def close(self):
         import rclpy
         self.ex.shutdown()
@@ -114,11 +121,12 @@ def test_two_namespaced_systems_hop_side_by_side_without_cross_talk(tmp_path):
                     if p.poll() is not None]
             assert not dead, f'process ended early: {dead}'
             obs.ex.spin_once(timeout_sec=0.1)
-            if min(obs.sim_time.values()) > 0.5 and not all(graph.get(t) for t in table):
+            if (min(obs.sim_time.values()) > 0.5
+                    and not all(obs.named(graph.get(t)) for t in table)):
                 # every topic of the table in each namespace: its publishers are that
                 # system's nodes; the root names have none.  Read again until the observer
                 # has discovered a publisher of every topic (discovery lags on a loaded
-                # machine); the last reading is checked.
+                # machine) and named; the last reading is checked.
                 graph = {t: obs.publishers(t) for t in table}
                 graph.update({t: obs.publishers(t) for t in obs.root})
         sim_wall = time.monotonic() - t0

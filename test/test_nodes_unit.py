@@ -537,6 +537,27 @@ def test_ramp_fraction_and_stance_ramp_saturate():
             np.testing.assert_allclose(c.config.stance.y_des, want, rtol=1e-15, atol=0)
 
 
+def test_control_config_bare_name_is_a_packaged_file(tmp_path, monkeypatch):
+    """``control_config``: a path that exists is used as given, a bare name that is not a file
+    in the working directory names a packaged file, anything else reaches the loader (which
+    names the missing file).
+    """
+    from modal_jump.core.config import ConfigError
+    from modal_jump.core.package_data import config_path
+    from modal_jump.nodes.robot_setup import control_file, load_setup
+    monkeypatch.chdir(tmp_path)
+    fine = 'quadruped_control_fine_step.yaml'
+    assert control_file('quadruped', fine) == str(config_path(fine))
+    assert control_file('quadruped') == str(config_path('quadruped_control.yaml'))
+    assert load_setup('quadruped', '', fine).control.foot_placement.takeoff_angle_des == 0.387
+    (tmp_path / fine).write_text(config_path('quadruped_control.yaml').read_text())
+    assert control_file('quadruped', fine) == fine                  # the local file wins
+    assert load_setup('quadruped', '', fine).control.foot_placement.takeoff_angle_des == 0.471
+    assert control_file('quadruped', 'nosuch.yaml') == 'nosuch.yaml'
+    with pytest.raises((ConfigError, OSError), match='nosuch.yaml'):
+        load_setup('quadruped', '', 'nosuch.yaml')
+
+
 def test_mode_matching_takeoff_target_ramp_quadruped_parameter_hopper(ctx):
     """Quadruped (common plan, ramp_hops): the target starts at 0 and ramps while
     takeoff_angle_des is not given; given at start-up or set at runtime (also to the value it
@@ -914,6 +935,20 @@ def test_robot_state_reader_splits_by_name_with_a_range_per_joint():
     assert r.read(_rs(lay, 4, [0.5, -0.5], twist=(5.5, 0.0, 0.0))) is None   # trunk speed
     assert r.read(_rs(lay, 4, [1.5, -0.5])) is None                          # joint range
     assert dict(r.rejections) == {'range': 2} and r.accepted == 1
+
+
+def test_demo_substeps_is_validated_before_anything_starts(tmp_path):
+    """``run_demo(substeps=)`` (``--substeps``) outside [0, 100] or not an integer is refused
+    before a run folder or a process exists.
+    """
+    from modal_jump.cli.demo_system import main, run_demo
+    for bad in (-1, 101, 2.5, True):
+        with pytest.raises(ValueError, match='substeps'):
+            run_demo(1.0, runs_dir=str(tmp_path), substeps=bad)
+    assert not any(tmp_path.iterdir())
+    with pytest.raises(SystemExit) as e:
+        main(['--substeps', '-1', '--runs-dir', str(tmp_path)])
+    assert e.value.code == 2 and not any(tmp_path.iterdir())
 
 
 def test_demo_speed_over_whole_hops_and_after_the_ramp():

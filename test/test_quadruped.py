@@ -2,7 +2,9 @@
 synchronisation, gains file, closed loop in the analysis simulation and in the pybullet bridge.
 
 The bridge tests run the forward gait of ``config/quadruped_control.yaml`` from 0-8 cm drops
-(+0.23 m/s, docs/notes/quadruped.md); the in-place gait is the analysis-model test.
+(+0.30 m/s at the default 1 ms physics step, docs/notes/quadruped.md) and that of
+``config/quadruped_control_fine_step.yaml`` (+0.22 m/s on the converged physics, 8 physics
+steps per control period); the in-place gait is the analysis-model test.
 """
 import dataclasses
 import math
@@ -545,10 +547,11 @@ def test_core_pronk(robot, cfg):
     assert np.median(dtd) < 0.010 and max(dtd) < 0.025
 
 
-def _bridge_pronk(robot, cfg, drop, t_end):
-    """Plain 1 kHz loop on the pybullet bridge, measurements as the nodes build them
-    (leg_state).  Returns per-leg takeoff records (t, pitch, trunk-centre velocity, trunk x),
-    the pitch trace and the final state; stops at a body contact or |pitch| > 20 deg (a fall).
+def _bridge_pronk(robot, cfg, drop, t_end, substeps=None):
+    """Plain 1 kHz loop on the pybullet bridge (``substeps`` physics steps per control period;
+    ``None``: the default), measurements as the nodes build them (leg_state).  Returns per-leg
+    takeoff records (t, pitch, trunk-centre velocity, trunk x), the pitch trace and the final
+    state; stops at a body contact or |pitch| > 20 deg (a fall).
     """
     from modal_jump.core.leg_state import leg_measurements
     from sim_bridge.sim import BridgeSim
@@ -556,7 +559,7 @@ def _bridge_pronk(robot, cfg, drop, t_end):
     q0 = qc.legs['fore'].target.q_td
     takeoffs = {n: [] for n in SIDES}
     pitch = []
-    with BridgeSim('quadruped') as sim:
+    with BridgeSim('quadruped', substeps=substeps) as sim:
         st = sim.reset(sim.drop_state(drop, q=np.tile(q0, 2)))
         while st.t < t_end - 1e-9:
             meas = leg_measurements(st.t, SIDES, st.q, st.dq, st.theta, st.tau, st.base_pose,
@@ -616,6 +619,21 @@ def test_bridge_forward_pronk(robot, cfg, drop):
     assert speed >= 0.29
 
 
+def _one_minute(robot, cfg, drop, substeps=None):
+    """60 s in the bridge; asserts no fall and |pitch| <= 15 deg.  Returns the forward speed
+    over the last 30 s (trunk x between the first fore-leg takeoff after 30 s and the last,
+    whole hops) and the trunk-centre takeoff angle's RMS error over those hops [rad].
+    """
+    pytest.importorskip('pybullet')
+    takeoffs, pitch, st = _bridge_pronk(robot, cfg, drop, 60.0, substeps=substeps)
+    assert st.t > 59.999 and not st.body_contact
+    assert np.max(np.abs(pitch)) <= math.radians(15.0)
+    first = next(k for k, rec in enumerate(takeoffs['fore']) if rec[0] >= 30.0)
+    speed, alpha, target = _forward_figures(takeoffs, cfg, first)
+    err = alpha[first:] - target[first:]
+    return speed, float(np.sqrt(np.mean(err ** 2)))
+
+
 @pytest.mark.slow
 @pytest.mark.sim
 @pytest.mark.parametrize('drop', [0.0, 0.08])
@@ -625,12 +643,23 @@ def test_bridge_forward_pronk_one_minute(robot, cfg, drop):
     whole hops) >= 0.3 m/s (measured 0.3018 / 0.3023 m/s), and the trunk-centre takeoff angle
     within 3.5 deg RMS of its target over those hops (measured 2.57 / 2.50 deg).
     """
-    pytest.importorskip('pybullet')
-    takeoffs, pitch, st = _bridge_pronk(robot, cfg, drop, 60.0)
-    assert st.t > 59.999 and not st.body_contact
-    assert np.max(np.abs(pitch)) <= math.radians(15.0)
-    first = next(k for k, rec in enumerate(takeoffs['fore']) if rec[0] >= 30.0)
-    speed, alpha, target = _forward_figures(takeoffs, cfg, first)
+    speed, rms = _one_minute(robot, cfg, drop)
     assert speed >= 0.3
-    err = alpha[first:] - target[first:]
-    assert np.sqrt(np.mean(err ** 2)) < math.radians(3.5)
+    assert rms < math.radians(3.5)
+
+
+@pytest.mark.slow
+@pytest.mark.sim
+@pytest.mark.parametrize('drop', [0.0, 0.08])
+def test_bridge_forward_pronk_fine_step(robot, drop):
+    """The gains for the converged physics (config/quadruped_control_fine_step.yaml) at
+    ``ENERGY_SUBSTEPS`` physics steps per control period, 60 s from 0 and 8 cm drops: no fall,
+    |pitch| <= 15 deg (measured 7.2 / 7.1 deg), forward speed over the last 30 s >= 0.21 m/s
+    (measured 0.2183 / 0.2187 m/s) and the trunk-centre takeoff angle within 1.5 deg RMS of
+    its target (0.387 rad) over those hops (measured 0.81 / 0.85 deg).
+    """
+    from sim_bridge.sim import ENERGY_SUBSTEPS
+    fine = load_quadruped_control_config(config_path('quadruped_control_fine_step.yaml'))
+    speed, rms = _one_minute(robot, fine, drop, substeps=ENERGY_SUBSTEPS)
+    assert speed >= 0.21
+    assert rms < math.radians(1.5)

@@ -315,7 +315,9 @@ def summarize_bag(bag: str, takeoff_angle_des: float = 0.0, ramp_hops: float = 0
 def format_summary(s: dict, wall: float) -> str:
     return '\n'.join([
         'modal_jump closed-loop demo (quadruped, lockstep, nodes '
-        + ('composed in one process)' if s.get('composed') else 'as separate processes)'),
+        + ('composed in one process' if s.get('composed') else 'as separate processes')
+        + (f', {s["substeps"]} physics substeps' if s.get('substeps') else '')
+        + (f', gains {s["control_config"]}' if s.get('control_config') else '') + ')',
         f'  simulated time        {s["sim_time"]:.2f} s   (wall {wall:.1f} s)',
         f'  hops                  {s["hops"]}   (per leg {s["hops_per_leg"]})',
         f'  apex height (median)  {s["apex_height_median"]:.3f} m   (trunk COM)',
@@ -336,10 +338,17 @@ def format_summary(s: dict, wall: float) -> str:
 
 def run_demo(sim_time: float = 40.0, wall_timeout: float = 240.0, runs_dir: str = 'runs',
              domain_id: int = DEMO_DOMAIN_ID, params_file: str | None = None,
-             quiet: bool = False, composed: bool = DEMO_COMPOSED) -> dict:
+             quiet: bool = False, composed: bool = DEMO_COMPOSED, substeps: int = 0,
+             control_config: str = '') -> dict:
     """Run the demo; returns the summary dict (also written to ``run_dir/summary.json``).
     ``composed``: every node in one process on one executor (``modal-jump run --composed``).
+    ``substeps``: the bridge's physics steps per control period (its parameter ``substeps``;
+    0 = the bridge's default).  ``control_config``: the two controller nodes' gains file (their
+    parameter ``control_config``, e.g. ``quadruped_control_fine_step.yaml``; ``''`` = the params
+    file's).
     """
+    if isinstance(substeps, bool) or not isinstance(substeps, int) or not 0 <= substeps <= 100:
+        raise ValueError(f'substeps: must be an integer in [0, 100] (got {substeps!r})')
     say = (lambda s: None) if quiet else (lambda s: print(s, flush=True))
     stamp = datetime.datetime.now().strftime('%Y%m%d-%H%M%S')
     run_dir = Path(runs_dir) / stamp
@@ -351,7 +360,7 @@ def run_demo(sim_time: float = 40.0, wall_timeout: float = 240.0, runs_dir: str 
     bag_dir = run_dir / 'bag'
     env = demo_env(domain_id)
     params_file = params_file or _params_file()
-    takeoff_angle_des, ramp = _takeoff_angle_from_params(params_file)
+    takeoff_angle_des, ramp = _takeoff_angle_from_params(params_file, control_config)
     how = 'composed in one process' if composed else f'{len(PROCESSES)} processes'
     say(f'starting {how} (ROS_DOMAIN_ID={domain_id}), logs in {run_dir}')
     t_wall = time.monotonic()
@@ -359,7 +368,11 @@ def run_demo(sim_time: float = 40.0, wall_timeout: float = 240.0, runs_dir: str 
     # (both read at the first rclpy.init / participant of a process).
     with _environ({**dds_profile_env(), 'ROS_LOG_DIR': str(run_dir / 'ros_log')}):
         monitor = _Monitor(domain_id)
-    procs = start_processes(run_dir, env, bag_dir, params_file,
+    extra = {'sim_bridge_node': ('-p', f'substeps:={substeps}')} if substeps else {}
+    if control_config:
+        for name in ('mode_matching_node', 'stance_control_node'):
+            extra[name] = ('-p', f'control_config:={control_config}')
+    procs = start_processes(run_dir, env, bag_dir, params_file, extra=extra,
                             extra_subscriptions=MONITOR_SUBSCRIPTIONS, composed=composed)
     try:
         outcome = monitor.spin_until(sim_time, wall_timeout, procs, say)
@@ -370,17 +383,19 @@ def run_demo(sim_time: float = 40.0, wall_timeout: float = 240.0, runs_dir: str 
     say(f'run ended: {outcome}; exit codes {codes}')
     summary = summarize_bag(str(bag_dir), takeoff_angle_des, ramp)
     summary.update({'outcome': outcome, 'exit_codes': codes, 'wall_time': wall,
-                    'run_dir': str(run_dir), 'composed': composed})
+                    'run_dir': str(run_dir), 'composed': composed, 'substeps': substeps,
+                    'control_config': control_config})
     with open(run_dir / 'summary.json', 'w', encoding='utf-8') as fh:
         json.dump(summary, fh, indent=2, default=str)
     say(format_summary(summary, wall))
     return summary
 
 
-def _takeoff_angle_from_params(path: str) -> tuple:
+def _takeoff_angle_from_params(path: str, control_config: str = '') -> tuple:
     """``(takeoff_angle_des [rad], ramp_hops)`` the mode-matching node runs with: the
     parameter if the file gives it, else with a forward-gait ramp (common plan,
-    ``quadruped.ramp_hops``) the control file's target reached over ``ramp_hops`` plans.
+    ``quadruped.ramp_hops``) the control file's target reached over ``ramp_hops`` plans
+    (``control_config``, if given, instead of the params file's).
     """
     import yaml
     from modal_jump.nodes.robot_setup import load_setup, ramp_hops
@@ -391,7 +406,7 @@ def _takeoff_angle_from_params(path: str) -> tuple:
     if par.get('takeoff_set_point', 'angle') == 'speed' or 'takeoff_angle_des' in par:
         return alpha, 0.0
     setup = load_setup(par.get('robot', 'quadruped'), par.get('robot_config', '') or '',
-                       par.get('control_config', '') or '')
+                       control_config or par.get('control_config', '') or '')
     hops = ramp_hops(setup)
     if hops > 0:
         return float(setup.control.foot_placement.takeoff_angle_des), hops
@@ -410,9 +425,17 @@ def main(argv=None) -> int:
                    help='node parameters (default: config/nodes.yaml)')
     p.add_argument('--separate', action='store_true',
                    help='one process per node (default: composed in one process)')
+    p.add_argument('--substeps', type=int, default=0, choices=range(0, 101), metavar='N',
+                   help="the bridge's physics steps per 1 ms control period (0: its default, 1; "
+                        'the converged physics: 8, with --control-config '
+                        'quadruped_control_fine_step.yaml)')
+    p.add_argument('--control-config', default='',
+                   help="the controller nodes' gains file (a path, or the name of a packaged "
+                        "one; default: the params file's)")
     args = p.parse_args(argv)
     s = run_demo(args.sim_time, args.wall_timeout, args.runs_dir, args.domain_id,
-                 args.params_file, composed=not args.separate)
+                 args.params_file, composed=not args.separate, substeps=args.substeps,
+                 control_config=args.control_config)
     ok = s['outcome'] == 'done' and s['complete']
     return 0 if ok else 1
 

@@ -87,7 +87,8 @@ PARAMS = (
     Param('robot', 'quadruped', 'robot model', choices=('quadruped', 'hopper'), read_only=True),
     Param('robot_config', '', 'robot parameter YAML (empty: config/robot_<robot>.yaml)',
           read_only=True),
-    Param('control_config', '', 'controller YAML (foot placement section)', read_only=True),
+    Param('control_config', '', 'controller YAML (foot placement section; a path, or the name '
+          'of a packaged file; empty: config/<robot>_control.yaml)', read_only=True),
     Param('mode_rate', 100.0, 'rate of /mode_state by message stamps [Hz]', low=0.1,
           high=1000.0),
     Param('takeoff_angle_des', 0.0, 'desired takeoff velocity angle alpha_v,TO [rad] '

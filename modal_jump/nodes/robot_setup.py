@@ -4,6 +4,7 @@ Glue only: which core classes are built from which configuration files.  No nume
 """
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 
 from modal_jump.core.config import ConfigError
@@ -46,10 +47,16 @@ class RobotSetup:
 
 
 def control_file(robot: str, path: str = '') -> str:
-    """The controller gains of ``robot``: ``path`` if given, else the packaged
-    ``<robot>_control.yaml`` (``hopper_control.yaml`` for a robot without its own file).
+    """The controller gains of ``robot``: ``path`` if given (a bare file name that is not a
+    file here names a packaged one, e.g. ``quadruped_control_fine_step.yaml``), else the
+    packaged ``<robot>_control.yaml`` (``hopper_control.yaml`` for a robot without its own file).
     """
     if path:
+        if os.path.basename(path) == path and not os.path.exists(path):
+            try:
+                return str(config_path(path))
+            except ConfigError:
+                pass                    # the loader names the missing file
         return path
     try:
         return str(config_path(f'{robot}_control.yaml'))

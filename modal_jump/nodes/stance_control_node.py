@@ -163,8 +163,8 @@ PARAMS = (
     Param('robot', 'quadruped', 'robot model', choices=('quadruped', 'hopper'), read_only=True),
     Param('robot_config', '', 'robot parameter YAML (empty: config/robot_<robot>.yaml)',
           read_only=True),
-    Param('control_config', '', 'controller YAML (empty: config/<robot>_control.yaml, else '
-          'config/hopper_control.yaml)', read_only=True),
+    Param('control_config', '', 'controller YAML (a path, or the name of a packaged file; '
+          'empty: config/<robot>_control.yaml, else config/hopper_control.yaml)', read_only=True),
     Param('stale_timeout', 0.02, 'no state for this wall time since the last state or answer '
           'triggers the safe hold [s] (steady clock)', low=1e-3, high=10.0),
     Param('watchdog_period', 0.005, 'period of the stale-input check [s]', low=1e-4, high=1.0,
