@@ -192,8 +192,8 @@ PARAMS = (
           "attributed and all are rejected ('foreign_source'); empty: any publisher",
           read_only=True),
     Param('control_config', '', 'controller YAML whose limits (box, rate) the commands must '
-          'keep (empty: config/<robot>_control.yaml, else config/hopper_control.yaml)',
-          read_only=True),
+          'keep (a path, or the name of a packaged file; empty: config/<robot>_control.yaml, '
+          'else config/hopper_control.yaml)', read_only=True),
     Param('control_limits', True, "enforce the controller's motor box and rate limit on every "
           'command (clamped, counted in commands_limited); false: the simulation\'s wider '
           'motor limits only', read_only=True),

@@ -343,9 +343,9 @@ def run_demo(sim_time: float = 40.0, wall_timeout: float = 240.0, runs_dir: str 
     """Run the demo; returns the summary dict (also written to ``run_dir/summary.json``).
     ``composed``: every node in one process on one executor (``modal-jump run --composed``).
     ``substeps``: the bridge's physics steps per control period (its parameter ``substeps``;
-    0 = the bridge's default).  ``control_config``: the two controller nodes' gains file (their
-    parameter ``control_config``, e.g. ``quadruped_control_fine_step.yaml``; ``''`` = the params
-    file's).
+    0 = the bridge's default).  ``control_config``: the gains file of the two controller nodes
+    and of the bridge's command limits (their parameter ``control_config``, e.g.
+    ``quadruped_control_fine_step.yaml``; ``''`` = the params file's).
     """
     if isinstance(substeps, bool) or not isinstance(substeps, int) or not 0 <= substeps <= 100:
         raise ValueError(f'substeps: must be an integer in [0, 100] (got {substeps!r})')
@@ -369,9 +369,9 @@ def run_demo(sim_time: float = 40.0, wall_timeout: float = 240.0, runs_dir: str 
     with _environ({**dds_profile_env(), 'ROS_LOG_DIR': str(run_dir / 'ros_log')}):
         monitor = _Monitor(domain_id)
     extra = {'sim_bridge_node': ('-p', f'substeps:={substeps}')} if substeps else {}
-    if control_config:
-        for name in ('mode_matching_node', 'stance_control_node'):
-            extra[name] = ('-p', f'control_config:={control_config}')
+    if control_config:                 # the controllers' gains, the bridge's command limits
+        for name in ('mode_matching_node', 'stance_control_node', 'sim_bridge_node'):
+            extra[name] = extra.get(name, ()) + ('-p', f'control_config:={control_config}')
     procs = start_processes(run_dir, env, bag_dir, params_file, extra=extra,
                             extra_subscriptions=MONITOR_SUBSCRIPTIONS, composed=composed)
     try:
