@@ -21,8 +21,12 @@ def _qos(depth: int, reliable: bool, latched: bool = False) -> QoSProfile:
                                   else DurabilityPolicy.VOLATILE))
 
 
-#: /joint_states, /motor_states, /odom: the bridge's publishers
-STATE_PUB_QOS = _qos(10, reliable=True)
+#: /joint_states, /motor_states, /odom: the bridge's publishers.  A reliable keep-last writer
+#: drops a sample that a reader has not acknowledged once ``depth`` newer ones exist, so the
+#: depth is how far a reliable reader (the recorder, ``ros2 bag``) may fall behind without
+#: losing a state: 1000 = 1 s of simulated time (with 10, a 0.3 s stall of the recorder lost
+#: ~160 states; test_recorder_stall.py).  Best-effort readers (the controllers) are unaffected.
+STATE_PUB_QOS = _qos(1000, reliable=True)
 #: the same streams, subscribed
 STATE_SUB_QOS = _qos(10, reliable=False)
 #: /joint_states of the stance node: one history per reader holds every publisher's messages,
