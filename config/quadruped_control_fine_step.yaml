@@ -77,7 +77,7 @@ quadruped:
   k_alpha_steady: -0.41       # [-]    law runs with these gains: with the ramp's, the takeoff
   k_alpha_p_steady: -0.37     # [-]    angle oscillates with a ~9-hop period (notes, item 6)
   feedback_hops: 27           # [hops] hop-to-hop feedback from the 27th common takeoff on (inside
-                              # the ramp; NOFB; notes, item 9):
+                              # the ramp; without it: 60 s, +0.219 m/s; notes, item 9):
                               # deviations
   washout_rate: 0.035         # [-]    of the common-takeoff state from its running mean (this
   k_vx_beta: 0.65             # [rad s/m]    weight per hop) add a common beta (vx), a

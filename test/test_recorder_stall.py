@@ -1,9 +1,13 @@
-"""A stalled recorder loses no state: the system as separate processes (lockstep), the
-recorder process stopped (SIGSTOP) while the simulation runs 0.3 s of simulated time, three
-times; the bag still holds every /joint_states stamp.  The bridge's state writers keep
-``STATE_PUB_QOS.depth`` (1000) samples for a reliable reader that fell behind; with a depth
-of 10 this test failed in 2 of 2 runs (the first stall lost ~160 states;
-docs/notes/ros_loop.md).
+"""A stalled recorder loses no state and no command: the system as separate processes
+(lockstep), the recorder process stopped (SIGSTOP) while the simulation runs 0.3 s of
+simulated time, three times; the bag still holds every /joint_states and /motor_commands
+stamp, and the tools streams (/motor_states, /odom) without a gap.  Not asserted: that they
+reach the end of the run (a bridge that stops while the recorder still catches up takes its
+undelivered samples with it; open, docs/notes/ros_loop.md).  The bridge's state writers and
+the stance node's command writers keep 1000 samples (``STATE_PUB_QOS``, ``COMMAND_PUB_QOS``)
+for a reliable reader that fell behind.  With a
+state depth of 10 this test failed in 2 of 2 runs (the first stall lost ~160 states); its
+stops are too short to show the command loss at depth 10 (docs/notes/ros_loop.md).
 """
 import os
 import signal
@@ -53,7 +57,15 @@ class Clock:
         rclpy.try_shutdown(context=self.ctx)
 
 
-def test_stalled_recorder_loses_no_state(tmp_path):
+def _tools_rate() -> float:
+    """[Hz] the bridge's tools_rate in the system's start arguments."""
+    from modal_jump.nodes.system import SYSTEM
+    bridge = next(s for s in SYSTEM if s.name == 'sim_bridge_node')
+    return next(float(a.split(':=', 1)[1]) for a in bridge.arguments
+                if a.startswith('tools_rate:='))
+
+
+def test_stalled_recorder_loses_nothing(tmp_path):
     from mcap_ros2.reader import read_ros2_messages
 
     from modal_jump.cli import demo_system
@@ -82,7 +94,18 @@ def test_stalled_recorder_loses_no_state(tmp_path):
     bag = str(tmp_path / 'bag')
     assert bag_summary(bag).complete
     files = sorted(str(p) for p in (tmp_path / 'bag').glob('*.mcap'))
-    stamps = sorted({m.ros_msg.header.stamp.sec * 10**9 + m.ros_msg.header.stamp.nanosec
-                     for f in files for m in read_ros2_messages(f, topics=['/joint_states'])})
-    assert stamps[0] == 0 and stamps[-1] >= int(end * 1e9)
-    assert stamps == list(range(0, stamps[-1] + 1, 1_000_000))    # no state lost
+
+    def stamps(topic):
+        return sorted({m.ros_msg.header.stamp.sec * 10**9 + m.ros_msg.header.stamp.nanosec
+                       for f in files for m in read_ros2_messages(f, topics=[topic])})
+
+    states = stamps('/joint_states')
+    assert states[0] == 0 and states[-1] >= int(end * 1e9)
+    assert states == list(range(0, states[-1] + 1, 1_000_000))    # no state lost
+    commands = stamps('/motor_commands')      # lockstep: one command answers each state
+    assert commands == list(range(0, commands[-1] + 1, 1_000_000))
+    assert commands[-1] >= states[-1] - 1_000_000
+    period = round(1e9 / _tools_rate())
+    for topic in ('/motor_states', '/odom'):  # the bridge's tools streams: no gap
+        tools = stamps(topic)
+        assert tools == list(range(0, tools[-1] + 1, period)), topic

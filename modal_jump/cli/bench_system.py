@@ -525,10 +525,10 @@ def echo_answerer() -> None:
     """
     from sensor_msgs.msg import JointState
 
-    from modal_jump.nodes.qos import COMMAND_QOS, QUIET_PUB, QUIET_SUB, STATE_SUB_QOS
+    from modal_jump.nodes.qos import COMMAND_PUB_QOS, QUIET_PUB, QUIET_SUB, STATE_SUB_QOS
 
     def setup(node):
-        pub = node.create_publisher(JointState, '/motor_commands', COMMAND_QOS,
+        pub = node.create_publisher(JointState, '/motor_commands', COMMAND_PUB_QOS,
                                     event_callbacks=QUIET_PUB)
         node.create_subscription(JointState, '/joint_states', pub.publish, STATE_SUB_QOS,
                                  event_callbacks=QUIET_SUB, raw=True)

@@ -1,16 +1,18 @@
 """QoS profiles of the modal_jump topics, one per stream (``docs/ARCHITECTURE.md``, topic table).
 
-State streams are sensor data: the publisher is reliable keep-last 10, subscribers are best
-effort (a late sample is worth less than the next one).  Targets and results are reliable,
-transient-local, depth 1 (the latest value, also for late joiners).
+State streams are sensor data: the publisher is reliable keep-last 1000 (how far a reliable
+reader such as a recorder may fall behind), subscribers are best effort (a late sample is
+worth less than the next one).  The command writers keep 1000 too; the bridge's command
+reader keeps 10.  Targets and results are reliable, transient-local, depth 1 (the latest
+value, also for late joiners).
 """
 from __future__ import annotations
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-__all__ = ['STATE_PUB_QOS', 'STATE_SUB_QOS', 'CONTROL_STATE_SUB_QOS', 'STATE_DRAIN_SUB_QOS', 'COMMAND_QOS',
-           'PHASE_EVENTS_QOS', 'LATCHED_QOS', 'MODE_STATE_QOS', 'DIAGNOSTICS_QOS', 'CLOCK_QOS',
-           'CONTACTS_QOS', 'QUIET_PUB', 'QUIET_SUB']
+__all__ = ['STATE_PUB_QOS', 'STATE_SUB_QOS', 'CONTROL_STATE_SUB_QOS', 'STATE_DRAIN_SUB_QOS',
+           'COMMAND_QOS', 'COMMAND_PUB_QOS', 'PHASE_EVENTS_QOS', 'LATCHED_QOS', 'MODE_STATE_QOS',
+           'DIAGNOSTICS_QOS', 'CLOCK_QOS', 'CONTACTS_QOS', 'QUIET_PUB', 'QUIET_SUB']
 
 
 def _qos(depth: int, reliable: bool, latched: bool = False) -> QoSProfile:
@@ -38,8 +40,15 @@ CONTROL_STATE_SUB_QOS = _qos(100, reliable=False)
 #: 50 ms by default; mode matching's odometry for the takeoff plan): still best effort, but
 #: deep enough for 10 kHz (lockstep runs faster than real time) between two drains.
 STATE_DRAIN_SUB_QOS = _qos(500, reliable=False)
-#: /motor_commands, /stance_control_node/commands
+#: /motor_commands, /stance_control_node/commands, subscribed (the bridge: reliable, its own
+#: queue 10; a lockstep bridge has one command in flight)
 COMMAND_QOS = _qos(10, reliable=True)
+#: the same, published (the stance node): as ``STATE_PUB_QOS``, the writer's history is how far
+#: a reliable reader may fall behind (1 s of commands; a recorder stopped ten times for 0.5 s
+#: lost 4 688 of 15 191 commands at depth 10, none at 1000; docs/notes/ros_loop.md).  A bridge
+#: that fell behind is resent at most its own queue of older commands, which its stamp check
+#: rejects as stale
+COMMAND_PUB_QOS = _qos(1000, reliable=True)
 #: /phase_events: every transition matters, bursts of a few per step
 PHASE_EVENTS_QOS = _qos(50, reliable=True)
 #: /touchdown_target, /efficiency: the latest result, also for late joiners

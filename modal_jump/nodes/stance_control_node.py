@@ -67,7 +67,7 @@ from modal_jump.nodes.inputs import RobotStateReader, SourcePin, graph_publisher
 from modal_jump.nodes.params import (
     STAMP_WINDOW_PARAMS, Param, declare_config, parameter_errors)
 from modal_jump.nodes.qos import (
-    COMMAND_QOS, CONTROL_STATE_SUB_QOS, LATCHED_QOS, PHASE_EVENTS_QOS, QUIET_PUB, QUIET_SUB)
+    COMMAND_PUB_QOS, CONTROL_STATE_SUB_QOS, LATCHED_QOS, PHASE_EVENTS_QOS, QUIET_PUB, QUIET_SUB)
 from modal_jump.nodes.stamps import ns_to_stamp, stamp_to_ns
 from modal_jump.nodes.startup import StartGate, run_node
 from modal_jump.nodes.watchdog import StaleWatchdog
@@ -255,10 +255,10 @@ class StanceControlNode(Node):
         self._now_ns = time.monotonic_ns     # the watchdog's clock: wall (steady) time
 
         # 1 kHz endpoints without rclpy's default QoS-event handlers (qos.QUIET_*).
-        self.pub_cmd = self.create_publisher(JointState, 'motor_commands', COMMAND_QOS,
+        self.pub_cmd = self.create_publisher(JointState, 'motor_commands', COMMAND_PUB_QOS,
                                              event_callbacks=QUIET_PUB)
         self.pub_array = self.create_publisher(Float64MultiArray, '~/commands',
-                                               COMMAND_QOS, event_callbacks=QUIET_PUB)
+                                               COMMAND_PUB_QOS, event_callbacks=QUIET_PUB)
         self.pub_events = self.create_publisher(PhaseEvent, 'phase_events', PHASE_EVENTS_QOS)
         # The 1 kHz state stream arrives as CDR bytes (raw): modal_jump.nodes.wire decodes it
         # in a fraction of rclpy's message conversion (the callback accepts messages too).
