@@ -1,5 +1,8 @@
 """Shared test set-up.  DDS stays on this machine whatever the caller's shell says."""
+import fcntl
 import os
+import sys
+import tempfile
 
 import pytest
 
@@ -20,6 +23,30 @@ if not (os.environ.get('FASTRTPS_DEFAULT_PROFILES_FILE')
     os.environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = _PROFILE
     os.environ['FASTDDS_DEFAULT_PROFILES_FILE'] = _PROFILE
     os.environ['RMW_FASTRTPS_USE_QOS_FROM_XML'] = '1'     # its readers' memory policy
+
+
+#: One test run per machine at a time: the modules' ROS domain ids are fixed, so two runs at
+#: once (two checkouts, a CI clone beside a working tree) would discover each other's nodes.
+#: A run holds an exclusive lock on this file; a second one waits for it (message on stderr).
+DOMAIN_LOCK = os.path.join(tempfile.gettempdir(), 'modal_jump_test_domains.lock')
+
+
+def pytest_configure(config):
+    fd = os.open(DOMAIN_LOCK, os.O_RDONLY | os.O_CREAT, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        print(f'waiting for another modal_jump test run on this machine (lock {DOMAIN_LOCK})',
+              file=sys.stderr, flush=True)
+        fcntl.flock(fd, fcntl.LOCK_EX)
+    config._modal_jump_domain_lock = fd
+
+
+def pytest_unconfigure(config):
+    fd = getattr(config, '_modal_jump_domain_lock', None)
+    if fd is not None:
+        os.close(fd)                # releases the lock
+        config._modal_jump_domain_lock = None
 
 
 @pytest.fixture(scope='session', autouse=True)

@@ -1,0 +1,20 @@
+"""The test run's machine-wide lock (conftest.DOMAIN_LOCK): while this run holds it, a
+second run cannot take it, so two runs never share the modules' fixed ROS domain ids.
+"""
+import os
+import subprocess
+import sys
+import tempfile
+
+TAKE = ('import fcntl, os, sys\n'
+        'fd = os.open(sys.argv[1], os.O_RDONLY)\n'
+        'fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)\n')
+
+
+def test_a_second_run_cannot_take_the_domain_lock():
+    path = os.path.join(tempfile.gettempdir(), 'modal_jump_test_domains.lock')
+    assert os.path.exists(path)
+    r = subprocess.run([sys.executable, '-c', TAKE, path], capture_output=True, text=True,
+                       timeout=60)
+    assert r.returncode != 0
+    assert 'BlockingIOError' in r.stderr
