@@ -4,7 +4,8 @@ second run cannot take it, so two runs never share the modules' fixed ROS domain
 import os
 import subprocess
 import sys
-import tempfile
+
+from conftest import DOMAIN_LOCK
 
 TAKE = ('import fcntl, os, sys\n'
         'fd = os.open(sys.argv[1], os.O_RDONLY)\n'
@@ -12,9 +13,8 @@ TAKE = ('import fcntl, os, sys\n'
 
 
 def test_a_second_run_cannot_take_the_domain_lock():
-    path = os.path.join(tempfile.gettempdir(), 'modal_jump_test_domains.lock')
-    assert os.path.exists(path)
-    r = subprocess.run([sys.executable, '-c', TAKE, path], capture_output=True, text=True,
+    assert os.path.exists(DOMAIN_LOCK)
+    r = subprocess.run([sys.executable, '-c', TAKE, DOMAIN_LOCK], capture_output=True, text=True,
                        timeout=60)
     assert r.returncode != 0
     assert 'BlockingIOError' in r.stderr

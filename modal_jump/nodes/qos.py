@@ -46,8 +46,8 @@ COMMAND_QOS = _qos(10, reliable=True)
 #: the same, published (the stance node): as ``STATE_PUB_QOS``, the writer's history is how far
 #: a reliable reader may fall behind (1 s of commands; a recorder stopped ten times for 0.5 s
 #: lost 4 688 of 15 191 commands at depth 10, none at 1000; docs/notes/ros_loop.md).  A bridge
-#: that fell behind is resent at most its own queue of older commands, which its stamp check
-#: rejects as stale
+#: that fell behind should be resent at most its own queue of older commands, which its stamp
+#: check rejects as stale (from the reader's queue depth; not measured)
 COMMAND_PUB_QOS = _qos(1000, reliable=True)
 #: /phase_events: every transition matters, bursts of a few per step
 PHASE_EVENTS_QOS = _qos(50, reliable=True)
