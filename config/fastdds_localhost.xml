@@ -58,6 +58,16 @@
         <kind>OFF</kind>
       </data_sharing>
     </qos>
+    <!-- A reliable writer asks its readers for acknowledgements every heartbeatPeriod (3 s by
+         default); a stopping node waits for them before it destroys its writers
+         (modal_jump.nodes.startup.flush_publishers, 0.25 s budget), so the last samples reach
+         a recorder that is still catching up. -->
+    <times>
+      <heartbeatPeriod>
+        <sec>0</sec>
+        <nanosec>50000000</nanosec>
+      </heartbeatPeriod>
+    </times>
     <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
   </data_writer>
 </profiles>

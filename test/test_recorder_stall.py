@@ -1,11 +1,11 @@
 """A stalled recorder loses no state and no command: the system as separate processes
 (lockstep), the recorder process stopped (SIGSTOP) while the simulation runs 0.3 s of
 simulated time, three times; the bag still holds every /joint_states stamp, and
-/motor_commands and the tools streams (/motor_states, /odom) without a gap.  Not asserted:
-that the last three reach the end of the run (a node that stops while the recorder still
-catches up takes its undelivered samples with it; open, docs/notes/ros_loop.md).  The
-bridge's state writers and the stance node's command writers keep 1000 samples
-(``STATE_PUB_QOS``, ``COMMAND_PUB_QOS``) for a reliable reader that fell behind.  With a
+/motor_commands and the tools streams (/motor_states, /odom) without a gap and to the end of
+the run (a stopping node first lets its readers acknowledge what its writers hold,
+``startup.flush_publishers``; without it 1 of 3 runs lost the tail).  The bridge's state
+writers and the stance node's command writers keep 1000 samples (``STATE_PUB_QOS``,
+``COMMAND_PUB_QOS``) for a reliable reader that fell behind.  With a
 state depth of 10 this test failed in 2 of 2 runs (the first stall lost ~160 states); its
 stops are too short to show the command loss at depth 10 (docs/notes/ros_loop.md).
 """
@@ -104,8 +104,11 @@ def test_stalled_recorder_loses_nothing(tmp_path):
     assert states == list(range(0, states[-1] + 1, 1_000_000))    # no state lost
     commands = stamps('/motor_commands')      # lockstep: one command answers each state
     assert commands == list(range(0, commands[-1] + 1, 1_000_000))
-    assert commands[-1] >= 1_000_000_000      # past the first stop
+    # to the end: the bridge stops first, and the stance node still answers its last state
+    # (or that state was the bridge's last, unanswered: one period short)
+    assert commands[-1] >= states[-1] - 1_000_000, (commands[-1], states[-1])
     period = round(1e9 / _tools_rate())
-    for topic in ('/motor_states', '/odom'):  # the bridge's tools streams: no gap
+    for topic in ('/motor_states', '/odom'):  # the bridge's tools streams: no gap, to the end
         tools = stamps(topic)
         assert tools == list(range(0, tools[-1] + 1, period)), topic
+        assert tools[-1] >= states[-1] - period, (topic, tools[-1], states[-1])

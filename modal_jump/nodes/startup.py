@@ -45,8 +45,8 @@ from modal_jump.nodes.params import Param, ParameterError
 
 __all__ = ['parse_start_when', 'StartGate', 'EXECUTORS', 'default_executor_kind',
            'make_executor', 'spin_until_shutdown', 'ShutdownSignals', 'init_process',
-           'close_executor', 'run_node', 'StartupError', 'check_ros_arguments',
-           'check_params_file', 'rcl_reason']
+           'close_executor', 'flush_publishers', 'FLUSH_BUDGET', 'run_node', 'StartupError',
+           'check_ros_arguments', 'check_params_file', 'rcl_reason']
 
 #: executor kinds for :func:`make_executor` (node parameter / ``--executor`` / ``MJ_EXECUTOR``)
 EXECUTORS = ('events', 'single')
@@ -206,6 +206,39 @@ def close_executor(executor, node=None) -> None:
     if node is not None:
         executor.remove_node(node)
     executor.shutdown()
+
+
+#: [s] wall time a stopping node gives its reliable writers to deliver what they hold
+#: (:func:`flush_publishers`); below the stance node's ``stale_timeout`` of the shipped system
+#: (``config/nodes.yaml``, 0.5 s), which would otherwise see a stopping bridge fall silent
+#: while it is still on the graph and hold the motors
+FLUSH_BUDGET = 0.25
+
+
+def flush_publishers(node, budget: float = FLUSH_BUDGET) -> bool:
+    """Wait until every reliable writer of ``node`` has its samples acknowledged by all of
+    its readers, ``budget`` [s] wall in all; True when all were.
+
+    A destroyed writer takes the samples it has not delivered with it: a recorder that
+    fell behind (or is still taking the last burst) loses the tail of the run.  The wait ends
+    when the readers acknowledge, which they do when the writer asks with a heartbeat (Fast
+    DDS: every ``heartbeatPeriod``, 3 s by default, 50 ms in ``config/fastdds_localhost.xml``;
+    a writer that publishes also asks with its data).  Best-effort writers are skipped.
+    """
+    from rclpy.duration import Duration
+    from rclpy.qos import ReliabilityPolicy
+    deadline = time.monotonic() + max(0.0, float(budget))
+    done = True
+    for pub in list(getattr(node, 'publishers', ())):
+        try:
+            if pub.qos_profile.reliability != ReliabilityPolicy.RELIABLE:
+                continue
+            left = deadline - time.monotonic()
+            if left <= 0.0 or not pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
+                done = False
+        except Exception:      # a writer already gone, a context shutting down: nothing to wait for
+            done = False
+    return done
 
 
 # --------------------------------------------------------------------------- signals
@@ -449,6 +482,7 @@ def run_node(factory: Callable[[], Any], args=None,
         if node is not None:
             if status == 0 and exit_status is not None:
                 status = int(exit_status(node))
+            flush_publishers(node)
             node.destroy_node()
         rclpy.try_shutdown()
         stop.restore()
