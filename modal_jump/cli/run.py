@@ -60,8 +60,8 @@ def run_composed(names, params: str | None = None, extra: dict | None = None,
     import rclpy
     from rclpy.executors import ExternalShutdownException
     from modal_jump.nodes.params import ParameterError
-    from modal_jump.nodes.startup import (close_executor, init_process, make_executor,
-                                          spin_until_shutdown)
+    from modal_jump.nodes.startup import (close_executor, flush_publishers, init_process,
+                                          make_executor, spin_until_shutdown)
     # SIGINT/SIGTERM are recorded (startup.ShutdownSignals): the loop ends after the current
     # spin_once, no KeyboardInterrupt lands inside a node's callback, the context stays valid
     # for the nodes' destroy_node (the recorder closes its bag there).
@@ -89,6 +89,7 @@ def run_composed(names, params: str | None = None, extra: dict | None = None,
         for node in reversed(nodes):       # bridge first, the recorder last (complete bag)
             if status == 0 and getattr(node, 'failed', ''):
                 status = 1
+            flush_publishers(node)
             node.destroy_node()
         rclpy.try_shutdown()
         stop.restore()

@@ -13,6 +13,9 @@
   ``RCLError`` would otherwise end the process with a traceback).
 * :func:`run_node`: init, build the node, spin, clean up; exit status 0 after SIGINT/SIGTERM,
   2 on an invalid start-up parameter or command line (one line on stderr naming it).
+* :func:`flush_publishers`: before ``destroy_node`` a stopping node's reliable writers wait
+  (:data:`FLUSH_BUDGET` in all) until their readers acknowledged what they hold, so a
+  recorder still catching up gets the end of the run.
 
 Shutdown
 --------
@@ -24,7 +27,8 @@ events executor logs ``[FATAL] Exception in 'timers' callback``.  Here the proce
 initialised without them (``SignalHandlerOptions.NO``) and a Python handler only records the
 signal; :func:`spin_until_shutdown` sees it after the current ``spin_once`` (at most
 ``period`` later), so no callback ever runs against a shut-down context, and the clean-up
-(executor, ``destroy_node``, ``rclpy.try_shutdown``) happens in that order on a valid context.
+(executor, :func:`flush_publishers`, ``destroy_node``, ``rclpy.try_shutdown``) happens in that
+order on a valid context.
 """
 from __future__ import annotations
 
