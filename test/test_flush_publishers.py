@@ -6,9 +6,11 @@ with which a writer asks for the acknowledgements, lies well inside the budget (
 DDS's default, 3 s, the first wait below did not end within 2 s).
 """
 import os
+import queue
 import signal
 import subprocess
 import sys
+import threading
 import time
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -25,11 +27,35 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 rclpy.init(domain_id={DOMAIN})
 node = rclpy.create_node('flush_reader')
-node.create_subscription(String, '{TOPIC}', lambda m: None,
-                         QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+sub = node.create_subscription(String, '{TOPIC}', lambda m: None,
+                               QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
 print('ready', flush=True)
+said = []
+def tell():
+    if not said and sub.get_publisher_count() >= 1:
+        said.append(1)
+        print('matched', flush=True)
+node.create_timer(0.01, tell)
 rclpy.spin(node)
 '''
+
+
+class Lines:
+    """``proc``'s stdout line by line, read in a thread; :meth:`next` waits until a deadline."""
+
+    def __init__(self, proc):
+        self.queue = queue.Queue()
+        threading.Thread(target=self._read, args=(proc.stdout,), daemon=True).start()
+
+    def _read(self, stream):
+        for line in stream:
+            self.queue.put(line.strip())
+
+    def next(self, deadline: float) -> str:
+        try:
+            return self.queue.get(timeout=max(0.0, deadline - time.monotonic()))
+        except queue.Empty:
+            raise AssertionError('the reader process did not answer') from None
 
 
 def test_profile_heartbeat_period_is_inside_the_flush_budget():
@@ -56,21 +82,22 @@ def test_flush_waits_for_readers_and_is_bounded_by_its_budget():
 
     reader = subprocess.Popen([sys.executable, '-c', READER], stdout=subprocess.PIPE, text=True,
                               env=os.environ.copy())
+    lines = Lines(reader)
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=DOMAIN)
     node = rclpy.create_node('flush_writer', context=ctx)
     try:
-        assert reader.stdout.readline().strip() == 'ready'
+        deadline = time.monotonic() + 30.0
+        assert lines.next(deadline) == 'ready'
         pub = node.create_publisher(String, TOPIC,
                                     QoSProfile(depth=1000,
                                                reliability=ReliabilityPolicy.RELIABLE))
         best_effort = node.create_publisher(String, TOPIC + '_be', QoSProfile(
             depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
-        deadline = time.monotonic() + 30.0
-        while pub.get_subscription_count() < 1:
+        assert lines.next(deadline) == 'matched'      # the reader's side of the match
+        while pub.get_subscription_count() < 1:          # and the writer's
             assert time.monotonic() < deadline, 'reader not discovered'
-            time.sleep(0.05)
-        time.sleep(0.5)                     # the reader's side of the match, too
+            time.sleep(0.01)
         for i in range(200):
             pub.publish(String(data=str(i)))
             best_effort.publish(String(data=str(i)))

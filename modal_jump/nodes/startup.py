@@ -41,7 +41,9 @@ import time
 from typing import Any, Callable, Mapping
 
 import rclpy
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
+from rclpy.qos import ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
 from modal_jump.core.config import ConfigError, load_yaml
@@ -226,11 +228,9 @@ def flush_publishers(node, budget: float = FLUSH_BUDGET) -> bool:
     A destroyed writer takes the samples it has not delivered with it: a recorder that
     fell behind (or is still taking the last burst) loses the tail of the run.  The wait ends
     when the readers acknowledge, which they do when the writer asks with a heartbeat (Fast
-    DDS: every ``heartbeatPeriod``, 3 s by default, 50 ms in ``config/fastdds_localhost.xml``;
-    a writer that publishes also asks with its data).  Best-effort writers are skipped.
+    DDS: every ``heartbeatPeriod``, 3 s by default, 50 ms in ``config/fastdds_localhost.xml``).
+    Best-effort writers are skipped.
     """
-    from rclpy.duration import Duration
-    from rclpy.qos import ReliabilityPolicy
     deadline = time.monotonic() + max(0.0, float(budget))
     done = True
     for pub in list(getattr(node, 'publishers', ())):
