@@ -59,6 +59,7 @@ class Lines:
 
 
 def test_profile_heartbeat_period_is_inside_the_flush_budget():
+    from modal_jump.core.config import load_yaml
     from modal_jump.nodes.startup import FLUSH_BUDGET
     ns = {'p': 'http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles'}
     root = ET.parse(ROOT / 'config' / 'fastdds_localhost.xml').getroot()
@@ -69,7 +70,11 @@ def test_profile_heartbeat_period_is_inside_the_flush_budget():
     # a reader that lost a sample learns of it from the next heartbeat: several of them
     # fit into the budget (Fast DDS's default, 3 s, does not)
     assert 0.0 < period <= FLUSH_BUDGET / 4
-    assert FLUSH_BUDGET < 0.5          # config/nodes.yaml stale_timeout
+    # a stopping bridge falls silent for at most the budget: shorter than the shipped
+    # stale-input timeout, so the stance node does not hold the motors at every stop
+    nodes = load_yaml(ROOT / 'config' / 'nodes.yaml')
+    stale = nodes['/**/stance_control_node']['ros__parameters']['stale_timeout']
+    assert FLUSH_BUDGET < stale
 
 
 @pytest.mark.ros
@@ -122,8 +127,8 @@ def test_flush_waits_for_readers_and_is_bounded_by_its_budget():
         rclpy.try_shutdown(context=ctx)
         reader.kill()
         reader.wait(timeout=10)
-    # the wait ends with the acknowledgements (one heartbeat period of the profile, 50 ms,
-    # when the data's own requests are not answered in time), not with the budget
+    # the wait ends with the acknowledgements (measured: one heartbeat period of the
+    # profile, 50 ms), not with the budget
     assert answered < 1.0, answered
     assert resumed < 1.0, resumed
     # a silent reader: the budget (0.2 s), plus scheduling on a loaded machine
