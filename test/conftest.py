@@ -102,16 +102,18 @@ def ros_graph(request):
     """``(context, add, spin_until)``: an rclpy Context and a SingleThreadedExecutor of the
     test's own; ``add(node)`` puts a node on it (destroyed at the end), ``spin_until(cond,
     what)`` spins until ``cond()`` or fails after the module's ``DEADLINE`` [s].  The domain id
-    is one of the module's ``ROS_GRAPH_DOMAINS = (first, count)``, chosen by the test's id.
+    is one of the module's ``ROS_GRAPH_DOMAINS`` (a range of its block in ros_domains.py),
+    chosen by the test's id.
     """
     import time
-    import zlib
 
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
-    first, count = request.module.ROS_GRAPH_DOMAINS
+
+    import ros_domains
     deadline = request.module.DEADLINE
-    domain = first + zlib.crc32(request.node.nodeid.encode()) % count
+    domain = ros_domains.pick(request.module.__name__, request.node.nodeid,
+                              request.module.ROS_GRAPH_DOMAINS)
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=domain)
     ex = SingleThreadedExecutor(context=ctx)
@@ -139,17 +141,18 @@ def ros_graph(request):
 
 @pytest.fixture
 def ros_context(request):
-    """An rclpy Context of the test's own on one of the module's ``ROS_CONTEXT_DOMAINS =
-    (first, count)`` (chosen by the test's id); ``ctx.make(cls, **overrides)`` builds a node
-    class on it with those parameter overrides, destroyed at the end.
+    """An rclpy Context of the test's own on one of the module's ``ROS_CONTEXT_DOMAINS`` (a
+    range of its block in ros_domains.py, chosen by the test's id); ``ctx.make(cls,
+    **overrides)`` builds a node class on it with those parameter overrides, destroyed at the
+    end.
     """
-    import zlib
-
     import rclpy
     from rclpy.parameter import Parameter
-    first, count = request.module.ROS_CONTEXT_DOMAINS
+
+    import ros_domains
     c = rclpy.Context()
-    rclpy.init(context=c, domain_id=first + zlib.crc32(request.node.nodeid.encode()) % count)
+    rclpy.init(context=c, domain_id=ros_domains.pick(request.module.__name__, request.node.nodeid,
+                                                     request.module.ROS_CONTEXT_DOMAINS))
     c.test_nodes = []
 
     def make(cls, **overrides):

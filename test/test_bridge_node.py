@@ -16,6 +16,8 @@ rclpy = pytest.importorskip('rclpy')
 pytest.importorskip('modal_jump_msgs.msg')
 pytest.importorskip('pybullet')
 
+import ros_domains  # noqa: E402
+
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import qos_profile_sensor_data  # noqa: E402
@@ -38,8 +40,9 @@ DT_NS = 1_000_000
 
 
 def _domain_id() -> int:
-    # Spread concurrent test processes over domains 30..89 (valid for every RMW).
-    return 30 + os.getpid() % 60
+    # One id of the module's block per test process.
+    ids = ros_domains.block(__name__)
+    return ids[os.getpid() % len(ids)]
 
 
 class Probe:

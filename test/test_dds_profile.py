@@ -16,10 +16,11 @@ from pathlib import Path
 
 import pytest
 
+import ros_domains
+
 pytestmark = [pytest.mark.ros]
 
-DOMAIN_SOCKETS = 204
-DOMAIN_EXCHANGE = 205
+DOMAIN_SOCKETS, DOMAIN_EXCHANGE = ros_domains.block(__name__)
 #: [s] a node process is up (participant created, sockets bound) well within this
 START_TIMEOUT = 30.0
 #: [s] the socket set of a node is complete once unchanged for this long

@@ -6,13 +6,15 @@ rejected on its length, never decoded), the stance node's state history is deep 
 burst of rejected messages does not push the real state out, a flood of old stamps cannot
 take the readers over while the real source is on the graph, and the nodes' own queues are
 bounded.  Every rejection is counted by reason.  The ROS tests run the nodes, a fake bridge
-and the attacker in one executor of their own Context and ROS_DOMAIN_ID (224-227).
+and the attacker in one executor of their own Context and ROS_DOMAIN_ID (its block in ros_domains.py).
 """
 import os
 import struct
 import time
 
 import pytest
+
+import ros_domains
 
 from modal_jump.nodes import inputs, wire
 
@@ -154,8 +156,8 @@ def test_without_a_graph_the_window_re_syncs_as_before():
 
 
 # --------------------------------------------------------------------------- ROS
-#: domain ids of the ``ros_graph`` fixture (conftest): (first, count)
-ROS_GRAPH_DOMAINS = (224, 4)
+#: domain ids of the ``ros_graph`` fixture (conftest)
+ROS_GRAPH_DOMAINS = ros_domains.block(__name__)
 
 
 @pytest.fixture

@@ -17,7 +17,9 @@ from pathlib import Path
 
 import pytest
 
-DOMAIN = 231
+import ros_domains
+
+(DOMAIN,) = ros_domains.block(__name__)
 TOPIC = 'flush_probe'
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -3,13 +3,15 @@ a restarted source, out-of-limit targets, foreign phase events) are rejected and
 and the real stream keeps being answered.
 
 The ROS tests run the stance node and separate publisher nodes (the "bridge" and the
-attacker) in one executor of their own Context and ROS_DOMAIN_ID (200-219).
+attacker) in one executor of their own Context and ROS_DOMAIN_ID (its block in ros_domains.py).
 """
 import math
 import time
 
 import numpy as np
 import pytest
+
+import ros_domains
 
 from modal_jump.nodes import wire
 
@@ -18,8 +20,8 @@ pytestmark = pytest.mark.ros
 DEADLINE = 10.0   # [s] wall, per awaited condition (discovery on a loaded machine)
 
 
-#: domain ids of the ``ros_graph`` fixture (conftest): (first, count)
-ROS_GRAPH_DOMAINS = (200, 20)
+#: domain ids of the ``ros_graph`` fixture (conftest)
+ROS_GRAPH_DOMAINS = ros_domains.block(__name__)
 
 
 @pytest.fixture

@@ -19,14 +19,16 @@ from pathlib import Path
 
 import pytest
 
+import ros_domains
+
 ROOT = Path(__file__).resolve().parents[1]
 #: what setup.py packages (the repository's top level that the build reads)
 SOURCES = ('setup.py', 'setup.cfg', 'package.xml', 'resource', 'modal_jump', 'sim_bridge',
            'config')
 NODES = ('stance_control_node', 'mode_matching_node', 'efficiency_node', 'recorder_node',
          'sim_bridge_node')
-#: one DDS domain per process that starts rclpy (110-119 belong to these tests)
-DOMAINS = {'record': 110, **{n: 111 + i for i, n in enumerate(NODES)}}
+#: one DDS domain per process that starts rclpy (the module's block in ros_domains.py)
+DOMAINS = dict(zip(('record',) + NODES, ros_domains.block(__name__), strict=False))
 
 
 @pytest.fixture(scope='module')

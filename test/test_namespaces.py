@@ -12,9 +12,11 @@ import time
 import numpy as np
 import pytest
 
+import ros_domains
+
 pytestmark = [pytest.mark.ros, pytest.mark.sim, pytest.mark.slow]
 
-DOMAIN = 225
+DOMAIN, DOMAIN_PROBE = ros_domains.block(__name__)
 ROBOTS = {'/robot1': {'composed': True, 'drop': 0.05},
           '/robot2': {'composed': False, 'drop': 0.08}}
 SIM_TIME = 2.5          # [s] simulated, each system
@@ -213,7 +215,7 @@ def test_params_file_sections_apply_in_every_namespace():
     with open(system.params_file(), encoding='utf-8') as fh:
         data = yaml.safe_load(fh)
     ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=DOMAIN + 1)
+    rclpy.init(context=ctx, domain_id=DOMAIN_PROBE)
     try:
         for name in ('stance_control_node', 'mode_matching_node', 'efficiency_node'):
             keys = sorted(system.params_section(data, name))

@@ -11,6 +11,8 @@ import sys
 import numpy as np
 import pytest
 
+import ros_domains
+
 from modal_jump.nodes import wire
 
 pytestmark = pytest.mark.ros
@@ -18,8 +20,9 @@ pytestmark = pytest.mark.ros
 JOINTS = ['fore_thigh', 'fore_pulley', 'hind_thigh', 'hind_pulley']
 
 
-#: domain ids of the ``ros_context`` fixture (conftest): (first, count)
-ROS_CONTEXT_DOMAINS = (140, 20)
+#: domain ids of the ``ros_context`` fixture (conftest); the last id of the block is the
+#: subprocess test's
+ROS_CONTEXT_DOMAINS = ros_domains.block(__name__)[:-1]
 
 
 @pytest.fixture
@@ -146,7 +149,7 @@ def test_parameter_errors_name_the_parameter_behind_the_work():
 
 
 def test_invalid_parameter_exits_nonzero_with_name():
-    env = dict(os.environ, ROS_DOMAIN_ID='159')
+    env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domains.block(__name__)[-1]))
     r = subprocess.run([sys.executable, '-m', 'modal_jump.nodes.efficiency_node', '--ros-args',
                         '-p', 'publish_rate:=0.0'], env=env, capture_output=True, text=True,
                        timeout=60)

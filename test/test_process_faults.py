@@ -8,12 +8,12 @@ import time
 
 import pytest
 
+import ros_domains
+
 pytestmark = [pytest.mark.ros, pytest.mark.sim, pytest.mark.slow]
 
-DOMAIN_STANCE_STOP = 206
-DOMAIN_BRIDGE_STOP = 207
-DOMAIN_BRIDGE_RESTART = 208
-DOMAIN_FREE_RUNNING = 209
+(DOMAIN_STANCE_STOP, DOMAIN_BRIDGE_STOP, DOMAIN_BRIDGE_RESTART,
+ DOMAIN_FREE_RUNNING) = ros_domains.block(__name__)
 #: [s] wall: the system starts (discovery, start gates) and answers within this
 START_TIMEOUT = 40.0
 #: [s] wall: a reaction to a fault (watchdog, re-publication, resumption) within this

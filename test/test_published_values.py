@@ -12,10 +12,11 @@ system runs them (only the stance node on sim time), 3 s of simulated hopping:
 """
 import math
 import time
-import zlib
 
 import numpy as np
 import pytest
+
+import ros_domains
 
 pytestmark = [pytest.mark.ros, pytest.mark.sim]
 
@@ -44,7 +45,7 @@ def run(request, tmp_path):
     from sim_bridge.bridge_node import SimBridgeNode
 
     ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=210 + zlib.crc32(request.node.nodeid.encode()) % 5)
+    rclpy.init(context=ctx, domain_id=ros_domains.pick(__name__, request.node.nodeid))
     ex = make_executor(context=ctx)
     nodes = []
 

@@ -9,6 +9,8 @@ import math
 import numpy as np
 import pytest
 
+import ros_domains
+
 from modal_jump.core.config import ConfigError
 from modal_jump.core.control import LegMeasurement, Phase
 from modal_jump.core.control.raibert import (RaibertController, RaibertFile, hip_servo_torque,
@@ -244,8 +246,8 @@ def test_quadruped_bad_state_gives_safe_commands():
 
 # --------------------------------------------------------------------------- ROS
 @pytest.mark.ros
-@pytest.mark.parametrize('robot_name, domain, z_low', [('quadruped', 222, 0.18),
-                                                       ('hopper', 223, 0.27)])
+@pytest.mark.parametrize('robot_name, domain, z_low',
+                         list(zip(('quadruped', 'hopper'), ros_domains.block(__name__), (0.18, 0.27))))
 def test_stance_node_runs_raibert(robot_name, domain, z_low):
     """``controller:=raibert``: the stance node builds Raibert's controller and answers
     states with finite commands inside the motor box; lowering the hips below the leg's rest

@@ -15,9 +15,11 @@ import time
 
 import pytest
 
+import ros_domains
+
 pytestmark = [pytest.mark.ros, pytest.mark.sim, pytest.mark.slow]
 
-DOMAIN = 226
+(DOMAIN,) = ros_domains.block(__name__)
 STALLS = 3
 STALL_SIM = 0.3          # [s] simulated while the recorder is stopped
 WALL_LIMIT = 120.0       # [s]

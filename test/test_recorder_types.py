@@ -17,8 +17,10 @@ import time
 
 import pytest
 
+import ros_domains
+
 #: the recorder subprocess and this test's publishers
-DOMAIN_ID = 231
+(DOMAIN_ID,) = ros_domains.block(__name__)
 
 
 @pytest.mark.parametrize('name', [

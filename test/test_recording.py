@@ -4,17 +4,20 @@ import signal
 import subprocess
 import sys
 import time
-import zlib
 
 import numpy as np
 import pytest
 
+import ros_domains
 from modal_jump.nodes.recording import BagWriter, bag_summary, message_definition, read_messages
 
 
+DOMAINS = ros_domains.block(__name__)
+
+
 def _domain(request) -> int:
-    # Own domain per test (190..199), stable across runs.
-    return 190 + zlib.crc32(request.node.nodeid.encode()) % 10
+    # Own domain per test, stable across runs (the block's last ids: the two peer tests).
+    return ros_domains.pick(__name__, request.node.nodeid, DOMAINS[:5])
 
 
 def test_message_definition_is_complete_rosbag2_style():
@@ -284,7 +287,7 @@ def test_reliable_topic_loses_nothing_under_cpu_load(tmp_path, request):
     from modal_jump.nodes.qos import STATE_PUB_QOS
     from modal_jump.nodes.recording import bag_summary, parse_qos_profiles, type_hash
     n_msgs = 2000
-    domain = 195
+    domain = DOMAINS[5]
     burners = [subprocess.Popen([sys.executable, '-c', 'while True: pass']) for _ in range(2)]
     peer = _Peer(domain)
     latched = peer.node.create_publisher(String, '/latched', _qos(True, latched=True, depth=1))
@@ -354,7 +357,7 @@ def test_late_best_effort_publisher_resubscribes_and_both_are_recorded(tmp_path,
     """
     from std_msgs.msg import UInt32
     from modal_jump.nodes.recording import bag_summary, parse_qos_profiles
-    domain = 196
+    domain = DOMAINS[6]
     peer = _Peer(domain)
     first = peer.node.create_publisher(UInt32, '/mixed', _qos(True))
     proc, out, log = _recorder(tmp_path, domain, ['/mixed'])

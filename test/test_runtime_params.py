@@ -11,6 +11,8 @@ import sys
 
 import pytest
 
+import ros_domains
+
 pytestmark = pytest.mark.ros
 
 #: the parameters settable at runtime (not read-only), per node; every other one is
@@ -25,8 +27,9 @@ RUNTIME = {
 }
 
 
-#: domain ids of the ``ros_context`` fixture (conftest): (first, count)
-ROS_CONTEXT_DOMAINS = (215, 3)
+#: domain ids of the ``ros_context`` fixture (conftest); the last id of the block is the
+#: subprocess test's
+ROS_CONTEXT_DOMAINS = ros_domains.block(__name__)[:-1]
 
 
 @pytest.fixture
@@ -167,7 +170,7 @@ def test_an_integer_for_a_double_is_that_double_at_start_up_and_at_runtime(ctx):
     ('joint_names:=[1,2]', 'joint_names: expected a string array (got [1, 2])'),
 ])
 def test_a_wrong_type_at_start_up_exits_2_with_one_line(arg, line):
-    env = dict(os.environ, ROS_DOMAIN_ID='218')
+    env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domains.block(__name__)[-1]))
     r = subprocess.run([sys.executable, '-m', 'modal_jump.nodes.efficiency_node', '--ros-args',
                         '-p', arg], env=env, capture_output=True, text=True, timeout=60)
     assert r.returncode == 2

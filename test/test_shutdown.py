@@ -21,6 +21,8 @@ import zlib
 import numpy as np
 import pytest
 
+import ros_domains
+
 pytestmark = [pytest.mark.ros, pytest.mark.sim, pytest.mark.slow]
 
 #: from when on the signals of a round fall: all nodes visible in the graph (constructors,
@@ -88,7 +90,7 @@ class _Monitor:
 
 def _one_round(tmp_path, round_index: int, start: str, rng: np.random.Generator) -> list:
     from modal_jump.cli import demo_system
-    domain = 180 + round_index
+    domain = ros_domains.block(__name__)[round_index]
     run_dir = tmp_path / f'round{round_index}'
     run_dir.mkdir()
     env = demo_system.demo_env(domain)

@@ -17,8 +17,10 @@ from pathlib import Path
 
 import pytest
 
+import ros_domains
+
 #: every process of this file runs alone in this domain (none of them talks to another)
-DOMAIN_ID = 230
+(DOMAIN_ID,) = ros_domains.block(__name__)
 
 NODES = {
     'sim_bridge_node': 'sim_bridge.bridge_node',

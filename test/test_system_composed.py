@@ -12,12 +12,15 @@ import zlib
 import numpy as np
 import pytest
 
+import ros_domains
 from bag_content import SAMPLED_TOPICS, deterministic_content
 
 pytestmark = [pytest.mark.ros, pytest.mark.sim]
 
 SIM_SECONDS = 3.0
 WALL_DEADLINE = 240.0   # [s] bound of the wait; never reached when things work
+
+DOMAINS = ros_domains.block(__name__)
 
 
 @pytest.fixture
@@ -32,7 +35,7 @@ def system(request, tmp_path):
     from modal_jump.nodes.stance_control_node import StanceControlNode
 
     ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=160 + zlib.crc32(request.node.nodeid.encode()) % 10)
+    rclpy.init(context=ctx, domain_id=ros_domains.pick(__name__, request.node.nodeid, DOMAINS[:6]))
     # The node processes' default executor (EventsExecutor; MJ_EXECUTOR=single for the other).
     ex = make_executor(context=ctx)
     nodes = []
@@ -145,7 +148,8 @@ def test_composed_and_separate_processes_record_identical_messages(tmp_path, req
     separate-process runs, ``bag_content.deterministic_content``).
     """
     from modal_jump.cli import demo_system
-    domain = 166 + 2 * (zlib.crc32(request.node.nodeid.encode()) % 2)
+    # a domain id per run: a process of run 0 still winding down cannot reach run 1
+    domain = DOMAINS[6 + 2 * (zlib.crc32(request.node.nodeid.encode()) % 2)]
     contents = []
     for run, composed in enumerate((True, False)):
         s = demo_system.run_demo(sim_time=1.3, wall_timeout=200.0,

@@ -5,9 +5,12 @@ import zlib
 
 import pytest
 
+import ros_domains
 from bag_content import SAMPLED_TOPICS, deterministic_content
 
 pytestmark = [pytest.mark.ros, pytest.mark.sim, pytest.mark.slow]
+
+DOMAINS = ros_domains.block(__name__)
 
 
 def test_processes_hop_record_and_stop_cleanly(tmp_path, request):
@@ -15,7 +18,7 @@ def test_processes_hop_record_and_stop_cleanly(tmp_path, request):
     params = None
     if os.environ.get('MJ_NODES_PARAMS'):
         params = os.environ['MJ_NODES_PARAMS']
-    domain = 170 + zlib.crc32(request.node.nodeid.encode()) % 4
+    domain = ros_domains.pick(__name__, request.node.nodeid, DOMAINS[:4])
     s = demo_system.run_demo(sim_time=1.5, wall_timeout=200.0, runs_dir=str(tmp_path),
                              domain_id=domain, params_file=params, quiet=True, composed=False)
     assert s['outcome'] == 'done', s
@@ -48,8 +51,8 @@ def test_lockstep_runs_with_the_same_seed_record_identical_messages(tmp_path, re
     per-cycle fields — both carry wall-clock-timer content).
     """
     from modal_jump.cli import demo_system
-    # a domain id per run (174..179): a process of run 0 still winding down cannot reach run 1
-    domain = 174 + 2 * (zlib.crc32(request.node.nodeid.encode()) % 3)
+    # a domain id per run: a process of run 0 still winding down cannot reach run 1
+    domain = DOMAINS[4 + 2 * (zlib.crc32(request.node.nodeid.encode()) % 3)]
     contents = []
     for run in range(2):
         s = demo_system.run_demo(sim_time=1.3, wall_timeout=200.0,
