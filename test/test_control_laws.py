@@ -393,6 +393,60 @@ def test_flight_swing_eases_from_the_takeoff_command(model, leg, config):
         StanceLawConfig(swing_time=-0.01)
 
 
+def test_touchdown_sweep_reaches_q_td_at_the_predicted_touchdown_moving(model, leg, config):
+    """``stance.touchdown_sweep_rate`` w with a touchdown predicted at t_TD: the hip command is
+    the swing's minus ``w (t_TD - t) s(tau)`` along the swing's hip direction (closed form
+    inside and after the easing), reaches q_TD at t_TD with hip rate w (one-sided
+    differences), is q_TD from t_TD on; the knee command is the swing's.  Without a
+    prediction made during this flight, or with w = 0, the command is the plain swing.
+    """
+    T, w, t_to, t_td = 0.04, 0.6, 0.1, 0.23
+    base = dataclasses.replace(config, stance=dataclasses.replace(
+        config.stance, swing_time=T, flight_damping=0.0),
+        limits=dataclasses.replace(config.limits, max_rate=np.array([1e3, 1e3])))
+    cfg = dataclasses.replace(base, stance=dataclasses.replace(base.stance,
+                                                               touchdown_sweep_rate=w))
+    q_td = np.array([0.55, -0.30])
+    theta_to = np.array([0.40, -0.60])            # the hip swings forward: + direction
+    target = type('Plan', (), {'q_td': q_td, 'theta_hat': None})()
+
+    def command(c, t, predict_at=t_to + 0.002):
+        ctl = LegController(model, c)
+        ctl.set_touchdown_target(target)
+        ctl.reset(Phase.STANCE, t_phase_start=0.0)
+        ctl._theta_cmd, ctl._t_cmd = theta_to.copy(), t_to
+        ctl.fire(t_to, _meas(leg, t_to, theta_to), 'takeoff')
+        if predict_at is not None:
+            ctl.predict_touchdown(predict_at, t_td)
+        return ctl.step(t_to + t, _meas(leg, t_to + t, q_td)).theta_des
+
+    def quintic(x):
+        x = min(max(x, 0.0), 1.0)
+        return x ** 3 * (10 - 15 * x + 6 * x ** 2)
+
+    for t in (0.01, 0.02, 0.05, 0.12):
+        s = quintic(t / T)
+        want = theta_to + s * (q_td - theta_to) - np.array([w * (t_td - t_to - t) * s, 0.0])
+        np.testing.assert_allclose(command(cfg, t), want, rtol=0, atol=1e-14)
+        np.testing.assert_allclose(command(base, t), theta_to + s * (q_td - theta_to),
+                                   rtol=0, atol=1e-14)
+        np.testing.assert_allclose(command(cfg, t, predict_at=None), command(base, t),
+                                   rtol=0, atol=0)
+        # a prediction from before this flight's takeoff is not this flight's
+        np.testing.assert_allclose(command(cfg, t, predict_at=t_to - 0.1), command(base, t),
+                                   rtol=0, atol=0)
+    for t in (t_td - t_to, t_td - t_to + 0.01):
+        np.testing.assert_allclose(command(cfg, t), q_td, rtol=0, atol=1e-14)
+    h, t1 = 1e-4, t_td - t_to - 1e-6
+    rate = (command(cfg, t1) - command(cfg, t1 - h)) / h
+    np.testing.assert_allclose(rate, [w, 0.0], rtol=0, atol=1e-6)
+    for bad in (math.nan, 10.5, -11.0):
+        with pytest.raises(ValueError, match='touchdown_sweep_rate'):
+            StanceLawConfig(touchdown_sweep_rate=bad)
+    with pytest.raises(ValueError, match='predict_touchdown'):
+        LegController(model, cfg).predict_touchdown(0.2, 0.1)
+
+
 def test_motor_limits():
     lim = MotorLimits(lower=np.array([-1.0, -2.0]), upper=np.array([1.0, 0.5]),
                       max_rate=np.array([10.0, 20.0]), safe_posture=np.array([0.2, -0.2]))

@@ -431,6 +431,32 @@ def test_common_plan_keeps_beta_on_a_sinking_takeoff(robot, cfg):
         assert moved == steps
 
 
+def test_common_takeoff_predicts_the_touchdown_for_the_sweep(robot, cfg):
+    """``stance.touchdown_sweep_rate``: at the common takeoff (a takeoff event, every leg in
+    flight) each leg's touchdown is predicted at ``t + 2 max(vz, 0) / g`` from the trunk-centre
+    vz; a step with a leg still down, or without the sweep, predicts nothing.
+    """
+    from types import SimpleNamespace
+    sweep = dataclasses.replace(cfg, stance=dataclasses.replace(cfg.stance,
+                                                                touchdown_sweep_rate=0.6))
+    out = {n: SimpleNamespace(events=[SimpleNamespace(event='takeoff')]) for n in SIDES}
+    g = cfg.foot_placement.gravity
+    for c, vz, expect in ((sweep, 0.64, 2 * 0.64 / g), (sweep, -0.1, 0.0), (cfg, 0.64, None)):
+        qc = make_quadruped_controller(robot, c)
+        q = np.asarray(qc.legs['fore'].target.q_td, float)
+        meas = {n: dataclasses.replace(_meas(q), trunk_velocity=np.array([0.25, vz]))
+                for n in SIDES}
+        qc.legs['fore'].machine.phase = Phase.STANCE
+        qc._predict_touchdown(2.0, meas, out)                 # the fore foot still down
+        assert all(qc.legs[n]._touchdown_time is None for n in SIDES)
+        qc.legs['fore'].machine.phase = Phase.FLIGHT
+        qc._predict_touchdown(2.0, meas, out)
+        for n in SIDES:
+            got = qc.legs[n]._touchdown_time
+            assert (got is None) if expect is None else got == pytest.approx((2.0, 2.0 + expect),
+                                                                            abs=1e-15)
+
+
 def test_touchdown_speed_sets_the_push_off_amplitude(robot, cfg):
     """``k_touchdown_speed``: at the first touchdown of a flight both legs' push-off amplitude
     becomes theta_hat + k (v_ref - |vz_TD|), clamped to +-push_off_limit; further touchdowns

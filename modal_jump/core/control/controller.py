@@ -8,7 +8,8 @@
 
   - flight: the latest touchdown target ``q_TD`` (001 §V-B, ``theta_des = q_TD``), with
     ``stance.swing_time`` > 0 reached from the takeoff command along a quintic easing
-    (:meth:`LegController._swing`, not in 001), and the damping injection
+    (:meth:`LegController._swing`, not in 001; with ``stance.touchdown_sweep_rate`` the hip
+    arrives at the predicted touchdown still swinging), and the damping injection
     ``stance.flight_damping`` (not in 001) on the link velocity led by
     ``stance.flight_damping_lead`` seconds (``stance_law.flight_damping_velocity``);
   - stance: eq. (22) turned into motor positions by Remark 3, ``theta0 = q(TD)``;
@@ -180,6 +181,7 @@ class LegController:
         self.n_safe = 0
         self._flight_offset = None
         self._swing_from = None    # (t [s], motor command [rad]) at the last takeoff
+        self._touchdown_time = None  # (t set [s], predicted touchdown [s]) of a flight
         # joint torque [N m] the phase law asked for in the last step *before* any
         # extra_torque (eq. 22 in stance, the eq. 23 springs in push-off; None in flight):
         # the multi-leg coordination corrects this nominal wrench (multi_leg.py)
@@ -395,6 +397,17 @@ class LegController:
             mtot += m
         return mv / mtot
 
+    def predict_touchdown(self, t: float, t_touchdown: float) -> None:
+        """The predicted touchdown time [s] of the flight under way, made at ``t`` [s] (by the
+        quadruped coordination at the common takeoff); read by :meth:`_swing` for
+        ``stance.touchdown_sweep_rate`` during the flight that began at or before ``t``.
+        """
+        t, t_touchdown = float(t), float(t_touchdown)
+        if not (math.isfinite(t) and math.isfinite(t_touchdown) and t_touchdown >= t):
+            raise ValueError(f'predict_touchdown: need finite t <= t_touchdown '
+                             f'(got {t!r}, {t_touchdown!r})')
+        self._touchdown_time = (t, t_touchdown)
+
     def _swing(self, t: float, q_td):
         """Flight command on its way to ``q_td`` [rad] (``stance.swing_time`` T > 0; not in
         001, which steps to ``q_TD`` at takeoff): ``theta_TO + s(tau) (q_td - theta_TO)`` with
@@ -406,16 +419,26 @@ class LegController:
         back to the ground.  The eased command leaves the push-off posture without a jump, so
         the foot rises with the trunk before the leg swings, and arrives at ``q_TD`` at rest.
         ``q_td`` moves during the easing (pitch term, a new target), and the command follows.
+
+        ``stance.touchdown_sweep_rate`` w (with a touchdown time t_TD predicted during this
+        flight, :meth:`predict_touchdown`): the hip command is shifted along the swing's hip
+        direction by ``-w (t_TD - t) s(tau)`` before t_TD, so that it reaches ``q_TD`` at t_TD
+        still moving forward at w (w > 0; w < 0: retracting); from t_TD on it is ``q_TD``.
         """
-        T = self.config.stance.swing_time
+        c = self.config.stance
+        T = c.swing_time
         sw = self._swing_from
         if not T > 0.0 or sw is None:
             return q_td
         tau = (t - sw[0]) / T
-        if not tau < 1.0:
-            return q_td
-        s = _quintic(max(tau, 0.0))
-        return sw[1] + s * (q_td - sw[1])
+        s = _quintic(min(max(tau, 0.0), 1.0))
+        out = q_td if not tau < 1.0 else sw[1] + s * (q_td - sw[1])
+        w, pred = c.touchdown_sweep_rate, self._touchdown_time
+        if w and pred is not None and pred[0] >= sw[0] and t < pred[1]:
+            forward = 1.0 if q_td[0] >= sw[1][0] else -1.0
+            out = np.array(out, dtype=float)
+            out[0] -= forward * w * (pred[1] - t) * s
+        return out
 
     def _command(self, t, m, events, terms, m_prev=None, extra=None):
         for ev in events:

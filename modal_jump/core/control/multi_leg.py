@@ -50,6 +50,10 @@ leaves the coupling analysis to future work.  What we do (docs/notes/quadruped.m
   (fore ``+``, hind ``-``) beta to the plans and a term to the next stance's push-off
   amplitude.  The push-off part runs here with or without planners (ROS split: the
   mode-matching node adds the beta part; docs/notes/quadruped.md, "Forward gait", item 7).
+* **Touchdown prediction** (for the legs' ``stance.touchdown_sweep_rate``): at the common
+  takeoff each leg's touchdown is predicted as the trunk centre's ballistic return to its
+  takeoff height (:meth:`QuadrupedController._predict_touchdown`), with or without planners
+  (docs/notes/quadruped.md, "Forward gait", item 10).
 * **Synchrony of push-off** (``sync_push_off``, off: made the pitch worse).
 * All corrections are joint torques ``J_hip^T dF`` (world forces rotated into the trunk frame)
   passed to the leg controllers as ``extra_torque``; in flight nothing is added.
@@ -600,6 +604,7 @@ class QuadrupedController:
                     out[other] = dataclasses.replace(cmd, events=out[other].events + cmd.events)
         if self.config.common_plan:
             self._common_plan(t, meas, out)
+        self._predict_touchdown(t, meas, out)
         push = self._feedback_push.enabled
         if push:
             self._push_feedback(meas, out)
@@ -621,6 +626,25 @@ class QuadrupedController:
         """A takeoff event in this step and every leg in flight: the common takeoff."""
         return (any(e.event == 'takeoff' for n in self.SIDES for e in out[n].events)
                 and all(self.legs[n].phase == Phase.FLIGHT for n in self.SIDES))
+
+    def _predict_touchdown(self, t: float, meas: dict, out: dict) -> None:
+        """``stance.touchdown_sweep_rate``: at the common takeoff, each leg's touchdown time
+        predicted as the ballistic return of the trunk centre to its takeoff height, ``t + 2
+        max(vz, 0) / g`` (``LegController.predict_touchdown``).
+        """
+        if not any(ctl.config.stance.touchdown_sweep_rate for ctl in self.legs.values()):
+            return
+        if not self._common_takeoff(out):
+            return
+        try:
+            vz = float(_trunk_centre_velocity_f(meas)[1])
+        except (ValueError, TypeError, AttributeError, KeyError):
+            return
+        if not math.isfinite(vz):
+            return
+        for ctl in self.legs.values():
+            g = ctl.config.foot_placement.gravity
+            ctl.predict_touchdown(t, t + 2.0 * max(vz, 0.0) / g)
 
     def _push_feedback(self, meas: dict, out: dict) -> None:
         """Push-off share of :class:`HopFeedback`: at the common takeoff, its term for the

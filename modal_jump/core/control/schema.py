@@ -42,6 +42,10 @@ class StanceSchema(Schema):
     swing_time: float = number('s', ge=0, le=1, default=0.0,
                                doc='flight command eased from the takeoff command to q_TD; '
                                    '0: a step to q_TD')
+    touchdown_sweep_rate: float = number(
+        'rad/s', ge=-10, le=10, default=0.0,
+        doc='hip command still moving along the swing at this rate at the predicted touchdown '
+            '(reaching q_TD then; quadruped); 0: at rest in q_TD')
 
 
 @dataclass(frozen=True, kw_only=True)

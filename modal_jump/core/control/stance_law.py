@@ -32,6 +32,10 @@ __all__ = ['StanceLawConfig', 'LegSpring', 'StanceLaw', 'StanceTerms',
            'flight_damping_velocity']
 
 
+#: [rad/s] bound of ``stance.touchdown_sweep_rate`` (the motors' rate limit is 40 rad/s)
+MAX_SWEEP_RATE = 10.0
+
+
 @dataclasses.dataclass(frozen=True)
 class StanceLawConfig:
     """Gains of the stance and push-off laws."""
@@ -43,10 +47,13 @@ class StanceLawConfig:
     #: [s] lead of the sampled flight law's velocity (flight_damping_velocity)
     flight_damping_lead: float = 0.002
     swing_time: float = 0.0  # [s] flight easing from the takeoff command to q_TD (0: step; not in 001)
+    #: [rad/s] hip command's rate along the swing at the predicted touchdown (0: at rest in
+    #: q_TD; not in 001; LegController._swing, quadruped only)
+    touchdown_sweep_rate: float = 0.0
 
     def __post_init__(self):
         for name in ('k_y', 'y_des', 'theta_hat', 'flight_damping', 'flight_damping_lead',
-                     'swing_time'):
+                     'swing_time', 'touchdown_sweep_rate'):
             if not math.isfinite(getattr(self, name)):
                 raise ValueError(f'stance.{name}: must be finite')
         if self.k_y < 0:
@@ -58,6 +65,9 @@ class StanceLawConfig:
                              f'(got {self.flight_damping_lead})')
         if not 0.0 <= self.swing_time <= 1.0:
             raise ValueError(f'stance.swing_time: must be in [0, 1] s (got {self.swing_time})')
+        if not abs(self.touchdown_sweep_rate) <= MAX_SWEEP_RATE:
+            raise ValueError(f'stance.touchdown_sweep_rate: must be in [-{MAX_SWEEP_RATE:g}, '
+                             f'{MAX_SWEEP_RATE:g}] rad/s (got {self.touchdown_sweep_rate})')
         if not self.theta_hat >= 0:
             raise ValueError(f'stance.theta_hat: must be >= 0 (got {self.theta_hat})')
         if abs(self.y_des) >= 0.5 * math.pi:
