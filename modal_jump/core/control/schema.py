@@ -45,7 +45,8 @@ class StanceSchema(Schema):
     touchdown_sweep_rate: float = number(
         'rad/s', ge=-10, le=10, default=0.0,
         doc='hip command still moving along the swing at this rate at the predicted touchdown '
-            '(reaching q_TD then; quadruped); 0: at rest in q_TD')
+            '(reaching q_TD then; with swing_time > 0, quadruped: the prediction is made at '
+            'the common takeoff); 0: at rest in q_TD')
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -48,7 +48,7 @@ class StanceLawConfig:
     flight_damping_lead: float = 0.002
     swing_time: float = 0.0  # [s] flight easing from the takeoff command to q_TD (0: step; not in 001)
     #: [rad/s] hip command's rate along the swing at the predicted touchdown (0: at rest in
-    #: q_TD; not in 001; LegController._swing, quadruped only)
+    #: q_TD; not in 001; LegController._swing, with swing_time > 0, quadruped only)
     touchdown_sweep_rate: float = 0.0
 
     def __post_init__(self):
