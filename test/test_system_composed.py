@@ -7,7 +7,6 @@ eta published and > 0, the recorded bag holds what the recorder counted.
 import math
 import os
 import time
-import zlib
 
 import numpy as np
 import pytest
@@ -149,7 +148,7 @@ def test_composed_and_separate_processes_record_identical_messages(tmp_path, req
     """
     from modal_jump.cli import demo_system
     # a domain id per run: a process of run 0 still winding down cannot reach run 1
-    domain = DOMAINS[6 + 2 * (zlib.crc32(request.node.nodeid.encode()) % 2)]
+    domain = ros_domains.pick(__name__, request.node.nodeid, DOMAINS[6::2])
     contents = []
     for run, composed in enumerate((True, False)):
         s = demo_system.run_demo(sim_time=1.3, wall_timeout=200.0,

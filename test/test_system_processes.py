@@ -1,7 +1,6 @@
 """The executables as separate processes, started and stopped the way ``make demo`` does."""
 import math
 import os
-import zlib
 
 import pytest
 
@@ -52,7 +51,7 @@ def test_lockstep_runs_with_the_same_seed_record_identical_messages(tmp_path, re
     """
     from modal_jump.cli import demo_system
     # a domain id per run: a process of run 0 still winding down cannot reach run 1
-    domain = DOMAINS[4 + 2 * (zlib.crc32(request.node.nodeid.encode()) % 3)]
+    domain = ros_domains.pick(__name__, request.node.nodeid, DOMAINS[4::2])
     contents = []
     for run in range(2):
         s = demo_system.run_demo(sim_time=1.3, wall_timeout=200.0,
