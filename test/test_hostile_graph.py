@@ -181,17 +181,27 @@ def test_stance_node_rejects_targets_outside_the_motor_box_or_not_finite(ros):
         for q in msgs:
             node.on_target(_target(names, q, hop=1))
     node.on_target(_target(names, good, hop=1, angle_of_attack=math.nan))
+    # the optional target angle and push-off amplitude: finite, within their bounds, <= 1 value
+    th_max = node.setup.control.foot_placement.theta_hat_max
+    for field, values in (('takeoff_angle_des', [math.nan]), ('takeoff_angle_des', [1.6]),
+                          ('push_off_amplitude', [-math.inf]),
+                          ('push_off_amplitude', [th_max + 1e-9]),
+                          ('push_off_amplitude', [0.1, 0.1])):
+        t = _target(names, good, hop=1)
+        setattr(t, field, values)
+        node.on_target(t)
     for leg, q in kept.items():                      # the last good target is kept
         np.testing.assert_array_equal(ctrl[leg].target.q_td, q)
         assert ctrl[leg].target.hop_index == 0
-    assert node.counts['rejected_targets'] == 7
-    assert dict(node.target_rejections) == {'range': 4, 'non_finite': 3}
+    assert node.counts['rejected_targets'] == 12
+    assert dict(node.target_rejections) == {'range': 6, 'non_finite': 5, 'malformed': 1}
     level, _, values = node._status()
-    assert values['rejected_target.range'] == 4 and values['rejected_target.non_finite'] == 3
-    # The box edge itself is a valid target.
-    node.on_target(_target(names, [float(lim.upper[0]), float(lim.lower[1])] * (len(names) // 2),
-                           hop=2))
-    assert node.counts['rejected_targets'] == 7
+    assert values['rejected_target.range'] == 6 and values['rejected_target.non_finite'] == 5
+    # The box edge itself is a valid target, and so are the bounds of the optional fields.
+    t = _target(names, [float(lim.upper[0]), float(lim.lower[1])] * (len(names) // 2), hop=2)
+    t.takeoff_angle_des, t.push_off_amplitude = [-math.pi / 2], [th_max]
+    node.on_target(t)
+    assert node.counts['rejected_targets'] == 12
     assert all(c.target.hop_index == 2 for c in ctrl.values())
 
 

@@ -411,6 +411,43 @@ def _target(node, stamp_ns, hop, q=None):
     return t
 
 
+def test_plan_target_and_amplitude_reach_the_stance_controller(ctx):
+    """Hopper with the analysis gains (apex law, eq. (20)'s threshold scheduled on the
+    target): the mode-matching node publishes its plan's ``alpha_des`` and ``theta_hat``; the
+    stance node schedules the threshold on the message's target and pushes off with its
+    amplitude; empty fields fall back to the configured target and amplitude.
+    """
+    from modal_jump.core.control.state_machine import scheduled_threshold
+    from modal_jump.nodes.mode_matching_node import ModeMatchingNode
+    from modal_jump.nodes.stance_control_node import StanceControlNode
+    kw = dict(robot='hopper', control_config='hopper_analysis_control.yaml')
+    mm = _make(ctx, ModeMatchingNode, takeoff_angle_des=0.2, **kw)
+    out = []
+    mm.pub_target.publish = out.append
+    mm._publish_drop_plan()
+    plan = mm.planners['leg'].last_plan
+    assert plan.alpha_des == 0.2 and plan.theta_hat is not None
+    assert list(out[-1].takeoff_angle_des) == [0.2]
+    assert list(out[-1].push_off_amplitude) == [plan.theta_hat]
+    node = _make(ctx, StanceControlNode, **kw)
+    c = node.control.leg_controllers['leg']
+    cfg = node.setup.control
+    sm = cfg.state_machine
+    assert sm.eps_tau_n_taper > 0 and cfg.foot_placement.takeoff_angle_des != 0.2
+    msg = out[-1]
+    msg.push_off_amplitude = [0.31]
+    node.on_target(msg)
+    assert node.counts['rejected_targets'] == 0
+    assert c.target.alpha_des == 0.2 and c._push_off_amplitude() == 0.31
+    assert c.machine.config.eps_tau_n == pytest.approx(
+        scheduled_threshold(sm.eps_tau_n, sm.eps_tau_n_taper, 0.2), rel=1e-15)
+    msg.takeoff_angle_des, msg.push_off_amplitude = [], []
+    node.on_target(msg)
+    assert c.target.alpha_des is None and c._push_off_amplitude() == cfg.stance.theta_hat
+    assert c.machine.config.eps_tau_n == pytest.approx(scheduled_threshold(
+        sm.eps_tau_n, sm.eps_tau_n_taper, cfg.foot_placement.takeoff_angle_des), rel=1e-15)
+
+
 def test_stance_node_waits_for_the_target_of_each_hop(ctx, monkeypatch):
     """Per-leg rule (hopper; common_plan off): target_timeout > 0: the first state waits for
     the drop plan, the state after a takeoff (new hop index) waits for the target stamped with
@@ -710,6 +747,10 @@ def test_mode_matching_common_plan_once_per_hop_from_the_last_takeoff(ctx):
         np.testing.assert_allclose(msg.joint_positions, q, rtol=0, atol=1e-12)  # same iteration
         np.testing.assert_allclose(msg.angle_of_attack, b_plan, rtol=0, atol=1e-15)
         assert math.isclose(msg.takeoff_velocity_angle, math.atan2(*v), abs_tol=1e-12)
+        # the plan's (ramped) target travels with it; no apex law in this file: no amplitude
+        np.testing.assert_allclose(msg.takeoff_angle_des, [ref[s.legs[0]].desired_takeoff_angle(v)],
+                                   rtol=0, atol=1e-15)
+        assert len(msg.push_off_amplitude) == 0
         assert {p.beta for p in node.planners.values()} == {beta}
     assert beta != 0.0                                   # the law stepped (alpha_TO != 0)
     assert node.counts['inexact_plans'] == 0

@@ -142,6 +142,10 @@ class ModeMatchingNode(Node):
         s = self.setup
         self.planners = {leg: FootPlacementPlanner(s.models[leg], s.control.foot_placement)
                          for leg in s.legs}
+        for p in self.planners.values():
+            # the apex law (foot_placement.vz_takeoff_des) starts from the configured
+            # push-off amplitude, as in the core's LegController; its plans carry theta_hat
+            p.theta_hat = float(s.control.stance.theta_hat)
         # Forward-gait ramp (common plan with quadruped.ramp_hops): the takeoff-angle target
         # grows from 0 to the control file's value over the first ramp_hops common plans, in
         # step with the stance node's y_des ramp (same event count, robot_setup.ramp_fraction),
@@ -444,6 +448,9 @@ class ModeMatchingNode(Node):
         res = max(p.residual for p in plans.values())
         msg.residual = float(res)
         msg.converged = all(p.converged for p in plans.values())
+        # the target and the apex law's amplitude (None: not made by this planner)
+        msg.takeoff_angle_des = [] if first.alpha_des is None else [float(first.alpha_des)]
+        msg.push_off_amplitude = [] if first.theta_hat is None else [float(first.theta_hat)]
         self.pub_target.publish(msg)
         # the mode states of later stamps use this plan's target (the drop plan: from 0)
         ys = {leg: (p.last_plan.y if p.last_plan is not None else 0.0)

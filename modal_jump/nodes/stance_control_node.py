@@ -135,6 +135,23 @@ class _TargetError(ValueError):
         self.reason = reason
 
 
+def _optional_value(values, name: str, bound: float):
+    """The value of an optional ``float64[<=1]`` field of ``/touchdown_target`` [rad]: None
+    when empty; finite and within ``[-bound, bound]``, else :class:`_TargetError`.
+    """
+    values = list(values)
+    if len(values) > 1:
+        raise ValueError(f'{name}: at most one value (got {len(values)})')
+    if not values:
+        return None
+    x = float(values[0])
+    if not math.isfinite(x):
+        raise _TargetError('non_finite', f'non-finite {name}')
+    if abs(x) > bound:
+        raise _TargetError('range', f'{name} {x} outside [-{bound}, {bound}] rad')
+    return x
+
+
 @dataclass(frozen=True)
 class StanceControlConfig:
     robot: str
@@ -324,6 +341,9 @@ class StanceControlNode(Node):
                       msg.angle_of_attack, msg.mode_angle)
             if not all(map(math.isfinite, angles)):
                 raise _TargetError('non_finite', 'non-finite angle')
+            alpha_des = _optional_value(msg.takeoff_angle_des, 'takeoff_angle_des', math.pi / 2)
+            theta_hat = _optional_value(msg.push_off_amplitude, 'push_off_amplitude',
+                                        self.setup.control.foot_placement.theta_hat_max)
             index = {n: i for i, n in enumerate(names)}
             plans = {}
             limits = self.setup.control.limits
@@ -343,7 +363,8 @@ class StanceControlNode(Node):
                     alpha_to=float(msg.takeoff_velocity_angle), beta=float(msg.angle_of_attack),
                     y=float(msg.mode_angle), iterations=int(msg.iterations),
                     residual=float(msg.residual), converged=bool(msg.converged),
-                    t=stamp_to_ns(msg.header.stamp) * 1e-9)
+                    t=stamp_to_ns(msg.header.stamp) * 1e-9, theta_hat=theta_hat,
+                    alpha_des=alpha_des)
             for leg, plan in plans.items():
                 self.control.set_touchdown_target(leg, plan)
             self._plans = plans

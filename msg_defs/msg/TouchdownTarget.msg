@@ -10,3 +10,7 @@ float64 mode_angle               # [rad] y(q_TD) = alpha_v,TD + beta
 uint32 iterations                # modal-matching iterations used
 float64 residual                 # [rad] |y - y_target| at the solution
 bool converged
+float64[<=1] takeoff_angle_des   # [rad] target alpha_v,TO the plan was made for (eq. (20)'s
+                                 # threshold schedule); empty: the stance node's configured one
+float64[<=1] push_off_amplitude  # [rad] theta_hat of eq. (23) for this hop (apex regulation);
+                                 # empty: the stance node's own amplitude law

@@ -210,7 +210,7 @@ class LegController:
         sm = self.config.state_machine
         if sm.eps_tau_n_taper:
             # eq. (20)'s threshold at this plan's target (state_machine.scheduled_threshold);
-            # a plan without one (ROS split) uses the configured target
+            # a plan without one (an empty takeoff_angle_des) uses the configured target
             a = plan.alpha_des
             if a is None or not math.isfinite(a):
                 a = self.config.foot_placement.takeoff_angle_des

@@ -191,8 +191,9 @@ class TouchdownPlan:
     ``alpha_td`` [rad] predicted touchdown velocity angle, ``alpha_to`` [rad] measured takeoff
     velocity angle, ``beta`` [rad] angle of attack used, ``y`` [rad] target mode angle
     ``alpha_td + beta``, ``iterations``, ``residual`` [rad] ``|y - y(q_td)|``, ``converged``;
-    core only (not in the message): ``theta_hat`` [rad] the push-off amplitude of the apex
-    regulation and ``alpha_des`` [rad] the target takeoff angle the plan was made for.
+    ``theta_hat`` [rad] the push-off amplitude of the apex regulation (None: constant) and
+    ``alpha_des`` [rad] the target takeoff angle the plan was made for (the message's optional
+    ``push_off_amplitude`` and ``takeoff_angle_des``; empty for None).
     """
 
     hop_index: int
