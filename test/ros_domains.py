@@ -10,6 +10,9 @@ import zlib
 
 BLOCKS = {
     'test_bridge_node': range(30, 70),
+    # below the kernel's ephemeral ports (from 32768): Fast DDS's ports of d <= 100 end
+    # under 32768, so a send socket's ephemeral port never reads as a DDS port
+    'test_dds_profile': range(70, 72),
     'test_hostile_graph': range(90, 110),
     'test_installed': range(110, 120),
     'test_nodes_unit': range(120, 140),
@@ -18,7 +21,6 @@ BLOCKS = {
     'test_system_processes': range(170, 180),
     'test_shutdown': range(180, 190),
     'test_recording': range(190, 200),
-    'test_dds_profile': range(204, 206),
     'test_process_faults': range(206, 210),
     'test_published_values': range(210, 215),
     'test_runtime_params': range(215, 219),

@@ -40,6 +40,16 @@ def _dds_ports(domain_id: int, participants: int = 120) -> set:
     return ports | set(range(7000, 7400))
 
 
+def _ephemeral_ports() -> tuple:
+    """The kernel's range of ephemeral ports ``(low, high)`` (Linux's default 32768-60999)."""
+    try:
+        with open('/proc/sys/net/ipv4/ip_local_port_range', encoding='ascii') as fh:
+            low, high = (int(x) for x in fh.read().split())
+    except (OSError, ValueError):
+        low, high = 32768, 60999
+    return low, high
+
+
 def _udp_sockets(pid: int) -> list:
     """``[(address, port)]`` of the IPv4 UDP sockets process ``pid`` holds."""
     inodes = set()
@@ -148,6 +158,10 @@ def test_node_listens_on_loopback_only_and_logs_into_the_run_folder(tmp_path):
     env.pop('ROS_HOME', None)
     assert all(env.get(v) for v in demo_system.DDS_PROFILE_VARIABLES)
     dds_ports = _dds_ports(DOMAIN_SOCKETS)
+    # the send sockets sit on ephemeral ports: outside the DDS ports, else one could pass for
+    # a listening port on 0.0.0.0
+    low, high = _ephemeral_ports()
+    assert not any(low <= p <= high for p in dds_ports), (DOMAIN_SOCKETS, low, high)
 
     proc = _start_node(env, tmp_path / 'with_profile.log')
     try:
