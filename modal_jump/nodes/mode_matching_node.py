@@ -143,9 +143,8 @@ class ModeMatchingNode(Node):
         self.planners = {leg: FootPlacementPlanner(s.models[leg], s.control.foot_placement)
                          for leg in s.legs}
         for p in self.planners.values():
-            # the apex law (foot_placement.vz_takeoff_des) starts from the configured
-            # push-off amplitude, as in the core's LegController; its plans carry theta_hat
-            p.theta_hat = float(s.control.stance.theta_hat)
+            # the apex law (foot_placement.vz_takeoff_des): its plans carry theta_hat
+            p.start_amplitude(s.control.stance.theta_hat)
         # Forward-gait ramp (common plan with quadruped.ramp_hops): the takeoff-angle target
         # grows from 0 to the control file's value over the first ramp_hops common plans, in
         # step with the stance node's y_des ramp (same event count, robot_setup.ramp_fraction),

@@ -160,8 +160,8 @@ class LegController:
         # eq. (21) set point meant in the world frame (y_des - pitch in the trunk frame); the
         # QuadrupedController sets it from its config (off in its first-version defaults)
         self.pitch_compensation = True
-        if planner is not None and planner.theta_hat is None:
-            planner.theta_hat = float(config.stance.theta_hat)   # apex regulation starts here
+        if planner is not None:
+            planner.start_amplitude(config.stance.theta_hat)   # apex regulation starts here
         self.reset()
 
     # -- state -------------------------------------------------------------------------------

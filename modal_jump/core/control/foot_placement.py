@@ -241,8 +241,9 @@ class FootPlacementPlanner:
         self._speed_des = self.config.forward_speed_des
         self._q_nom = np.asarray(self.config.q_nominal, dtype=float)
         self.last_plan: TouchdownPlan | None = None
-        #: [rad] push-off amplitude of the apex regulation (module notes); None until set
-        #: (``LegController`` starts it at ``stance.theta_hat``)
+        #: [rad] push-off amplitude of the apex regulation (module notes); None until
+        #: :meth:`start_amplitude` (``LegController`` and the mode-matching node: at
+        #: ``stance.theta_hat``)
         self.theta_hat: float | None = None
         #: [rad] integral states of the two laws (module notes); None: equal to ``beta`` /
         #: ``theta_hat`` (so a value set from outside starts the law there)
@@ -253,6 +254,13 @@ class FootPlacementPlanner:
     @property
     def regulates_apex(self) -> bool:
         return self.config.vz_takeoff_des is not None and self.theta_hat is not None
+
+    def start_amplitude(self, theta_hat: float) -> None:
+        """Start the apex law's push-off amplitude at ``theta_hat`` [rad] (the configured
+        ``stance.theta_hat``), unless it runs already.
+        """
+        if self.theta_hat is None:
+            self.theta_hat = float(theta_hat)
 
     # -- set points --------------------------------------------------------------------------
     def set_desired_takeoff_angle(self, alpha: float) -> None:
